@@ -1,0 +1,30 @@
+"""twomass_ctrl: back-stepping sliding-mode control of a two-mass drive.
+
+Blocks are python-control ``NonlinearIOSystem`` objects backed by compiled
+kernels; loops are ``control.interconnect`` systems; :func:`simulate` runs
+them on the paper's scenarios with python-control or a compiled engine.
+"""
+
+from .engine import (EngineError, FlatSystem, SimulationError, flatten,
+                     simulate, simulate_batch)
+from .estimators import ESTIMATOR_GAINS, smd, smpe
+from .loops import (GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, close_loop,
+                    smc_gains, smc_loop)
+from .plant import (NOMINAL_PARAMS, PLANT_PARAMS, linear_plant,
+                    perturbation_block, plant, resonance_frequencies)
+from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
+from .signals import sine_load_torque, sine_reference, staircase_reference
+from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "EngineError", "FlatSystem", "SimulationError", "flatten", "simulate",
+    "simulate_batch", "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS",
+    "LOOP_INPUTS", "SMC_OUTPUTS", "close_loop", "smc_gains", "smc_loop",
+    "NOMINAL_PARAMS", "PLANT_PARAMS", "linear_plant", "perturbation_block",
+    "plant", "resonance_frequencies", "SCENARIOS", "Scenario", "scenario",
+    "scenario_names", "sine_load_torque", "sine_reference",
+    "staircase_reference", "SMC_GAINS", "SMOOTHING", "lower_smc",
+    "upper_smc",
+]

@@ -1,0 +1,200 @@
+"""Kernel-backed IO systems: one compiled function per block, two engines.
+
+Every block of the toolbox is a :class:`BlockSystem`, a
+``control.NonlinearIOSystem`` whose update and output functions are thin
+adapters around numba-compiled *kernels* with the fixed signature
+``kernel(t, x, u, p) -> ndarray``. ``p`` is the block's parameter vector:
+the values of :attr:`Kernel.param_names` taken from python-control's params
+dict, followed by the block's fixed :attr:`Kernel.constants`.
+
+python-control calls the kernels through the adapters; the compiled engine
+(:mod:`twomass_ctrl.engine`) calls the very same kernels from generated
+machine code. The mathematics therefore exists once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, NamedTuple
+
+import control as ct
+import numpy as np
+
+__all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params"]
+
+
+class ParamSpec(NamedTuple):
+    """Allowed range and meaning of one parameter.
+
+    ``low``/``high`` bound the value; ``open_low``/``open_high`` say whether
+    the bound itself is excluded.
+    """
+
+    low: float
+    high: float
+    open_low: bool
+    open_high: bool
+    unit: str
+    doc: str
+
+    def describe(self) -> str:
+        lo = "(" if self.open_low else "["
+        hi = ")" if self.open_high else "]"
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{self.doc} must lie in {lo}{self.low:g}, {self.high:g}{hi}{unit}"
+
+
+def positive(unit: str, doc: str) -> ParamSpec:
+    """Spec of a strictly positive, finite parameter."""
+    return ParamSpec(0.0, math.inf, True, True, unit, doc)
+
+
+def nonnegative(unit: str, doc: str) -> ParamSpec:
+    """Spec of a non-negative, finite parameter."""
+    return ParamSpec(0.0, math.inf, False, True, unit, doc)
+
+
+def finite(unit: str, doc: str) -> ParamSpec:
+    """Spec of any finite real parameter."""
+    return ParamSpec(-math.inf, math.inf, True, True, unit, doc)
+
+
+def check_value(name: str, value, spec: ParamSpec) -> float:
+    """Return ``value`` as float or raise ``ValueError`` naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"parameter {name!r} = {value!r} is not a number; "
+            f"{spec.describe()}") from None
+    ok = math.isfinite(v)
+    if ok:
+        ok = (v > spec.low) if spec.open_low else (v >= spec.low)
+    if ok:
+        ok = (v < spec.high) if spec.open_high else (v <= spec.high)
+    if not ok:
+        raise ValueError(f"parameter {name!r} = {v:g} is out of range: "
+                         f"{spec.describe()}")
+    return v
+
+
+def check_params(params: Mapping, specs: Mapping[str, ParamSpec],
+                 where: str = "") -> dict:
+    """Validate ``params`` against ``specs``; unknown keys are an error.
+
+    Parameters
+    ----------
+    params : mapping
+        Values to check (a subset of ``specs``).
+    specs : mapping of str to ParamSpec
+        The parameters that exist and their allowed ranges.
+    where : str, optional
+        Name of the system the parameters belong to, for the message.
+
+    Returns
+    -------
+    dict
+        The values converted to float.
+
+    Raises
+    ------
+    ValueError
+        If a key is unknown or a value is not a finite number in range.
+    """
+    out = {}
+    for key, value in params.items():
+        if key not in specs:
+            close = sorted(k for k in specs if k.lower() == str(key).lower())
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            known = ", ".join(sorted(specs))
+            raise ValueError(
+                f"unknown parameter {key!r}{hint}"
+                f"{' for ' + where if where else ''}; known parameters: "
+                f"{known}")
+        out[key] = check_value(key, value, specs[key])
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Kernel:
+    """The compiled mathematics of one block.
+
+    Attributes
+    ----------
+    output : numba dispatcher
+        ``output(t, x, u, p) -> y``.
+    update : numba dispatcher or None
+        ``update(t, x, u, p) -> dx/dt``; None for a static block.
+    param_names : tuple of str
+        Keys of python-control's params dict that form the head of ``p``.
+    constants : ndarray
+        Fixed numbers appended to ``p`` (matrices of an LTI block, the
+        levels of a staircase); not user parameters.
+    feedthrough : bool
+        Whether ``output`` depends on ``u``; decides evaluation order.
+    breakpoints : tuple of float
+        Times where the block's outputs jump or lose smoothness; both engines
+        restart integration there.
+    """
+
+    output: Callable
+    update: Callable | None = None
+    param_names: tuple = ()
+    constants: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    feedthrough: bool = True
+    breakpoints: tuple = ()
+
+    def pack(self, params: Mapping) -> np.ndarray:
+        """Parameter vector ``p`` from a python-control params dict."""
+        try:
+            head = [params[k] for k in self.param_names]
+        except KeyError as err:
+            raise ValueError(
+                f"missing parameter {err.args[0]!r}; this block needs "
+                f"{', '.join(self.param_names)}") from None
+        return np.concatenate((np.asarray(head, dtype=float), self.constants))
+
+
+class BlockSystem(ct.NonlinearIOSystem):
+    """A ``NonlinearIOSystem`` backed by a :class:`Kernel`.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The block's compiled mathematics.
+    params : dict
+        Default parameter values (python-control ``params``).
+    param_specs : dict of str to ParamSpec
+        Allowed range of every parameter in ``kernel.param_names``.
+    inputs, outputs, states : list of str
+        Signal names, python-control conventions.
+    name : str
+        System name.
+    """
+
+    def __init__(self, kernel: Kernel, *, params, param_specs, inputs,
+                 outputs, states=(), name=None):
+        missing = set(kernel.param_names) - set(param_specs)
+        if missing:
+            raise ValueError(f"no range given for {sorted(missing)}")
+        self.kernel = kernel
+        self.param_specs = dict(param_specs)
+        params = check_params(params, self.param_specs, where=name or "")
+        pack = kernel.pack
+        out_k, upd_k = kernel.output, kernel.update
+
+        def outfcn(t, x, u, params):
+            return out_k(float(t), np.asarray(x, dtype=float),
+                         np.asarray(u, dtype=float), pack(params))
+
+        if upd_k is None:
+            updfcn = None
+        else:
+            def updfcn(t, x, u, params):
+                return upd_k(float(t), np.asarray(x, dtype=float),
+                             np.asarray(u, dtype=float), pack(params))
+
+        kwargs = {"states": list(states)} if states else {}
+        super().__init__(updfcn, outfcn, params=params, inputs=list(inputs),
+                         outputs=list(outputs), name=name, **kwargs)

@@ -1,0 +1,769 @@
+"""Flattening and simulation of closed loops, on two engines.
+
+:func:`flatten` turns an interconnect of kernel blocks (:class:`BlockSystem`)
+and python-control LTI blocks into one ``NonlinearIOSystem`` whose update
+evaluates each block's output once, in dependency order, inside one
+numba-compiled function generated for that loop's structure.
+python-control's own interconnect instead re-evaluates every block up to
+n+1 times per call until its signals settle.
+
+:func:`simulate` runs a loop on a :class:`~twomass_ctrl.scenarios.Scenario`:
+
+* ``engine='python'`` closes the loop with the scenario's source blocks and
+  calls ``control.input_output_response`` (scipy's ``solve_ivp``);
+* ``engine='compiled'`` integrates the flattened loop with CyRK's C++
+  solver (the same RK45/DOP853/... methods as scipy, dense output on the
+  grid), calling a disk-cached numba ``cfunc`` right-hand side. CyRK's
+  numba entry point ``nbsolve2_ivp`` cannot be cached on disk (it holds
+  ctypes pointers) and costs ~14 s of compilation per process, and its older
+  ``nbsolve_ivp`` interpolates ``t_eval`` linearly; so the solver is called
+  through the same C API that ``nbsolve2_ivp`` uses, from Python, which also
+  releases the GIL for batches on threads.
+
+Both engines restart the integrator at the sources' breakpoints (steps of a
+staircase) and evaluate the sources exactly at every solver time.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import control as ct
+import numpy as np
+from numba import njit
+
+from ._blocks import BlockSystem, Kernel, check_params
+from .loops import close_loop, leaf_systems
+
+__all__ = ["EngineError", "SimulationError", "FlatSystem", "flatten",
+           "simulate", "simulate_batch", "compiled_available", "cache_dir",
+           "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_METHOD"]
+
+#: Default tolerances of both engines. The loop's fastest modes are the
+#: 1 ms filters and the observers' injection slopes (k_o gamma up to 7500
+#: 1/s): an explicit RK45 step is limited to about 0.4 ms by stability, so
+#: accuracy, not stability, decides these; 1e-6 relative error bounds the
+#: global error of theta_l near 1e-7 rad on the paper runs (checked against
+#: rtol 1e-10 in the tests). An implicit method (Radau/BDF/LSODA) gains
+#: nothing: the stiffness ratio is only ~1e4 and python-control would
+#: estimate its Jacobian by finite differences.
+DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-9
+DEFAULT_METHOD = "RK45"
+#: A state beyond this magnitude counts as diverged.
+DIVERGENCE_LIMIT = 1e8
+
+
+class EngineError(ValueError):
+    """A loop the compiled engine cannot flatten (names the block)."""
+
+
+class SimulationError(RuntimeError):
+    """The solver failed or the states diverged; ``time`` says when."""
+
+    def __init__(self, message, time):
+        super().__init__(message)
+        self.time = time
+
+
+# --------------------------------------------------------------- LTI kernels
+@njit(cache=True)
+def _lti_mats(x, u, p):
+    n, m, q = x.size, u.size, int(p[0])
+    o = 1
+    A = p[o:o + n * n].reshape(n, n)
+    o += n * n
+    B = p[o:o + n * m].reshape(n, m)
+    o += n * m
+    C = p[o:o + q * n].reshape(q, n)
+    o += q * n
+    D = p[o:o + q * m].reshape(q, m)
+    return A, B, C, D
+
+
+@njit(cache=True)
+def _lti_output(t, x, u, p):
+    A, B, C, D = _lti_mats(x, u, p)
+    return C @ x + D @ u if x.size else D @ u
+
+
+@njit(cache=True)
+def _lti_update(t, x, u, p):
+    A, B, C, D = _lti_mats(x, u, p)
+    return A @ x + B @ u
+
+
+def _lti_kernel(ss):
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C,
+                                                         ss.D))
+    consts = np.concatenate(([ss.noutputs], A.ravel(), B.ravel(), C.ravel(),
+                             D.ravel()))
+    return Kernel(output=_lti_output,
+                  update=_lti_update if ss.nstates else None,
+                  constants=consts, feedthrough=bool(np.any(D != 0)))
+
+
+def _kernel_of(leaf):
+    if isinstance(leaf, BlockSystem):
+        return leaf.kernel
+    if isinstance(leaf, ct.StateSpace):
+        if not leaf.isctime():
+            raise EngineError(f"block {leaf.name!r} is discrete-time; the "
+                              "compiled engine handles continuous time only")
+        return _lti_kernel(leaf)
+    raise EngineError(
+        f"block {leaf.name!r} ({type(leaf).__name__}) has no compiled kernel;"
+        " build it as a twomass_ctrl BlockSystem or a python-control LTI "
+        "system, or simulate with engine='python'")
+
+
+# ----------------------------------------------------------- structure maps
+def _maps(sys):
+    """Leaves and linear maps of a (nested) interconnect.
+
+    Returns ``(leaves, MY, MU, NY, NU)`` with leaf inputs
+    ``U = MY @ Y + MU @ u`` and outputs ``y = NY @ Y + NU @ u``, ``Y`` the
+    stacked leaf outputs and ``u`` the system's inputs.
+    """
+    if not isinstance(sys, ct.InterconnectedSystem):
+        m, q = sys.ninputs, sys.noutputs
+        return [sys], np.zeros((m, q)), np.eye(m), np.eye(q), np.zeros((q, m))
+    parts = [_maps(s) for s in sys.syslist]
+    leaves = [leaf for p in parts for leaf in p[0]]
+    MYb, MUb, NYb, NUb = (_block_diag([p[i] for p in parts])
+                          for i in range(1, 5))
+    Cm, Bin = sys.connect_map, sys.input_map
+    n_sub_out = Cm.shape[1]
+    lhs = np.eye(Cm.shape[0]) - Cm @ NUb
+    try:
+        solve = np.linalg.solve(lhs, np.hstack([Cm @ NYb, Bin]))
+    except np.linalg.LinAlgError:
+        raise EngineError(f"{sys.name!r}: an algebraic loop of direct "
+                          "connections has no unique solution") from None
+    nY = NYb.shape[1]
+    Usub_Y, Usub_u = solve[:, :nY], solve[:, nY:]
+    MY = MYb + MUb @ Usub_Y
+    MU = MUb @ Usub_u
+    O1, O2 = sys.output_map[:, :n_sub_out], sys.output_map[:, n_sub_out:]
+    NY = O1 @ (NYb + NUb @ Usub_Y) + O2 @ Usub_Y
+    NU = O1 @ NUb @ Usub_u + O2 @ Usub_u
+    return leaves, MY, MU, NY, NU
+
+
+def _block_diag(mats):
+    rows = sum(m.shape[0] for m in mats)
+    cols = sum(m.shape[1] for m in mats)
+    out = np.zeros((rows, cols))
+    r = c = 0
+    for m in mats:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
+
+
+def _order(leaves, kernels, MY, in_off, out_off):
+    """Topological order of the leaves' output evaluations."""
+    n = len(leaves)
+    deps = []
+    for a in range(n):
+        rows = MY[in_off[a]:in_off[a + 1]]
+        d = set()
+        if kernels[a].feedthrough:
+            for b in range(n):
+                if np.any(rows[:, out_off[b]:out_off[b + 1]] != 0):
+                    d.add(b)
+        deps.append(d)
+    done, order = set(), []
+    while len(order) < n:
+        ready = [a for a in range(n) if a not in done and deps[a] <= done]
+        if not ready:
+            stuck = [leaves[a].name for a in range(n) if a not in done]
+            raise EngineError("algebraic loop through the feedthrough "
+                              f"blocks: {', '.join(stuck)}")
+        for a in ready:
+            done.add(a)
+            order.append(a)
+    return order
+
+
+# ------------------------------------------------------------ code generator
+def _expr(coeffs, symbol):
+    terms = []
+    for j in np.nonzero(coeffs)[0]:
+        c = float(coeffs[j])
+        terms.append(f"{symbol}[{j}]" if c == 1.0 else f"{c!r} * {symbol}[{j}]")
+    return terms
+
+
+def _ref(fn):
+    py = getattr(fn, "py_func", fn)
+    return py.__module__, py.__qualname__
+
+
+def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
+    x_off, in_off, out_off, p_off = offs
+    imports, names = {}, {}
+    for fn in {k.output for k in kernels} | {k.update for k in kernels
+                                             if k.update is not None}:
+        mod, qual = _ref(fn)
+        alias = f"_k{len(names)}"
+        names[id(fn)] = alias
+        imports.setdefault(mod, []).append(f"{qual} as {alias}")
+    lines = ["# generated by twomass_ctrl.engine.flatten; do not edit",
+             "import numpy as np",
+             "from numba import njit, cfunc, carray, types"]
+    for mod, items in sorted(imports.items()):
+        lines.append(f"from {mod} import {', '.join(sorted(items))}")
+    nX, nU, nY, nUext = x_off[-1], in_off[-1], out_off[-1], MU.shape[1]
+    lines += [f"NX, NU_LEAF, NY_LEAF, NU_EXT, NP = {nX}, {nU}, {nY}, "
+              f"{nUext}, {p_off[-1]}", ""]
+
+    def leaf_inputs(a):
+        out = []
+        for r in range(in_off[a], in_off[a + 1]):
+            terms = _expr(MY[r], "Y") + _expr(MU[r], "u")
+            out.append(f"    U[{r}] = {' + '.join(terms) if terms else '0.0'}")
+        return out
+
+    def call(fn, a):
+        return (f"{names[id(fn)]}(t, x[{x_off[a]}:{x_off[a + 1]}], "
+                f"U[{in_off[a]}:{in_off[a + 1]}], "
+                f"p[{p_off[a]}:{p_off[a + 1]}])")
+
+    body = ["@njit(cache=True, nogil=True)",
+            "def signals(t, x, u, p):",
+            "    Y = np.empty(NY_LEAF)",
+            "    U = np.zeros(NU_LEAF)"]
+    for a in order:
+        if kernels[a].feedthrough:
+            body += leaf_inputs(a)
+        body.append(f"    Y[{out_off[a]}:{out_off[a + 1]}] = "
+                    f"{call(kernels[a].output, a)}")
+    for a in order:
+        if not kernels[a].feedthrough:
+            body += leaf_inputs(a)
+    body += ["    return Y, U", ""]
+
+    body += ["@njit(cache=True, nogil=True)",
+             "def rhs(t, x, u, p):",
+             "    Y, U = signals(t, x, u, p)",
+             "    dx = np.empty(NX)"]
+    for a, k in enumerate(kernels):
+        if k.update is not None:
+            body.append(f"    dx[{x_off[a]}:{x_off[a + 1]}] = "
+                        f"{call(k.update, a)}")
+    body += ["    return dx", ""]
+
+    body += ["@njit(cache=True, nogil=True)",
+             "def outputs(t, x, u, p):",
+             "    Y, U = signals(t, x, u, p)",
+             f"    y = np.empty({NY.shape[0]})"]
+    for r in range(NY.shape[0]):
+        terms = _expr(NY[r], "Y") + _expr(NU[r], "u")
+        body.append(f"    y[{r}] = {' + '.join(terms) if terms else '0.0'}")
+    body += ["    return y", ""]
+
+    body += ["@njit(cache=True, nogil=True)",
+             "def outputs_grid(T, X, p):",
+             "    u = np.zeros(NU_EXT)",
+             f"    out = np.empty(({NY.shape[0]}, T.size))",
+             "    for i in range(T.size):",
+             "        out[:, i] = outputs(T[i], X[:, i].copy(), u, p)",
+             "    return out", ""]
+
+    body += ["_SIG = types.void(types.CPointer(types.float64), types.float64,",
+             "                  types.CPointer(types.float64),",
+             "                  types.CPointer(types.float64))",
+             "",
+             "@cfunc(_SIG, cache=True)",
+             "def rhs_c(dy, t, y, args):",
+             "    x = carray(y, (NX,))",
+             "    p = carray(args, (NP,))",
+             "    d = rhs(t, x, np.zeros(NU_EXT), p)",
+             "    for i in range(NX):",
+             "        dy[i] = d[i]",
+             ""]
+    return "\n".join(lines + body)
+
+
+def cache_dir():
+    """Folder of generated loop modules and numba's cache for them.
+
+    ``$TWOMASS_CTRL_CACHE`` if set, else ``$XDG_CACHE_HOME/twomass_ctrl``
+    (``~/.cache/twomass_ctrl``).
+    """
+    env = os.environ.get("TWOMASS_CTRL_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "twomass_ctrl"
+
+
+_SALT = None
+
+
+def _salt():
+    """Hash of the kernel sources and library versions.
+
+    numba's cache checks only the generated file's own time stamp, so a
+    changed kernel elsewhere must give the generated file a new name.
+    """
+    global _SALT
+    if _SALT is None:
+        import numba
+        h = hashlib.sha256(numba.__version__.encode())
+        for path in sorted(Path(__file__).parent.glob("*.py")):
+            h.update(path.read_bytes())
+        _SALT = h.hexdigest()
+    return _SALT
+
+
+_MODULES = {}
+
+
+def _load(source, extra_sources):
+    h = hashlib.sha256((_salt() + source).encode())
+    for src in extra_sources:
+        h.update(src.encode())
+    key = h.hexdigest()[:20]
+    if key in _MODULES:
+        return _MODULES[key]
+    folder = cache_dir() / "loops"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"loop_{key}.py"
+    if not path.exists() or path.read_text() != source:
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    modname = f"twomass_ctrl_loop_{key}"
+    spec = importlib.util.spec_from_file_location(modname, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    spec.loader.exec_module(module)
+    _MODULES[key] = module
+    return module
+
+
+def _user_sources(kernels):
+    """Source text of kernels defined outside this package (cache key)."""
+    own = Path(__file__).parent
+    out = []
+    for k in kernels:
+        for fn in (k.output, k.update):
+            if fn is None:
+                continue
+            try:
+                f = Path(inspect.getsourcefile(getattr(fn, "py_func", fn)))
+            except TypeError:
+                continue
+            if f.parent != own:
+                out.append(f.read_text())
+    return out
+
+
+# -------------------------------------------------------------- flat system
+class FlatSystem(ct.NonlinearIOSystem):
+    """A loop flattened into one compiled ``NonlinearIOSystem``.
+
+    Same inputs, outputs, states and params as the loop it came from.
+    Attributes ``leaves`` (the blocks, in state order), ``breakpoints``
+    and ``module`` (the generated code) support the compiled engine.
+    """
+
+    def __init__(self, loop, leaves, kernels, module, p_off, name):
+        self.leaves, self.kernels, self.module = leaves, kernels, module
+        self.source_loop = loop
+        self.breakpoints = tuple(sorted({b for k in kernels
+                                         for b in k.breakpoints}))
+        template = np.concatenate(
+            [np.concatenate((np.zeros(len(k.param_names)), k.constants))
+             for k in kernels]) if kernels else np.zeros(0)
+        idx, keys = [], []
+        for a, k in enumerate(kernels):
+            for i, key in enumerate(k.param_names):
+                idx.append(p_off[a] + i)
+                keys.append(key)
+        self._template, self._pidx, self._pkeys = template, np.array(
+            idx, dtype=np.intp), keys
+        rhs, out = module.rhs, module.outputs
+        pack = self.pack
+
+        def updfcn(t, x, u, params):
+            return rhs(float(t), np.asarray(x, dtype=float),
+                       np.asarray(u, dtype=float), pack(params))
+
+        def outfcn(t, x, u, params):
+            return out(float(t), np.asarray(x, dtype=float),
+                       np.asarray(u, dtype=float), pack(params))
+
+        super().__init__(updfcn, outfcn, params=dict(loop.params),
+                         inputs=loop.input_labels, outputs=loop.output_labels,
+                         states=loop.state_labels, name=name)
+
+    def pack(self, params):
+        """The flat parameter vector of the generated code."""
+        p = self._template.copy()
+        try:
+            p[self._pidx] = [params[k] for k in self._pkeys]
+        except KeyError as err:
+            raise ValueError(f"missing parameter {err.args[0]!r}") from None
+        return p
+
+
+def flatten(loop, name=None):
+    """Flatten an interconnect into one compiled :class:`FlatSystem`.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        An (optionally nested) interconnect of :class:`BlockSystem` blocks
+        and continuous-time python-control LTI systems (``ss``, ``tf``,
+        summing junctions, static gains).
+    name : str, optional
+        Name of the result (default: the loop's).
+
+    Returns
+    -------
+    FlatSystem
+        ``control.input_output_response`` on it gives the same response as
+        on ``loop``.
+
+    Raises
+    ------
+    EngineError
+        If a block has no compiled kernel (the message names it) or the
+        feedthrough blocks form an algebraic loop (it names them).
+
+    Notes
+    -----
+    The generated module is written to :func:`cache_dir` under a name that
+    hashes the loop's structure and the kernels' sources; numba caches its
+    machine code beside it, so a second process does not compile again.
+    """
+    leaves, MY, MU, NY, NU = _maps(loop)
+    kernels = [_kernel_of(leaf) for leaf in leaves]
+    x_off = np.concatenate(([0], np.cumsum([l.nstates for l in leaves])))
+    in_off = np.concatenate(([0], np.cumsum([l.ninputs for l in leaves])))
+    out_off = np.concatenate(([0], np.cumsum([l.noutputs for l in leaves])))
+    p_off = np.concatenate(([0], np.cumsum(
+        [len(k.param_names) + k.constants.size for k in kernels])))
+    order = _order(leaves, kernels, MY, in_off, out_off)
+    source = _generate(leaves, kernels, order, MY, MU, NY, NU,
+                       (x_off, in_off, out_off, p_off))
+    module = _load(source, _user_sources(kernels))
+    return FlatSystem(loop, leaves, kernels, module, p_off,
+                      name or loop.name)
+
+
+def compiled_available(loop):
+    """Name of the first block without a kernel, or None if all have one."""
+    for leaf in leaf_systems(loop):
+        try:
+            _kernel_of(leaf)
+        except EngineError:
+            return leaf.name
+    return None
+
+
+# ---------------------------------------------------------------- simulate
+def _segments(T, breakpoints):
+    """Split the output grid at breakpoints inside ``(T[0], T[-1])``.
+
+    Returns ``(t_start, t_end, grid)`` triples; ``grid`` holds the output
+    times in ``[t_start, t_end)`` (the last segment includes its end), so a
+    point at a breakpoint is reported from the right, after the jump.
+    """
+    cuts = [b for b in breakpoints if T[0] < b < T[-1]]
+    edges = [T[0], *cuts, T[-1]]
+    out = []
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        last = k == len(edges) - 2
+        sel = (T >= a) & ((T <= b) if last else (T < b))
+        out.append((a, b, T[sel]))
+    return out
+
+
+def _check_params(system, params, specs):
+    unknown = sorted(set(params) - set(system.params))
+    if unknown:
+        raise ValueError(
+            f"unknown parameter(s) {', '.join(map(repr, unknown))} for "
+            f"{system.name!r}; known: {', '.join(sorted(system.params))}")
+    return check_params(params, specs, where=system.name)
+
+
+def _initial_state(system, x0):
+    x = np.zeros(system.nstates)
+    if x0 is None:
+        return x
+    if isinstance(x0, dict):
+        for key, value in x0.items():
+            if key not in system.state_labels:
+                raise ValueError(f"initial state {key!r} is not a state of "
+                                 f"{system.name!r}; states: "
+                                 f"{', '.join(system.state_labels)}")
+            x[system.state_labels.index(key)] = value
+    else:
+        x = np.asarray(x0, dtype=float).ravel()
+        if x.size != system.nstates:
+            raise ValueError(f"x0 has {x.size} entries; {system.name!r} has "
+                             f"{system.nstates} states")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("x0 must be finite")
+    return x
+
+
+def _divergence(T, X):
+    """Time of the first non-finite or diverged state, or None."""
+    bad = ~np.isfinite(X) | (np.abs(X) > DIVERGENCE_LIMIT)
+    cols = np.nonzero(bad.any(axis=0))[0]
+    return T[cols[0]] if cols.size else None
+
+
+def _python_segment(system, a, b, grid, x, params, method, rtol, atol):
+    t_eval = np.unique(np.concatenate(([a], grid, [b])))
+
+    def diverged(t, x):
+        return DIVERGENCE_LIMIT - np.max(np.abs(x))
+    diverged.terminal = True
+    resp = ct.input_output_response(
+        system, t_eval, 0, x, params=params, solve_ivp_method=method,
+        solve_ivp_kwargs={"rtol": rtol, "atol": atol, "events": diverged},
+        ignore_errors=True)
+    if not resp.success or resp.time[-1] < b:
+        when = resp.time[-1] if resp.time.size else a
+        why = resp.message or "a state exceeded %g" % DIVERGENCE_LIMIT
+        raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
+                              f"{why}", when)
+    keep = np.isin(resp.time, grid)
+    return resp.states[:, keep], resp.outputs[:, keep], resp.states[:, -1]
+
+
+# CyRK's C API, the one ``CyRK.nbsolve2_ivp`` calls (see the module notes).
+def _cyrk():
+    import CyRK.nb.numba_solver as ns
+    from CyRK.cy.pyhelpers import find_ode_method_int
+    return ns, find_ode_method_int
+
+
+def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol):
+    ns, method_int = _cyrk()
+    t_eval = np.ascontiguousarray(np.unique(np.concatenate((grid, [b]))))
+    y0 = np.ascontiguousarray(x, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
+    rt, at = np.array([rtol]), np.array([atol])
+    ptr = ns.c_numba_cysolve_ivp(
+        flat.module.rhs_c.address, float(a), float(b), y0.ctypes.data,
+        y0.size, method_int(method), 0, 0, p.ctypes.data, p.size * 8, 0,
+        2000, False, t_eval.ctypes.data, t_eval.size, None, None, 0,
+        rt.ctypes.data, 1, at.ctypes.data, 1, ns.MAX_SIZE, 0.0, True)
+    try:
+        ok = ns.c_get_success(ptr)
+        n, ny = ns.c_get_size(ptr), ns.c_get_num_dy(ptr)
+        t = np.ctypeslib.as_array(ns.c_get_t_ptr(ptr), (n,)).copy() \
+            if n else np.zeros(0)
+        X = np.ctypeslib.as_array(ns.c_get_y_ptr(ptr), (n * ny,)).copy() \
+            .reshape(n, ny)[:, :flat.nstates].T if n else np.zeros((x.size, 0))
+        status = ns.c_get_status(ptr)
+    finally:
+        ns.c_free(ptr)
+    when = _divergence(t, X)
+    if not ok or when is not None or t.size != t_eval.size:
+        if when is None:
+            when = t[-1] if t.size else a
+        raise SimulationError(
+            f"simulation stopped at t = {when:.6g} s: CyRK status {status}"
+            + (f", a state exceeded {DIVERGENCE_LIMIT:g}" if ok else
+               " (solver failure)"), when)
+    keep = np.isin(t, grid)
+    Xg = np.ascontiguousarray(X[:, keep])
+    Y = flat.module.outputs_grid(np.ascontiguousarray(t[keep]), Xg, p)
+    return Xg, Y, X[:, -1]
+
+
+def _close(loop, scenario):
+    closed = close_loop(loop, *scenario.sources())
+    if closed.ninputs:
+        raise ValueError(
+            f"the loop's input(s) {', '.join(closed.input_labels)} are not "
+            f"driven by scenario {scenario.name!r}'s sources (which give "
+            "theta_ref and its derivatives, and T_L)")
+    return closed
+
+
+def _choose_engine(closed, engine):
+    if engine not in ("python", "compiled", "auto"):
+        raise ValueError(f"engine={engine!r}; choose 'python', 'compiled' "
+                         "or 'auto'")
+    missing = compiled_available(closed)
+    if missing is None:
+        return "python" if engine == "python" else "compiled"
+    if engine == "compiled":
+        raise EngineError(f"block {missing!r} has no compiled kernel; use "
+                          "engine='python' (or 'auto') for this loop")
+    if engine == "auto":
+        warnings.warn(f"block {missing!r} has no compiled kernel; simulating "
+                      "on the slower python engine", stacklevel=3)
+    return "python"
+
+
+class _Runner:
+    """Integrates one closed loop, segment by segment, on one engine."""
+
+    def __init__(self, closed, engine):
+        self.closed, self.engine = closed, engine
+        self.specs = {}
+        for leaf in leaf_systems(closed):
+            if isinstance(leaf, BlockSystem):
+                self.specs.update(leaf.param_specs)
+        if engine == "compiled":
+            self.flat = flatten(closed)
+            self.breaks = self.flat.breakpoints
+        else:
+            self.breaks = tuple(sorted({
+                b for leaf in leaf_systems(closed)
+                if isinstance(leaf, BlockSystem)
+                for b in leaf.kernel.breakpoints}))
+
+    def __call__(self, scenario, params, x0, rtol, atol, method):
+        closed = self.closed
+        run_params = _check_params(closed, {**scenario.params,
+                                            **(params or {})}, self.specs)
+        x = _initial_state(closed, x0 if x0 is not None else scenario.x0)
+        T = scenario.time_grid()
+        if self.engine == "compiled":
+            p = self.flat.pack({**self.flat.params, **run_params})
+        Xs, Ys = [], []
+        for a, b, grid in _segments(T, self.breaks):
+            if self.engine == "compiled":
+                Xk, Yk, x = _compiled_segment(self.flat, a, b, grid, x, p,
+                                              method, rtol, atol)
+            else:
+                Xk, Yk, x = _python_segment(closed, a, b, grid, x,
+                                            run_params, method, rtol, atol)
+            Xs.append(Xk)
+            Ys.append(Yk)
+        X, Y = np.hstack(Xs), np.hstack(Ys)
+        when = _divergence(T, np.vstack([X, Y]))
+        if when is not None:
+            raise SimulationError(f"simulation diverged at t = {when:.6g} s "
+                                  "(a signal left finite values)", when)
+        return ct.TimeResponseData(
+            T, Y, X, None, issiso=False, output_labels=closed.output_labels,
+            state_labels=closed.state_labels, sysname=closed.name,
+            title=f"{closed.name} on {scenario.name} ({self.engine})",
+            params={**closed.params, **run_params}, plot_inputs=False)
+
+
+def _as_scenario(scenario):
+    from .scenarios import Scenario, scenario as get_scenario
+    return scenario if isinstance(scenario, Scenario) else \
+        get_scenario(scenario)
+
+
+def _tolerances(rtol, atol, method):
+    for key, v in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and 0 < v < 1):
+            raise ValueError(f"{key} = {v!r} must lie in (0, 1)")
+    methods = ("RK23", "RK45", "DOP853")
+    if method not in methods:
+        raise ValueError(f"method={method!r}; choose one of "
+                         f"{', '.join(methods)} (explicit Runge-Kutta, on "
+                         "both engines)")
+
+
+def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
+             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD):
+    """Simulate a loop on a scenario.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        A loop with inputs ``theta_ref``, ``theta_ref_dot``,
+        ``theta_ref_ddot``, ``T_L`` (and optionally ``theta_ref_d3``,
+        ``theta_ref_d4``), e.g. from :func:`~twomass_ctrl.loops.smc_loop`.
+    scenario : Scenario or str
+        The run (sources, true parameters, grid, initial state), or the
+        name of a built-in one.
+    engine : {'auto', 'python', 'compiled'}, optional
+        ``'python'``: ``control.input_output_response`` on the closed loop.
+        ``'compiled'``: the flattened loop under CyRK's C++ integrator.
+        ``'auto'`` (default): compiled when every block has a kernel, else
+        python with a warning naming the block.
+    params : dict, optional
+        Parameter overrides on top of the scenario's (checked: an unknown
+        key or a value out of range is a ``ValueError``).
+    x0 : dict or array_like, optional
+        Initial state (by state name, or a full vector); default the
+        scenario's (at rest).
+    rtol, atol : float, optional
+        Solver tolerances (see :data:`DEFAULT_RTOL`).
+    method : {'RK45', 'RK23', 'DOP853'}, optional
+        Runge-Kutta pair, the same on both engines.
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs and states on the scenario's grid, with named signals.
+
+    Raises
+    ------
+    SimulationError
+        If the solver fails or a state diverges; ``err.time`` is when.
+    """
+    scenario = _as_scenario(scenario)
+    _tolerances(rtol, atol, method)
+    closed = _close(loop, scenario)
+    runner = _Runner(closed, _choose_engine(closed, engine))
+    return runner(scenario, params, x0, rtol, atol, method)
+
+
+def simulate_batch(loop, scenario, params_list, *, workers=None,
+                   rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
+                   method=DEFAULT_METHOD, errors="raise"):
+    """Simulate one loop over many parameter sets on the compiled engine.
+
+    Parameters
+    ----------
+    loop, scenario
+        As in :func:`simulate`.
+    params_list : sequence of dict
+        One parameter override dict per run (e.g. ``[{'K_s': k} for k in
+        ...]``).
+    workers : int, optional
+        Threads (default: the machine's cores). CyRK's solver releases the
+        GIL, so the runs proceed in parallel; the kernels are compiled once.
+    errors : {'raise', 'return'}, optional
+        On a failed run, raise its :class:`SimulationError`, or put the
+        exception in its place in the result list.
+
+    Returns
+    -------
+    list of control.TimeResponseData (or SimulationError)
+        One per parameter set, in input order.
+    """
+    scenario = _as_scenario(scenario)
+    _tolerances(rtol, atol, method)
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors={errors!r}; choose 'raise' or 'return'")
+    closed = _close(loop, scenario)
+    runner = _Runner(closed, _choose_engine(closed, "compiled"))
+    workers = workers or os.cpu_count() or 1
+
+    def one(params):
+        try:
+            return runner(scenario, params, None, rtol, atol, method)
+        except SimulationError as err:
+            if errors == "raise":
+                raise
+            return err
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(one, list(params_list)))

@@ -1,0 +1,170 @@
+"""Sliding-mode perturbation estimator (SMPE) and differentiators (SMD).
+
+Both are first-order sliding-mode observers with a smooth injection
+``eta = k atan(gamma s)`` whose equivalent value is recovered by a first-order
+low-pass filter of time constant ``tau`` (Eq. 29-31).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._blocks import BlockSystem, Kernel, check_params, positive
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
+
+__all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
+           "smd_rates", "smpe", "smd"]
+
+#: Table 3 of the paper; Remark 4: ``tau_3 = tau_2``, ``gamma_3 = gamma_2``.
+ESTIMATOR_GAINS = {"k_o1": 150.0, "gamma_1": 50.0, "tau_1": 1e-3,
+                   "k_o2": 100.0, "gamma_2": 50.0, "tau_2": 1e-3,
+                   "k_o3": 100.0, "gamma_3": 50.0, "tau_3": 1e-3}
+
+
+def _specs(i):
+    return {f"k_o{i}": positive("", f"observer {i} injection gain k_o{i}"),
+            f"gamma_{i}": positive("", f"observer {i} sharpness gamma_{i}"),
+            f"tau_{i}": positive("s", f"observer {i} filter time constant "
+                                 f"tau_{i}")}
+
+
+ESTIMATOR_SPECS = {**_specs(1), **_specs(2), **_specs(3)}
+
+
+@njit(cache=True)
+def injection(s, k, gamma):
+    """Smooth sliding-mode injection ``k atan(gamma s)`` of Eq. (29)-(31)."""
+    return k * math.atan(gamma * s)
+
+
+@njit(cache=True)
+def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
+               k_o1, gamma_1, tau_1):
+    """SMPE, Eq. (29): rates of ``(omega_l_hat, v1)``; ``delta_l_hat = v1``.
+
+    Driven by the measured motor angle ``theta_m`` (NOTES.md), not by u_l.
+    """
+    eta1 = injection(omega_l - omega_l_hat, k_o1, gamma_1)
+    return (a1n * theta_l + a2n * omega_l + b1n * theta_m + eta1,
+            (-v1 + eta1) / tau_1)
+
+
+@njit(cache=True)
+def smd_rates(eta, v, u, k_o, gamma, tau):
+    """SMD, Eq. (30) (and Eq. 31): rates of ``(eta, v)``; ``v ~ u'``."""
+    w = injection(u - eta, k_o, gamma)
+    return w, (-v + w) / tau
+
+
+@njit(cache=True)
+def _smpe_update(t, x, u, p):
+    a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
+                                                   p[4])
+    dx = np.empty(2)
+    dx[0], dx[1] = smpe_rates(x[0], x[1], u[0], u[1], u[2], a1n, a2n, b1n,
+                              p[5], p[6], p[7])
+    return dx
+
+
+@njit(cache=True)
+def _second_state(t, x, u, p):
+    y = np.empty(1)
+    y[0] = x[1]
+    return y
+
+
+@njit(cache=True)
+def _smd_update(t, x, u, p):
+    dx = np.empty(2)
+    dx[0], dx[1] = smd_rates(x[0], x[1], u[0], p[0], p[1], p[2])
+    return dx
+
+
+def smpe(params=None, name="smpe"):
+    """Sliding-mode perturbation estimator of Eq. (29).
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of the nominal model (``*_n`` keys) and of ``k_o1``,
+        ``gamma_1``, ``tau_1``.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        Inputs ``theta_l``, ``omega_l``, ``theta_m``; states
+        ``omega_l_hat``, ``delta_l_hat``; output ``delta_l_hat``
+        (rad/s^2), the estimate of ``delta_l`` of Eq. (7).
+
+    Notes
+    -----
+    ::
+
+        s_o1 = x2 - x2_hat,  eta1 = k_o1 atan(gamma_1 s_o1)
+        x2_hat' = a1n x1 + a2n x2 + b1n x3 + eta1
+        v1' = (-v1 + eta1) / tau_1,  delta_l_hat = v1           (29)
+
+    On the sliding surface ``s_o1 = 0`` the equivalent injection equals
+    ``delta_l``; the filter extracts it with a lag of about ``tau_1``.
+    """
+    keys = tuple(NOMINAL_PARAMS) + ("k_o1", "gamma_1", "tau_1")
+    specs = {**NOMINAL_SPECS, **_specs(1)}
+    values = {**NOMINAL_PARAMS,
+              **{k: ESTIMATOR_GAINS[k] for k in _specs(1)}}
+    values.update(check_params(params or {}, specs, where=name))
+    kernel = Kernel(output=_second_state, update=_smpe_update,
+                    param_names=keys, feedthrough=False)
+    return BlockSystem(kernel, params=values, param_specs=specs,
+                       inputs=["theta_l", "omega_l", "theta_m"],
+                       outputs=["delta_l_hat"],
+                       states=["omega_l_hat", "delta_l_hat"], name=name)
+
+
+def smd(index=2, input="u_l", output="u_l_dot_hat", params=None, name=None):
+    """First-order sliding-mode differentiator of Eq. (30)/(31).
+
+    Parameters
+    ----------
+    index : {2, 3}, optional
+        The paper's observer number; selects the parameter keys ``k_o<i>``,
+        ``gamma_<i>``, ``tau_<i>`` so that two SMDs in one loop never share
+        a key. 2 is the first SMD (Eq. 30), 3 the second (Eq. 31).
+    input, output : str, optional
+        Names of the signal to differentiate and of its derivative estimate.
+    params : dict, optional
+        Overrides of the three gains.
+    name : str, optional
+        System name, ``'smd<index>'`` by default.
+
+    Returns
+    -------
+    BlockSystem
+        One input, states ``eta``, ``v``, one output ``v``.
+
+    Notes
+    -----
+    ::
+
+        s_o = u - eta,  eta' = k_o atan(gamma s_o)
+        v'  = (-v + k_o atan(gamma s_o)) / tau                  (30)
+
+    ``eta`` tracks ``u`` and the filtered injection ``v`` estimates ``u'``
+    as long as ``|u'| < k_o pi/2``.
+    """
+    if index not in (2, 3):
+        raise ValueError(f"index={index!r}: the paper's SMDs are numbered 2 "
+                         "(first derivative) and 3 (second derivative)")
+    specs = _specs(index)
+    values = {k: ESTIMATOR_GAINS[k] for k in specs}
+    name = name or f"smd{index}"
+    values.update(check_params(params or {}, specs, where=name))
+    kernel = Kernel(output=_second_state, update=_smd_update,
+                    param_names=tuple(specs), feedthrough=False)
+    return BlockSystem(kernel, params=values, param_specs=specs,
+                       inputs=[input], outputs=[output], states=["eta", "v"],
+                       name=name)

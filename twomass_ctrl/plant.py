@@ -1,0 +1,266 @@
+"""Two-mass drive: motor, flexible shaft, load.
+
+::
+
+        T_m                 K_s                  T_L
+     --->[ J_m ]~~~~~~~~/\\/\\/\\/\\~~~~~~~~[ J_l ]<---
+          B_m  theta_m    T_sp        theta_l  B_l
+
+The true plant's parameters use the plain keys of :data:`PLANT_PARAMS`
+(``K_s``, ``J_m``, ``J_l``, ``B_m``, ``B_l``). The controller's nominal model
+uses the same names with the suffix ``_n`` (:data:`NOMINAL_PARAMS`), so that
+inside an ``interconnect`` a run with ``params={'K_s': 22.0}`` changes the
+shaft of the plant and nothing in the controller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+from numba import njit
+
+from ._blocks import BlockSystem, Kernel, check_params, nonnegative, positive
+
+__all__ = [
+    "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
+    "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
+    "load_perturbation", "plant", "linear_plant", "perturbation_block",
+    "resonance_frequencies",
+]
+
+#: Table 2 of the paper, SI units (N m/rad, kg m^2, N m s/rad).
+PLANT_PARAMS = {"K_s": 30.0, "J_m": 0.02, "J_l": 0.165, "B_m": 0.002,
+                "B_l": 0.007}
+
+#: The controller's nominal model: Table 2 again, under ``*_n`` keys.
+NOMINAL_PARAMS = {k + "_n": v for k, v in PLANT_PARAMS.items()}
+
+PLANT_SPECS = {
+    "K_s": positive("N m/rad", "shaft stiffness K_s"),
+    "J_m": positive("kg m^2", "motor inertia J_m"),
+    "J_l": positive("kg m^2", "load inertia J_l"),
+    "B_m": nonnegative("N m s/rad", "motor viscous friction B_m"),
+    "B_l": nonnegative("N m s/rad", "load viscous friction B_l"),
+}
+NOMINAL_SPECS = {
+    k + "_n": spec._replace(doc="nominal " + spec.doc)
+    for k, spec in PLANT_SPECS.items()
+}
+
+STATES = ["theta_l", "omega_l", "theta_m", "omega_m"]
+
+
+@njit(cache=True)
+def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,
+                           K_s, J_m, J_l, B_m, B_l):
+    """Load and motor angular accelerations, Eq. (1)-(2).
+
+    ``J_m theta_m'' = T_m - K_s (theta_m - theta_l) - B_m theta_m'`` and
+    ``J_l theta_l'' = K_s (theta_m - theta_l) - B_l theta_l' - T_L``.
+    Returns ``(omega_l', omega_m')``.
+    """
+    twist = K_s * (theta_m - theta_l)
+    return ((twist - B_l * omega_l - T_L) / J_l,     # Eq. (2)
+            (T_m - twist - B_m * omega_m) / J_m)     # Eq. (1)
+
+
+@njit(cache=True)
+def shaft_torque(theta_l, theta_m, K_s):
+    """Torsional torque of the shaft, ``T_sp = K_s (theta_m - theta_l)``."""
+    return K_s * (theta_m - theta_l)
+
+
+@njit(cache=True)
+def model_coefficients(K_s, J_m, J_l, B_m, B_l):
+    """Signed coefficients of Eq. (5) and Eq. (9).
+
+    Returns ``(a1, a2, b1, c1, c2, c3, b2)`` with ``a1 = -K_s/J_l``,
+    ``a2 = -B_l/J_l``, ``b1 = K_s/J_l``, ``c1 = K_s/J_m``, ``c2 = -K_s/J_m``,
+    ``c3 = -B_m/J_m``, ``b2 = 1/J_m`` (signs per NOTES.md: Table 4 lists
+    magnitudes only).
+    """
+    return (-K_s / J_l, -B_l / J_l, K_s / J_l,
+            K_s / J_m, -K_s / J_m, -B_m / J_m, 1.0 / J_m)
+
+
+@njit(cache=True)
+def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
+                      K_s_n, J_l_n, B_l_n):
+    """True lumped perturbation of the upper subsystem, Eq. (6)-(7).
+
+    ``delta_l = omega_l' - (a1n x1 + a2n x2 + b1n x3)``, which with only
+    K_s uncertain is Eq. (7): ``Delta a1 x1 + Delta b1 x3 + d(t)`` with
+    ``d = -T_L/J_l``. Written as the difference of the true and nominal
+    right-hand sides so that it stays exact if J_l or B_l are perturbed too.
+    """
+    a1, a2, b1 = -K_s / J_l, -B_l / J_l, K_s / J_l
+    a1n, a2n, b1n = -K_s_n / J_l_n, -B_l_n / J_l_n, K_s_n / J_l_n
+    d = -T_L / J_l
+    return (a1 - a1n) * theta_l + (a2 - a2n) * omega_l \
+        + (b1 - b1n) * theta_m + d
+
+
+@njit(cache=True)
+def _plant_update(t, x, u, p):
+    dx = np.empty(4)
+    dx[0] = x[1]
+    dx[2] = x[3]
+    dx[1], dx[3] = two_mass_accelerations(x[0], x[1], x[2], x[3], u[0], u[1],
+                                          p[0], p[1], p[2], p[3], p[4])
+    return dx
+
+
+@njit(cache=True)
+def _plant_output(t, x, u, p):
+    y = np.empty(5)
+    y[:4] = x
+    y[4] = shaft_torque(x[0], x[2], p[0])
+    return y
+
+
+@njit(cache=True)
+def _perturbation_output(t, x, u, p):
+    y = np.empty(1)
+    y[0] = load_perturbation(u[0], u[1], u[2], u[3],
+                             p[0], p[1], p[2], p[3], p[4], p[5])
+    return y
+
+
+_PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
+                       param_names=tuple(PLANT_PARAMS), feedthrough=False)
+
+
+def plant(params=None, name="plant"):
+    """Nonlinear two-mass plant of Eq. (1)-(3).
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of :data:`PLANT_PARAMS` (true plant: ``K_s``, ``J_m``,
+        ``J_l``, ``B_m``, ``B_l``).
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        Inputs ``T_m`` (motor torque, N m) and ``T_L`` (load torque, N m);
+        states ``theta_l``, ``omega_l``, ``theta_m``, ``omega_m`` (rad,
+        rad/s); outputs the four states and the shaft torque ``T_sp``.
+
+    Notes
+    -----
+    With ``x = [theta_l, omega_l, theta_m, omega_m]`` (Eq. 3)::
+
+        x1' = x2
+        x2' = (K_s (x3 - x1) - B_l x2 - T_L) / J_l
+        x3' = x4
+        x4' = (T_m - K_s (x3 - x1) - B_m x4) / J_m
+        T_sp = K_s (x3 - x1)
+
+    Examples
+    --------
+    >>> import twomass_ctrl as tm
+    >>> sys = tm.plant()
+    >>> sys.output_labels
+    ['theta_l', 'omega_l', 'theta_m', 'omega_m', 'T_sp']
+    """
+    values = dict(PLANT_PARAMS)
+    values.update(check_params(params or {}, PLANT_SPECS, where=name))
+    return BlockSystem(_PLANT_KERNEL, params=values, param_specs=PLANT_SPECS,
+                       inputs=["T_m", "T_L"], outputs=STATES + ["T_sp"],
+                       states=STATES, name=name)
+
+
+def perturbation_block(params=None, name="perturbation"):
+    """Static block giving the true ``delta_l`` of Eq. (7), for comparison.
+
+    It reads the true plant's keys (``K_s``, ``J_l``, ``B_l``, the same
+    values the plant uses) and the nominal ones (``K_s_n``, ``J_l_n``,
+    ``B_l_n``, the same values the controller uses).
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of the six keys above.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        Inputs ``theta_l``, ``omega_l``, ``theta_m``, ``T_L``; output
+        ``delta_l`` (rad/s^2).
+    """
+    keys = ("K_s", "J_l", "B_l", "K_s_n", "J_l_n", "B_l_n")
+    specs = {**PLANT_SPECS, **NOMINAL_SPECS}
+    specs = {k: specs[k] for k in keys}
+    values = {**PLANT_PARAMS, **NOMINAL_PARAMS}
+    values = {k: values[k] for k in keys}
+    values.update(check_params(params or {}, specs, where=name))
+    kernel = Kernel(output=_perturbation_output, param_names=keys)
+    return BlockSystem(kernel, params=values, param_specs=specs,
+                       inputs=["theta_l", "omega_l", "theta_m", "T_L"],
+                       outputs=["delta_l"], name=name)
+
+
+def linear_plant(params=None, name="plant_lin"):
+    """Exact linear state-space model of the plant (it is linear).
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of :data:`PLANT_PARAMS`.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.StateSpace
+        Same inputs, outputs and states as :func:`plant`.
+
+    Examples
+    --------
+    >>> import twomass_ctrl as tm
+    >>> tm.linear_plant().A.shape
+    (4, 4)
+    """
+    p = dict(PLANT_PARAMS)
+    p.update(check_params(params or {}, PLANT_SPECS, where=name))
+    a1, a2, b1, c1, c2, c3, b2 = model_coefficients(
+        p["K_s"], p["J_m"], p["J_l"], p["B_m"], p["B_l"])
+    A = [[0, 1, 0, 0], [a1, a2, b1, 0], [0, 0, 0, 1], [c1, 0, c2, c3]]
+    B = [[0, 0], [0, -1 / p["J_l"]], [0, 0], [b2, 0]]
+    C = np.vstack([np.eye(4), [-p["K_s"], 0, p["K_s"], 0]])
+    D = np.zeros((5, 2))
+    return ct.ss(A, B, C, D, inputs=["T_m", "T_L"],
+                 outputs=STATES + ["T_sp"], states=STATES, name=name)
+
+
+def resonance_frequencies(params=None):
+    """Anti-resonance and resonance frequencies of the undamped plant.
+
+    Parameters
+    ----------
+    params : dict, optional
+        Overrides of :data:`PLANT_PARAMS`.
+
+    Returns
+    -------
+    omega_a, omega_r : float
+        ``omega_a = sqrt(K_s/J_l)`` and ``omega_r = omega_a sqrt(1 +
+        J_l/J_m)``, rad/s. ``omega_a`` is the zero pair of T_m -> omega_m,
+        ``omega_r`` the pole pair of both T_m -> omega_m and T_m -> omega_l.
+
+    Examples
+    --------
+    >>> import twomass_ctrl as tm
+    >>> [round(w, 2) for w in tm.resonance_frequencies()]
+    [13.48, 40.92]
+    """
+    p = dict(PLANT_PARAMS)
+    p.update(check_params(params or {}, PLANT_SPECS))
+    omega_a = math.sqrt(p["K_s"] / p["J_l"])
+    return omega_a, omega_a * math.sqrt(1.0 + p["J_l"] / p["J_m"])
