@@ -3,7 +3,9 @@
 Every block of the toolbox is a :class:`BlockSystem`, a
 ``control.NonlinearIOSystem`` whose update and output functions are thin
 adapters around numba-compiled *kernels* with the fixed signature
-``kernel(t, x, u, p) -> ndarray``. ``p`` is the block's parameter vector:
+``kernel(t, x, u, p, out)``, which writes its result into ``out`` (so the
+compiled engine evaluates a loop without allocating per block). ``p`` is the
+block's parameter vector:
 the values of :attr:`Kernel.param_names` taken from python-control's params
 dict, followed by the block's fixed :attr:`Kernel.constants`.
 
@@ -123,9 +125,10 @@ class Kernel:
     Attributes
     ----------
     output : numba dispatcher
-        ``output(t, x, u, p) -> y``.
+        ``output(t, x, u, p, y)`` writes the outputs into ``y``.
     update : numba dispatcher or None
-        ``update(t, x, u, p) -> dx/dt``; None for a static block.
+        ``update(t, x, u, p, dx)`` writes dx/dt into ``dx``; None for a
+        static block.
     param_names : tuple of str
         Keys of python-control's params dict that form the head of ``p``.
     constants : ndarray
@@ -183,17 +186,22 @@ class BlockSystem(ct.NonlinearIOSystem):
         params = check_params(params, self.param_specs, where=name or "")
         pack = kernel.pack
         out_k, upd_k = kernel.output, kernel.update
+        n_out, n_states = len(outputs), len(states)
 
         def outfcn(t, x, u, params):
-            return out_k(float(t), np.asarray(x, dtype=float),
-                         np.asarray(u, dtype=float), pack(params))
+            y = np.empty(n_out)
+            out_k(float(t), np.asarray(x, dtype=float),
+                  np.asarray(u, dtype=float), pack(params), y)
+            return y
 
         if upd_k is None:
             updfcn = None
         else:
             def updfcn(t, x, u, params):
-                return upd_k(float(t), np.asarray(x, dtype=float),
-                             np.asarray(u, dtype=float), pack(params))
+                dx = np.empty(n_states)
+                upd_k(float(t), np.asarray(x, dtype=float),
+                      np.asarray(u, dtype=float), pack(params), dx)
+                return dx
 
         kwargs = {"states": list(states)} if states else {}
         super().__init__(updfcn, outfcn, params=params, inputs=list(inputs),

@@ -41,23 +41,24 @@ import numpy as np
 from numba import njit
 
 from ._blocks import BlockSystem, Kernel, check_params
-from .loops import close_loop, leaf_systems
+from .loops import close_loop, leaf_systems, param_specs
 
 __all__ = ["EngineError", "SimulationError", "FlatSystem", "flatten",
            "simulate", "simulate_batch", "compiled_available", "cache_dir",
            "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_METHOD"]
 
-#: Default tolerances of both engines. The loop's fastest modes are the
-#: 1 ms filters and the observers' injection slopes (k_o gamma up to 7500
-#: 1/s): an explicit RK45 step is limited to about 0.4 ms by stability, so
-#: accuracy, not stability, decides these; 1e-6 relative error bounds the
-#: global error of theta_l near 1e-7 rad on the paper runs (checked against
-#: rtol 1e-10 in the tests). An implicit method (Radau/BDF/LSODA) gains
-#: nothing: the stiffness ratio is only ~1e4 and python-control would
-#: estimate its Jacobian by finite differences.
+#: Default solver of both engines. The loop is stiff: the 1 ms filters, the
+#: observers' injection slopes (k_o gamma up to 7500 1/s) and the lower
+#: loop's smoothed switching (k_m q_m 2/pi, ~2e4 1/s) force an explicit
+#: RK45 to steps of ~0.1 ms (58,000 steps for 5 s at rtol 1e-6), and the
+#: error accumulated over those steps is larger than Radau's (measured on
+#: ks22 against DOP853 at rtol 1e-12: RK45 at rtol 1e-6 is off by 1e-5 rad
+#: in theta_l and 1e-2 N m in T_m; Radau at rtol 1e-6 by 1e-7 rad and 8e-5
+#: N m, in 2,800 steps). The implicit Radau IIA (order 5) of both scipy and
+#: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
+DEFAULT_METHOD = "Radau"
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-9
-DEFAULT_METHOD = "RK45"
 #: A state beyond this magnitude counts as diverged.
 DIVERGENCE_LIMIT = 1e8
 
@@ -76,29 +77,30 @@ class SimulationError(RuntimeError):
 
 # --------------------------------------------------------------- LTI kernels
 @njit(cache=True)
-def _lti_mats(x, u, p):
+def _affine(M, off, rows, x, N, off2, u, out):
+    # out = M x + N u with M, N stored row-major in p at off, off2
+    nx, nu = x.size, u.size
+    for i in range(rows):
+        acc = 0.0
+        for j in range(nx):
+            acc += M[off + i * nx + j] * x[j]
+        for j in range(nu):
+            acc += N[off2 + i * nu + j] * u[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _lti_output(t, x, u, p, y):
+    # p = [q, A (n*n), B (n*m), C (q*n), D (q*m)]
     n, m, q = x.size, u.size, int(p[0])
-    o = 1
-    A = p[o:o + n * n].reshape(n, n)
-    o += n * n
-    B = p[o:o + n * m].reshape(n, m)
-    o += n * m
-    C = p[o:o + q * n].reshape(q, n)
-    o += q * n
-    D = p[o:o + q * m].reshape(q, m)
-    return A, B, C, D
+    c = 1 + n * n + n * m
+    _affine(p, c, q, x, p, c + q * n, u, y)
 
 
 @njit(cache=True)
-def _lti_output(t, x, u, p):
-    A, B, C, D = _lti_mats(x, u, p)
-    return C @ x + D @ u if x.size else D @ u
-
-
-@njit(cache=True)
-def _lti_update(t, x, u, p):
-    A, B, C, D = _lti_mats(x, u, p)
-    return A @ x + B @ u
+def _lti_update(t, x, u, p, dx):
+    n, m = x.size, u.size
+    _affine(p, 1, n, x, p, 1 + n * n, u, dx)
 
 
 def _lti_kernel(ss):
@@ -233,38 +235,45 @@ def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
             out.append(f"    U[{r}] = {' + '.join(terms) if terms else '0.0'}")
         return out
 
-    def call(fn, a):
-        return (f"{names[id(fn)]}(t, x[{x_off[a]}:{x_off[a + 1]}], "
+    def call(fn, a, out):
+        return (f"    {names[id(fn)]}(t, x[{x_off[a]}:{x_off[a + 1]}], "
                 f"U[{in_off[a]}:{in_off[a + 1]}], "
-                f"p[{p_off[a]}:{p_off[a + 1]}])")
+                f"p[{p_off[a]}:{p_off[a + 1]}], {out})")
 
+    # signals(t, x, u, p, Y, U): every leaf's inputs U and outputs Y
     body = ["@njit(cache=True, nogil=True)",
-            "def signals(t, x, u, p):",
-            "    Y = np.empty(NY_LEAF)",
-            "    U = np.zeros(NU_LEAF)"]
+            "def signals(t, x, u, p, Y, U):"]
     for a in order:
         if kernels[a].feedthrough:
             body += leaf_inputs(a)
-        body.append(f"    Y[{out_off[a]}:{out_off[a + 1]}] = "
-                    f"{call(kernels[a].output, a)}")
+        body.append(call(kernels[a].output, a,
+                         f"Y[{out_off[a]}:{out_off[a + 1]}]"))
     for a in order:
         if not kernels[a].feedthrough:
             body += leaf_inputs(a)
-    body += ["    return Y, U", ""]
+    body += ["    return", ""]
+
+    body += ["@njit(cache=True, nogil=True)",
+             "def rhs_into(t, x, u, p, dx):",
+             "    Y = np.empty(NY_LEAF)",
+             "    U = np.empty(NU_LEAF)",
+             "    signals(t, x, u, p, Y, U)"]
+    for a, k in enumerate(kernels):
+        if k.update is not None:
+            body.append(call(k.update, a, f"dx[{x_off[a]}:{x_off[a + 1]}]"))
+    body += ["    return", ""]
 
     body += ["@njit(cache=True, nogil=True)",
              "def rhs(t, x, u, p):",
-             "    Y, U = signals(t, x, u, p)",
-             "    dx = np.empty(NX)"]
-    for a, k in enumerate(kernels):
-        if k.update is not None:
-            body.append(f"    dx[{x_off[a]}:{x_off[a + 1]}] = "
-                        f"{call(k.update, a)}")
-    body += ["    return dx", ""]
+             "    dx = np.empty(NX)",
+             "    rhs_into(t, x, u, p, dx)",
+             "    return dx", ""]
 
     body += ["@njit(cache=True, nogil=True)",
              "def outputs(t, x, u, p):",
-             "    Y, U = signals(t, x, u, p)",
+             "    Y = np.empty(NY_LEAF)",
+             "    U = np.empty(NU_LEAF)",
+             "    signals(t, x, u, p, Y, U)",
              f"    y = np.empty({NY.shape[0]})"]
     for r in range(NY.shape[0]):
         terms = _expr(NY[r], "Y") + _expr(NU[r], "u")
@@ -282,14 +291,12 @@ def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
     body += ["_SIG = types.void(types.CPointer(types.float64), types.float64,",
              "                  types.CPointer(types.float64),",
              "                  types.CPointer(types.float64))",
+             "_NO_INPUT = np.zeros(NU_EXT)",
              "",
              "@cfunc(_SIG, cache=True)",
              "def rhs_c(dy, t, y, args):",
-             "    x = carray(y, (NX,))",
-             "    p = carray(args, (NP,))",
-             "    d = rhs(t, x, np.zeros(NU_EXT), p)",
-             "    for i in range(NX):",
-             "        dy[i] = d[i]",
+             "    rhs_into(t, carray(y, (NX,)), _NO_INPUT, carray(args, (NP,)),",
+             "             carray(dy, (NX,)))",
              ""]
     return "\n".join(lines + body)
 
@@ -381,6 +388,7 @@ class FlatSystem(ct.NonlinearIOSystem):
     def __init__(self, loop, leaves, kernels, module, p_off, name):
         self.leaves, self.kernels, self.module = leaves, kernels, module
         self.source_loop = loop
+        self.param_specs = param_specs(loop)
         self.breakpoints = tuple(sorted({b for k in kernels
                                          for b in k.breakpoints}))
         template = np.concatenate(
@@ -465,6 +473,8 @@ def flatten(loop, name=None):
 
 def compiled_available(loop):
     """Name of the first block without a kernel, or None if all have one."""
+    if isinstance(loop, FlatSystem):
+        return None
     for leaf in leaf_systems(loop):
         try:
             _kernel_of(leaf)
@@ -620,18 +630,15 @@ class _Runner:
 
     def __init__(self, closed, engine):
         self.closed, self.engine = closed, engine
-        self.specs = {}
-        for leaf in leaf_systems(closed):
-            if isinstance(leaf, BlockSystem):
-                self.specs.update(leaf.param_specs)
+        self.specs = param_specs(closed)
+        self.breaks = tuple(sorted({
+            b for leaf in leaf_systems(closed)
+            for b in (leaf.breakpoints if isinstance(leaf, FlatSystem) else
+                      leaf.kernel.breakpoints if isinstance(leaf, BlockSystem)
+                      else ())}))
         if engine == "compiled":
-            self.flat = flatten(closed)
-            self.breaks = self.flat.breakpoints
-        else:
-            self.breaks = tuple(sorted({
-                b for leaf in leaf_systems(closed)
-                if isinstance(leaf, BlockSystem)
-                for b in leaf.kernel.breakpoints}))
+            self.flat = closed if isinstance(closed, FlatSystem) else \
+                flatten(closed)
 
     def __call__(self, scenario, params, x0, rtol, atol, method):
         closed = self.closed
@@ -673,11 +680,10 @@ def _tolerances(rtol, atol, method):
     for key, v in (("rtol", rtol), ("atol", atol)):
         if not (isinstance(v, (int, float)) and np.isfinite(v) and 0 < v < 1):
             raise ValueError(f"{key} = {v!r} must lie in (0, 1)")
-    methods = ("RK23", "RK45", "DOP853")
+    methods = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
     if method not in methods:
         raise ValueError(f"method={method!r}; choose one of "
-                         f"{', '.join(methods)} (explicit Runge-Kutta, on "
-                         "both engines)")
+                         f"{', '.join(methods)}")
 
 
 def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
@@ -706,8 +712,9 @@ def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
         scenario's (at rest).
     rtol, atol : float, optional
         Solver tolerances (see :data:`DEFAULT_RTOL`).
-    method : {'RK45', 'RK23', 'DOP853'}, optional
-        Runge-Kutta pair, the same on both engines.
+    method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
+        Integration method, the same algorithm on both engines (scipy's and
+        CyRK's implementations); see :data:`DEFAULT_METHOD`.
 
     Returns
     -------

@@ -60,27 +60,21 @@ def smd_rates(eta, v, u, k_o, gamma, tau):
 
 
 @njit(cache=True)
-def _smpe_update(t, x, u, p):
+def _smpe_update(t, x, u, p, dx):
     a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
                                                    p[4])
-    dx = np.empty(2)
     dx[0], dx[1] = smpe_rates(x[0], x[1], u[0], u[1], u[2], a1n, a2n, b1n,
                               p[5], p[6], p[7])
-    return dx
 
 
 @njit(cache=True)
-def _second_state(t, x, u, p):
-    y = np.empty(1)
+def _second_state(t, x, u, p, y):
     y[0] = x[1]
-    return y
 
 
 @njit(cache=True)
-def _smd_update(t, x, u, p):
-    dx = np.empty(2)
+def _smd_update(t, x, u, p, dx):
     dx[0], dx[1] = smd_rates(x[0], x[1], u[0], p[0], p[1], p[2])
-    return dx
 
 
 def smpe(params=None, name="smpe"):

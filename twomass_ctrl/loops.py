@@ -13,7 +13,6 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from ._blocks import BlockSystem
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
@@ -202,6 +201,8 @@ def close_loop(loop, *sources, name=None):
         for j, label in enumerate(src.output_labels):
             provided[label] = (src, j)
     ext_inputs = [u for u in loop.input_labels if u not in provided]
+    if len(ext_inputs) == loop.ninputs:
+        return loop         # nothing to attach (e.g. an already closed loop)
 
     if not isinstance(loop, ct.InterconnectedSystem):
         connections = [[f"{loop.name}.{u}", f"{provided[u][0].name}.{u}"]
@@ -275,6 +276,5 @@ def param_specs(sys):
     """Allowed ranges of every parameter a system's kernel blocks read."""
     specs = {}
     for leaf in leaf_systems(sys):
-        if isinstance(leaf, BlockSystem):
-            specs.update(leaf.param_specs)
+        specs.update(getattr(leaf, "param_specs", {}))
     return specs

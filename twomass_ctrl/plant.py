@@ -103,29 +103,23 @@ def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
 
 
 @njit(cache=True)
-def _plant_update(t, x, u, p):
-    dx = np.empty(4)
+def _plant_update(t, x, u, p, dx):
     dx[0] = x[1]
     dx[2] = x[3]
     dx[1], dx[3] = two_mass_accelerations(x[0], x[1], x[2], x[3], u[0], u[1],
                                           p[0], p[1], p[2], p[3], p[4])
-    return dx
 
 
 @njit(cache=True)
-def _plant_output(t, x, u, p):
-    y = np.empty(5)
+def _plant_output(t, x, u, p, y):
     y[:4] = x
     y[4] = shaft_torque(x[0], x[2], p[0])
-    return y
 
 
 @njit(cache=True)
-def _perturbation_output(t, x, u, p):
-    y = np.empty(1)
+def _perturbation_output(t, x, u, p, y):
     y[0] = load_perturbation(u[0], u[1], u[2], u[3],
                              p[0], p[1], p[2], p[3], p[4], p[5])
-    return y
 
 
 _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,

@@ -46,20 +46,18 @@ def smoothstep(tau, order):
 
 
 @njit(cache=True)
-def _sine_reference_output(t, x, u, p):
+def _sine_reference_output(t, x, u, p, y):
     amp, w = p[0], 2.0 * math.pi * p[1]
     s, c = math.sin(w * t), math.cos(w * t)
-    y = np.empty(5)
     y[0], y[1], y[2] = amp * s, amp * w * c, -amp * w ** 2 * s
     y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
-    return y
 
 
 @njit(cache=True)
-def _staircase_output(t, x, u, p):
+def _staircase_output(t, x, u, p, y):
     # p = [rise_time, n, times[0:n], levels[0:n+1]]
     rise, n = p[0], int(p[1])
-    y = np.zeros(5)
+    y[:] = 0.0
     y[0] = p[2 + n]
     for i in range(n):
         step = p[3 + n + i] - p[2 + n + i]
@@ -70,14 +68,11 @@ def _staircase_output(t, x, u, p):
             tau = (t - p[2 + i]) / rise
             for k in range(5):
                 y[k] += step * smoothstep(tau, k) / rise ** k
-    return y
 
 
 @njit(cache=True)
-def _sine_load_output(t, x, u, p):
-    y = np.empty(1)
+def _sine_load_output(t, x, u, p, y):
     y[0] = p[0] * math.sin(2.0 * math.pi * p[1] * t)
-    return y
 
 
 def sine_reference(amplitude=1.0, frequency=1.0, name="reference"):

@@ -92,24 +92,20 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
 
 
 @njit(cache=True)
-def _upper_output(t, x, u, p):
+def _upper_output(t, x, u, p, y):
     a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
                                                    p[4])
-    y = np.empty(4)
     y[0], y[1], y[2], y[3] = upper_law(u[0], u[1], u[2], u[3], u[4], u[5],
                                        a1n, a2n, b1n, p[5], p[6])
-    return y
 
 
 @njit(cache=True)
-def _lower_output(t, x, u, p):
+def _lower_output(t, x, u, p, y):
     _, _, _, c1n, c2n, c3n, b2n = model_coefficients(p[0], p[1], p[2], p[3],
                                                      p[4])
-    y = np.empty(3)
     y[0], y[1], y[2] = lower_law(u[0], u[1], u[2], u[3], u[4], u[5],
                                  c1n, c2n, c3n, b2n, p[5], p[6], p[7], p[8],
                                  p[9], int(p[10]))
-    return y
 
 
 _NOMINAL_KEYS = tuple(NOMINAL_PARAMS)
