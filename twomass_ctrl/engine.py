@@ -33,6 +33,7 @@ import inspect
 import os
 import sys
 import warnings
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -58,7 +59,7 @@ __all__ = ["EngineError", "SimulationError", "FlatSystem", "flatten",
 #: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
 DEFAULT_METHOD = "Radau"
 DEFAULT_RTOL = 1e-6
-DEFAULT_ATOL = 1e-9
+DEFAULT_ATOL = 1e-8
 #: A state beyond this magnitude counts as diverged.
 DIVERGENCE_LIMIT = 1e8
 
@@ -728,9 +729,27 @@ def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
     """
     scenario = _as_scenario(scenario)
     _tolerances(rtol, atol, method)
-    closed = _close(loop, scenario)
-    runner = _Runner(closed, _choose_engine(closed, engine))
-    return runner(scenario, params, x0, rtol, atol, method)
+    return _runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
+                                           method)
+
+
+_RUNNERS = weakref.WeakKeyDictionary()
+
+
+def _runner(loop, scenario, engine):
+    """The closed, flattened loop for ``(loop, scenario sources, engine)``.
+
+    Kept per loop object (weakly) so repeated runs skip the interconnect
+    and code generation; the key includes the loop's params, so editing
+    ``loop.params`` between runs is honoured.
+    """
+    key = (scenario.reference, scenario.load_torque, engine,
+           tuple(sorted(loop.params.items())))
+    per_loop = _RUNNERS.setdefault(loop, {})
+    if key not in per_loop:
+        closed = _close(loop, scenario)
+        per_loop[key] = _Runner(closed, _choose_engine(closed, engine))
+    return per_loop[key]
 
 
 def simulate_batch(loop, scenario, params_list, *, workers=None,
@@ -761,8 +780,7 @@ def simulate_batch(loop, scenario, params_list, *, workers=None,
     _tolerances(rtol, atol, method)
     if errors not in ("raise", "return"):
         raise ValueError(f"errors={errors!r}; choose 'raise' or 'return'")
-    closed = _close(loop, scenario)
-    runner = _Runner(closed, _choose_engine(closed, "compiled"))
+    runner = _runner(loop, scenario, "compiled")
     workers = workers or os.cpu_count() or 1
 
     def one(params):
