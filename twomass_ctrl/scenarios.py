@@ -17,7 +17,14 @@ the run length (NOTES.md); the staircase chosen here is :data:`STAIRCASE`:
 -0.5 rad at 3.5 s. Each hold lasts 1 s, five time constants of ``s_l``'s
 decay only with the tuned gains: with Table 3's ``k_l = 1`` the load does
 not settle within a hold, which is what the paper's equations give. The
-smooth variant blends each step over :data:`SMOOTH_RISE_TIME` = 0.2 s.
+smooth variant blends each step over :data:`SMOOTH_RISE_TIME` = 0.5 s with
+the C4 smoothstep. Why 0.5 s: the SMC feeds ``theta_ref''`` into ``u_l``
+(Eq. 15), so ``u_l''`` carries ``theta_ref''''/b1n``, and an SMD can only
+follow a derivative below ``k_o pi/2`` (157 with Table 3's ``k_o = 100``).
+The smoothstep's fourth derivative peaks at 622 h/T^4 for a step h over T
+seconds; for the largest step (0.75 rad) that stays below the SMD's limit
+only for T > 0.36 s. With 0.2 s the second SMD saturates and the tracking
+error after each step is larger than with ideal steps.
 """
 
 from __future__ import annotations
@@ -38,7 +45,7 @@ __all__ = ["Scenario", "SCENARIOS", "STAIRCASE", "SMOOTH_RISE_TIME",
 #: Switching times (s) and levels (rad) of the piecewise-constant reference.
 STAIRCASE = ((0.5, 1.5, 2.5, 3.5), (0.0, 0.5, 1.0, 0.25, -0.5))
 #: Blend duration of ``piecewise-smooth`` (s).
-SMOOTH_RISE_TIME = 0.2
+SMOOTH_RISE_TIME = 0.5
 #: Largest output grid accepted (points), to refuse a grid by mistake.
 MAX_POINTS = 20_000_000
 

@@ -1,0 +1,39 @@
+"""Shared fixtures: the paper loop and its compiled runs, computed once."""
+
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+
+
+@pytest.fixture(scope="session")
+def paper_loop():
+    return tm.smc_loop()
+
+
+@pytest.fixture(scope="session")
+def paper_runs(paper_loop):
+    """Compiled-engine runs of every built-in scenario, by name."""
+    return {name: tm.simulate(paper_loop, name)
+            for name in tm.scenario_names()}
+
+
+def signal(resp, name):
+    """One named output of a response as a 1-D array."""
+    return resp.outputs[resp.output_labels.index(name)]
+
+
+def assert_poles_equal(actual, desired, rtol, atol=1e-6):
+    """Compare two sets of poles regardless of order.
+
+    Pairs each desired pole with an actual one by minimum total distance
+    (so near-equal real parts cannot reorder them), then compares.
+    """
+    from scipy.optimize import linear_sum_assignment
+    actual = np.asarray(actual, dtype=complex).ravel()
+    desired = np.asarray(desired, dtype=complex).ravel()
+    assert actual.shape == desired.shape, (actual, desired)
+    rows, cols = linear_sum_assignment(np.abs(actual[:, None] -
+                                              desired[None, :]))
+    np.testing.assert_allclose(actual[rows], desired[cols], rtol=rtol,
+                               atol=atol)

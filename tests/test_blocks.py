@@ -1,0 +1,168 @@
+"""Each block's equation against a hand computation of the paper's formula."""
+
+import math
+
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.estimators import smd_rates, smpe_rates
+from twomass_ctrl.signals import smoothstep
+from twomass_ctrl.smc import lower_law, switching, upper_law
+
+# Nominal coefficients (Table 2, K_s = 30), NOTES.md signs
+A1N, A2N, B1N = -30 / 0.165, -0.007 / 0.165, 30 / 0.165
+C1N, C2N, C3N, B2N = 30 / 0.02, -30 / 0.02, -0.002 / 0.02, 1 / 0.02
+
+POINTS = [
+    # theta_ref, dot, ddot, theta_l, omega_l, delta_l_hat
+    (0.5, 6.0, -20.0, 0.45, 5.2, 3.0),
+    (-1.0, 0.0, 0.0, -0.2, 1.0, -0.5),
+]
+
+
+@pytest.mark.parametrize("r, rd, rdd, x1, x2, dh", POINTS)
+def test_upper_law_eq_12_16(r, rd, rdd, x1, x2, dh):
+    k_l, lam = 1.0, 25.0
+    e, ed = x1 - r, x2 - rd
+    s = ed + lam * e
+    u_ln = -A1N * x1 - A2N * x2 + rdd - lam * ed - dh
+    expected = ((u_ln - k_l * s) / B1N, s, e, ed)
+    np.testing.assert_allclose(
+        upper_law(r, rd, rdd, x1, x2, dh, A1N, A2N, B1N, k_l, lam), expected,
+        rtol=1e-13)
+    blk = tm.upper_smc()
+    np.testing.assert_allclose(blk.output(0.0, [], [r, rd, rdd, x1, x2, dh]),
+                               expected, rtol=1e-13)
+
+
+@pytest.mark.parametrize("kind, fn", [
+    ("atan", lambda s, q: 2 / math.pi * math.atan(q * s)),     # Eq. (28)
+    ("tanh", lambda s, q: math.tanh(q * s)),
+    ("sat", lambda s, q: max(-1.0, min(1.0, q * s))),
+    ("sign", lambda s, q: float(np.sign(s))),
+])
+@pytest.mark.parametrize("s", [-0.3, -0.01, 0.0, 0.02, 1.5])
+def test_switching_functions(kind, fn, s):
+    q = 34.0
+    assert switching(s, q, tm.SMOOTHING[kind]) == pytest.approx(fn(s, q),
+                                                                rel=1e-14)
+
+
+@pytest.mark.parametrize("smoothing", list(tm.SMOOTHING))
+def test_lower_law_eq_20_28(smoothing):
+    x1, x3, x4, ul, uld, uldd = 0.4, 0.55, 3.0, 0.5, 2.5, -30.0
+    lam, q = 25.0, 34.0
+    e, ed = x3 - ul, x4 - uld
+    s = ed + lam * e
+    u_mn = -C1N * x1 - C2N * x3 - C3N * x4 + uldd - lam * ed
+    k_m = 450 * abs(x1) + 450 * abs(x3)                       # Section V
+    u_ms = -k_m * switching(s, q, tm.SMOOTHING[smoothing])
+    expected = ((u_mn + u_ms) / B2N, s, e)
+    np.testing.assert_allclose(
+        lower_law(x1, x3, x4, ul, uld, uldd, C1N, C2N, C3N, B2N, lam, q, 0.0,
+                  450.0, 450.0, tm.SMOOTHING[smoothing]), expected, rtol=1e-13)
+    blk = tm.lower_smc(smoothing=smoothing)
+    np.testing.assert_allclose(
+        blk.output(0.0, [], [x1, x3, x4, ul, uld, uldd]), expected,
+        rtol=1e-13)
+
+
+def test_smpe_eq_29():
+    x2h, v1, x1, x2, x3 = 1.0, 0.5, 0.2, 1.01, 0.25
+    k, g, tau = 150.0, 50.0, 1e-3
+    eta = k * math.atan(g * (x2 - x2h))
+    expected = (A1N * x1 + A2N * x2 + B1N * x3 + eta, (-v1 + eta) / tau)
+    np.testing.assert_allclose(
+        smpe_rates(x2h, v1, x1, x2, x3, A1N, A2N, B1N, k, g, tau), expected,
+        rtol=1e-13)
+    blk = tm.smpe()
+    np.testing.assert_allclose(blk.dynamics(0.0, [x2h, v1], [x1, x2, x3]),
+                               expected, rtol=1e-13)
+    np.testing.assert_allclose(blk.output(0.0, [x2h, v1], [x1, x2, x3]), [v1])
+
+
+@pytest.mark.parametrize("index", [2, 3])
+def test_smd_eq_30_31(index):
+    eta, v, u = 0.3, -1.0, 0.32
+    k, g, tau = 100.0, 50.0, 1e-3
+    w = k * math.atan(g * (u - eta))
+    np.testing.assert_allclose(smd_rates(eta, v, u, k, g, tau),
+                               (w, (-v + w) / tau), rtol=1e-13)
+    blk = tm.smd(index)
+    assert sorted(blk.params) == [f"gamma_{index}", f"k_o{index}",
+                                  f"tau_{index}"]
+    np.testing.assert_allclose(blk.dynamics(0.0, [eta, v], [u]),
+                               (w, (-v + w) / tau), rtol=1e-13)
+
+
+def test_smd_differentiates_a_ramp_exactly_in_steady_state():
+    # eta' = k atan(gamma (u - eta)) settles at eta' = u' for a ramp; v -> u'
+    import control as ct
+    blk = tm.smd(2)
+    T = np.linspace(0, 0.2, 201)
+    resp = ct.input_output_response(blk, T, 3.0 * T, [0, 0],
+                                    solve_ivp_kwargs={"rtol": 1e-9,
+                                                      "atol": 1e-12})
+    np.testing.assert_allclose(resp.outputs[-1], 3.0, rtol=1e-6)
+
+
+def test_sine_reference_derivatives_are_exact():
+    blk = tm.sine_reference(amplitude=0.7, frequency=1.5)
+    w = 2 * math.pi * 1.5
+    t = 0.37
+    y = blk.output(t, [], [])
+    np.testing.assert_allclose(y, [0.7 * math.sin(w * t),
+                                   0.7 * w * math.cos(w * t),
+                                   -0.7 * w**2 * math.sin(w * t),
+                                   -0.7 * w**3 * math.cos(w * t),
+                                   0.7 * w**4 * math.sin(w * t)], rtol=1e-13)
+
+
+def test_smoothstep_is_c4_and_monotone():
+    tau = np.linspace(0, 1, 2001)
+    s = np.array([smoothstep(t, 0) for t in tau])
+    assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) >= 0)
+    for order in range(1, 5):
+        # derivatives 1..4 vanish at both ends (C4 blend)
+        assert smoothstep(1e-12, order) == pytest.approx(0, abs=1e-9)
+        assert smoothstep(1 - 1e-12, order) == pytest.approx(0, abs=1e-6)
+        # and match a central difference of the order below
+        h = 1e-6
+        for t in (0.2, 0.5, 0.81):
+            fd = (smoothstep(t + h, order - 1) - smoothstep(t - h, order - 1)) \
+                / (2 * h)
+            # (abs: S''''(1/2) = 0, where only round-off is left)
+            assert smoothstep(t, order) == pytest.approx(fd, rel=1e-5, abs=1e-6)
+
+
+def test_staircase_levels_and_breakpoints():
+    blk = tm.staircase_reference([1.0, 2.0], [0.0, 0.5, -0.25])
+    assert blk.kernel.breakpoints == (1.0, 2.0)
+    values = [blk.output(t, [], [])[0] for t in (0.5, 1.0, 1.5, 2.0, 3.0)]
+    assert values == [0.0, 0.5, 0.5, -0.25, -0.25]
+    smooth = tm.staircase_reference([1.0, 2.0], [0.0, 0.5, -0.25],
+                                    rise_time=0.3)
+    assert smooth.kernel.breakpoints == (1.0, 1.3, 2.0, 2.3)
+    y = smooth.output(1.15, [], [])
+    np.testing.assert_allclose(y[0], 0.25, rtol=1e-12)   # S(1/2) = 1/2
+    np.testing.assert_allclose(y[1], 0.5 * smoothstep(0.5, 1) / 0.3)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: tm.upper_smc({"k_l": 0.0}), r"'k_l' = 0 is out of range"),
+    (lambda: tm.upper_smc({"lambda_l": -25}), r"'lambda_l' = -25 is out"),
+    (lambda: tm.lower_smc({"k_m1": -1}), r"'k_m1' = -1 is out of range"),
+    (lambda: tm.lower_smc(smoothing="erf"), r"smoothing='erf' is not known"),
+    (lambda: tm.smpe({"tau_1": 0}), r"'tau_1' = 0 is out of range: observer "
+                                    r"1 filter time constant"),
+    (lambda: tm.smd(4), r"index=4"),
+    (lambda: tm.smd(2, params={"tau_3": 1e-3}), r"unknown parameter 'tau_3'"),
+    (lambda: tm.staircase_reference([1, 1], [0, 1, 2]), r"strictly increas"),
+    (lambda: tm.staircase_reference([1], [0]), r"need exactly 2 levels"),
+    (lambda: tm.smc_gains("fast"), r"unknown gain preset 'fast'"),
+    (lambda: tm.smc_gains({"q_m": float("inf")}), r"'q_m' = inf is out"),
+])
+def test_bad_block_inputs(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

@@ -1,0 +1,113 @@
+"""Analytic truths of the two-mass plant."""
+
+import control as ct
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.plant import (load_perturbation, model_coefficients,
+                                two_mass_accelerations)
+
+from conftest import assert_poles_equal
+
+K_S_VALUES = [21.0, 30.0, 39.0]
+
+
+@pytest.mark.parametrize("K_s", K_S_VALUES)
+def test_linearization_equals_analytic_ss(K_s):
+    sys = tm.plant({"K_s": K_s})
+    lin = ct.linearize(sys, np.zeros(4), np.zeros(2))
+    ref = tm.linear_plant({"K_s": K_s})
+    # the plant is linear: finite differences are exact up to round-off
+    for M, R in zip((lin.A, lin.B, lin.C, lin.D), (ref.A, ref.B, ref.C, ref.D)):
+        np.testing.assert_allclose(M, R, rtol=1e-9, atol=1e-9)
+    assert ref.state_labels == sys.state_labels
+    assert ref.input_labels == ["T_m", "T_L"]
+    assert ref.output_labels == sys.output_labels
+
+
+def test_table4_coefficients():
+    a1, a2, b1, c1, c2, c3, b2 = model_coefficients(30.0, 0.02, 0.165, 0.002,
+                                                    0.007)
+    # NOTES.md's signed nominal values (Table 4 lists magnitudes)
+    np.testing.assert_allclose([a1, a2, b1, c1, c2, c3, b2],
+                               [-181.818, -0.042424, 181.818, 1500, -1500,
+                                -0.1, 50], rtol=1e-4)
+
+
+@pytest.mark.parametrize("K_s", K_S_VALUES)
+def test_undamped_poles_and_zeros_at_resonances(K_s):
+    p = {"K_s": K_s, "B_m": 0.0, "B_l": 0.0}
+    w_a, w_r = tm.resonance_frequencies(p)
+    np.testing.assert_allclose(w_a, np.sqrt(K_s / 0.165), rtol=1e-12)
+    np.testing.assert_allclose(w_r, w_a * np.sqrt(1 + 0.165 / 0.02),
+                               rtol=1e-12)
+    sys = tm.linear_plant(p)
+    # rigid-body double pole at 0 and the resonance pair +-j omega_r
+    assert_poles_equal(sys.poles(), [0, 0, 1j * w_r, -1j * w_r], rtol=1e-7)
+    # invariant zeros of the state-space channels (no ss2tf round-off):
+    # omega_m/T_m = s (J_l s^2 + K_s) / (s^2 (J_m J_l s^2 + K_s (J_m + J_l)))
+    # has the anti-resonance pair +-j omega_a; omega_l/T_m = K_s s / (...)
+    # has none. Both keep the s = 0 zero that a velocity output of this
+    # angle-state realisation has (it cancels one rigid-body pole).
+    z_m = sys[sys.output_labels.index("omega_m"), 0].zeros()
+    assert_poles_equal(z_m, [1j * w_a, -1j * w_a, 0], rtol=1e-9)
+    z_l = sys[sys.output_labels.index("omega_l"), 0].zeros()
+    assert_poles_equal(z_l, [0], rtol=1e-9)
+
+
+@pytest.mark.parametrize("K_s", K_S_VALUES)
+def test_damped_transfer_function_matches_analytic(K_s):
+    J_m, J_l, B_m, B_l = 0.02, 0.165, 0.002, 0.007
+    G = ct.ss2tf(tm.linear_plant({"K_s": K_s})[1, 0])   # T_m -> omega_l
+    # omega_l/T_m = K_s s / ((J_m s^2 + B_m s + K_s)(J_l s^2 + B_l s + K_s)
+    #                        - K_s^2), from Eq. (1)-(2) in Laplace form
+    den = np.polysub(np.polymul([J_m, B_m, K_s], [J_l, B_l, K_s]), [K_s**2])
+    ref = ct.tf([K_s, 0], den)
+    w = np.logspace(0, 3, 50)
+    np.testing.assert_allclose(G(1j * w), ref(1j * w), rtol=1e-8)
+
+
+def test_nonlinear_plant_matches_eq_1_2():
+    x = np.array([0.3, -1.2, 0.5, 2.0])
+    u = np.array([1.5, 0.2])
+    p = tm.PLANT_PARAMS
+    dx = tm.plant().dynamics(0.0, x, u)
+    twist = p["K_s"] * (x[2] - x[0])
+    np.testing.assert_allclose(dx, [
+        x[1], (twist - p["B_l"] * x[1] - u[1]) / p["J_l"],
+        x[3], (u[0] - twist - p["B_m"] * x[3]) / p["J_m"]], rtol=1e-14)
+    y = tm.plant().output(0.0, x, u)
+    np.testing.assert_allclose(y, [*x, twist], rtol=1e-14)
+    assert two_mass_accelerations(*x, *u, *p.values()) == tuple(dx[[1, 3]])
+
+
+@pytest.mark.parametrize("K_s", [21.0, 22.0, 36.0, 39.0])
+def test_perturbation_is_eq_7(K_s):
+    x1, x2, x3, T_L = 0.4, -0.7, 0.9, 0.3
+    J_l, B_l = 0.165, 0.007
+    # Eq. (7): Delta a1 x1 + Delta b1 x3 + d, Delta a1 = -(K_s - 30)/J_l
+    expected = -(K_s - 30) / J_l * x1 + (K_s - 30) / J_l * x3 - T_L / J_l
+    got = load_perturbation(x1, x2, x3, T_L, K_s, J_l, B_l, 30.0, J_l, B_l)
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+    blk = tm.perturbation_block({"K_s": K_s})
+    np.testing.assert_allclose(blk.output(0, [], [x1, x2, x3, T_L]),
+                               [expected], rtol=1e-12)
+    # the uncertainty bound of Table 4: |Delta a1| <= 9/0.165 over [21, 39]
+    assert abs(-(K_s - 30) / J_l) <= 9 / 0.165 + 1e-12
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"K_s": -1.0}, r"'K_s' = -1 is out of range: shaft stiffness K_s must "
+                    r"lie in \(0, inf\)"),
+    ({"J_m": 0.0}, r"'J_m' = 0 is out of range"),
+    ({"B_l": -0.1}, r"'B_l' = -0.1 is out of range: load viscous friction"),
+    ({"K_s": float("nan")}, r"'K_s' = nan is out of range"),
+    ({"K_s": "stiff"}, r"'K_s' = 'stiff' is not a number"),
+    ({"k_s": 22.0}, r"unknown parameter 'k_s' \(did you mean 'K_s'\?\)"),
+])
+def test_bad_plant_parameters(bad, match):
+    with pytest.raises(ValueError, match=match):
+        tm.plant(bad)
+    with pytest.raises(ValueError, match=match):
+        tm.linear_plant(bad)
