@@ -125,8 +125,8 @@ def test_smoothstep_is_c4_and_monotone():
     assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) >= 0)
     for order in range(1, 5):
         # derivatives 1..4 vanish at both ends (C4 blend)
-        assert smoothstep(1e-12, order) == pytest.approx(0, abs=1e-9)
-        assert smoothstep(1 - 1e-12, order) == pytest.approx(0, abs=1e-6)
+        assert smoothstep(1e-15, order) == pytest.approx(0, abs=1e-9)
+        assert smoothstep(1 - 1e-15, order) == pytest.approx(0, abs=1e-9)
         # and match a central difference of the order below
         h = 1e-6
         for t in (0.2, 0.5, 0.81):
