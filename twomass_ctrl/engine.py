@@ -43,6 +43,7 @@ from numba import njit
 
 from ._blocks import BlockSystem, Kernel, check_params
 from .loops import close_loop, leaf_systems, param_specs
+from .plant import PLANT_SPECS
 
 __all__ = ["EngineError", "SimulationError", "FlatSystem", "flatten",
            "simulate", "simulate_batch", "compiled_available", "cache_dir",
@@ -643,8 +644,12 @@ class _Runner:
 
     def __call__(self, scenario, params, x0, rtol, atol, method):
         closed = self.closed
-        run_params = _check_params(closed, {**scenario.params,
-                                            **(params or {})}, self.specs)
+        # a scenario's true-plant keys do not apply to a loop without the
+        # plant (a test rig, a bare filter); anything else must exist
+        preset = {k: v for k, v in scenario.params.items()
+                  if k in closed.params or k not in PLANT_SPECS}
+        run_params = _check_params(closed, {**preset, **(params or {})},
+                                   self.specs)
         x = _initial_state(closed, x0 if x0 is not None else scenario.x0)
         T = scenario.time_grid()
         if self.engine == "compiled":

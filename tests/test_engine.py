@@ -1,0 +1,214 @@
+"""The compiled engine and the flattened loop give python-control's answer."""
+
+import json
+import os
+import subprocess
+import sys
+
+import control as ct
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.engine import _close
+
+from conftest import signal
+
+COMPARED = ["theta_l", "T_m", "delta_l_hat", "u_l_dot_hat", "u_l_ddot_hat"]
+TIGHT = {"rtol": 1e-8, "atol": 1e-10, "method": "RK45"}
+
+
+def _max_diff(a, b):
+    return {k: np.abs(signal(a, k) - signal(b, k)).max() for k in COMPARED}
+
+
+def test_three_paths_agree_on_the_paper_run(paper_loop):
+    # the plain interconnect is ~25x slower per call: 0.2 s of ks22, which
+    # covers the start-up transient where every signal moves fastest
+    sc = tm.scenario("ks22", t_final=0.2)
+    flat = tm.flatten(_close(paper_loop, sc))
+    plain = tm.simulate(paper_loop, sc, engine="python", **TIGHT)
+    flat_r = tm.simulate(flat, sc, engine="python", **TIGHT)
+    comp = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
+    for other in (flat_r, comp):
+        for key, d in _max_diff(plain, other).items():
+            assert d < 1e-6, (key, d)
+    assert plain.output_labels == comp.output_labels == flat_r.output_labels
+    assert plain.state_labels == comp.state_labels == flat.state_labels
+
+
+@pytest.mark.parametrize("name", tm.scenario_names())
+def test_compiled_equals_flattened_input_output_response(paper_loop, name):
+    # 0.6 s covers the start-up and the staircases' first switching time
+    sc = tm.scenario(name, t_final=0.6)
+    flat = tm.flatten(_close(paper_loop, sc))
+    a = tm.simulate(flat, sc, engine="python", **TIGHT)
+    b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
+    for key, d in _max_diff(a, b).items():
+        assert d < 1e-6, (key, d)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", tm.scenario_names())
+def test_compiled_equals_flattened_over_whole_run(paper_loop, name):
+    sc = tm.scenario(name)
+    flat = tm.flatten(_close(paper_loop, sc))
+    a = tm.simulate(flat, sc, engine="python", **TIGHT)
+    b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
+    for key, d in _max_diff(a, b).items():
+        assert d < 1e-6, (key, d)
+
+
+def test_default_solver_accuracy(paper_runs, paper_loop):
+    # the defaults (Radau, rtol 1e-6) against DOP853 at rtol 1e-12: within
+    # 1e-6 rad on theta_l and 1e-3 N m on T_m (measured 1e-7 and 1e-4)
+    ref = tm.simulate(paper_loop, "ks22", method="DOP853", rtol=1e-12,
+                      atol=1e-14)
+    r = paper_runs["ks22"]
+    assert np.abs(signal(r, "theta_l") - signal(ref, "theta_l")).max() < 1e-6
+    assert np.abs(signal(r, "T_m") - signal(ref, "T_m")).max() < 1e-3
+
+
+def test_lti_prefilter_loop_flattens_exactly():
+    # a second-order prefilter on the reference angle, and a static gain:
+    # python-control LTI blocks mixed with kernel blocks, nested interconnect
+    wn = 30.0
+    pre = ct.tf([wn**2], [1, 2 * wn, wn**2], inputs="r", outputs="r_f",
+                name="prefilter")
+    gain = ct.ss([], [], [], [[0.5]], inputs="r_f", outputs="theta_ref",
+                 name="half")
+    src = tm.sine_reference(name="src")
+    src_r = ct.interconnect([src], outlist=["src.theta_ref"], outputs=["r"],
+                            name="src_r")
+    sys = ct.interconnect([src_r, pre, gain, tm.plant(),
+                           ct.ss([], [], [], [[2.0]], inputs="theta_ref",
+                                 outputs="T_m", name="p_gain")],
+                          inplist=["T_L"], inputs=["T_L"],
+                          outlist=["theta_l", "r_f", "T_m"],
+                          outputs=["theta_l", "r_f", "T_m"], name="pre_loop")
+    flat = tm.flatten(sys)
+    assert flat.state_labels == sys.state_labels
+    T = np.linspace(0, 1, 501)
+    U = 0.1 * np.sin(3 * T)
+    kw = {"solve_ivp_kwargs": {"rtol": 1e-9, "atol": 1e-12}}
+    a = ct.input_output_response(sys, T, U, np.zeros(sys.nstates), **kw)
+    b = ct.input_output_response(flat, T, U, np.zeros(sys.nstates), **kw)
+    np.testing.assert_allclose(b.outputs, a.outputs, atol=1e-9)
+
+
+def test_algebraic_loop_is_named():
+    g1 = ct.ss([], [], [], [[0.5]], inputs="a", outputs="b", name="gain_one")
+    g2 = ct.ss([], [], [], [[0.5]], inputs="b", outputs="a", name="gain_two")
+    src = tm.sine_load_torque(name="torque")
+    add = ct.summing_junction(inputs=["T_L", "a"], output="c", name="sum")
+    sys = ct.interconnect([src, add, g1, g2], connections=[
+        ["sum.T_L", "torque.T_L"], ["gain_one.a", "gain_two.a"],
+        ["gain_two.b", "gain_one.b"], ["sum.a", "gain_two.a"]],
+        outlist=["sum.c"], outputs=["c"])
+    with pytest.raises(tm.EngineError, match="algebraic loop.*gain_one.*"
+                       "gain_two"):
+        tm.flatten(sys)
+
+
+def test_uncompilable_block_is_refused_by_name():
+    py = ct.nlsys(lambda t, x, u, params: -x, None, states=1, inputs=1,
+                  outputs=1, name="my_python_block")
+    with pytest.raises(tm.EngineError, match="'my_python_block'.*no compiled "
+                       "kernel"):
+        tm.flatten(ct.interconnect([py], inplist=["u[0]"],
+                                   outlist=["y[0]"]))
+
+
+def test_batch_equals_one_at_a_time_in_order(paper_loop):
+    sc = tm.scenario("ks22", t_final=0.5)
+    values = [21.0, 39.0, 30.0, 25.5]
+    batch = tm.simulate_batch(paper_loop, sc, [{"K_s": k} for k in values],
+                              workers=2)
+    assert [r.params["K_s"] for r in batch] == values
+    for k, r in zip(values, batch):
+        one = tm.simulate(paper_loop, sc, params={"K_s": k})
+        np.testing.assert_array_equal(r.outputs, one.outputs)
+
+
+def _diverging_loop():
+    # x' = 5 x + theta_ref grows as e^{5t}: crosses the divergence limit
+    # (1e8) near t = ln(1e8 * 5 * 2 pi) / 5 ~ 4.5 s from a sine input
+    unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],
+                     inputs=tm.LOOP_INPUTS, outputs=["theta_l"],
+                     name="unstable")
+    return ct.interconnect([unstable], inplist=tm.LOOP_INPUTS,
+                           inputs=tm.LOOP_INPUTS, outlist=["theta_l"],
+                           outputs=["theta_l"], name="unstable_loop")
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_divergence_stops_with_the_time(engine):
+    with pytest.raises(tm.SimulationError, match=r"stopped at t = 4\.\d+ s") \
+            as info:
+        tm.simulate(_diverging_loop(), "ks22", engine=engine)
+    assert 4.0 < info.value.time < 5.0
+
+
+def test_batch_reports_failed_runs_in_place():
+    res = tm.simulate_batch(_diverging_loop(), "ks22",
+                            [{"ref_amplitude": 1.0}, {"ref_amplitude": 0.0}],
+                            errors="return")
+    assert isinstance(res[0], tm.SimulationError) and 4 < res[0].time < 5
+    assert np.all(res[1].outputs == 0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"params": {"K_S": 22.0}}, r"unknown parameter\(s\) 'K_S'"),
+    ({"params": {"K_s": 0.0}}, r"'K_s' = 0 is out of range"),
+    ({"params": {"tau_2": -1e-3}}, r"'tau_2' = -0.001 is out of range"),
+    ({"rtol": 0.0}, r"rtol = 0.0 must lie in \(0, 1\)"),
+    ({"method": "Euler"}, r"method='Euler'"),
+    ({"engine": "gpu"}, r"engine='gpu'"),
+    ({"x0": {"theta_l": 1.0}}, r"initial state 'theta_l' is not a state"),
+    ({"x0": [0.0, 1.0]}, r"x0 has 2 entries"),
+])
+def test_bad_simulation_inputs(paper_loop, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        tm.simulate(paper_loop, tm.scenario("ks22", t_final=0.01), **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"t_final": -1.0}, r"t_final = -1.0 must be a finite number > 0"),
+    ({"dt": 0.0}, r"dt = 0.0 must be a finite number > 0"),
+    ({"dt": 10.0}, r"dt = 10 s exceeds t_final"),
+    ({"K_s": -2.0}, r"'K_s' = -2 is out of range"),
+    ({"horizon": 2.0}, r"unknown override\(s\) horizon"),
+])
+def test_bad_scenarios(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        tm.scenario("ks22", **kwargs)
+    with pytest.raises(ValueError, match=r"unknown scenario 'ks23'; known "
+                       r"scenarios: ks22, ks26"):
+        tm.scenario("ks23")
+
+
+def test_initial_state_is_settable(paper_loop):
+    sc = tm.scenario("ks22", t_final=0.01, x0={"plant_theta_l": 0.2})
+    r = tm.simulate(paper_loop, sc)
+    assert signal(r, "theta_l")[0] == 0.2
+
+
+def test_second_process_loads_compiled_code_from_disk(tmp_path):
+    # numba records cache hits; a fresh process with a warm cache folder
+    # must not compile the loop again
+    code = (
+        "import json, twomass_ctrl as tm\n"
+        "from twomass_ctrl.engine import _runner\n"
+        "loop = tm.smc_loop(); sc = tm.scenario('ks22', t_final=0.01)\n"
+        "tm.simulate(loop, sc, engine='compiled')\n"
+        "m = _runner(loop, sc, 'compiled').flat.module\n"
+        "print(json.dumps({'hits': len(m.outputs_grid.stats.cache_hits),"
+        " 'misses': len(m.outputs_grid.stats.cache_misses)}))\n")
+    env = {**os.environ, "TWOMASS_CTRL_CACHE": str(tmp_path)}
+    runs = [json.loads(subprocess.run(
+        [sys.executable, "-c", code], env=env, check=True,
+        capture_output=True, text=True).stdout.strip().splitlines()[-1])
+        for _ in range(2)]
+    assert runs[0]["misses"] >= 1 and runs[0]["hits"] == 0
+    assert runs[1]["hits"] >= 1 and runs[1]["misses"] == 0
+    assert list((tmp_path / "loops").glob("loop_*.py"))
