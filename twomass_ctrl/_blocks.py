@@ -70,7 +70,9 @@ def check_value(name: str, value, spec: ParamSpec) -> float:
         raise ValueError(
             f"parameter {name!r} = {value!r} is not a number; "
             f"{spec.describe()}") from None
-    ok = math.isfinite(v)
+    # +inf is allowed only where the range explicitly closes at +inf
+    ok = math.isfinite(v) or (v == math.inf and spec.high == math.inf
+                              and not spec.open_high)
     if ok:
         ok = (v > spec.low) if spec.open_low else (v >= spec.low)
     if ok:
@@ -134,8 +136,9 @@ class Kernel:
     constants : ndarray
         Fixed numbers appended to ``p`` (matrices of an LTI block, the
         levels of a staircase); not user parameters.
-    feedthrough : bool
-        Whether ``output`` depends on ``u``; decides evaluation order.
+    feedthrough : bool or tuple of int
+        Whether ``output`` depends on ``u`` (True: on every input), or the
+        indices of the inputs it depends on; decides evaluation order.
     breakpoints : tuple of float
         Times where the block's outputs jump or lose smoothness; both engines
         restart integration there.
@@ -145,8 +148,16 @@ class Kernel:
     update: Callable | None = None
     param_names: tuple = ()
     constants: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    feedthrough: bool = True
+    feedthrough: bool | tuple = True
     breakpoints: tuple = ()
+
+    def direct_inputs(self, n_inputs: int) -> tuple:
+        """Indices of the inputs the output depends on directly."""
+        if self.feedthrough is True:
+            return tuple(range(n_inputs))
+        if self.feedthrough is False:
+            return ()
+        return tuple(self.feedthrough)
 
     def pack(self, params: Mapping) -> np.ndarray:
         """Parameter vector ``p`` from a python-control params dict."""

@@ -112,7 +112,8 @@ def _lti_kernel(ss):
                              D.ravel()))
     return Kernel(output=_lti_output,
                   update=_lti_update if ss.nstates else None,
-                  constants=consts, feedthrough=bool(np.any(D != 0)))
+                  constants=consts,
+                  feedthrough=tuple(np.nonzero(np.any(D != 0, axis=0))[0]))
 
 
 def _kernel_of(leaf):
@@ -178,13 +179,10 @@ def _order(leaves, kernels, MY, in_off, out_off):
     n = len(leaves)
     deps = []
     for a in range(n):
-        rows = MY[in_off[a]:in_off[a + 1]]
-        d = set()
-        if kernels[a].feedthrough:
-            for b in range(n):
-                if np.any(rows[:, out_off[b]:out_off[b + 1]] != 0):
-                    d.add(b)
-        deps.append(d)
+        direct = kernels[a].direct_inputs(in_off[a + 1] - in_off[a])
+        rows = MY[[in_off[a] + i for i in direct]]
+        deps.append({b for b in range(n)
+                     if np.any(rows[:, out_off[b]:out_off[b + 1]] != 0)})
     done, order = set(), []
     while len(order) < n:
         ready = [a for a in range(n) if a not in done and deps[a] <= done]
@@ -230,9 +228,14 @@ def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
     lines += [f"NX, NU_LEAF, NY_LEAF, NU_EXT, NP = {nX}, {nU}, {nY}, "
               f"{nUext}, {p_off[-1]}", ""]
 
-    def leaf_inputs(a):
+    def leaf_inputs(a, direct):
+        """Assignments of leaf ``a``'s direct (or other) inputs."""
         out = []
-        for r in range(in_off[a], in_off[a + 1]):
+        chosen = set(kernels[a].direct_inputs(in_off[a + 1] - in_off[a]))
+        for i in range(in_off[a + 1] - in_off[a]):
+            if (i in chosen) != direct:
+                continue
+            r = in_off[a] + i
             terms = _expr(MY[r], "Y") + _expr(MU[r], "u")
             out.append(f"    U[{r}] = {' + '.join(terms) if terms else '0.0'}")
         return out
@@ -243,22 +246,22 @@ def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
                 f"p[{p_off[a]}:{p_off[a + 1]}], {out})")
 
     # signals(t, x, u, p, Y, U): every leaf's inputs U and outputs Y
+    # (U starts at zero: an output never reads an input it does not depend
+    # on before that input is set, but an LTI kernel multiplies it by 0)
     body = ["@njit(cache=True, nogil=True)",
             "def signals(t, x, u, p, Y, U):"]
     for a in order:
-        if kernels[a].feedthrough:
-            body += leaf_inputs(a)
+        body += leaf_inputs(a, direct=True)
         body.append(call(kernels[a].output, a,
                          f"Y[{out_off[a]}:{out_off[a + 1]}]"))
     for a in order:
-        if not kernels[a].feedthrough:
-            body += leaf_inputs(a)
+        body += leaf_inputs(a, direct=False)
     body += ["    return", ""]
 
     body += ["@njit(cache=True, nogil=True)",
              "def rhs_into(t, x, u, p, dx):",
              "    Y = np.empty(NY_LEAF)",
-             "    U = np.empty(NU_LEAF)",
+             "    U = np.zeros(NU_LEAF)",
              "    signals(t, x, u, p, Y, U)"]
     for a, k in enumerate(kernels):
         if k.update is not None:
@@ -274,7 +277,7 @@ def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
     body += ["@njit(cache=True, nogil=True)",
              "def outputs(t, x, u, p):",
              "    Y = np.empty(NY_LEAF)",
-             "    U = np.empty(NU_LEAF)",
+             "    U = np.zeros(NU_LEAF)",
              "    signals(t, x, u, p, Y, U)",
              f"    y = np.empty({NY.shape[0]})"]
     for r in range(NY.shape[0]):

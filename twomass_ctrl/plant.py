@@ -26,8 +26,8 @@ from ._blocks import BlockSystem, Kernel, check_params, nonnegative, positive
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
     "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
-    "load_perturbation", "plant", "linear_plant", "perturbation_block",
-    "resonance_frequencies",
+    "load_perturbation", "flatness_matrix", "plant", "linear_plant",
+    "perturbation_block", "resonance_frequencies",
 ]
 
 #: Table 2 of the paper, SI units (N m/rad, kg m^2, N m s/rad).
@@ -100,6 +100,30 @@ def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
     d = -T_L / J_l
     return (a1 - a1n) * theta_l + (a2 - a2n) * omega_l \
         + (b1 - b1n) * theta_m + d
+
+
+def flatness_matrix(K_s, J_m, J_l, B_m, B_l):
+    """Nominal motor-side signals from the load trajectory (T_L = 0).
+
+    The plant is flat in ``theta_l``: inverting Eq. (2) and then Eq. (1),
+    with ``th_k`` the k-th derivative of ``theta_l``::
+
+        T_sp    = J_l th_2 + B_l th_1
+        theta_m = th_0 + T_sp / K_s
+        omega_m = th_1 + (J_l th_3 + B_l th_2) / K_s
+        T_m     = J_m omega_m' + B_m omega_m + T_sp
+
+    Returns
+    -------
+    ndarray, shape (4, 5)
+        Rows ``theta_m, omega_m, T_sp, T_m``; columns ``th_0 .. th_4``.
+    """
+    T_sp = np.array([0.0, B_l, J_l, 0.0, 0.0])
+    theta_m = np.array([1.0, 0, 0, 0, 0]) + T_sp / K_s
+    omega_m = np.array([0.0, 1.0, 0, 0, 0]) + np.roll(T_sp, 1) / K_s
+    omega_m_dot = np.roll(omega_m, 1)
+    T_m = J_m * omega_m_dot + B_m * omega_m + T_sp
+    return np.vstack([theta_m, omega_m, T_sp, T_m])
 
 
 @njit(cache=True)
@@ -200,7 +224,7 @@ def perturbation_block(params=None, name="perturbation"):
                        outputs=["delta_l"], name=name)
 
 
-def linear_plant(params=None, name="plant_lin"):
+def linear_plant(params=None, name="plant_lin", inputs=("T_m", "T_L")):
     """Exact linear state-space model of the plant (it is linear).
 
     Parameters
@@ -209,6 +233,8 @@ def linear_plant(params=None, name="plant_lin"):
         Overrides of :data:`PLANT_PARAMS`.
     name : str, optional
         System name.
+    inputs : pair of str, optional
+        Input names (rename ``T_m`` to cut a loop open at the motor torque).
 
     Returns
     -------
@@ -229,7 +255,7 @@ def linear_plant(params=None, name="plant_lin"):
     B = [[0, 0], [0, -1 / p["J_l"]], [0, 0], [b2, 0]]
     C = np.vstack([np.eye(4), [-p["K_s"], 0, p["K_s"], 0]])
     D = np.zeros((5, 2))
-    return ct.ss(A, B, C, D, inputs=["T_m", "T_L"],
+    return ct.ss(A, B, C, D, inputs=list(inputs),
                  outputs=STATES + ["T_sp"], states=STATES, name=name)
 
 

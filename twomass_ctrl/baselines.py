@@ -1,0 +1,493 @@
+"""Linear baselines: PID position control and resonance-ratio control (RRC).
+
+Both are designed on the *nominal* linear plant (Table 2, K_s = 30) by the
+rules stated below, built from python-control blocks (``ss``, summing
+junctions; an ``nlsys`` only for the PID's torque saturation) around the same
+plant block as the SMC, and driven by the same reference and load torque.
+
+Two-degree-of-freedom structure (on by default). The plant is flat in
+``theta_l`` (:func:`~twomass_ctrl.plant.flatness_matrix`): from
+``theta_ref`` and its first four derivatives follow the nominal
+``theta_m``, ``omega_m``, ``T_sp`` and ``T_m``. Each baseline feeds those
+forward and its feedback acts only on the deviations from them, so on the
+nominal plant without load torque the feedback has nothing to do. With
+``feedforward=False`` only the rigid-body references remain (``theta_m_ff =
+theta_ref``, ``omega_m_ff = theta_ref'``, no torque feedforward): the
+classical one-degree-of-freedom loops, for study.
+
+PID (``pid_loop``)
+    ``T_m = sat(T_ff - Kp e_l - Ki int(e_l) - Kd s/(T_f s + 1) e_m)`` with
+    ``e_l = theta_l - theta_ref`` and ``e_m = theta_m - theta_m_ff``. The
+    derivative acts on the *motor* angle: a derivative of the load angle
+    cannot damp the shaft resonance (non-collocated; maximising the decay
+    rate of P/I/D on ``theta_l`` alone gives 0.047 1/s, the plant's own
+    damping), while the collocated motor-side derivative is the damping a
+    drive engineer adds. Tuning rule: ``T_f = 1/(10 omega_r)`` (a decade
+    above the resonance), and ``Kp, Ki, Kd`` maximise the worst-case
+    *stability degree* (distance of the right-most closed-loop pole from the
+    imaginary axis) over K_s in {21, 25.5, 30, 34.5, 39} on the linear plant
+    (:func:`tune_pid`). Anti-windup by back-calculation with tracking time
+    ``T_t = sqrt(T_i T_d)`` when a torque limit ``T_max`` is finite.
+
+RRC (``rrc_loop``), after Hori, Iseki and Sugiura (IEEE TIE 46(2), 1999)
+    A disturbance observer estimates the shaft torque,
+    ``T_sp_hat = g/(s + g) (T_m - J_m s omega_m)``, realised properly as
+    ``z' = -g z + g (T_m + g J_m omega_m)``, ``T_sp_hat = z - g J_m
+    omega_m``. The torque ``T_m = T_ref + (1 - K) T_sp_hat`` makes the motor
+    act as an inertia ``J_m/K``; the resonance ratio ``H`` sets
+    ``K = (H^2 - 1)/R``, ``R = J_l/J_m``. An I-P speed loop on the motor,
+    ``T_ref = K_I int(omega_ref - omega_m) - K_P (omega_m - omega_m_ff) +
+    T_ref_ff``, is tuned by the identical-radius placement, which at
+    ``H = sqrt 5`` gives a four-fold pole at ``-omega_a``:
+    ``K_I = J_m omega_a^2``, ``K_P = 4 J_m omega_a``. The outer loop is
+    ``omega_ref = omega_m_ff + K_pos (theta_ref - theta_l)`` (velocity
+    feedforward), with ``K_pos`` maximising the same worst-case stability
+    degree as the PID (:func:`tune_rrc`). The feedforward torque is
+    ``T_ref_ff = T_m_ff - (1 - K) T_sp_ff`` so the torque feedback returns
+    exactly ``T_m_ff`` on the nominal trajectory. Observer bandwidth ``g``
+    defaults to ``10 omega_r``; a slow observer (``g`` near ``omega_a``)
+    destroys the placement (see :func:`rrc_speed_poles`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+import scipy.optimize
+from numba import njit
+
+from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, \
+    nonnegative, positive
+from .plant import NOMINAL_PARAMS, flatness_matrix, linear_plant, plant, \
+    resonance_frequencies
+from .signals import REFERENCE_OUTPUTS
+
+__all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
+           "tune_pid", "tune_rrc", "feedforward_block", "pid_law",
+           "pid_block", "pid_controller_ss", "pid_blocks", "rrc_blocks",
+           "pid_loop", "rrc_loop", "rrc_speed_poles", "stability_degree"]
+
+#: K_s grid over which the tuning rules require stability (N m/rad).
+ROBUST_K_S = (21.0, 25.5, 30.0, 34.5, 39.0)
+
+#: Outputs of both baseline loops (names shared with the SMC loop).
+BASELINE_OUTPUTS = ["theta_l", "omega_l", "theta_m", "omega_m", "T_sp",
+                    "theta_ref", "T_L", "T_m", "e_l"]
+
+FF_OUTPUTS = ["theta_m_ff", "omega_m_ff", "T_sp_ff", "T_m_ff"]
+
+
+def _nominal(nominal):
+    """Nominal model as plain plant keys (``K_s`` ...), checked."""
+    from .plant import NOMINAL_SPECS
+    nom = dict(NOMINAL_PARAMS)
+    nom.update(check_params(nominal or {}, NOMINAL_SPECS, where="nominal"))
+    return {k[:-2]: v for k, v in nom.items()}
+
+
+def stability_degree(A):
+    """Distance of the right-most eigenvalue of ``A`` from the imaginary axis
+    (positive when stable)."""
+    return -np.max(np.linalg.eigvals(np.asarray(A)).real)
+
+
+def feedforward_block(nominal=None, enabled=True, name="feedforward"):
+    """Static flatness feedforward: nominal motor signals from the reference.
+
+    Parameters
+    ----------
+    nominal : dict, optional
+        Nominal model (``*_n`` keys).
+    enabled : bool, optional
+        False gives the rigid-body references only.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs :data:`~twomass_ctrl.signals.REFERENCE_OUTPUTS`, outputs
+        ``theta_m_ff``, ``omega_m_ff``, ``T_sp_ff``, ``T_m_ff``.
+    """
+    if enabled:
+        n = _nominal(nominal)
+        D = flatness_matrix(n["K_s"], n["J_m"], n["J_l"], n["B_m"], n["B_l"])
+    else:
+        D = np.zeros((4, 5))
+        D[0, 0] = D[1, 1] = 1.0
+    return ct.ss([], [], [], D, inputs=REFERENCE_OUTPUTS, outputs=FF_OUTPUTS,
+                 name=name)
+
+
+# ----------------------------------------------------------------- PID law
+PID_SPECS = {
+    "Kp_pid": nonnegative("N m/rad", "PID proportional gain Kp_pid"),
+    "Ki_pid": nonnegative("N m/(rad s)", "PID integral gain Ki_pid"),
+    "Kd_pid": nonnegative("N m s/rad", "PID derivative gain Kd_pid"),
+    "Tf_pid": positive("s", "PID derivative filter time constant Tf_pid"),
+    "Tt_pid": positive("s", "PID anti-windup tracking time Tt_pid"),
+    "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
+                       "motor torque limit T_max (inf: none)"),
+}
+
+
+@njit(cache=True)
+def pid_law(e_l, e_m, T_ff, I, x_f, Kp, Kd, Tf, T_max):
+    """PID torque: ``sat(T_ff - Kp e_l + I - Kd (e_m - x_f)/Tf)``.
+
+    ``I`` is the integral torque and ``x_f`` the derivative filter state;
+    returns ``(T_m, T_m_unsaturated)``.
+    """
+    u = T_ff - Kp * e_l + I - Kd * (e_m - x_f) / Tf
+    return min(T_max, max(-T_max, u)), u
+
+
+@njit(cache=True)
+def _pid_output(t, x, u, p, y):
+    y[0], _ = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
+
+
+@njit(cache=True)
+def _pid_update(t, x, u, p, dx):
+    T_m, raw = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
+    dx[0] = -p[1] * u[0] + (T_m - raw) / p[4]     # back-calculation
+    dx[1] = (u[1] - x[1]) / p[3]                  # Kd s/(Tf s + 1) filter
+
+
+def pid_block(params, name="pid"):
+    """PID controller block with derivative filter and anti-windup.
+
+    Parameters
+    ----------
+    params : dict
+        ``Kp_pid``, ``Ki_pid``, ``Kd_pid``, ``Tf_pid``, ``Tt_pid``, ``T_max``.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        Inputs ``e_l``, ``e_m``, ``T_ff``; states ``I`` (integral torque),
+        ``x_f`` (filtered ``e_m``); output ``T_m``.
+    """
+    values = check_params(params, PID_SPECS, where=name)
+    kernel = Kernel(output=_pid_output, update=_pid_update,
+                    param_names=tuple(PID_SPECS), feedthrough=True)
+    return BlockSystem(kernel, params=values, param_specs=PID_SPECS,
+                       inputs=["e_l", "e_m", "T_ff"], outputs=["T_m"],
+                       states=["I", "x_f"], name=name)
+
+
+# --------------------------------------------------------------- designs
+@dataclass(frozen=True)
+class PIDDesign:
+    """Result of :func:`tune_pid`: gains, the rule's data and the poles."""
+
+    Kp: float
+    Ki: float
+    Kd: float
+    Tf: float
+    Tt: float
+    worst_degree: float
+    nominal_poles: np.ndarray = field(repr=False)
+
+    def params(self, T_max=math.inf):
+        """python-control parameters of :func:`pid_block`."""
+        return {"Kp_pid": self.Kp, "Ki_pid": self.Ki, "Kd_pid": self.Kd,
+                "Tf_pid": self.Tf, "Tt_pid": self.Tt, "T_max": T_max}
+
+
+def pid_controller_ss(Kp, Ki, Kd, Tf):
+    """The PID's design model: :func:`pid_law` below the torque limit.
+
+    From ``(e_l, e_m)`` to ``T_m``, states ``(I, x_f)``. The tests check it
+    against ``control.linearize`` of :func:`pid_block`, the way the linear
+    plant is checked against the nonlinear one.
+    """
+    return ct.ss([[0, 0], [0, -1 / Tf]], [[-Ki, 0], [0, 1 / Tf]],
+                 [[1, Kd / Tf]], [[-Kp, -Kd / Tf]], inputs=["e_l", "e_m"],
+                 outputs=["T_m"], states=["I", "x_f"])
+
+
+def _pid_closed_A(Kp, Ki, Kd, Tf, K_s, nominal):
+    P = linear_plant({**nominal, "K_s": K_s})[[0, 2], 0]   # theta_l, theta_m
+    return ct.feedback(P, -pid_controller_ss(Kp, Ki, Kd, Tf), sign=-1).A
+
+
+def tune_pid(nominal=None, K_s_grid=ROBUST_K_S):
+    """The PID tuning rule (see the module notes).
+
+    Parameters
+    ----------
+    nominal : dict, optional
+        Nominal model (``*_n`` keys); its K_s is replaced by the grid's.
+    K_s_grid : sequence of float, optional
+        Shaft stiffnesses over which stability is required.
+
+    Returns
+    -------
+    PIDDesign
+    """
+    return _tune_pid(tuple(sorted((nominal or {}).items())),
+                     tuple(float(k) for k in K_s_grid))
+
+
+@functools.lru_cache(maxsize=32)
+def _tune_pid(nominal_items, K_s_grid):
+    return _pid_rule(dict(nominal_items), K_s_grid)
+
+
+def _pid_rule(nominal, K_s_grid):
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    Tf = 1.0 / (10.0 * w_r)
+
+    def worst(x):
+        Kp, Ki, Kd = np.exp(x)
+        return min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
+                   for k in K_s_grid)
+    # deterministic multi-start Nelder-Mead on log-gains
+    starts = [np.log([7.0, 12.0, 1.6]), np.log([3.0, 4.0, 1.0]),
+              np.log([15.0, 30.0, 3.0])]
+    best = min((scipy.optimize.minimize(lambda x: -worst(x), x0,
+                                        method="Nelder-Mead",
+                                        options={"xatol": 1e-8,
+                                                 "fatol": 1e-10,
+                                                 "maxiter": 4000})
+                for x0 in starts), key=lambda r: r.fun)
+    Kp, Ki, Kd = np.exp(best.x)
+    Tt = math.sqrt((Kp / Ki) * (Kd / Kp)) if Ki > 0 and Kp > 0 else Tf
+    poles = np.linalg.eigvals(_pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n))
+    return PIDDesign(Kp, Ki, Kd, Tf, Tt, -best.fun, poles)
+
+
+@dataclass(frozen=True)
+class RRCDesign:
+    """Result of :func:`tune_rrc`."""
+
+    H: float
+    K: float
+    K_P: float
+    K_I: float
+    K_pos: float
+    g: float
+    worst_degree: float
+    speed_poles: np.ndarray = field(repr=False)
+    nominal_poles: np.ndarray = field(repr=False)
+
+
+def rrc_speed_poles(H, K_P, K_I, nominal=None, K_s=None):
+    """Poles of the ideal-observer RRC speed loop (undamped plant).
+
+    Roots of ``s^4 + (K_P/J_m) s^3 + (omega_a^2 (1 + K R) + K_I/J_m) s^2 +
+    (K_P/J_m) omega_a^2 s + (K_I/J_m) omega_a^2`` with ``K = (H^2-1)/R``.
+    """
+    n = _nominal(nominal)
+    if K_s is not None:
+        n["K_s"] = K_s
+    J_m, R = n["J_m"], n["J_l"] / n["J_m"]
+    w_a2 = n["K_s"] / n["J_l"]
+    K = (H**2 - 1) / R
+    return np.roots([1, K_P / J_m, w_a2 * (1 + K * R) + K_I / J_m,
+                     K_P / J_m * w_a2, K_I / J_m * w_a2])
+
+
+def _check_H_g(H, g):
+    if not (isinstance(H, (int, float)) and math.isfinite(H) and H > 1):
+        raise ValueError(f"resonance ratio H = {H!r} must be a finite number "
+                         "> 1 (H = 1 is no torque feedback)")
+    if g is not None and not (isinstance(g, (int, float)) and
+                              math.isfinite(g) and g > 0):
+        raise ValueError(f"observer bandwidth g = {g!r} must be a finite "
+                         "number > 0 rad/s")
+
+
+def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
+    """The RRC loop's blocks, all but the plant (for analysis by hand)."""
+    n = _nominal(nominal)
+    d = design
+    K_pos = d.K_pos if K_pos is None else K_pos
+    g, J_m = d.g, n["J_m"]
+    dob = ct.ss([[-g]], [[g, g * g * J_m]], [[1.0]], [[0.0, -g * J_m]],
+                inputs=["T_m", "omega_m"], outputs=["T_sp_hat"],
+                states=["z"], name="dob")
+    position = ct.ss([], [], [], [[K_pos, -K_pos, 1.0]],
+                     inputs=["theta_ref", "theta_l", "omega_m_ff"],
+                     outputs=["omega_ref"], name="position")
+    # I-P: T_ref = K_I int(omega_ref - omega_m) - K_P (omega_m - omega_m_ff)
+    #              + T_ref_ff
+    speed = ct.ss([[0.0]], [[1.0, -1.0, 0.0, 0.0]], [[d.K_I]],
+                  [[0.0, -d.K_P, d.K_P, 1.0]],
+                  inputs=["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"],
+                  outputs=["T_ref"], states=["w_int"], name="speed")
+    ff_torque = ct.ss([], [], [], [[1.0, -(1.0 - d.K)]],
+                      inputs=["T_m_ff", "T_sp_ff"], outputs=["T_ref_ff"],
+                      name="rrc_ff")
+    torque = ct.ss([], [], [], [[1.0, 1.0 - d.K]],
+                   inputs=["T_ref", "T_sp_hat"], outputs=["T_m"],
+                   name="rrc_torque")
+    return [feedforward_block(nominal, feedforward), position, speed,
+            ff_torque, dob, torque,
+            ct.summing_junction(["theta_l", "-theta_ref"], "e_l",
+                                name="err_l")]
+
+
+def _rrc_closed_A(design, K_s, nominal, K_pos=None):
+    blocks = rrc_blocks(design, nominal=nominal, K_pos=K_pos)
+    n = _nominal(nominal)
+    P = linear_plant({**n, "K_s": K_s})
+    sys = ct.interconnect([P, *blocks], inplist=REFERENCE_OUTPUTS + ["T_L"],
+                          outlist=["theta_l"], check_unused=False)
+    return sys.A
+
+
+def tune_rrc(H=math.sqrt(5), g=None, nominal=None, K_s_grid=ROBUST_K_S):
+    """The RRC design rule (see the module notes).
+
+    Parameters
+    ----------
+    H : float, optional
+        Resonance ratio, > 1 (default sqrt 5: four-fold pole at -omega_a).
+    g : float, optional
+        Observer bandwidth in rad/s (default ``10 omega_r``).
+    nominal : dict, optional
+        Nominal model (``*_n`` keys).
+    K_s_grid : sequence of float, optional
+        Shaft stiffnesses over which ``K_pos`` must keep the loop stable.
+
+    Returns
+    -------
+    RRCDesign
+    """
+    _check_H_g(H, g)
+    return _tune_rrc(float(H), None if g is None else float(g),
+                     tuple(sorted((nominal or {}).items())),
+                     tuple(float(k) for k in K_s_grid))
+
+
+@functools.lru_cache(maxsize=32)
+def _tune_rrc(H, g, nominal_items, K_s_grid):
+    return _rrc_rule(H, g, dict(nominal_items), K_s_grid)
+
+
+def _rrc_rule(H, g, nominal, K_s_grid):
+    n = _nominal(nominal)
+    w_a, w_r = resonance_frequencies(n)
+    g = 10.0 * w_r if g is None else float(g)
+    R = n["J_l"] / n["J_m"]
+    K = (H**2 - 1) / R
+    # identical-radius placement (Hori 1999): all four speed-loop poles on
+    # the circle of radius omega_a; at H = sqrt 5 all at -omega_a
+    # the circle's radius is omega_a and both pole pairs get the damping
+    # ratio zeta = sqrt(H^2 - 1)/2 (zeta = 1 at H = sqrt 5)
+    K_I = n["J_m"] * w_a**2
+    K_P = 2.0 * n["J_m"] * w_a * math.sqrt(H**2 - 1.0)
+    base = RRCDesign(H, K, K_P, K_I, 0.0, g, 0.0, rrc_speed_poles(
+        H, K_P, K_I, nominal), np.zeros(0))
+
+    def worst(K_pos):
+        return min(stability_degree(_rrc_closed_A(base, k, nominal, K_pos))
+                   for k in K_s_grid)
+    res = scipy.optimize.minimize_scalar(lambda kp: -worst(kp),
+                                         bounds=(0.1, 2.0 * w_a),
+                                         method="bounded",
+                                         options={"xatol": 1e-8})
+    K_pos = float(res.x)
+    d = RRCDesign(H, K, K_P, K_I, K_pos, g, -float(res.fun),
+                  base.speed_poles, np.zeros(0))
+    poles = np.linalg.eigvals(_rrc_closed_A(d, n["K_s"], nominal))
+    return RRCDesign(H, K, K_P, K_I, K_pos, g, d.worst_degree,
+                     base.speed_poles, poles)
+
+
+# ----------------------------------------------------------------- loops
+def _outlist(blocks, names):
+    from .loops import _outlist as outlist
+    return outlist(blocks, names)
+
+
+def pid_blocks(design, *, nominal=None, feedforward=True, T_max=math.inf):
+    """The PID loop's blocks, all but the plant (for analysis by hand)."""
+    return [
+        feedforward_block(nominal, feedforward),
+        ct.summing_junction(["theta_l", "-theta_ref"], "e_l", name="err_l"),
+        ct.summing_junction(["theta_m", "-theta_m_ff"], "e_m", name="err_m"),
+        ct.ss([], [], [], [[1.0]], inputs=["T_m_ff"], outputs=["T_ff"],
+              name="torque_ff"),
+        pid_block(design.params(T_max)),
+    ]
+
+
+def pid_loop(design=None, *, feedforward=True, T_max=math.inf, nominal=None,
+             plant_block=None, name="pid_loop"):
+    """PID position loop around the two-mass plant.
+
+    Parameters
+    ----------
+    design : PIDDesign, optional
+        Default :func:`tune_pid` on the nominal model.
+    feedforward : bool, optional
+        Flatness feedforward (two-degree-of-freedom) on, or rigid only.
+    T_max : float, optional
+        Motor torque limit in N m (default none); activates anti-windup.
+    nominal : dict, optional
+        Nominal model (``*_n`` keys) used by design and feedforward.
+    plant_block : IO system, optional
+        Replacement plant (same signal names).
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
+        :data:`BASELINE_OUTPUTS`.
+    """
+    d = design if design is not None else tune_pid(nominal)
+    blocks = [plant_block if plant_block is not None else plant(),
+              *pid_blocks(d, nominal=nominal, feedforward=feedforward,
+                          T_max=T_max)]
+    inputs = REFERENCE_OUTPUTS + ["T_L"]
+    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=_outlist(blocks, BASELINE_OUTPUTS),
+                           outputs=BASELINE_OUTPUTS, check_unused=False,
+                           name=name)
+
+
+def rrc_loop(design=None, *, feedforward=True, nominal=None, plant_block=None,
+             name="rrc_loop", **design_kwargs):
+    """Resonance-ratio-control loop around the two-mass plant.
+
+    Parameters
+    ----------
+    design : RRCDesign, optional
+        Default :func:`tune_rrc` with ``design_kwargs`` (``H``, ``g``).
+    feedforward : bool, optional
+        Flatness feedforward on, or rigid (velocity) feedforward only.
+    nominal : dict, optional
+        Nominal model (``*_n`` keys).
+    plant_block : IO system, optional
+        Replacement plant.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
+        :data:`BASELINE_OUTPUTS` and ``T_sp_hat``.
+    """
+    d = design if design is not None else tune_rrc(nominal=nominal,
+                                                   **design_kwargs)
+    blocks = [plant_block if plant_block is not None else plant(),
+              *rrc_blocks(d, nominal=nominal, feedforward=feedforward)]
+    inputs = REFERENCE_OUTPUTS + ["T_L"]
+    outputs = BASELINE_OUTPUTS + ["T_sp_hat"]
+    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=_outlist(blocks, outputs), outputs=outputs,
+                           check_unused=False, name=name)
+
