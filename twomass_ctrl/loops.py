@@ -255,12 +255,10 @@ def close_loop(loop, *sources, name=None):
                 s_in, li = sub_input(j - n_sub_out)
                 terms.append((s_in.name, s_in.input_labels[li], row[j]))
         outlist.append(terms)
-    used = {label for label in loop.input_labels if label in provided}
-    ignored = [f"{src.name}.{label}" for label, (src, _) in provided.items()
-               if label not in used]
+    # the loop's own unused signals were the loop author's choice: no warning
     return ct.interconnect(
         [*subs, *sources], connections=connections, inplist=inplist,
-        ignore_outputs=ignored,
+        check_unused=False,
         inputs=ext_inputs, outlist=outlist, outputs=loop.output_labels,
         states=loop.state_labels, name=name, params=params)
 

@@ -1,0 +1,256 @@
+"""Linear baselines: design targets, analytic RRC truths, algebra, tracking."""
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl import analysis, baselines as bl
+from twomass_ctrl.plant import flatness_matrix
+
+from conftest import assert_poles_equal, signal
+
+J_M, J_L = 0.02, 0.165
+
+
+@pytest.fixture(scope="module")
+def pid_design():
+    return bl.tune_pid()
+
+
+@pytest.fixture(scope="module")
+def rrc_design():
+    return bl.tune_rrc()
+
+
+def _linearized_poles(loop):
+    lin = ct.linearize(loop, np.zeros(loop.nstates), np.zeros(loop.ninputs))
+    return np.linalg.eigvals(lin.A)
+
+
+def test_pid_design_model_is_the_block_linearized(pid_design):
+    d = pid_design
+    blk = bl.pid_block(d.params())
+    lin = ct.linearize(blk, [0, 0], [0, 0, 0])
+    ref = bl.pid_controller_ss(d.Kp, d.Ki, d.Kd, d.Tf)
+    # the law is linear below the limit: finite differences are exact up
+    # to round-off
+    for M, R in zip((lin.A, lin.B[:, :2], lin.C, lin.D[:, :2]),
+                    (ref.A, ref.B, ref.C, ref.D)):
+        np.testing.assert_allclose(M, R, rtol=1e-7, atol=1e-7)
+
+
+def test_pid_closed_loop_poles_are_the_design(pid_design):
+    loop = bl.pid_loop(pid_design)
+    # the interconnected loop (nonlinear PID block, plant block) linearized
+    # has exactly the poles the design computed on the nominal linear plant
+    assert_poles_equal(_linearized_poles(loop), pid_design.nominal_poles,
+                       rtol=1e-6)
+    assert pid_design.worst_degree > 3.0   # 3.84 1/s: tuning rule's optimum
+    # and the rule's own number: the worst stability degree over the grid
+    worst = min(bl.stability_degree(_linearized_poles_A(pid_design, k))
+                for k in bl.ROBUST_K_S)
+    np.testing.assert_allclose(worst, pid_design.worst_degree, rtol=1e-6)
+
+
+def _linearized_poles_A(design, K_s):
+    loop = bl.pid_loop(design, plant_block=tm.plant({"K_s": K_s}))
+    return ct.linearize(loop, np.zeros(loop.nstates),
+                        np.zeros(loop.ninputs)).A
+
+
+def test_rrc_closed_loop_poles_are_the_design(rrc_design):
+    assert_poles_equal(_linearized_poles(bl.rrc_loop(rrc_design)),
+                       rrc_design.nominal_poles, rtol=1e-6)
+
+
+def test_rrc_speed_loop_analytic_polynomial():
+    # ideal (very fast) observer, undamped plant: the I-P speed loop from
+    # omega_ref to omega_m has Hori's quartic; at H = sqrt 5 its roots are a
+    # four-fold -omega_a
+    undamped = {"B_m_n": 0.0, "B_l_n": 0.0}
+    H = math.sqrt(5)
+    d = bl.tune_rrc(H=H, g=1e6, nominal=undamped)
+    w_a = math.sqrt(30 / J_L)
+    np.testing.assert_allclose([d.K_I, d.K_P], [J_M * w_a**2, 4 * J_M * w_a],
+                               rtol=1e-12)
+    np.testing.assert_allclose(d.K, (H**2 - 1) / (J_L / J_M), rtol=1e-12)
+    blocks = [b for b in bl.rrc_blocks(d, nominal=undamped)
+              if b.name in ("speed", "dob", "rrc_torque")]
+    P = tm.linear_plant({"B_m": 0.0, "B_l": 0.0})
+    zero_ff = ct.ss([], [], [], np.zeros((2, 1)), inputs=["omega_ref"],
+                    outputs=["omega_m_ff", "T_ref_ff"], name="zero_ff")
+    sys = ct.interconnect([P, zero_ff, *blocks], inplist=["omega_ref"],
+                          outlist=["omega_m"], check_unused=False)
+    poles = sys.poles()
+    slow = poles[np.abs(poles) < 1e3]         # drop the observer pole (~-Kg)
+    # compare characteristic polynomials, not roots: a four-fold root moves
+    # by eps^(1/4) under a coefficient change eps (here ~omega_a/g = 1e-5)
+    J_m, w2, KR = J_M, w_a**2, d.K * J_L / J_M
+    quartic = [1, d.K_P / J_m, w2 * (1 + KR) + d.K_I / J_m,
+               d.K_P / J_m * w2, d.K_I / J_m * w2]
+    # s * quartic: the extra s is the load angle, unobservable from omega_m
+    np.testing.assert_allclose(np.poly(slow).real, np.append(quartic, 0.0),
+                               rtol=1e-4, atol=1e-6 * quartic[-1])
+    np.testing.assert_allclose(np.poly(bl.rrc_speed_poles(
+        H, d.K_P, d.K_I, nominal=undamped)).real, quartic, rtol=1e-9)
+    np.testing.assert_allclose(quartic, np.poly([-w_a] * 4), rtol=1e-12)
+
+
+@pytest.mark.parametrize("H", [1.5, math.sqrt(5), 3.0])
+def test_rrc_apparent_resonance(H):
+    # torque feedback alone (T_ref input, ideal observer): the motor acts as
+    # J_m/K and the resonance moves to omega_a sqrt(1 + K R) = H omega_a
+    undamped = {"B_m_n": 0.0, "B_l_n": 0.0}
+    d = bl.tune_rrc(H=H, g=1e6, nominal=undamped)
+    blocks = [b for b in bl.rrc_blocks(d, nominal=undamped)
+              if b.name in ("dob", "rrc_torque")]
+    P = tm.linear_plant({"B_m": 0.0, "B_l": 0.0})
+    sys = ct.interconnect([P, *blocks], inplist=["T_ref"],
+                          outlist=["omega_m"], check_unused=False)
+    poles = sys.poles()
+    w_a = math.sqrt(30 / J_L)
+    osc = poles[np.abs(poles.imag) > 1]
+    np.testing.assert_allclose(np.abs(osc.imag), H * w_a, rtol=1e-4)
+    np.testing.assert_allclose(
+        H * w_a, w_a * math.sqrt(1 + d.K * J_L / J_M), rtol=1e-12)
+
+
+def _speed_loop_poles(design):
+    blocks = [b for b in bl.rrc_blocks(design)
+              if b.name in ("speed", "dob", "rrc_torque")]
+    zero_ff = ct.ss([], [], [], np.zeros((2, 1)), inputs=["omega_ref"],
+                    outputs=["omega_m_ff", "T_ref_ff"], name="zero_ff")
+    sys = ct.interconnect([tm.linear_plant(), zero_ff, *blocks],
+                          inplist=["omega_ref"], outlist=["omega_m"],
+                          check_unused=False)
+    p = sys.poles()
+    return p[np.abs(p) > 1e-6]          # drop the unobservable load angle
+
+
+def test_slow_observer_destroys_the_placement():
+    # the four-fold root is fragile: even g = 10 omega_r spreads it (slowest
+    # speed-loop pole -7.7 1/s, measured); g = 15 rad/s, near omega_a, slows
+    # it to -3.1 1/s with a lightly damped pair
+    fast = _speed_loop_poles(bl.tune_rrc())
+    slow = _speed_loop_poles(bl.tune_rrc(g=15.0))
+    assert -slow.real.max() < 0.5 * -fast.real.max()
+    damping = lambda p: np.min(-p.real / np.abs(p))
+    assert damping(slow) < 0.5 and damping(fast) > 0.8
+
+
+@pytest.mark.parametrize("K_s", [21.0, 30.0, 39.0])
+def test_pid_loop_transfer_equals_series_algebra(pid_design, K_s):
+    d = pid_design
+    L = analysis.loop_transfer("pid", K_s, d)
+    P2 = tm.linear_plant({"K_s": K_s})[[0, 2], 0]        # theta_l, theta_m
+    C = bl.pid_controller_ss(d.Kp, d.Ki, d.Kd, d.Tf)
+    L_alg = -ct.series(P2, C)
+    w = np.logspace(-1, 3, 60)
+    np.testing.assert_allclose(L(1j * w), L_alg(1j * w), rtol=1e-6)
+    cl = ct.feedback(P2, -C)
+    assert_poles_equal(ct.feedback(L).poles(), cl.poles(), rtol=1e-6)
+
+
+@pytest.mark.parametrize("K_s", [21.0, 30.0, 39.0])
+def test_rrc_loop_transfer_equals_hand_algebra(rrc_design, K_s):
+    d = rrc_design
+    w = np.logspace(-1, 3, 60)
+    s = 1j * w
+    P = tm.linear_plant({"K_s": K_s})
+    P_l = P[0, 0](s)                                    # theta_l / T_m
+    P_w = P[3, 0](s)                                    # omega_m / T_m
+    # refs zero: omega_ref = -K_pos theta_l; T_ref = K_I/s (omega_ref -
+    # omega_m) - K_P omega_m; T_sp_hat = g/(s+g) (T_m - J_m s omega_m);
+    # T_m = T_ref + (1-K) T_sp_hat, solved for T_m per unit plant input
+    G = d.g / (s + d.g)
+    T_ref = d.K_I / s * (-d.K_pos * P_l - P_w) - d.K_P * P_w
+    T_m = (T_ref - (1 - d.K) * G * J_M * s * P_w) / (1 - (1 - d.K) * G)
+    L = analysis.loop_transfer("rrc", K_s, d)
+    np.testing.assert_allclose(L(s), -T_m, rtol=1e-6)
+
+
+@pytest.mark.parametrize("controller", ["pid", "rrc"])
+def test_stable_over_the_whole_range(controller):
+    res = analysis.analyse_baseline(controller, np.linspace(21, 39, 13))
+    assert all(r.stable for r in res)
+    # margins the design leaves (measured: PID 9 dB up / 13.7 dB down and
+    # 36 deg at K_s = 21; RRC 20 dB down, 65 deg)
+    assert all(r.phase_margin > 30 for r in res)
+    assert all(min(r.gain_margins_db) > 6 for r in res)
+
+
+@pytest.fixture(scope="module")
+def baseline_loops(pid_design, rrc_design):
+    return {(c, ff): (bl.pid_loop(pid_design, feedforward=ff) if c == "pid"
+                      else bl.rrc_loop(rrc_design, feedforward=ff))
+            for c in ("pid", "rrc") for ff in (True, False)}
+
+
+# max |e_l| over t >= 2 s, worst of K_s = 21, 30, 39 (measured PID / RRC):
+# sine with feedforward 0.171 / 0.155, without 1.46 / 1.20 (the feedback
+# alone, ~7 rad/s crossover, cannot follow 1 Hz); smooth staircase 0.116 /
+# 0.103 and 0.461 / 0.426. The load torque, which no baseline feeds
+# forward, dominates what the feedforward leaves.
+BOUNDS = {("ks22", True): 0.25, ("ks22", False): 2.0,
+          ("piecewise-smooth", True): 0.2, ("piecewise-smooth", False): 0.7}
+
+
+@pytest.mark.parametrize("controller", ["pid", "rrc"])
+@pytest.mark.parametrize("scenario_name, ff", list(BOUNDS))
+def test_tracking_bounds(baseline_loops, controller, scenario_name, ff):
+    loop = baseline_loops[(controller, ff)]
+    for K_s in (21.0, 30.0, 39.0):
+        r = tm.simulate(loop, scenario_name, params={"K_s": K_s})
+        e = signal(r, "e_l")
+        assert np.abs(e[r.time >= 2]).max() < BOUNDS[(scenario_name, ff)]
+        assert np.all(np.isfinite(signal(r, "T_m")))
+
+
+@pytest.mark.parametrize("controller", ["pid", "rrc"])
+def test_feedforward_is_exact_on_the_nominal_plant(baseline_loops,
+                                                   controller):
+    # start on the nominal trajectory (flatness), K_s = K_s_n, no load:
+    # the feedback has nothing to correct; the error stays at the solver's
+    # tolerance level (rtol 1e-8 here)
+    loop = baseline_loops[(controller, True)]
+    w = 2 * np.pi
+    ref0 = np.array([0, w, 0, -w**3, 0])          # sin(2 pi t) at t = 0
+    th_m, om_m, _, _ = flatness_matrix(30.0, J_M, J_L, 0.002, 0.007) @ ref0
+    x0 = {"plant_theta_l": 0.0, "plant_omega_l": w, "plant_theta_m": th_m,
+          "plant_omega_m": om_m}
+    # (the RRC's observer and its feedforward copy both start at zero: they
+    # see the same signals on the nominal trajectory)
+    sc = tm.scenario("ks22", K_s=30.0, x0=x0, params={"T_L_amplitude": 0.0})
+    r = tm.simulate(loop, sc, rtol=1e-8, atol=1e-10)
+    assert np.abs(signal(r, "e_l")).max() < 1e-6
+
+
+def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
+    # a staircase with a 0.3 N m limit: the torque saturates; with
+    # back-calculation the integrator does not wind up, so the load settles
+    # on each level
+    limited = bl.pid_loop(pid_design, T_max=0.3)
+    r = tm.simulate(limited, "piecewise-smooth")
+    T_m = signal(r, "T_m")
+    assert np.abs(T_m).max() <= 0.3 + 1e-12
+    assert np.abs(T_m).max() > 0.299          # the limit is reached
+    T, e = r.time, signal(r, "e_l")
+    assert np.all(np.isfinite(e))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: bl.tune_rrc(H=1.0), r"resonance ratio H = 1.0 must be .* > 1"),
+    (lambda: bl.tune_rrc(H=0.5), r"H = 0.5"),
+    (lambda: bl.tune_rrc(g=0.0), r"observer bandwidth g = 0.0 must be"),
+    (lambda: bl.tune_rrc(g=-5.0), r"g = -5.0"),
+    (lambda: bl.pid_block({**bl.tune_pid().params(), "Kp_pid": -1.0}),
+     r"'Kp_pid' = -1 is out of range"),
+    (lambda: bl.pid_loop(T_max=0.0), r"'T_max' = 0 is out of range"),
+    (lambda: analysis.loop_transfer("lqr"), r"controller='lqr'"),
+])
+def test_bad_design_inputs(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
