@@ -221,8 +221,10 @@ def test_feedforward_is_exact_on_the_nominal_plant(baseline_loops,
     th_m, om_m, _, _ = flatness_matrix(30.0, J_M, J_L, 0.002, 0.007) @ ref0
     x0 = {"plant_theta_l": 0.0, "plant_omega_l": w, "plant_theta_m": th_m,
           "plant_omega_m": om_m}
-    # (the RRC's observer and its feedforward copy both start at zero: they
-    # see the same signals on the nominal trajectory)
+    if controller == "rrc":
+        # the observer starts consistent, T_sp_hat(0) = 0 like its
+        # feedforward model's: z = T_sp_hat + g J_m omega_m
+        x0["dob_z"] = bl.tune_rrc().g * J_M * om_m
     sc = tm.scenario("ks22", K_s=30.0, x0=x0, params={"T_L_amplitude": 0.0})
     r = tm.simulate(loop, sc, rtol=1e-8, atol=1e-10)
     assert np.abs(signal(r, "e_l")).max() < 1e-6

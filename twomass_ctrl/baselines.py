@@ -43,11 +43,12 @@ RRC (``rrc_loop``), after Hori, Iseki and Sugiura (IEEE TIE 46(2), 1999)
     ``omega_ref = omega_m_ff + K_pos (theta_ref - theta_l)`` (velocity
     feedforward), with ``K_pos`` maximising the same worst-case stability
     degree as the PID (:func:`tune_rrc`). The feedforward torque is
-    ``T_ref_ff = T_m_ff - (1 - K) T_sp_hat_ff``, with ``T_sp_hat_ff`` a copy
-    of the observer driven by ``T_m_ff`` and ``omega_m_ff``, so the torque
-    feedback returns exactly ``T_m_ff`` on the nominal trajectory (the
-    observer lags ``T_sp`` and also sees ``B_m omega_m``; feeding ``T_sp_ff``
-    itself would leave a 1e-2 rad error). Observer bandwidth ``g``
+    ``T_ref_ff = T_m_ff - (1 - K) T_sp_hat_ff``, with ``T_sp_hat_ff =
+    g/(s + g) (T_sp_ff + B_m omega_m_ff)`` what the observer reports on the
+    nominal trajectory, so the torque feedback returns exactly ``T_m_ff``
+    there (the observer lags ``T_sp`` and lumps in ``B_m omega_m``; feeding
+    ``T_sp_ff`` itself leaves a 1e-2 rad error). Both filters start at zero,
+    as the observer does at rest. Observer bandwidth ``g``
     defaults to ``10 omega_r``; a slow observer (``g`` near ``omega_a``)
     destroys the placement (see :func:`rrc_speed_poles`).
 """
@@ -315,12 +316,9 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
     d = design
     K_pos = d.K_pos if K_pos is None else K_pos
     g, J_m = d.g, n["J_m"]
-
-    def observer(inputs, output, name):
-        return ct.ss([[-g]], [[g, g * g * J_m]], [[1.0]], [[0.0, -g * J_m]],
-                     inputs=inputs, outputs=[output], states=["z"],
-                     name=name)
-    dob = observer(["T_m", "omega_m"], "T_sp_hat", "dob")
+    dob = ct.ss([[-g]], [[g, g * g * J_m]], [[1.0]], [[0.0, -g * J_m]],
+                inputs=["T_m", "omega_m"], outputs=["T_sp_hat"],
+                states=["z"], name="dob")
     position = ct.ss([], [], [], [[K_pos, -K_pos, 1.0]],
                      inputs=["theta_ref", "theta_l", "omega_m_ff"],
                      outputs=["omega_ref"], name="position")
@@ -330,12 +328,16 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
                   [[0.0, -d.K_P, d.K_P, 1.0]],
                   inputs=["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"],
                   outputs=["T_ref"], states=["w_int"], name="speed")
-    # the observer's answer to the nominal signals (it lags T_sp and also
-    # sees B_m omega_m), so T_m = T_m_ff exactly on the nominal trajectory
+    # the observer's answer to the nominal signals, so T_m = T_m_ff exactly
+    # on the nominal trajectory: its estimate obeys T_sp_hat' = g (T_m -
+    # J_m omega_m' - T_sp_hat), and on the trajectory T_m - J_m omega_m' =
+    # T_sp + B_m omega_m (it lags T_sp and lumps in the friction)
     extra = []
     if feedforward:
-        extra.append(observer(["T_m_ff", "omega_m_ff"], "T_sp_hat_ff",
-                              "dob_ff"))
+        extra.append(ct.ss([[-g]], [[g, g * n["B_m"]]], [[1.0]], [[0.0, 0.0]],
+                           inputs=["T_sp_ff", "omega_m_ff"],
+                           outputs=["T_sp_hat_ff"], states=["z"],
+                           name="dob_ff"))
         ff_torque = ct.ss([], [], [], [[1.0, -(1.0 - d.K)]],
                           inputs=["T_m_ff", "T_sp_hat_ff"],
                           outputs=["T_ref_ff"], name="rrc_ff")

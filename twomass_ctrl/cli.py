@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "write_csv"]
+__all__ = ["main", "make_loop", "write_csv"]
 
 
 class UsageError(Exception):
@@ -104,8 +104,13 @@ def _parser():
     p.add_argument("--scenario", default="ks22", metavar="NAME",
                    help=f"one of {', '.join(scenario_names())} "
                    "(default ks22)")
+    p.add_argument("--controller", choices=["smc", "pid", "rrc"],
+                   default="smc", help="the paper's SMC (default), or a "
+                   "linear baseline: PID or resonance-ratio control")
     p.add_argument("--gains", default="paper", metavar="PRESET",
                    help="SMC gain preset (default paper: Table 3)")
+    p.add_argument("--feedforward", choices=["on", "off"], default="on",
+                   help="baselines' flatness feedforward (default on)")
     _add_run_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
@@ -114,7 +119,6 @@ def _parser():
 
 def _simulate(args):
     from .engine import simulate
-    from .loops import smc_loop
     from .scenarios import scenario
     _check_writable_file(args.csv)
     overrides = {}
@@ -123,7 +127,8 @@ def _simulate(args):
     if args.K_s is not None:
         overrides["K_s"] = args.K_s
     sc = scenario(args.scenario, **overrides)
-    loop = smc_loop(args.gains)
+    loop = make_loop(args.controller, gains=args.gains,
+                     feedforward=args.feedforward == "on")
     start = time.perf_counter()
     resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
                     atol=args.atol, method=args.method)
@@ -132,6 +137,20 @@ def _simulate(args):
     print(f"{sc.name}: {resp.time.size} points x {len(resp.output_labels)} "
           f"signals -> {args.csv} ({wall:.2f} s)")
     return 0
+
+
+def make_loop(controller, gains="paper", feedforward=True):
+    """The loop of a controller name: ``'smc'``, ``'pid'`` or ``'rrc'``."""
+    from .baselines import pid_loop, rrc_loop
+    from .loops import smc_loop
+    if controller == "smc":
+        return smc_loop(gains)
+    if controller == "pid":
+        return pid_loop(feedforward=feedforward)
+    if controller == "rrc":
+        return rrc_loop(feedforward=feedforward)
+    raise ValueError(f"unknown controller {controller!r}; choose smc, pid "
+                     "or rrc")
 
 
 def main(argv=None):

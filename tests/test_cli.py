@@ -1,0 +1,88 @@
+"""The twomass-ctrl command: CSV output and user mistakes."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.cli import main
+
+from conftest import signal
+
+
+def test_simulate_writes_every_signal(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--scenario", "ks26", "--t-final", "0.2",
+                 "--csv", str(out)]) == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert header == ["time", *tm.SMC_OUTPUTS]
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape == (201, 1 + len(tm.SMC_OUTPUTS))
+    ref = tm.simulate(tm.smc_loop(), tm.scenario("ks26", t_final=0.2))
+    # CSV keeps 10 significant digits
+    np.testing.assert_allclose(data[:, header.index("theta_l")],
+                               signal(ref, "theta_l"), rtol=1e-9, atol=1e-12)
+    assert "ks26: 201 points" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("controller, extra", [
+    ("pid", ["T_m", "e_l", "T_sp"]), ("rrc", ["T_sp_hat"])])
+def test_simulate_baselines(tmp_path, controller, extra):
+    out = tmp_path / "b.csv"
+    assert main(["simulate", "--controller", controller, "--scenario",
+                 "piecewise", "--t-final", "0.6", "--K-s", "25",
+                 "--feedforward", "off", "--csv", str(out)]) == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[:2] == ["time", "theta_l"] and set(extra) <= set(header)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenario", "ks99"], "unknown scenario 'ks99'"),
+    (["--K-s", "-3"], "argument --K-s: -3 must be a finite number > 0"),
+    (["--K-s", "abc"], "argument --K-s: 'abc' is not a number"),
+    (["--t-final", "0"], "argument --t-final: 0 must be"),
+    (["--gains", "best"], "unknown gain preset 'best'"),
+    (["--method", "Euler"], "method='Euler'"),
+    (["--rtol", "5"], "rtol = 5.0 must lie in (0, 1)"),
+])
+def test_bad_options_exit_2_without_traceback(tmp_path, capsys, argv,
+                                              message):
+    out = tmp_path / "x.csv"
+    assert _exit_code(["simulate", *argv, "--csv", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def _exit_code(argv):
+    """main()'s status, whether argparse exits or main returns."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+def test_unwritable_csv_and_existing_file_kept(tmp_path, capsys):
+    assert main(["simulate", "--csv", str(tmp_path / "no" / "x.csv")]) == 2
+    assert "folder" in capsys.readouterr().err
+    assert main(["simulate", "--csv", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    keep = tmp_path / "keep.csv"
+    keep.write_text("precious\n")
+    assert main(["simulate", "--scenario", "nope", "--csv", str(keep)]) == 2
+    assert keep.read_text() == "precious\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.csv"]
+
+
+def test_entry_point_help():
+    res = subprocess.run([sys.executable, "-m", "twomass_ctrl", "simulate",
+                          "--help"], capture_output=True, text=True,
+                         check=True)
+    for opt in ("--scenario", "--K-s", "--t-final", "--gains", "--rtol",
+                "--atol", "--engine", "--controller", "--csv"):
+        assert opt in res.stdout
+    res = subprocess.run([sys.executable, "-m", "twomass_ctrl"],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "simulate" in res.stdout
