@@ -61,7 +61,13 @@ def test_lower_law_eq_20_28(smoothing):
     expected = ((u_mn + u_ms) / B2N, s, e)
     np.testing.assert_allclose(
         lower_law(x1, x3, x4, ul, uld, uldd, C1N, C2N, C3N, B2N, lam, q, 0.0,
-                  450.0, 450.0, tm.SMOOTHING[smoothing]), expected, rtol=1e-13)
+                  450.0, 450.0, tm.SMOOTHING[smoothing], np.inf), expected,
+        rtol=1e-13)
+    # an actuator limit clips the torque and nothing else
+    clipped = lower_law(x1, x3, x4, ul, uld, uldd, C1N, C2N, C3N, B2N, lam,
+                        q, 0.0, 450.0, 450.0, tm.SMOOTHING[smoothing], 0.5)
+    assert clipped[0] == np.clip(expected[0], -0.5, 0.5)
+    assert clipped[1:] == pytest.approx(expected[1:], rel=1e-13)
     blk = tm.lower_smc(smoothing=smoothing)
     np.testing.assert_allclose(
         blk.output(0.0, [], [x1, x3, x4, ul, uld, uldd]), expected,

@@ -59,15 +59,15 @@ def write_csv(path, resp):
         raise
 
 
-def _check_writable_file(path):
+def _check_writable_file(path, option="--csv"):
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
-        raise UsageError(f"--csv {path}: is a directory; give a file name")
+        raise UsageError(f"{option} {path}: is a directory; give a file name")
     if not folder.is_dir():
-        raise UsageError(f"--csv {path}: folder {folder} does not exist")
+        raise UsageError(f"{option} {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
-        raise UsageError(f"--csv {path}: folder {folder} is not writable")
+        raise UsageError(f"{option} {path}: folder {folder} is not writable")
 
 
 def _add_run_options(p):
@@ -95,7 +95,8 @@ def _parser():
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
         description="Back-stepping sliding-mode control of a two-mass "
-        "drive: simulate the paper's scenarios.")
+        "drive: simulate the paper's scenarios, reproduce its figures and "
+        "claims, tune gains.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("simulate", help="simulate one scenario, write a CSV",
                        description="Simulate one scenario and write every "
@@ -114,7 +115,112 @@ def _parser():
     _add_run_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
+    p = sub.add_parser(
+        "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
+        description="Simulate the paper's scenarios with Table 3's gains, "
+        "write Figs. 4-16 (PNG and SVG) and the claims table (claims.md, "
+        "claims.json), also measured with the tuned preset.")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (created if missing)")
+    p.add_argument("--presets", default="paper,tuned", metavar="LIST",
+                   help="gain presets for the claims table (default "
+                   "paper,tuned)")
+    p.add_argument("--sign-horizon", type=_positive_float, default=1.0,
+                   metavar="SECONDS", help="horizon of the bare-sign "
+                   "chattering comparison (default 1 s)")
+    p = sub.add_parser(
+        "tune", help="worst-case gain search over the K_s range",
+        description="Seeded (1+1)-ES on the SMC gains minimising the worst "
+        "settling time of |e_l| <= 2e-4 rad over K_s in [21, 39] (7 values, "
+        "ends included) on the paper's sine and load torque.")
+    p.add_argument("--budget", type=int, default=60,
+                   help="candidate evaluations (default 60)")
+    p.add_argument("--seed", type=int, default=1, help="random seed")
+    p.add_argument("--start", default="paper", metavar="PRESET",
+                   help="starting gain preset (default paper)")
+    p.add_argument("--T-max", dest="T_max", type=_positive_float,
+                   default=float("inf"), metavar="NM",
+                   help="motor torque limit in the loop (default none)")
+    p.add_argument("--horizon", type=_positive_float, default=2.0,
+                   metavar="SECONDS", help="simulated time per candidate")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the result (gains, evaluation, history)")
+    p = sub.add_parser(
+        "reaching", help="check the reaching condition Eq. (27) along runs",
+        description="Simulate a gain preset over K_s values and report "
+        "whether k_m > |delta_m| (Eq. 27) holds along each run.")
+    p.add_argument("--gains", default="paper", metavar="PRESET")
+    p.add_argument("--K-s", dest="K_s", default="21,30,39", metavar="LIST",
+                   help="comma-separated true stiffnesses (default "
+                   "21,30,39)")
     return parser
+
+
+def _float_list(text, option):
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"{option} {text!r}: give comma-separated "
+                         "numbers") from None
+    if not values or any(not np.isfinite(v) or v <= 0 for v in values):
+        raise UsageError(f"{option} {text!r}: every value must be a finite "
+                         "number > 0")
+    return values
+
+
+def _reproduce(args):
+    from .reproduce import claims_markdown, reproduce
+    start = time.perf_counter()
+    rep = reproduce(args.out, presets=[p.strip() for p in
+                                       args.presets.split(",") if p.strip()],
+                    sign_horizon=args.sign_horizon,
+                    progress=lambda msg: print(f"  simulating {msg}"))
+    print(claims_markdown(rep.claims))
+    n = sum(len(paths) for paths, _ in rep.figures.values())
+    print(f"{n} figure files, claims.md and claims.json in {args.out} "
+          f"({time.perf_counter() - start:.1f} s)")
+    return 0
+
+
+def _tune(args):
+    from .tuning import search
+    if args.budget < 0:
+        raise UsageError(f"--budget {args.budget}: must be >= 0")
+    if args.json:
+        _check_writable_file(args.json, "--json")
+    start = time.perf_counter()
+    res = search(budget=args.budget, seed=args.seed, start=args.start,
+                 T_max=args.T_max, horizon=args.horizon,
+                 progress=lambda i, best: print(
+                     f"  {i:4d}/{args.budget}: worst settling {best:.4f} s"))
+    ev = res.evaluation
+    print(f"worst-case settling time {ev.worst:.4f} s "
+          f"(peak |T_m| {ev.peak_torque:.1f} N m, "
+          f"{time.perf_counter() - start:.0f} s)")
+    for k, v in sorted(res.gains.items()):
+        print(f"  {k:9s} = {v:.6g}")
+    if args.json:
+        _write_text(args.json, res.to_json())
+    return 0
+
+
+def _reaching(args):
+    from .tuning import reaching_check
+    ks = _float_list(args.K_s, "--K-s")
+    for r in reaching_check(args.gains, ks):
+        print(f"K_s = {r.K_s:g}: Eq. (27) {'holds' if r.holds else 'FAILS'}"
+              f"; min(k_m - |delta_m|) = {r.min_margin:.4g} rad/s^2, "
+              f"min k_m/|delta_m| = {r.min_ratio:.4g}")
+    return 0
+
+
+def _write_text(path, text):
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
+                               prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
 
 
 def _simulate(args):
@@ -162,7 +268,8 @@ def main(argv=None):
         parser.print_help()
         return 2
     try:
-        return {"simulate": _simulate}[args.command](args)
+        return {"simulate": _simulate, "reproduce": _reproduce,
+                "tune": _tune, "reaching": _reaching}[args.command](args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -569,7 +569,8 @@ def _cyrk():
     return ns, find_ode_method_int
 
 
-def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol):
+def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,
+                      max_steps=0):
     ns, method_int = _cyrk()
     t_eval = np.ascontiguousarray(np.unique(np.concatenate((grid, [b]))))
     y0 = np.ascontiguousarray(x, dtype=float)
@@ -577,8 +578,8 @@ def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol):
     rt, at = np.array([rtol]), np.array([atol])
     ptr = ns.c_numba_cysolve_ivp(
         flat.module.rhs_c.address, float(a), float(b), y0.ctypes.data,
-        y0.size, method_int(method), 0, 0, p.ctypes.data, p.size * 8, 0,
-        2000, False, t_eval.ctypes.data, t_eval.size, None, None, 0,
+        y0.size, method_int(method), 0, 0, p.ctypes.data, p.size * 8,
+        int(max_steps), 2000, False, t_eval.ctypes.data, t_eval.size, None, None, 0,
         rt.ctypes.data, 1, at.ctypes.data, 1, ns.MAX_SIZE, 0.0, True)
     try:
         ok = ns.c_get_success(ptr)
@@ -645,7 +646,8 @@ class _Runner:
             self.flat = closed if isinstance(closed, FlatSystem) else \
                 flatten(closed)
 
-    def __call__(self, scenario, params, x0, rtol, atol, method):
+    def __call__(self, scenario, params, x0, rtol, atol, method,
+                 max_steps=None):
         closed = self.closed
         # a scenario's true-plant keys do not apply to a loop without the
         # plant (a test rig, a bare filter); anything else must exist
@@ -661,7 +663,8 @@ class _Runner:
         for a, b, grid in _segments(T, self.breaks):
             if self.engine == "compiled":
                 Xk, Yk, x = _compiled_segment(self.flat, a, b, grid, x, p,
-                                              method, rtol, atol)
+                                              method, rtol, atol,
+                                              max_steps or 0)
             else:
                 Xk, Yk, x = _python_segment(closed, a, b, grid, x,
                                             run_params, method, rtol, atol)
@@ -696,7 +699,8 @@ def _tolerances(rtol, atol, method):
 
 
 def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
-             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD):
+             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
+             max_steps=None):
     """Simulate a loop on a scenario.
 
     Parameters
@@ -724,6 +728,10 @@ def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
     method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
         Integration method, the same algorithm on both engines (scipy's and
         CyRK's implementations); see :data:`DEFAULT_METHOD`.
+    max_steps : int, optional
+        Compiled engine only: give up (``SimulationError``) after this many
+        solver steps in one segment, e.g. to bound the cost of a candidate
+        in a search. Default: no limit.
 
     Returns
     -------
@@ -737,8 +745,18 @@ def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
     """
     scenario = _as_scenario(scenario)
     _tolerances(rtol, atol, method)
-    return _runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
-                                           method)
+    runner = _runner(loop, scenario, engine)
+    _check_max_steps(max_steps, runner.engine)
+    return runner(scenario, params, x0, rtol, atol, method, max_steps)
+
+
+def _check_max_steps(max_steps, engine):
+    if max_steps is None:
+        return
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps = {max_steps!r} must be an integer > 0")
+    if engine != "compiled":
+        raise ValueError("max_steps applies to the compiled engine only")
 
 
 _RUNNERS = weakref.WeakKeyDictionary()
@@ -762,7 +780,7 @@ def _runner(loop, scenario, engine):
 
 def simulate_batch(loop, scenario, params_list, *, workers=None,
                    rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
-                   method=DEFAULT_METHOD, errors="raise"):
+                   method=DEFAULT_METHOD, errors="raise", max_steps=None):
     """Simulate one loop over many parameter sets on the compiled engine.
 
     Parameters
@@ -778,6 +796,8 @@ def simulate_batch(loop, scenario, params_list, *, workers=None,
     errors : {'raise', 'return'}, optional
         On a failed run, raise its :class:`SimulationError`, or put the
         exception in its place in the result list.
+    max_steps : int, optional
+        Step limit per segment (see :func:`simulate`).
 
     Returns
     -------
@@ -789,11 +809,13 @@ def simulate_batch(loop, scenario, params_list, *, workers=None,
     if errors not in ("raise", "return"):
         raise ValueError(f"errors={errors!r}; choose 'raise' or 'return'")
     runner = _runner(loop, scenario, "compiled")
+    _check_max_steps(max_steps, "compiled")
     workers = workers or os.cpu_count() or 1
 
     def one(params):
         try:
-            return runner(scenario, params, None, rtol, atol, method)
+            return runner(scenario, params, None, rtol, atol, method,
+                          max_steps)
         except SimulationError as err:
             if errors == "raise":
                 raise

@@ -123,7 +123,8 @@ def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
         upper if upper is not None else upper_smc(
             {**nom, **_pick(g, ("k_l", "lambda_l"))}),
         lower if lower is not None else lower_smc(
-            {**nom, **_pick(g, ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3"))},
+            {**nom, **_pick(g, ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3",
+                                "T_max"))},
             smoothing=smoothing),
         estimator if estimator is not None else smpe(
             {**nom, **_pick(g, ("k_o1", "gamma_1", "tau_1"))}),

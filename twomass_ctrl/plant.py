@@ -26,7 +26,7 @@ from ._blocks import BlockSystem, Kernel, check_params, nonnegative, positive
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
     "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
-    "load_perturbation", "flatness_matrix", "plant", "linear_plant",
+    "load_perturbation", "motor_perturbation", "flatness_matrix", "plant", "linear_plant",
     "perturbation_block", "resonance_frequencies",
 ]
 
@@ -100,6 +100,30 @@ def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
     d = -T_L / J_l
     return (a1 - a1n) * theta_l + (a2 - a2n) * omega_l \
         + (b1 - b1n) * theta_m + d
+
+
+def motor_perturbation(theta_l, theta_m, omega_m, T_m, true, nominal):
+    """True lumped perturbation of the lower subsystem, Eq. (10)-(11).
+
+    ``delta_m = omega_m' - (c1n x1 + c2n x3 + c3n x4 + b2n u)``; with only
+    K_s uncertain this is Eq. (11), ``Delta c1 x1 + Delta c2 x3``.
+
+    Parameters
+    ----------
+    theta_l, theta_m, omega_m, T_m : float or ndarray
+        States and torque (arrays: a whole response).
+    true, nominal : dict
+        True plant (``K_s`` ...) and nominal model (``K_s`` ... or
+        ``K_s_n`` ...) parameters.
+    """
+    def coeffs(p, suffix):
+        return model_coefficients(*(p[k + suffix] for k in PLANT_PARAMS))
+    nominal = {k + "_n": v for k, v in nominal.items()} if "K_s" in nominal \
+        else nominal
+    _, _, _, c1, c2, c3, b2 = coeffs(true, "")
+    _, _, _, c1n, c2n, c3n, b2n = coeffs(nominal, "_n")
+    return (c1 - c1n) * theta_l + (c2 - c2n) * theta_m \
+        + (c3 - c3n) * omega_m + (b2 - b2n) * T_m
 
 
 def flatness_matrix(K_s, J_m, J_l, B_m, B_l):

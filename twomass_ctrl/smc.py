@@ -14,16 +14,18 @@ import math
 import numpy as np
 from numba import njit
 
-from ._blocks import BlockSystem, Kernel, check_params, nonnegative, positive
+from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, \
+    nonnegative, positive
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 
 __all__ = ["SMC_GAINS", "SMC_SPECS", "SMOOTHING", "switching", "upper_law",
            "lower_law", "upper_smc", "lower_smc"]
 
 #: Table 3 and Section V of the paper. ``k_m = k_m0 + k_m1 |x1| + k_m3 |x3|``
-#: (Section V: ``450 |x1| + 450 |x3|``).
+#: (Section V: ``450 |x1| + 450 |x3|``). ``T_max`` is an actuator limit on
+#: ``T_m`` (the paper has none).
 SMC_GAINS = {"k_l": 1.0, "lambda_l": 25.0, "lambda_m": 25.0, "q_m": 34.0,
-             "k_m0": 0.0, "k_m1": 450.0, "k_m3": 450.0}
+             "k_m0": 0.0, "k_m1": 450.0, "k_m3": 450.0, "T_max": math.inf}
 
 SMC_SPECS = {
     "k_l": positive("1/s", "upper reaching gain k_l"),
@@ -35,6 +37,8 @@ SMC_SPECS = {
                         "k_m1"),
     "k_m3": nonnegative("1/s^2", "theta_m coefficient of the switching gain "
                         "k_m3"),
+    "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
+                       "motor torque limit T_max (inf: none)"),
 }
 
 #: Approximations of sgn(s) selectable in the lower block.
@@ -76,10 +80,11 @@ def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
 
 @njit(cache=True)
 def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
-              c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, kind):
+              c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, kind, T_max):
     """Lower-subsystem SMC, Eq. (20)-(28), with ``lambda_2 = lambda_m``.
 
-    Returns ``(T_m, s_m, e_m)``.
+    The torque is clipped to ``+-T_max`` (an actuator limit, not in the
+    paper). Returns ``(T_m, s_m, e_m)``.
     """
     e_m = theta_m - u_l                                       # Eq. (21)
     e_m_dot = omega_m - u_l_dot
@@ -88,7 +93,8 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
             - lambda_m * e_m_dot)                             # Eq. (23)
     k_m = k_m0 + k_m1 * abs(theta_l) + k_m3 * abs(theta_m)   # Section V
     u_ms = -k_m * switching(s_m, q_m, kind)                  # Eq. (24), (28)
-    return (u_mn + u_ms) / b2n, s_m, e_m                      # Eq. (22)
+    T_m = (u_mn + u_ms) / b2n                                 # Eq. (22)
+    return min(T_max, max(-T_max, T_m)), s_m, e_m
 
 
 @njit(cache=True)
@@ -105,7 +111,7 @@ def _lower_output(t, x, u, p, y):
                                                      p[4])
     y[0], y[1], y[2] = lower_law(u[0], u[1], u[2], u[3], u[4], u[5],
                                  c1n, c2n, c3n, b2n, p[5], p[6], p[7], p[8],
-                                 p[9], int(p[10]))
+                                 p[9], int(p[11]), p[10])
 
 
 _NOMINAL_KEYS = tuple(NOMINAL_PARAMS)
@@ -164,7 +170,7 @@ def lower_smc(params=None, smoothing="atan", name="lower_smc"):
     ----------
     params : dict, optional
         Overrides of the nominal model (``*_n`` keys) and of ``lambda_m``,
-        ``q_m``, ``k_m0``, ``k_m1``, ``k_m3``.
+        ``q_m``, ``k_m0``, ``k_m1``, ``k_m3``, ``T_max``.
     smoothing : {'atan', 'tanh', 'sat', 'sign'}, optional
         Replacement of ``sgn(s_m)``: the paper's arctan (Eq. 28, default),
         ``tanh(q_m s)``, a boundary layer ``sat(q_m s)``, or the bare sign.
@@ -194,7 +200,7 @@ def lower_smc(params=None, smoothing="atan", name="lower_smc"):
         raise ValueError(f"smoothing={smoothing!r} is not known; choose one "
                          f"of {', '.join(SMOOTHING)}")
     return _block(_lower_output,
-                  ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3"), params,
+                  ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3", "T_max"), params,
                   (SMOOTHING[smoothing],), name,
                   ["theta_l", "theta_m", "omega_m", "u_l", "u_l_dot_hat",
                    "u_l_ddot_hat"],

@@ -1,0 +1,211 @@
+"""Performance measures of a response, one function each.
+
+Every function takes plain arrays (time and a signal) so it applies to any
+``control.TimeResponseData`` (``resp.time``, ``resp.outputs[i]``) or to any
+other source; :func:`signal` picks a named output. Integrals use the
+trapezoidal rule on the response's own grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import trapezoid
+
+__all__ = ["signal", "iae", "ise", "itae", "rms", "max_abs_after",
+           "settling_time", "first_entry_time", "overshoot", "rise_time",
+           "peak", "energy", "total_variation", "high_frequency_fraction",
+           "worst_case", "METRICS", "summary"]
+
+
+def signal(resp, name):
+    """Named output of a response as a float array."""
+    try:
+        return np.asarray(resp.outputs[resp.output_labels.index(name)],
+                          dtype=float)
+    except ValueError:
+        raise ValueError(f"response has no signal {name!r}; signals: "
+                         f"{', '.join(resp.output_labels)}") from None
+
+
+def _check(t, x):
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    if t.ndim != 1 or t.shape != x.shape or t.size < 2:
+        raise ValueError("time and signal must be 1-D arrays of the same "
+                         f"length >= 2 (got {t.shape} and {x.shape})")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("time must be strictly increasing")
+    return t, x
+
+
+def iae(t, e):
+    """Integral of the absolute error, ``int |e| dt``."""
+    t, e = _check(t, e)
+    return float(trapezoid(np.abs(e), t))
+
+
+def ise(t, e):
+    """Integral of the squared error, ``int e^2 dt``."""
+    t, e = _check(t, e)
+    return float(trapezoid(e**2, t))
+
+
+def itae(t, e):
+    """Integral of time times absolute error, ``int t |e| dt``."""
+    t, e = _check(t, e)
+    return float(trapezoid(t * np.abs(e), t))
+
+
+def rms(t, x):
+    """Root mean square over the run, ``sqrt(int x^2 dt / T)``."""
+    t, x = _check(t, x)
+    return math.sqrt(trapezoid(x**2, t) / (t[-1] - t[0]))
+
+
+def max_abs_after(t, x, t0):
+    """``max |x(t)|`` over ``t >= t0``."""
+    t, x = _check(t, x)
+    sel = t >= t0
+    if not np.any(sel):
+        raise ValueError(f"no sample at or after t0 = {t0:g} s")
+    return float(np.max(np.abs(x[sel])))
+
+
+def settling_time(t, x, band, min_dwell=0.0):
+    """Earliest time after which ``|x| <= band`` for the rest of the run.
+
+    Returns ``inf`` if the signal is outside the band at the end, or inside
+    it for less than ``min_dwell`` seconds at the end (an oscillation that
+    happens to cross zero as the run stops has not settled).
+    """
+    t, x = _check(t, x)
+    outside = np.nonzero(np.abs(x) > band)[0]
+    if outside.size == 0:
+        return float(t[0])
+    if outside[-1] == t.size - 1:
+        return math.inf
+    t_s = float(t[outside[-1] + 1])
+    return t_s if t[-1] - t_s >= min_dwell else math.inf
+
+
+def first_entry_time(t, x, band):
+    """First time ``|x| <= band`` (``inf`` if never)."""
+    t, x = _check(t, x)
+    inside = np.nonzero(np.abs(x) <= band)[0]
+    return float(t[inside[0]]) if inside.size else math.inf
+
+
+def overshoot(t, y, target, start=0.0):
+    """Percent overshoot of a step from ``start`` to ``target``."""
+    t, y = _check(t, y)
+    step = target - start
+    if step == 0:
+        raise ValueError("overshoot needs target != start")
+    return float(max(0.0, np.max((y - start) / step) - 1.0) * 100.0)
+
+
+def rise_time(t, y, target, start=0.0, low=0.1, high=0.9):
+    """10-90 % rise time of a step (``inf`` if it never gets there)."""
+    t, y = _check(t, y)
+    frac = (y - start) / (target - start)
+    t_low, t_high = first_entry_time(t, frac - 1, 1 - low), \
+        first_entry_time(t, frac - 1, 1 - high)
+    return t_high - t_low if math.isfinite(t_high) else math.inf
+
+
+def peak(t, x):
+    """``max |x|``."""
+    _check(t, x)
+    return float(np.max(np.abs(x)))
+
+
+def energy(t, u):
+    """Control energy ``int u^2 dt`` (N^2 m^2 s for a torque)."""
+    return ise(t, u)
+
+
+def total_variation(t, u):
+    """Total variation per second, ``sum |u[k+1] - u[k]| / T``.
+
+    A chattering measure: a smooth torque of amplitude A and frequency f
+    gives about ``4 A f``; switching adds every jump.
+    """
+    t, u = _check(t, u)
+    return float(np.sum(np.abs(np.diff(u))) / (t[-1] - t[0]))
+
+
+def high_frequency_fraction(t, u, f_cut=50.0):
+    """Share of the power of ``u - mean(u)`` above ``f_cut`` Hz.
+
+    A Hann window keeps the leakage of a run that is not a whole number of
+    periods out of the high band. Needs a uniform grid (the scenarios'
+    output grid is).
+    """
+    t, u = _check(t, u)
+    dt = np.diff(t)
+    if not np.allclose(dt, dt[0], rtol=1e-6):
+        raise ValueError("high_frequency_fraction needs a uniform time grid")
+    spec = np.abs(np.fft.rfft((u - np.mean(u)) * np.hanning(u.size)))**2
+    freq = np.fft.rfftfreq(u.size, dt[0])
+    total = spec.sum()
+    return float(spec[freq > f_cut].sum() / total) if total > 0 else 0.0
+
+
+def worst_case(values, larger_is_worse=True):
+    """Worst value of a metric over a robustness set; NaN never hides.
+
+    Returns ``(worst, index)``.
+    """
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        raise ValueError("worst_case of an empty set")
+    if np.any(np.isnan(v)):
+        raise ValueError("worst_case: a value is NaN; mark diverged runs "
+                         "explicitly instead")
+    i = int(np.argmax(v) if larger_is_worse else np.argmin(v))
+    return float(v[i]), i
+
+
+#: Least time in the band at the end of a run for it to count as settled.
+SETTLE_DWELL = 0.5
+
+#: The summary metrics of a tracking run: name -> (function of a response,
+#: unit, description). Used by the report and the CLI.
+METRICS = {
+    "IAE": (lambda r: iae(r.time, signal(r, "e_l")), "rad s",
+            "integral of |e_l|"),
+    "ISE": (lambda r: ise(r.time, signal(r, "e_l")), "rad^2 s",
+            "integral of e_l^2"),
+    "ITAE": (lambda r: itae(r.time, signal(r, "e_l")), "rad s^2",
+             "integral of t |e_l|"),
+    "RMS e_l": (lambda r: rms(r.time, signal(r, "e_l")), "rad",
+                "RMS tracking error"),
+    "max|e_l| t>=2s": (lambda r: max_abs_after(r.time, signal(r, "e_l"),
+                                               2.0), "rad",
+                       "largest error after 2 s"),
+    "t_settle 2e-4": (lambda r: settling_time(r.time, signal(r, "e_l"),
+                                              2e-4, SETTLE_DWELL), "s",
+                      "time after which |e_l| <= 2e-4 rad (for good, and "
+                      "for at least 0.5 s)"),
+    "peak|T_m|": (lambda r: peak(r.time, signal(r, "T_m")), "N m",
+                  "peak motor torque"),
+    "RMS T_m": (lambda r: rms(r.time, signal(r, "T_m")), "N m",
+                "RMS motor torque"),
+    "energy T_m": (lambda r: energy(r.time, signal(r, "T_m")), "N^2 m^2 s",
+                   "integral of T_m^2"),
+    "TV T_m": (lambda r: total_variation(r.time, signal(r, "T_m")),
+               "N m/s", "total variation of T_m per second (chattering)"),
+    "HF T_m": (lambda r: high_frequency_fraction(r.time, signal(r, "T_m")),
+               "", "share of T_m power above 50 Hz (chattering)"),
+    "RMS T_sp": (lambda r: rms(r.time, signal(r, "T_sp")), "N m",
+                 "RMS shaft torque (vibration)"),
+    "peak|T_sp|": (lambda r: peak(r.time, signal(r, "T_sp")), "N m",
+                   "peak shaft torque"),
+}
+
+
+def summary(resp, names=None):
+    """Dict of :data:`METRICS` (or the named subset) for one response."""
+    names = list(METRICS) if names is None else names
+    return {n: METRICS[n][0](resp) for n in names}

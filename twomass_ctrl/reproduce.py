@@ -1,0 +1,362 @@
+"""The paper's Figures 4-16 and a table of its Section V claims, measured.
+
+:func:`reproduce` simulates the paper's scenarios with Table 3's gains (and
+with the tuned preset, for the claims table), draws each figure from the
+simulated signals, and measures each quantitative claim. Nothing is typed
+in: every number comes from the runs made here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .engine import simulate
+from .loops import GAIN_PRESETS, smc_loop
+from .metrics import (SETTLE_DWELL, first_entry_time,
+                      high_frequency_fraction, max_abs_after, settling_time,
+                      signal, total_variation)
+from .scenarios import scenario
+
+__all__ = ["CAPTIONS", "FIGURES", "Reproduction", "claims", "draw_figure",
+           "reproduce", "claims_markdown"]
+
+#: The paper's captions, by figure number.
+CAPTIONS = {
+    4: "Switching function for lower subsystem vs. time (K_s = 22 N m/rad)",
+    5: "Position of the load x3(t) and desired input u_l (K_s = 22 N m/rad)",
+    6: "Switching function for upper subsystem vs. time (K_s = 22 N m/rad)",
+    7: "The error phase plot (e_l and e_l'), (K_s = 22 N m/rad)",
+    8: "Actual and estimated perturbation (delta and delta_hat), "
+       "(K_s = 22 N m/rad)",
+    9: "Estimated derivative of u_l (K_s = 22 N m/rad)",
+    10: "Position of the system x1(t) and desired position "
+        "(K_s = 22 N m/rad)",
+    11: "Control action T_m(t) vs. time (K_s = 22 N m/rad)",
+    12: "Position of the system x1(t) and desired position "
+        "(K_s = 26 N m/rad)",
+    13: "Actual and estimated perturbation (delta and delta_hat) "
+        "(K_s = 26 N m/rad)",
+    14: "Position of the system x1(t) and desired position "
+        "(K_s = 36 N m/rad)",
+    15: "Actual and estimated perturbation (delta and delta_hat) "
+        "(K_s = 36 N m/rad)",
+    16: "Position of the system x1(t) and piecewise constant desired "
+        "position (K_s = 22 N m/rad)",
+}
+
+# figure -> (scenario, curves [(signal or derived, label)], y label, zoom)
+# A zoom (t0, t1) adds a panel on the start-up where the claim lives.
+FIGURES = {
+    4: ("ks22", [("s_m", "s_m")], "s_m (rad/s)", (0.0, 0.1)),
+    5: ("ks22", [("theta_m", "theta_m = x3"), ("u_l", "u_l (virtual control)")],
+        "angle (rad)", (0.0, 0.3)),
+    6: ("ks22", [("s_l", "s_l")], "s_l (rad/s)", None),
+    7: ("ks22", None, None, None),                      # phase plot
+    8: ("ks22", [("delta_l", "delta_l (true, Eq. 7)"),
+                 ("delta_l_hat", "delta_l_hat (SMPE)")],
+        "perturbation (rad/s^2)", (0.0, 0.3)),
+    9: ("ks22", [("du_l", "du_l/dt (numerical)"),
+                 ("u_l_dot_hat", "u_l_dot_hat (SMD)")],
+        "rate (rad/s)", (0.0, 0.3)),
+    10: ("ks22", [("theta_ref", "theta_ref = x1d"),
+                  ("theta_l", "theta_l = x1")], "angle (rad)", "error"),
+    11: ("ks22", [("T_m", "T_m")], "torque (N m)", (0.0, 0.3)),
+    12: ("ks26", [("theta_ref", "theta_ref = x1d"),
+                  ("theta_l", "theta_l = x1")], "angle (rad)", "error"),
+    13: ("ks26", [("delta_l", "delta_l (true, Eq. 7)"),
+                  ("delta_l_hat", "delta_l_hat (SMPE)")],
+         "perturbation (rad/s^2)", (0.0, 0.3)),
+    14: ("ks36", [("theta_ref", "theta_ref = x1d"),
+                  ("theta_l", "theta_l = x1")], "angle (rad)", "error"),
+    15: ("ks36", [("delta_l", "delta_l (true, Eq. 7)"),
+                  ("delta_l_hat", "delta_l_hat (SMPE)")],
+         "perturbation (rad/s^2)", (0.0, 0.3)),
+    16: ("piecewise", [("theta_ref", "theta_ref (staircase)"),
+                       ("theta_l", "theta_l = x1")], "angle (rad)", "error"),
+}
+
+
+def _curve(resp, name):
+    if name == "du_l":
+        return np.gradient(signal(resp, "u_l"), resp.time)
+    return signal(resp, name)
+
+
+def draw_figure(number, runs):
+    """Draw one figure from simulated runs.
+
+    Parameters
+    ----------
+    number : int
+        Figure number, 4 to 16.
+    runs : dict
+        Scenario name -> ``TimeResponseData`` (Table 3 gains).
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+    data : dict
+        The arrays plotted, by label (what the tests check).
+    """
+    import matplotlib.pyplot as plt
+    if number not in FIGURES:
+        raise ValueError(f"figure {number} is not one of the paper's "
+                         f"{min(FIGURES)}-{max(FIGURES)}")
+    name, curves, ylabel, zoom = FIGURES[number]
+    r = runs[name]
+    t = r.time
+    title = f"Fig. {number}: {CAPTIONS[number]}"
+    data = {"time": t}
+    if curves is None:                              # Fig. 7, phase plot
+        fig, ax = plt.subplots(figsize=(7.5, 6), layout="constrained")
+        e, ed = signal(r, "e_l"), signal(r, "e_l_dot")
+        ax.plot(e, ed, lw=1.2)
+        ax.plot(e[0], ed[0], "o", color="C3", label="start (t = 0)")
+        ax.plot(e[-1], ed[-1], "s", color="C2", label=f"end (t = {t[-1]:g} s)")
+        ax.set_xlabel("e_l (rad)")
+        ax.set_ylabel("e_l' (rad/s)")
+        ax.axhline(0, color="0.7", lw=0.8)
+        ax.axvline(0, color="0.7", lw=0.8)
+        ax.legend()
+        ax.grid(True, alpha=0.3)
+        ax.set_title(title, fontsize=11, wrap=True)
+        data.update({"e_l": e, "e_l_dot": ed})
+        return fig, data
+    two = zoom is not None
+    fig, axes = plt.subplots(2 if two else 1, 1, figsize=(9, 6.5 if two
+                                                          else 4.5),
+                             layout="constrained", squeeze=False)
+    ax = axes[0, 0]
+    for sig, label in curves:
+        y = _curve(r, sig)
+        data[label] = y
+        ax.plot(t, y, label=label, lw=1.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right")
+    ax.set_title(title, fontsize=11, wrap=True)
+    if zoom == "error":
+        bx = axes[1, 0]
+        e = np.abs(signal(r, "e_l"))
+        data["|e_l|"] = e
+        bx.semilogy(t, np.maximum(e, 1e-12), color="C3", lw=1.0,
+                    label="|e_l| = |x1 - x1d|")
+        bx.axhline(2e-4, color="k", ls="--", lw=0.9,
+                   label="2e-4 rad (paper's bound)")
+        bx.axvline(0.3, color="0.4", ls=":", lw=0.9, label="t = 0.3 s")
+        bx.set_xlabel("time (s)")
+        bx.set_ylabel("|e_l| (rad)")
+        bx.grid(True, which="both", alpha=0.3)
+        bx.legend(loc="upper right")
+    elif two:
+        bx = axes[1, 0]
+        sel = (t >= zoom[0]) & (t <= zoom[1])
+        for sig, label in curves:
+            bx.plot(t[sel], data[label][sel], lw=1.2, label=label)
+        bx.set_xlabel("time (s)")
+        bx.set_ylabel(ylabel)
+        bx.set_title(f"zoom: {zoom[0]:g} to {zoom[1]:g} s", fontsize=10)
+        if number == 4:
+            bx.axvline(0.06, color="k", ls="--", lw=0.9,
+                       label="0.06 s (paper's claim)")
+            bx.legend(loc="lower right")
+        bx.grid(True, alpha=0.3)
+    return fig, data
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` made."""
+
+    runs: dict                     # preset -> scenario -> response
+    figures: dict = field(default_factory=dict)   # number -> (paths, data)
+    claims: list = field(default_factory=list)
+
+
+def _sm_times(r):
+    s_m = signal(r, "s_m")
+    band = 0.01 * abs(s_m[0]) if s_m[0] != 0 else 1e-2
+    return first_entry_time(r.time, s_m, band), \
+        settling_time(r.time, s_m, band, SETTLE_DWELL)
+
+
+def claims(runs, torque_runs=None):
+    """Each quantitative claim of Section V against the runs.
+
+    Parameters
+    ----------
+    runs : dict
+        Preset name -> scenario name -> response.
+    torque_runs : dict, optional
+        Preset name -> ``{'atan': resp, 'sign': resp}`` on one horizon, for
+        the smoothness claim (the arctan of Eq. 28 against the bare sign).
+        Default: the ``ks22`` runs, without the sign comparison.
+
+    Returns
+    -------
+    list of dict
+        Rows with ``claim``, ``paper`` (the paper's value), ``unit``,
+        ``definition`` and ``measured``: preset -> scenario -> value.
+    """
+    rows = []
+
+    def row(claim, paper, unit, definition, fn, source=None, names=None):
+        source = runs if source is None else source
+        measured = {p: {n: fn(r) for n, r in per.items()
+                        if names is None or n in names}
+                    for p, per in source.items()}
+        rows.append({"claim": claim, "paper": paper, "unit": unit,
+                     "definition": definition, "measured": measured})
+
+    row("s_m reaches zero (Fig. 4)", "< 0.06", "s",
+        "first time |s_m| <= 1% of |s_m(0)|", lambda r: _sm_times(r)[0])
+    row("s_m stays at zero", "after 0.06", "s",
+        "time after which |s_m| <= 1% of |s_m(0)| for good",
+        lambda r: _sm_times(r)[1])
+    row("x1 follows x1d (Fig. 10)", "< 0.3", "s",
+        f"settling time of |e_l| <= 2e-4 rad (in the band for good and for "
+        f"at least {SETTLE_DWELL:g} s)",
+        lambda r: settling_time(r.time, signal(r, "e_l"), 2e-4,
+                                SETTLE_DWELL))
+    row("|e_l| < 2e-4 after that", "< 2e-4", "rad", "max |e_l| over t >= 0.3 s",
+        lambda r: max_abs_after(r.time, signal(r, "e_l"), 0.3))
+    row("estimate follows delta_l (Figs. 8, 13, 15)", "follows", "",
+        "max |delta_l - delta_l_hat| / max |delta_l| over t >= 0.3 s",
+        lambda r: max_abs_after(r.time, signal(r, "delta_l")
+                                - signal(r, "delta_l_hat"), 0.3)
+        / max_abs_after(r.time, signal(r, "delta_l"), 0.3),
+        names=("ks22", "ks26", "ks36"))
+    if torque_runs is None:
+        torque_runs = {p: {"atan": per["ks22"]} for p, per in runs.items()}
+    horizon = next(iter(next(iter(torque_runs.values())).values())).time[-1]
+    tv = lambda r: total_variation(r.time, signal(r, "T_m"))
+    hf = lambda r: high_frequency_fraction(r.time, signal(r, "T_m"))
+    for kind, claim in (("atan", "control torque is smooth (Fig. 11)"),
+                        ("sign", "  the same with bare sgn(s_m)")):
+        src = {p: {f"ks22 {kind}": d[kind]} for p, d in torque_runs.items()
+               if kind in d}
+        if not src:
+            continue
+        row(claim, "smooth" if kind == "atan" else "chatters", "N m/s",
+            f"total variation of T_m per second, ks22 over {horizon:g} s, "
+            f"{'Eq. (28) arctan' if kind == 'atan' else 'bare sign'}", tv,
+            source=src)
+        row("  (its high-frequency content)", "", "",
+            f"share of T_m power above 50 Hz, ks22 over {horizon:g} s, "
+            f"{'arctan' if kind == 'atan' else 'bare sign'}", hf, source=src)
+    return rows
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "not reached"
+        return f"{v:.3g}"
+    return str(v)
+
+
+def claims_markdown(rows):
+    """The claims table as Markdown (one column per preset and scenario)."""
+    cols = []
+    for r in rows:
+        for p, per in r["measured"].items():
+            for n in per:
+                if (p, n) not in cols:
+                    cols.append((p, n))
+    head = ["claim", "paper", "unit"] + [f"{p}: {n}" for p, n in cols]
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["claim"], r["paper"], r["unit"]]
+        for p, n in cols:
+            v = r["measured"].get(p, {}).get(n)
+            cells.append("" if v is None else _fmt(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines += [f"- *{r['claim'].strip()}*: {r['definition']}" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+CLAIM_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
+
+
+def reproduce(out=None, presets=("paper", "tuned"), engine="auto",
+              sign_horizon=1.0, formats=("png", "svg"), progress=None):
+    """Run the paper's scenarios, draw Figs. 4-16, measure the claims.
+
+    Parameters
+    ----------
+    out : str or Path, optional
+        Folder for ``fig04.png`` ... ``fig16.svg``, ``claims.md`` and
+        ``claims.json`` (created if missing). None: draw and measure only.
+    presets : sequence of str, optional
+        Gain presets for the claims table; the figures use ``'paper'``.
+    engine : str, optional
+        Simulation engine.
+    sign_horizon : float, optional
+        Horizon (s) of the bare-sign comparison runs (discontinuous, so
+        slow to integrate; 0 skips them).
+    formats : sequence of str, optional
+        Figure file formats.
+    progress : callable, optional
+        Called with a short text before each stage.
+
+    Returns
+    -------
+    Reproduction
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    presets = list(dict.fromkeys(["paper", *presets]))
+    for p in presets:
+        if p not in GAIN_PRESETS:
+            raise ValueError(f"unknown gain preset {p!r}; known presets: "
+                             f"{', '.join(GAIN_PRESETS)}")
+    out = Path(out) if out is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    runs, sign_runs = {}, {}
+    for p in presets:
+        loop = smc_loop(p)
+        runs[p] = {}
+        for name in CLAIM_SCENARIOS:
+            if progress:
+                progress(f"{p}: {name}")
+            runs[p][name] = simulate(loop, name, engine=engine)
+        if sign_horizon > 0:
+            if progress:
+                progress(f"{p}: ks22 with bare sign, {sign_horizon:g} s")
+            sign_runs[p] = simulate(smc_loop(p, smoothing="sign"),
+                                    scenario("ks22", t_final=sign_horizon),
+                                    engine=engine)
+    rep = Reproduction(runs)
+    for number in FIGURES:
+        fig, data = draw_figure(number, runs["paper"])
+        paths = []
+        if out is not None:
+            for ext in formats:
+                path = out / f"fig{number:02d}.{ext}"
+                fig.savefig(path, dpi=110)
+                paths.append(path)
+        plt.close(fig)
+        rep.figures[number] = (paths, data)
+    torque_runs = None
+    if sign_horizon > 0:
+        # both smoothings on the same horizon, a fair comparison
+        sc = scenario("ks22", t_final=sign_horizon)
+        torque_runs = {p: {"atan": simulate(smc_loop(p), sc, engine=engine),
+                           "sign": sign_runs[p]} for p in presets}
+    rows = claims(runs, torque_runs)
+    rep.claims = rows
+    if out is not None:
+        (out / "claims.md").write_text(claims_markdown(rows))
+        (out / "claims.json").write_text(json.dumps(
+            rows, indent=2, default=lambda v: None if v != v else v))
+    return rep
