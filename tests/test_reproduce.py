@@ -66,8 +66,8 @@ def test_claims_are_recomputed_from_the_runs(reproduction, paper_runs):
 def test_smoothing_reduces_chattering(reproduction):
     _, rep = reproduction
     rows = [r for r in rep.claims if "total variation" in r["definition"]]
-    atan = rows[0]["measured"]["paper"]["ks22 atan"]
-    sign = rows[1]["measured"]["paper"]["ks22 sign"]
+    atan = rows[0]["measured"]["paper"]["ks22"]
+    sign = rows[1]["measured"]["paper"]["ks22"]
     # the bare sign switches the torque every solver step it crosses zero
     assert sign > 3 * atan
 

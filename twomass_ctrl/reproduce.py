@@ -122,6 +122,13 @@ def draw_figure(number, runs):
         ax.set_ylabel("e_l' (rad/s)")
         ax.axhline(0, color="0.7", lw=0.8)
         ax.axvline(0, color="0.7", lw=0.8)
+        lam = runs[name].params.get("lambda_l")
+        if lam:
+            ee = np.linspace(e.min(), max(e.max(), 0.0), 2)
+            ax.plot(ee, -lam * ee, "--", color="0.5", lw=0.9,
+                    label=f"s_l = 0: e_l' = -{lam:g} e_l (Eq. 12)")
+            ax.set_ylim(min(ed.min(), 0) * 1.1 - 0.1, max(ed.max(), 0) * 1.1
+                        + 0.1)
         ax.legend()
         ax.grid(True, alpha=0.3)
         ax.set_title(title, fontsize=11, wrap=True)
@@ -147,6 +154,7 @@ def draw_figure(number, runs):
         data["|e_l|"] = e
         bx.semilogy(t, np.maximum(e, 1e-12), color="C3", lw=1.0,
                     label="|e_l| = |x1 - x1d|")
+        bx.set_ylim(max(1e-7, 0.3 * e[t >= 0.05].min()), 2 * e.max())
         bx.axhline(2e-4, color="k", ls="--", lw=0.9,
                    label="2e-4 rad (paper's bound)")
         bx.axvline(0.3, color="0.4", ls=":", lw=0.9, label="t = 0.3 s")
@@ -181,7 +189,7 @@ class Reproduction:
 
 def _sm_times(r):
     s_m = signal(r, "s_m")
-    band = 0.01 * abs(s_m[0]) if s_m[0] != 0 else 1e-2
+    band = 0.01 * np.max(np.abs(s_m))
     return first_entry_time(r.time, s_m, band), \
         settling_time(r.time, s_m, band, SETTLE_DWELL)
 
@@ -215,9 +223,9 @@ def claims(runs, torque_runs=None):
                      "definition": definition, "measured": measured})
 
     row("s_m reaches zero (Fig. 4)", "< 0.06", "s",
-        "first time |s_m| <= 1% of |s_m(0)|", lambda r: _sm_times(r)[0])
+        "first time |s_m| <= 1% of max |s_m|", lambda r: _sm_times(r)[0])
     row("s_m stays at zero", "after 0.06", "s",
-        "time after which |s_m| <= 1% of |s_m(0)| for good",
+        "time after which |s_m| <= 1% of max |s_m| for good (and for 0.5 s)",
         lambda r: _sm_times(r)[1])
     row("x1 follows x1d (Fig. 10)", "< 0.3", "s",
         f"settling time of |e_l| <= 2e-4 rad (in the band for good and for "
@@ -239,7 +247,7 @@ def claims(runs, torque_runs=None):
     hf = lambda r: high_frequency_fraction(r.time, signal(r, "T_m"))
     for kind, claim in (("atan", "control torque is smooth (Fig. 11)"),
                         ("sign", "  the same with bare sgn(s_m)")):
-        src = {p: {f"ks22 {kind}": d[kind]} for p, d in torque_runs.items()
+        src = {p: {"ks22": d[kind]} for p, d in torque_runs.items()
                if kind in d}
         if not src:
             continue

@@ -1,0 +1,469 @@
+"""Baseline-vs-SMC comparison: one call (:func:`compare`), one HTML report.
+
+:func:`compare` runs every controller on every scenario and over a K_s grid
+(robustness), measures :data:`~twomass_ctrl.metrics.METRICS`, and returns a
+:class:`Comparison` that shows as a table in Jupyter, converts to a pandas
+DataFrame, plots, and writes ``report.html`` (self-contained: figures are
+embedded PNGs, no external URL), ``metrics.csv`` and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, \
+    SimulationError, simulate, simulate_batch
+from .metrics import METRICS, max_abs_after, signal
+from .scenarios import scenario, scenario_names
+
+__all__ = ["CONTROLLERS", "DEFAULT_SCENARIOS", "DEFAULT_ROBUST_K_S",
+           "Comparison", "compare", "build_loop"]
+
+#: Controllers known by name, with a one-line description.
+CONTROLLERS = {
+    "smc": "back-stepping SMC, Table 3 gains (the paper)",
+    "smc-tuned": "back-stepping SMC, tuned preset (worst-case search)",
+    "pid": "PID, collocated derivative, flatness feedforward",
+    "rrc": "resonance-ratio control (Hori 1999), flatness feedforward",
+}
+DEFAULT_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
+DEFAULT_ROBUST_K_S = tuple(np.linspace(21.0, 39.0, 10))
+
+#: Metrics in the summary table (worst case over the scenarios) and whether
+#: a smaller value is better (all are).
+SUMMARY_METRICS = ["IAE", "RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
+                   "peak|T_m|", "RMS T_m", "TV T_m", "RMS T_sp"]
+#: Robustness measure per K_s.
+ROBUST_METRIC = "max|e_l| t>=2s"
+
+
+def build_loop(controller):
+    """The closed loop of a controller name (see :data:`CONTROLLERS`)."""
+    from .baselines import pid_loop, rrc_loop
+    from .loops import smc_loop
+    if controller == "smc":
+        return smc_loop("paper")
+    if controller == "smc-tuned":
+        return smc_loop("tuned")
+    if controller == "pid":
+        return pid_loop()
+    if controller == "rrc":
+        return rrc_loop()
+    raise ValueError(f"unknown controller {controller!r}; known: "
+                     f"{', '.join(CONTROLLERS)}")
+
+
+@dataclass
+class Comparison:
+    """Result of :func:`compare`.
+
+    Attributes
+    ----------
+    runs : dict
+        ``(controller, scenario) -> TimeResponseData``.
+    metrics : dict
+        ``(controller, scenario) -> {metric: value}``.
+    robustness : dict
+        ``controller -> [(K_s, value or None, diverged_at or None)]``.
+    settings : dict
+        Everything needed to reproduce the runs.
+    wall_time : float
+        Seconds the comparison took.
+    """
+
+    controllers: list
+    scenarios: list
+    runs: dict
+    metrics: dict
+    robustness: dict
+    settings: dict
+    wall_time: float = 0.0
+    _figures: dict = field(default_factory=dict, repr=False)
+
+    # ---------------------------------------------------------------- tables
+    def summary(self):
+        """Worst case over the scenarios, per controller and metric."""
+        out = {}
+        for c in self.controllers:
+            out[c] = {m: max(self.metrics[(c, s)][m] for s in self.scenarios)
+                      for m in SUMMARY_METRICS}
+        return out
+
+    def best(self):
+        """Per summary metric, the controllers with the best value."""
+        summ = self.summary()
+        res = {}
+        for m in SUMMARY_METRICS:
+            vals = [summ[c][m] for c in self.controllers]
+            lo = min(vals)
+            res[m] = [c for c, v in zip(self.controllers, vals) if v == lo]
+        return res
+
+    def records(self):
+        """Every number of the report as flat records (CSV/JSON rows)."""
+        rows = []
+        for (c, s), ms in self.metrics.items():
+            for m, v in ms.items():
+                rows.append({"table": "scenario", "controller": c,
+                             "scenario": s, "K_s": None, "metric": m,
+                             "value": v, "diverged_at": None})
+        for c, ms in self.summary().items():
+            for m, v in ms.items():
+                rows.append({"table": "summary", "controller": c,
+                             "scenario": "worst of " + "+".join(
+                                 self.scenarios), "K_s": None, "metric": m,
+                             "value": v, "diverged_at": None})
+        for c, pts in self.robustness.items():
+            for k, v, d in pts:
+                rows.append({"table": "robustness", "controller": c,
+                             "scenario": "ks22 reference, K_s swept",
+                             "K_s": k, "metric": ROBUST_METRIC, "value": v,
+                             "diverged_at": d})
+        return rows
+
+    def to_pandas(self):
+        """The per-scenario metrics as a DataFrame (needs pandas)."""
+        import pandas as pd
+        df = pd.DataFrame([{"controller": c, "scenario": s, **ms}
+                           for (c, s), ms in self.metrics.items()])
+        return df.set_index(["controller", "scenario"])
+
+    def _summary_html(self):
+        summ, best = self.summary(), self.best()
+        head = "".join(f"<th>{html.escape(m)}<br><small>"
+                       f"{html.escape(METRICS[m][1])}</small></th>"
+                       for m in SUMMARY_METRICS)
+        body = []
+        for c in self.controllers:
+            cells = []
+            for m in SUMMARY_METRICS:
+                v = summ[c][m]
+                txt = _fmt(v)
+                if c in best[m]:
+                    cells.append(f'<td class="best" data-value="{_num(v)}">'
+                                 f'<b>{txt}</b> &#9733;</td>')
+                else:
+                    cells.append(f'<td data-value="{_num(v)}">{txt}</td>')
+            body.append(f"<tr><th>{html.escape(c)}</th>{''.join(cells)}"
+                        "</tr>")
+        return (f'<table class="summary"><tr><th>controller</th>{head}</tr>'
+                f"{''.join(body)}</table>")
+
+    def _repr_html_(self):
+        return self._summary_html()
+
+    def __repr__(self):
+        summ = self.summary()
+        width = max(len(c) for c in self.controllers) + 2
+        lines = [" " * width + "  ".join(f"{m:>15s}" for m in
+                                         SUMMARY_METRICS)]
+        for c in self.controllers:
+            lines.append(f"{c:<{width}}" + "  ".join(
+                f"{_fmt(summ[c][m]):>15s}" for m in SUMMARY_METRICS))
+        return "\n".join(lines)
+
+    # ---------------------------------------------------------------- plots
+    def plot(self, scenario_name):
+        """Overlay of every controller on one scenario (4 panels)."""
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True,
+                                 layout="constrained")
+        for i, c in enumerate(self.controllers):
+            r = self.runs[(c, scenario_name)]
+            t = r.time
+            if i == 0:
+                axes[0].plot(t, signal(r, "theta_ref"), "k--", lw=1.0,
+                             label="theta_ref")
+            axes[0].plot(t, signal(r, "theta_l"), lw=1.1, label=c)
+            axes[1].semilogy(t, np.maximum(np.abs(signal(r, "e_l")), 1e-9),
+                             lw=1.0, label=c)
+            axes[2].plot(t, signal(r, "T_m"), lw=1.0, label=c)
+            axes[3].plot(t, signal(r, "T_sp"), lw=1.0, label=c)
+        for ax, lab in zip(axes, ("theta_l (rad)", "|e_l| (rad)",
+                                  "T_m (N m)", "T_sp (N m)")):
+            ax.set_ylabel(lab)
+            ax.grid(True, alpha=0.3)
+        axes[1].axhline(2e-4, color="k", ls=":", lw=0.8)
+        axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+        axes[2].legend(loc="upper right", fontsize=8, ncol=2)
+        axes[-1].set_xlabel("time (s)")
+        sc = scenario(scenario_name)
+        axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=10)
+        _clip_torque_axis(axes[2], [signal(self.runs[(c, scenario_name)],
+                                           "T_m")
+                                    for c in self.controllers])
+        return fig
+
+    def plot_robustness(self):
+        """``max |e_l|`` over t >= 2 s against the true K_s."""
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+        for c, pts in self.robustness.items():
+            ks = [k for k, v, _ in pts if v is not None]
+            ax.semilogy(ks, [v for _, v, _ in pts if v is not None], "o-",
+                        label=c)
+            for k, v, d in pts:
+                if d is not None:
+                    ax.annotate(f"diverged at {d:.2f} s", (k, 1.0),
+                                rotation=90, fontsize=7)
+        ax.axvline(30.0, color="0.5", ls=":", lw=0.8)
+        ax.set_xlabel("true K_s (N m/rad); nominal 30")
+        ax.set_ylabel("max |e_l| over t >= 2 s (rad)")
+        ax.set_title("Robustness over the stiffness range (sine reference, "
+                     "T_L = 0.35 sin 2 pi t)", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        return fig
+
+    # ---------------------------------------------------------------- files
+    def write(self, out):
+        """Write ``report.html``, ``metrics.csv``, ``metrics.json`` in ``out``.
+
+        All files are first written to a temporary folder inside ``out`` and
+        then moved into place, so an existing report is replaced whole or
+        left as it was.
+        """
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        records = self.records()
+        with tempfile.TemporaryDirectory(dir=out, prefix=".report-") as tmp:
+            tmp = Path(tmp)
+            (tmp / "metrics.json").write_text(json.dumps(
+                {"settings": self.settings, "records": records}, indent=2,
+                default=_json_default))
+            import csv
+            with open(tmp / "metrics.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(records[0]))
+                w.writeheader()
+                for row in records:
+                    w.writerow({k: ("" if v is None else v)
+                                for k, v in row.items()})
+            (tmp / "report.html").write_text(self.to_html())
+            for name in ("metrics.json", "metrics.csv", "report.html"):
+                os.replace(tmp / name, out / name)
+        return out / "report.html"
+
+    def to_html(self):
+        """The whole report as one self-contained HTML page."""
+        import matplotlib.pyplot as plt
+        from .analysis import plant_bode
+        parts = [f"<h1>twomass_ctrl: baseline vs SMC</h1>"
+                 f"<p>{len(self.runs)} runs and "
+                 f"{sum(len(v) for v in self.robustness.values())} "
+                 f"robustness runs in {self.wall_time:.1f} s.</p>",
+                 "<h2>Summary</h2><p>Worst case over the scenarios "
+                 f"({', '.join(self.scenarios)}); smaller is better; "
+                 "&#9733; marks the best per column.</p>",
+                 self._summary_html(), "<h3>Metrics</h3><ul>"]
+        parts += [f"<li><b>{html.escape(m)}</b> ({html.escape(u)}): "
+                  f"{html.escape(d)}</li>"
+                  for m, (_, u, d) in METRICS.items()]
+        parts.append("</ul><h2>Per scenario</h2>")
+        for s in self.scenarios:
+            parts.append(f"<h3>{html.escape(s)}</h3>")
+            parts.append(self._scenario_table(s))
+            fig = self.plot(s)
+            parts.append(_img(fig, f"{s}: theta_l, |e_l|, T_m, T_sp"))
+            plt.close(fig)
+        parts.append("<h2>Robustness</h2>")
+        parts.append(self._robust_table())
+        fig = self.plot_robustness()
+        parts.append(_img(fig, "robustness"))
+        plt.close(fig)
+        parts.append("<h2>Plant</h2>")
+        cplt = plant_bode()
+        cplt.figure.set_size_inches(8, 6)
+        parts.append(_img(cplt.figure, "Bode plot of the plant"))
+        plt.close(cplt.figure)
+        parts.append("<h2>Settings</h2><pre>" + html.escape(json.dumps(
+            self.settings, indent=2, default=_json_default)) + "</pre>")
+        style = ("body{font-family:sans-serif;max-width:1000px;margin:auto;"
+                 "padding:1em}table{border-collapse:collapse;margin:1em 0}"
+                 "td,th{border:1px solid #bbb;padding:3px 7px;"
+                 "text-align:right}td.best{background:#e3f4e3}"
+                 "img{max-width:100%}pre{background:#f6f6f6;padding:1em;"
+                 "overflow-x:auto}")
+        return ("<!DOCTYPE html><html><head><meta charset='utf-8'>"
+                "<title>twomass_ctrl comparison report</title>"
+                f"<style>{style}</style></head><body>"
+                + "\n".join(parts) + "</body></html>\n")
+
+    def _scenario_table(self, s):
+        names = list(METRICS)
+        head = "".join(f"<th>{html.escape(m)}</th>" for m in names)
+        rows = "".join(
+            f"<tr><th>{html.escape(c)}</th>" + "".join(
+                f'<td data-value="{_num(self.metrics[(c, s)][m])}">'
+                f"{_fmt(self.metrics[(c, s)][m])}</td>" for m in names)
+            + "</tr>" for c in self.controllers)
+        return (f'<table class="scenario"><tr><th>controller</th>{head}'
+                f"</tr>{rows}</table>")
+
+    def _robust_table(self):
+        ks = [k for k, _, _ in next(iter(self.robustness.values()))]
+        head = "".join(f"<th>{k:.1f}</th>" for k in ks)
+        rows = []
+        for c, pts in self.robustness.items():
+            cells = "".join(
+                f'<td data-value="{_num(v)}">{_fmt(v)}</td>' if d is None
+                else f'<td class="diverged">diverged at {d:.3f} s</td>'
+                for _, v, d in pts)
+            rows.append(f"<tr><th>{html.escape(c)}</th>{cells}</tr>")
+        return (f"<p>{ROBUST_METRIC} (rad) against the true K_s "
+                "(N m/rad):</p><table class='robustness'><tr><th>"
+                f"controller</th>{head}</tr>{''.join(rows)}</table>")
+
+
+def _clip_torque_axis(ax, series):
+    # a start-up spike of one controller must not flatten the others
+    tails = [np.abs(s[len(s) // 10:]).max() for s in series]
+    lim = 1.5 * max(tails)
+    if max(np.abs(s).max() for s in series) > 3 * lim:
+        ax.set_ylim(-lim, lim)
+        ax.set_title("clipped: start-up spikes exceed the axis", fontsize=8,
+                     loc="right")
+
+
+def _fmt(v):
+    if v is None:
+        return ""
+    if isinstance(v, float) and math.isinf(v):
+        return "not reached"
+    return f"{v:.4g}"
+
+
+def _num(v):
+    return "inf" if isinstance(v, float) and math.isinf(v) else f"{v:.17g}"
+
+
+def _json_default(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    return str(v)
+
+
+def _img(fig, alt):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    data = base64.b64encode(buf.getvalue()).decode("ascii")
+    return f'<p><img alt="{html.escape(alt)}" src="data:image/png;base64,' \
+           f'{data}"></p>'
+
+
+def _versions():
+    import control
+    import numba
+    import scipy
+
+    from . import __version__
+    try:
+        from importlib.metadata import version
+        cyrk = version("CyRK")
+    except Exception:                                  # pragma: no cover
+        cyrk = "?"
+    return {"twomass_ctrl": __version__, "control": control.__version__,
+            "numpy": np.__version__, "scipy": scipy.__version__,
+            "numba": numba.__version__, "CyRK": cyrk,
+            "python": platform.python_version()}
+
+
+def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
+            robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
+            progress=True):
+    """Run every controller on every scenario and over a K_s grid.
+
+    Parameters
+    ----------
+    controllers : sequence of str, optional
+        Names from :data:`CONTROLLERS`.
+    scenarios : sequence of str, optional
+        Scenario names (default the paper's four).
+    robust_K_s : sequence of float, optional
+        True stiffnesses of the robustness pass (``ks22``'s sine reference
+        and load torque); empty to skip.
+    t_final : float, optional
+        Horizon override for every run (s).
+    engine : str, optional
+        Simulation engine.
+    progress : bool, optional
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    Comparison
+    """
+    from tqdm.auto import tqdm
+    controllers, scenarios = list(controllers), list(scenarios)
+    if not controllers:
+        raise ValueError("give at least one controller")
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f"unknown controller {c!r}; known: "
+                             f"{', '.join(CONTROLLERS)}")
+    for s in scenarios:
+        if s not in scenario_names():
+            raise ValueError(f"unknown scenario {s!r}; known scenarios: "
+                             f"{', '.join(scenario_names())}")
+    ks = [float(k) for k in robust_K_s]
+    for k in ks:
+        if not (math.isfinite(k) and k > 0):
+            raise ValueError(f"K_s = {k:g} in the robustness grid must be a "
+                             "finite number > 0 N m/rad")
+    over = {} if t_final is None else {"t_final": t_final}
+    if t_final is not None and t_final < 2.0 and ks:
+        raise ValueError(f"t_final = {t_final:g} s: the robustness measure "
+                         "needs a horizon of at least 2 s")
+    start = time.perf_counter()
+    loops = {c: build_loop(c) for c in controllers}
+    bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
+               desc="runs", disable=not progress, unit="run")
+    runs, metrics = {}, {}
+    for c in controllers:
+        for s in scenarios:
+            bar.set_postfix_str(f"{c} on {s}")
+            r = simulate(loops[c], scenario(s, **over), engine=engine)
+            runs[(c, s)] = r
+            metrics[(c, s)] = {m: fn(r) for m, (fn, _, _) in METRICS.items()}
+            bar.update()
+    robustness = {}
+    if ks:
+        sc = scenario("ks22", **over)
+        for c in controllers:
+            bar.set_postfix_str(f"{c}: {len(ks)} stiffnesses")
+            res = simulate_batch(loops[c], sc, [{"K_s": k} for k in ks],
+                                 errors="return")
+            robustness[c] = [
+                (k, None, r.time) if isinstance(r, SimulationError) else
+                (k, max_abs_after(r.time, signal(r, "e_l"), 2.0), None)
+                for k, r in zip(ks, res)]
+            bar.update()
+    bar.close()
+    from .loops import GAIN_PRESETS
+    settings = {
+        "controllers": {c: CONTROLLERS[c] for c in controllers},
+        "scenarios": {s: scenario(s, **over).description for s in scenarios},
+        "t_final": t_final, "robust_K_s": ks, "engine": engine,
+        "solver": {"method": DEFAULT_METHOD, "rtol": DEFAULT_RTOL,
+                   "atol": DEFAULT_ATOL},
+        "gains": {c: dict(loops[c].params) for c in controllers},
+        "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
+        "versions": _versions(),
+    }
+    return Comparison(controllers, scenarios, runs, metrics, robustness,
+                      settings, time.perf_counter() - start)
+
+
