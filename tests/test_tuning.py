@@ -34,7 +34,7 @@ def test_evaluate_paper_gains_do_not_settle():
 
 # The tuned preset's claim, as the README and the claims table state it:
 # worst-case settling to |e_l| <= 2e-4 rad over K_s in [21, 39].
-TUNED_WORST_SETTLING = 0.30
+TUNED_WORST_SETTLING = 0.27       # 0.267 s stated in loops.GAIN_PRESETS
 
 
 @pytest.mark.parametrize("K_s", list(np.linspace(21, 39, 7)) + [22.0, 26.0])

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "make_loop", "write_csv"]
+__all__ = ["main", "write_csv"]
 
 
 class UsageError(Exception):
@@ -91,6 +91,7 @@ def _add_run_options(p):
 
 
 def _parser():
+    from .report import CONTROLLERS, DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
     from .scenarios import scenario_names
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
@@ -105,9 +106,10 @@ def _parser():
     p.add_argument("--scenario", default="ks22", metavar="NAME",
                    help=f"one of {', '.join(scenario_names())} "
                    "(default ks22)")
-    p.add_argument("--controller", choices=["smc", "pid", "rrc"],
-                   default="smc", help="the paper's SMC (default), or a "
-                   "linear baseline: PID or resonance-ratio control")
+    p.add_argument("--controller", choices=list(CONTROLLERS),
+                   default="smc", help="the paper's SMC (default, with "
+                   "--gains), the tuned SMC, or a linear baseline: PID or "
+                   "resonance-ratio control")
     p.add_argument("--gains", default="paper", metavar="PRESET",
                    help="SMC gain preset (default paper: Table 3)")
     p.add_argument("--feedforward", choices=["on", "off"], default="on",
@@ -115,6 +117,29 @@ def _parser():
     _add_run_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
+    p = sub.add_parser(
+        "report", help="baseline-vs-SMC comparison report (the main job)",
+        description="Run every controller on every scenario and over a "
+        "K_s grid, and write DIR/report.html (self-contained), "
+        "DIR/metrics.csv and DIR/metrics.json.")
+    p.add_argument("--out", default="report", metavar="DIR",
+                   help="output folder (default ./report; created if "
+                   "missing, existing files replaced whole)")
+    p.add_argument("--controllers", default=",".join(CONTROLLERS),
+                   metavar="LIST", help="comma-separated, from "
+                   f"{', '.join(CONTROLLERS)} (default all)")
+    p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
+                   metavar="LIST", help="comma-separated scenario names "
+                   f"(default {','.join(DEFAULT_SCENARIOS)})")
+    p.add_argument("--K-s", dest="K_s", default=",".join(
+        f"{k:g}" for k in DEFAULT_ROBUST_K_S), metavar="LIST",
+        help="true stiffnesses of the robustness pass (default 10 values "
+        "over [21, 39]); 'none' skips it")
+    p.add_argument("--t-final", type=_positive_float, metavar="SECONDS",
+                   help="horizon of every run (default the scenarios' 5 s; "
+                   "at least 2 s with the robustness pass)")
+    p.add_argument("--engine", choices=["auto", "python", "compiled"],
+                   default="auto", help="simulation engine (default auto)")
     p = sub.add_parser(
         "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
         description="Simulate the paper's scenarios with Table 3's gains, "
@@ -166,6 +191,29 @@ def _float_list(text, option):
         raise UsageError(f"{option} {text!r}: every value must be a finite "
                          "number > 0")
     return values
+
+
+def _report(args):
+    from .report import compare
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    parent = out if out.exists() else out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"--out {out}: {parent} is not writable")
+    names = lambda text: [v.strip() for v in text.split(",") if v.strip()]
+    ks = [] if args.K_s.strip().lower() == "none" else \
+        _float_list(args.K_s, "--K-s")
+    start = time.perf_counter()
+    res = compare(names(args.controllers), names(args.scenarios),
+                  robust_K_s=ks, t_final=args.t_final, engine=args.engine)
+    path = res.write(out)
+    print(res)
+    print(f"report: {path} (+ metrics.csv, metrics.json); wall time "
+          f"{time.perf_counter() - start:.1f} s")
+    return 0
 
 
 def _reproduce(args):
@@ -225,6 +273,7 @@ def _write_text(path, text):
 
 def _simulate(args):
     from .engine import simulate
+    from .report import build_loop
     from .scenarios import scenario
     _check_writable_file(args.csv)
     overrides = {}
@@ -233,8 +282,8 @@ def _simulate(args):
     if args.K_s is not None:
         overrides["K_s"] = args.K_s
     sc = scenario(args.scenario, **overrides)
-    loop = make_loop(args.controller, gains=args.gains,
-                     feedforward=args.feedforward == "on")
+    loop = build_loop(args.controller, gains=args.gains,
+                      feedforward=args.feedforward == "on")
     start = time.perf_counter()
     resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
                     atol=args.atol, method=args.method)
@@ -243,20 +292,6 @@ def _simulate(args):
     print(f"{sc.name}: {resp.time.size} points x {len(resp.output_labels)} "
           f"signals -> {args.csv} ({wall:.2f} s)")
     return 0
-
-
-def make_loop(controller, gains="paper", feedforward=True):
-    """The loop of a controller name: ``'smc'``, ``'pid'`` or ``'rrc'``."""
-    from .baselines import pid_loop, rrc_loop
-    from .loops import smc_loop
-    if controller == "smc":
-        return smc_loop(gains)
-    if controller == "pid":
-        return pid_loop(feedforward=feedforward)
-    if controller == "rrc":
-        return rrc_loop(feedforward=feedforward)
-    raise ValueError(f"unknown controller {controller!r}; choose smc, pid "
-                     "or rrc")
 
 
 def main(argv=None):
@@ -268,7 +303,8 @@ def main(argv=None):
         parser.print_help()
         return 2
     try:
-        return {"simulate": _simulate, "reproduce": _reproduce,
+        return {"simulate": _simulate, "report": _report,
+                "reproduce": _reproduce,
                 "tune": _tune, "reaching": _reaching}[args.command](args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)

@@ -20,9 +20,41 @@ from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
 __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
            "smc_loop", "close_loop", "leaf_systems", "param_specs"]
 
-#: Named gain sets of the SMC loop. ``'paper'`` is Table 3 with Section V's
-#: ``k_m = 450|x1| + 450|x3|``.
-GAIN_PRESETS = {"paper": {**SMC_GAINS, **ESTIMATOR_GAINS}}
+#: Named gain sets of the SMC loop.
+#:
+#: ``'paper'``: Table 3 with Section V's ``k_m = 450|x1| + 450|x3|``.
+#:
+#: ``'tuned'``: found by the worst-case search of :mod:`twomass_ctrl.tuning`
+#: with a 100 N m motor torque limit, reproduced by
+#: ``twomass-ctrl tune --budget 150 --seed 2 --T-max 100`` (seeds 1 and 3
+#: stall at 0.310 s and ~0.31 s). Worst settling time of |e_l| <= 2e-4 rad
+#: over K_s = 21, 24, ..., 39 on the paper's sine and load torque: 0.267 s
+#: (2 s horizon; the same on 5 s). It keeps the limit: an SMC tuned this
+#: hard without one needs kN m at start-up. Tuned for the sine: on the
+#: ideal-step staircase (``piecewise``) it saturates into a +-100 N m limit
+#: cycle; on ``piecewise-smooth`` it tracks to 4e-6 rad.
+GAIN_PRESETS = {
+    "paper": {**SMC_GAINS, **ESTIMATOR_GAINS},
+    "tuned": {
+        "k_l": 57.005686569369715,
+        "lambda_l": 49.32745009096111,
+        "lambda_m": 116.46405840135154,
+        "q_m": 10.84443878729421,
+        "k_m0": 0.0,
+        "k_m1": 3246.8743655402777,
+        "k_m3": 3246.8743655402777,
+        "T_max": 100.0,
+        "k_o1": 116.90763053090151,
+        "gamma_1": 13.65417107746785,
+        "tau_1": 4.330785275734035e-05,
+        "k_o2": 154.56867511216626,
+        "gamma_2": 26.97680224137605,
+        "tau_2": 6.206841014240396e-05,
+        "k_o3": 154.56867511216626,
+        "gamma_3": 26.97680224137605,
+        "tau_3": 6.206841014240396e-05,
+    },
+}
 
 #: External inputs of every loop built here.
 LOOP_INPUTS = ["theta_ref", "theta_ref_dot", "theta_ref_ddot", "T_L"]

@@ -49,18 +49,22 @@ SUMMARY_METRICS = ["IAE", "RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
 ROBUST_METRIC = "max|e_l| t>=2s"
 
 
-def build_loop(controller):
-    """The closed loop of a controller name (see :data:`CONTROLLERS`)."""
+def build_loop(controller, gains="paper", feedforward=True):
+    """The closed loop of a controller name (see :data:`CONTROLLERS`).
+
+    ``gains`` is the SMC preset of ``'smc'``; ``feedforward`` switches the
+    baselines' flatness feedforward.
+    """
     from .baselines import pid_loop, rrc_loop
     from .loops import smc_loop
     if controller == "smc":
-        return smc_loop("paper")
+        return smc_loop(gains)
     if controller == "smc-tuned":
         return smc_loop("tuned")
     if controller == "pid":
-        return pid_loop()
+        return pid_loop(feedforward=feedforward)
     if controller == "rrc":
-        return rrc_loop()
+        return rrc_loop(feedforward=feedforward)
     raise ValueError(f"unknown controller {controller!r}; known: "
                      f"{', '.join(CONTROLLERS)}")
 
@@ -277,11 +281,12 @@ class Comparison:
             fig = self.plot(s)
             parts.append(_img(fig, f"{s}: theta_l, |e_l|, T_m, T_sp"))
             plt.close(fig)
-        parts.append("<h2>Robustness</h2>")
-        parts.append(self._robust_table())
-        fig = self.plot_robustness()
-        parts.append(_img(fig, "robustness"))
-        plt.close(fig)
+        if self.robustness:
+            parts.append("<h2>Robustness</h2>")
+            parts.append(self._robust_table())
+            fig = self.plot_robustness()
+            parts.append(_img(fig, "robustness"))
+            plt.close(fig)
         parts.append("<h2>Plant</h2>")
         cplt = plant_bode()
         cplt.figure.set_size_inches(8, 6)
@@ -424,9 +429,9 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
             raise ValueError(f"K_s = {k:g} in the robustness grid must be a "
                              "finite number > 0 N m/rad")
     over = {} if t_final is None else {"t_final": t_final}
-    if t_final is not None and t_final < 2.0 and ks:
-        raise ValueError(f"t_final = {t_final:g} s: the robustness measure "
-                         "needs a horizon of at least 2 s")
+    if t_final is not None and t_final < 2.0:
+        raise ValueError(f"t_final = {t_final:g} s: the metrics (max |e_l| "
+                         "over t >= 2 s) need a horizon of at least 2 s")
     start = time.perf_counter()
     loops = {c: build_loop(c) for c in controllers}
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),

@@ -1,0 +1,151 @@
+"""The comparison report: one call, one command, every number consistent."""
+
+import json
+import math
+import re
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+from twomass_ctrl import report
+from twomass_ctrl.cli import main
+from twomass_ctrl.metrics import METRICS
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    res = report.compare(["smc", "pid", "rrc"], ["ks22"],
+                         robust_K_s=[21.0, 39.0], t_final=2.0,
+                         progress=False)
+    res.write(out)
+    return out, res
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.values, self.urls, self.tags = [], [], []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        a = dict(attrs)
+        if "data-value" in a:
+            self.values.append(a["data-value"])
+        for key in ("src", "href"):
+            if key in a:
+                self.urls.append(a[key])
+
+
+def test_files_are_written_and_html_is_self_contained(small):
+    out, _ = small
+    for name in ("report.html", "metrics.csv", "metrics.json"):
+        assert (out / name).stat().st_size > 0
+    text = (out / "report.html").read_text()
+    p = _Collect()
+    p.feed(text)
+    assert p.tags.count("img") >= 3
+    # every image is embedded; no external resource anywhere
+    assert all(u.startswith("data:image/png;base64,") for u in p.urls)
+    assert not re.search(r"https?://", text)
+
+
+def test_every_number_in_the_html_is_in_metrics_json(small):
+    out, res = small
+    data = json.loads((out / "metrics.json").read_text())
+    values = {float("inf") if r["value"] == "inf" else r["value"]
+              for r in data["records"] if r["value"] is not None}
+    p = _Collect()
+    p.feed((out / "report.html").read_text())
+    assert p.values
+    for v in p.values:
+        assert float(v) in values
+    # and the CSV holds the same records
+    import csv
+    with open(out / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == len(data["records"])
+
+
+def test_summary_is_the_worst_case_and_best_is_marked(small):
+    _, res = small
+    summ = res.summary()
+    for c in res.controllers:
+        assert summ[c]["IAE"] == max(res.metrics[(c, s)]["IAE"]
+                                     for s in res.scenarios)
+    best = res.best()["peak|T_m|"]
+    assert best == [min(res.controllers, key=lambda c: summ[c]["peak|T_m|"])]
+    html = res._repr_html_()
+    assert html.count("&#9733;") >= len(report.SUMMARY_METRICS)
+
+
+def test_robustness_covers_every_K_s(small):
+    _, res = small
+    for c in res.controllers:
+        assert [k for k, _, _ in res.robustness[c]] == [21.0, 39.0]
+
+
+def test_diverged_runs_are_shown_as_diverged(monkeypatch, tmp_path):
+    # a controller whose robustness run diverges: reported with its time
+    import control as ct
+    import twomass_ctrl as tm
+    # x' = 5 x + theta_ref crosses the divergence limit near t = 4.5 s
+    unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],
+                     inputs=tm.LOOP_INPUTS, outputs=["e_l"], name="u")
+    loop = ct.interconnect([unstable, tm.plant()], inplist=tm.LOOP_INPUTS,
+                           inputs=tm.LOOP_INPUTS, outlist=["e_l"],
+                           outputs=["e_l"], check_unused=False)
+    monkeypatch.setitem(report.CONTROLLERS, "bad", "diverging test rig")
+    orig = report.build_loop
+    monkeypatch.setattr(report, "build_loop", lambda c, **k: loop
+                        if c == "bad" else orig(c, **k))
+    res = report.compare(["bad"], [], robust_K_s=[30.0], progress=False)
+    (k, v, d), = res.robustness["bad"]
+    assert v is None and 4.0 < d < 5.0
+    assert "diverged at" in res._robust_table()
+
+
+def test_to_pandas(small):
+    pytest.importorskip("pandas")
+    _, res = small
+    df = res.to_pandas()
+    assert df.loc[("pid", "ks22"), "IAE"] == res.metrics[("pid", "ks22")][
+        "IAE"]
+    assert set(METRICS) <= set(df.columns)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--controllers", "smc,lqr"], "unknown controller 'lqr'"),
+    (["--scenarios", "ks99"], "unknown scenario 'ks99'"),
+    (["--K-s", "21,-1"], "every value must be a finite number > 0"),
+    (["--t-final", "1"], "need a horizon of at least 2 s"),
+])
+def test_bad_report_options_exit_2(tmp_path, capsys, argv, message):
+    assert main(["report", "--out", str(tmp_path / "r"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r" / "report.html").exists()
+
+
+def test_unwritable_report_dir(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["report", "--out", str(f)]) == 2
+    assert "not a folder" in capsys.readouterr().err
+
+
+def test_existing_report_is_replaced_whole(small, tmp_path):
+    out, res = small
+    before = (out / "report.html").read_text()
+    res.write(out)                          # rewrite: same content, no temp
+    assert (out / "report.html").read_text() == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".report-")]
+
+
+def test_cli_report_short(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["report", "--out", str(out), "--controllers", "smc,rrc",
+                 "--scenarios", "ks26", "--K-s", "none", "--t-final",
+                 "2"]) == 0
+    assert (out / "report.html").exists()
+    assert "wall time" in capsys.readouterr().out
