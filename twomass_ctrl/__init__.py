@@ -15,6 +15,9 @@ from .plant import (NOMINAL_PARAMS, PLANT_PARAMS, linear_plant,
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
+from . import analysis, baselines, metrics, report, reproduce, tuning
+from .baselines import pid_loop, rrc_loop
+from .report import compare
 
 __version__ = "0.1.0"
 
@@ -26,5 +29,6 @@ __all__ = [
     "plant", "resonance_frequencies", "SCENARIOS", "Scenario", "scenario",
     "scenario_names", "sine_load_torque", "sine_reference",
     "staircase_reference", "SMC_GAINS", "SMOOTHING", "lower_smc",
-    "upper_smc",
+    "upper_smc", "analysis", "baselines", "metrics", "report", "reproduce",
+    "tuning", "pid_loop", "rrc_loop", "compare",
 ]

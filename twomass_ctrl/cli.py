@@ -150,9 +150,9 @@ def _parser():
     p.add_argument("--presets", default="paper,tuned", metavar="LIST",
                    help="gain presets for the claims table (default "
                    "paper,tuned)")
-    p.add_argument("--sign-horizon", type=_positive_float, default=1.0,
-                   metavar="SECONDS", help="horizon of the bare-sign "
-                   "chattering comparison (default 1 s)")
+    p.add_argument("--sign-horizon", type=_positive_float, default=0.5,
+                   metavar="SECONDS", help="horizon of the arctan-vs-bare-"
+                   "sign torque comparison (default 0.5 s)")
     p = sub.add_parser(
         "tune", help="worst-case gain search over the K_s range",
         description="Seeded (1+1)-ES on the SMC gains minimising the worst "

@@ -406,6 +406,7 @@ class FlatSystem(ct.NonlinearIOSystem):
                 keys.append(key)
         self._template, self._pidx, self._pkeys = template, np.array(
             idx, dtype=np.intp), keys
+        self._last_params, self._last_p = None, None
         rhs, out = module.rhs, module.outputs
         pack = self.pack
 
@@ -422,12 +423,21 @@ class FlatSystem(ct.NonlinearIOSystem):
                          states=loop.state_labels, name=name)
 
     def pack(self, params):
-        """The flat parameter vector of the generated code."""
+        """The flat parameter vector of the generated code.
+
+        python-control passes the same params dict to every call of one
+        simulation (``_update_params`` builds a fresh one per run), so the
+        vector of the last dict is reused; the reference held to that dict
+        keeps its identity from being recycled.
+        """
+        if params is self._last_params:
+            return self._last_p
         p = self._template.copy()
         try:
             p[self._pidx] = [params[k] for k in self._pkeys]
         except KeyError as err:
             raise ValueError(f"missing parameter {err.args[0]!r}") from None
+        self._last_params, self._last_p = params, p
         return p
 
 

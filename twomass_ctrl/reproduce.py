@@ -293,9 +293,26 @@ def claims_markdown(rows):
 
 CLAIM_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
 
+# The bare sign makes the right-hand side discontinuous: Radau's Newton
+# iteration stalls on it, while an explicit RK45 steps through the chattering
+# (0.6 s of wall time for 0.2 s simulated). Both smoothings of the torque
+# comparison use these same settings, so the comparison is like for like.
+TORQUE_SOLVER = {"method": "RK45", "rtol": 1e-5, "atol": 1e-6,
+                 "max_steps": 2_000_000}
 
-def reproduce(out=None, presets=("paper", "tuned"), engine="auto",
-              sign_horizon=1.0, formats=("png", "svg"), progress=None):
+
+def _torque_run(preset, smoothing, horizon, engine):
+    from .engine import SimulationError
+    try:
+        return simulate(smc_loop(preset, smoothing=smoothing),
+                        scenario("ks22", t_final=horizon), engine=engine,
+                        **TORQUE_SOLVER)
+    except SimulationError:
+        return None          # left out of the table rather than guessed
+
+
+def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
+              sign_horizon=0.5, formats=("png", "svg"), progress=None):
     """Run the paper's scenarios, draw Figs. 4-16, measure the claims.
 
     Parameters
@@ -306,10 +323,11 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="auto",
     presets : sequence of str, optional
         Gain presets for the claims table; the figures use ``'paper'``.
     engine : str, optional
-        Simulation engine.
+        Simulation engine (compiled: the step limit of the torque
+        comparison needs it).
     sign_horizon : float, optional
-        Horizon (s) of the bare-sign comparison runs (discontinuous, so
-        slow to integrate; 0 skips them).
+        Horizon (s) of the arctan-vs-bare-sign torque comparison (run with
+        :data:`TORQUE_SOLVER`; 0 skips it).
     formats : sequence of str, optional
         Figure file formats.
     progress : callable, optional
@@ -341,9 +359,7 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="auto",
         if sign_horizon > 0:
             if progress:
                 progress(f"{p}: ks22 with bare sign, {sign_horizon:g} s")
-            sign_runs[p] = simulate(smc_loop(p, smoothing="sign"),
-                                    scenario("ks22", t_final=sign_horizon),
-                                    engine=engine)
+            sign_runs[p] = _torque_run(p, "sign", sign_horizon, engine)
     rep = Reproduction(runs)
     for number in FIGURES:
         fig, data = draw_figure(number, runs["paper"])
@@ -357,10 +373,11 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="auto",
         rep.figures[number] = (paths, data)
     torque_runs = None
     if sign_horizon > 0:
-        # both smoothings on the same horizon, a fair comparison
-        sc = scenario("ks22", t_final=sign_horizon)
-        torque_runs = {p: {"atan": simulate(smc_loop(p), sc, engine=engine),
+        torque_runs = {p: {"atan": _torque_run(p, "atan", sign_horizon,
+                                               engine),
                            "sign": sign_runs[p]} for p in presets}
+        torque_runs = {p: {k: r for k, r in d.items() if r is not None}
+                       for p, d in torque_runs.items()}
     rows = claims(runs, torque_runs)
     rep.claims = rows
     if out is not None:
