@@ -37,3 +37,19 @@ def assert_poles_equal(actual, desired, rtol, atol=1e-6):
                                               desired[None, :]))
     np.testing.assert_allclose(actual[rows], desired[cols], rtol=rtol,
                                atol=atol)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Start the long checks first.
+
+    With pytest-xdist the long whole-run comparisons and the notebooks then
+    run beside the many short tests instead of after them, which keeps the
+    suite's wall time near its CPU time divided by the workers.
+    """
+    def weight(item):
+        if item.get_closest_marker("slow"):
+            return 0
+        if "test_examples.py" in item.nodeid:
+            return 1
+        return 2
+    items.sort(key=weight)
