@@ -231,16 +231,26 @@ def test_feedforward_is_exact_on_the_nominal_plant(baseline_loops,
 
 
 def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
-    # a staircase with a 0.3 N m limit: the torque saturates; with
-    # back-calculation the integrator does not wind up, so the load settles
-    # on each level
-    limited = bl.pid_loop(pid_design, T_max=0.3)
-    r = tm.simulate(limited, "piecewise-smooth")
-    T_m = signal(r, "T_m")
-    assert np.abs(T_m).max() <= 0.3 + 1e-12
-    assert np.abs(T_m).max() > 0.299          # the limit is reached
-    T, e = r.time, signal(r, "e_l")
-    assert np.all(np.isfinite(e))
+    # the smooth staircase needs 4.4 N m; with a 2 N m limit the torque
+    # saturates. Back-calculation (T_t = sqrt(T_i T_d)) against effectively
+    # none (T_t = 1e6 s): the integrator winds up less, so the load ends
+    # each hold closer to its level (measured 0.026/0.024/0.072/0.020 rad
+    # against 0.041/0.042/0.117/0.055) and the IAE is lower
+    import dataclasses
+    from twomass_ctrl.metrics import iae
+    sc = tm.scenario("piecewise-smooth", K_s=30.0,
+                     params={"T_L_amplitude": 0.0})
+    hold_ends = (1.5, 2.5, 3.5, 5.0)
+    res = {}
+    for label, Tt in (("aw", pid_design.Tt), ("none", 1e6)):
+        d = dataclasses.replace(pid_design, Tt=Tt)
+        r = tm.simulate(bl.pid_loop(d, T_max=2.0), sc)
+        T, e, T_m = r.time, signal(r, "e_l"), signal(r, "T_m")
+        assert np.abs(T_m).max() <= 2.0 + 1e-12 and np.abs(T_m).max() > 1.99
+        res[label] = (iae(T, e), [np.abs(e[(T > a - 0.3) & (T < a)]).max()
+                                  for a in hold_ends])
+    assert res["aw"][0] < res["none"][0]
+    assert all(x < y for x, y in zip(res["aw"][1], res["none"][1]))
 
 
 @pytest.mark.parametrize("call, match", [

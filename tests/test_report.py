@@ -1,11 +1,9 @@
 """The comparison report: one call, one command, every number consistent."""
 
 import json
-import math
 import re
 from html.parser import HTMLParser
 
-import numpy as np
 import pytest
 
 from twomass_ctrl import report

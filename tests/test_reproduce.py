@@ -1,12 +1,10 @@
 """Figures 4-16 and the claims table come from the simulations."""
 
 import json
-import math
 
 import numpy as np
 import pytest
 
-import twomass_ctrl as tm
 from twomass_ctrl import reproduce as rp
 from twomass_ctrl.metrics import max_abs_after, settling_time
 

@@ -68,6 +68,7 @@ from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, \
     nonnegative, positive
 from .plant import NOMINAL_PARAMS, flatness_matrix, linear_plant, plant, \
     resonance_frequencies
+from .loops import _outlist
 from .signals import REFERENCE_OUTPUTS
 
 __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
@@ -422,11 +423,6 @@ def _rrc_rule(H, g, nominal, K_s_grid):
 
 
 # ----------------------------------------------------------------- loops
-def _outlist(blocks, names):
-    from .loops import _outlist as outlist
-    return outlist(blocks, names)
-
-
 def pid_blocks(design, *, nominal=None, feedforward=True, T_max=math.inf):
     """The PID loop's blocks, all but the plant (for analysis by hand)."""
     return [

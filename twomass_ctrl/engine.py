@@ -26,7 +26,6 @@ staircase) and evaluate the sources exactly at every solver time.
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import importlib.util
 import inspect
@@ -101,7 +100,7 @@ def _lti_output(t, x, u, p, y):
 
 @njit(cache=True)
 def _lti_update(t, x, u, p, dx):
-    n, m = x.size, u.size
+    n = x.size
     _affine(p, 1, n, x, p, 1 + n * n, u, dx)
 
 
