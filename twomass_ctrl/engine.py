@@ -209,7 +209,7 @@ def _ref(fn):
     return py.__module__, py.__qualname__
 
 
-def _generate(leaves, kernels, order, MY, MU, NY, NU, offs):
+def _generate(kernels, order, MY, MU, NY, NU, offs):
     x_off, in_off, out_off, p_off = offs
     imports, names = {}, {}
     for fn in {k.output for k in kernels} | {k.update for k in kernels
@@ -478,7 +478,7 @@ def flatten(loop, name=None):
     p_off = np.concatenate(([0], np.cumsum(
         [len(k.param_names) + k.constants.size for k in kernels])))
     order = _order(leaves, kernels, MY, in_off, out_off)
-    source = _generate(leaves, kernels, order, MY, MU, NY, NU,
+    source = _generate(kernels, order, MY, MU, NY, NU,
                        (x_off, in_off, out_off, p_off))
     module = _load(source, _user_sources(kernels))
     return FlatSystem(loop, leaves, kernels, module, p_off,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from ._blocks import check_params
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
@@ -87,7 +88,6 @@ def smc_gains(gains="paper"):
         return dict(GAIN_PRESETS[gains])
     gains = dict(gains)
     out = smc_gains(gains.pop("preset", "paper"))
-    from ._blocks import check_params
     out.update(check_params(gains, {**SMC_SPECS, **ESTIMATOR_SPECS},
                             where="SMC gains"))
     return out
@@ -148,8 +148,7 @@ def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
     g = smc_gains(gains)
     nom = dict(NOMINAL_PARAMS)
     if nominal:
-        from ._blocks import check_params
-        nom.update(check_params(nominal, NOMINAL_SPECS, where="nominal model"))
+            nom.update(check_params(nominal, NOMINAL_SPECS, where="nominal model"))
     blocks = [
         plant_block if plant_block is not None else plant(),
         upper if upper is not None else upper_smc(
