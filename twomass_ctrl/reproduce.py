@@ -308,7 +308,7 @@ def _torque_run(preset, smoothing, horizon, engine):
                         scenario("ks22", t_final=horizon), engine=engine,
                         **TORQUE_SOLVER)
     except SimulationError:
-        return None          # left out of the table rather than guessed
+        return None
 
 
 def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
@@ -348,7 +348,7 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
     out = Path(out) if out is not None else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    runs, sign_runs = {}, {}
+    runs, torque_runs = {}, None
     for p in presets:
         loop = smc_loop(p)
         runs[p] = {}
@@ -356,10 +356,13 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
             if progress:
                 progress(f"{p}: {name}")
             runs[p][name] = simulate(loop, name, engine=engine)
-        if sign_horizon > 0:
-            if progress:
-                progress(f"{p}: ks22 with bare sign, {sign_horizon:g} s")
-            sign_runs[p] = _torque_run(p, "sign", sign_horizon, engine)
+    if sign_horizon > 0:
+        if progress:
+            progress(f"arctan vs bare sign on ks22, {sign_horizon:g} s")
+        # a run the solver gives up on is left out rather than guessed
+        torque_runs = {p: {k: r for k in ("atan", "sign")
+                           if (r := _torque_run(p, k, sign_horizon, engine))
+                           is not None} for p in presets}
     rep = Reproduction(runs)
     for number in FIGURES:
         fig, data = draw_figure(number, runs["paper"])
@@ -371,13 +374,6 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
                 paths.append(path)
         plt.close(fig)
         rep.figures[number] = (paths, data)
-    torque_runs = None
-    if sign_horizon > 0:
-        torque_runs = {p: {"atan": _torque_run(p, "atan", sign_horizon,
-                                               engine),
-                           "sign": sign_runs[p]} for p in presets}
-        torque_runs = {p: {k: r for k, r in d.items() if r is not None}
-                       for p, d in torque_runs.items()}
     rows = claims(runs, torque_runs)
     rep.claims = rows
     if out is not None:
