@@ -12,6 +12,9 @@ dict, followed by the block's fixed :attr:`Kernel.constants`.
 python-control calls the kernels through the adapters; the compiled engine
 (:mod:`twomass_ctrl.engine`) calls the very same kernels from generated
 machine code. The mathematics therefore exists once.
+
+Kernels and the equation functions they call are compiled with :data:`jit`;
+a user's own kernel should be too.
 """
 
 from __future__ import annotations
@@ -22,8 +25,42 @@ from typing import Callable, Mapping, NamedTuple
 
 import control as ct
 import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-__all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params"]
+__all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params", "jit"]
+
+#: Decorator of every kernel and equation function: ``njit`` cached on disk,
+#: without the GIL, under numpy's error model. Python's error model checks
+#: every division for zero and raises ``ZeroDivisionError``; those checks
+#: and the error paths keep LLVM from inlining and optimising the kernels
+#: into the generated loop, and made the right-hand side of the paper's loop
+#: several times slower (see ``benchmarks/engine.py``). Under numpy's model a
+#: division by zero gives inf or nan, which both engines' divergence checks
+#: report as a failed run; the parameters that divide are range-checked to be
+#: nonzero before any kernel runs.
+jit = njit(cache=True, nogil=True, error_model="numpy")
+
+
+@intrinsic(prefer_literal=True)
+def stack_empty(typingctx, size):
+    """Pointer to ``size`` uninitialised float64 on the caller's stack.
+
+    For scratch arrays of the generated right-hand side (wrap it with
+    ``numba.carray``): the solver calls it tens of thousands of times per run
+    and a heap allocation per call cost as much as the mathematics. ``size``
+    must be a compile-time integer constant; the memory lives until the
+    calling function returns.
+    """
+    if not isinstance(size, types.IntegerLiteral):
+        return None
+
+    def codegen(context, builder, signature, args):
+        n = context.get_constant(types.intp, size.literal_value)
+        return cgutils.alloca_once(builder, context.get_value_type(
+            types.float64), size=n)
+    return types.CPointer(types.float64)(size), codegen
 
 
 class ParamSpec(NamedTuple):

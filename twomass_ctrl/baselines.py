@@ -62,9 +62,8 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 import scipy.optimize
-from numba import njit
 
-from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, \
+from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
     nonnegative, positive
 from .plant import NOMINAL_PARAMS, flatness_matrix, linear_plant, plant, \
     resonance_frequencies
@@ -140,7 +139,7 @@ PID_SPECS = {
 }
 
 
-@njit(cache=True)
+@jit
 def pid_law(e_l, e_m, T_ff, I, x_f, Kp, Kd, Tf, T_max):
     """PID torque: ``sat(T_ff - Kp e_l + I - Kd (e_m - x_f)/Tf)``.
 
@@ -151,12 +150,12 @@ def pid_law(e_l, e_m, T_ff, I, x_f, Kp, Kd, Tf, T_max):
     return min(T_max, max(-T_max, u)), u
 
 
-@njit(cache=True)
+@jit
 def _pid_output(t, x, u, p, y):
     y[0], _ = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
 
 
-@njit(cache=True)
+@jit
 def _pid_update(t, x, u, p, dx):
     T_m, raw = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
     dx[0] = -p[1] * u[0] + (T_m - raw) / p[4]     # back-calculation

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
 
-from ._blocks import BlockSystem, Kernel, check_params, positive
+from ._blocks import BlockSystem, Kernel, check_params, jit, positive
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 
 __all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
@@ -33,13 +32,13 @@ def _specs(i):
 ESTIMATOR_SPECS = {**_specs(1), **_specs(2), **_specs(3)}
 
 
-@njit(cache=True)
+@jit
 def injection(s, k, gamma):
     """Smooth sliding-mode injection ``k atan(gamma s)`` of Eq. (29)-(31)."""
     return k * math.atan(gamma * s)
 
 
-@njit(cache=True)
+@jit
 def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
                k_o1, gamma_1, tau_1):
     """SMPE, Eq. (29): rates of ``(omega_l_hat, v1)``; ``delta_l_hat = v1``.
@@ -51,14 +50,14 @@ def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
             (-v1 + eta1) / tau_1)
 
 
-@njit(cache=True)
+@jit
 def smd_rates(eta, v, u, k_o, gamma, tau):
     """SMD, Eq. (30) (and Eq. 31): rates of ``(eta, v)``; ``v ~ u'``."""
     w = injection(u - eta, k_o, gamma)
     return w, (-v + w) / tau
 
 
-@njit(cache=True)
+@jit
 def _smpe_update(t, x, u, p, dx):
     a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
                                                    p[4])
@@ -66,12 +65,12 @@ def _smpe_update(t, x, u, p, dx):
                               p[5], p[6], p[7])
 
 
-@njit(cache=True)
+@jit
 def _second_state(t, x, u, p, y):
     y[0] = x[1]
 
 
-@njit(cache=True)
+@jit
 def _smd_update(t, x, u, p, dx):
     dx[0], dx[1] = smd_rates(x[0], x[1], u[0], p[0], p[1], p[2])
 

@@ -19,9 +19,9 @@ import math
 
 import control as ct
 import numpy as np
-from numba import njit
 
-from ._blocks import BlockSystem, Kernel, check_params, nonnegative, positive
+from ._blocks import BlockSystem, Kernel, check_params, jit, nonnegative, \
+    positive
 
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
@@ -52,7 +52,7 @@ NOMINAL_SPECS = {
 STATES = ["theta_l", "omega_l", "theta_m", "omega_m"]
 
 
-@njit(cache=True)
+@jit
 def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,
                            K_s, J_m, J_l, B_m, B_l):
     """Load and motor angular accelerations, Eq. (1)-(2).
@@ -66,13 +66,13 @@ def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,
             (T_m - twist - B_m * omega_m) / J_m)     # Eq. (1)
 
 
-@njit(cache=True)
+@jit
 def shaft_torque(theta_l, theta_m, K_s):
     """Torsional torque of the shaft, ``T_sp = K_s (theta_m - theta_l)``."""
     return K_s * (theta_m - theta_l)
 
 
-@njit(cache=True)
+@jit
 def model_coefficients(K_s, J_m, J_l, B_m, B_l):
     """Signed coefficients of Eq. (5) and Eq. (9).
 
@@ -85,7 +85,7 @@ def model_coefficients(K_s, J_m, J_l, B_m, B_l):
             K_s / J_m, -K_s / J_m, -B_m / J_m, 1.0 / J_m)
 
 
-@njit(cache=True)
+@jit
 def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
                       K_s_n, J_l_n, B_l_n):
     """True lumped perturbation of the upper subsystem, Eq. (6)-(7).
@@ -150,7 +150,7 @@ def flatness_matrix(K_s, J_m, J_l, B_m, B_l):
     return np.vstack([theta_m, omega_m, T_sp, T_m])
 
 
-@njit(cache=True)
+@jit
 def _plant_update(t, x, u, p, dx):
     dx[0] = x[1]
     dx[2] = x[3]
@@ -158,13 +158,16 @@ def _plant_update(t, x, u, p, dx):
                                           p[0], p[1], p[2], p[3], p[4])
 
 
-@njit(cache=True)
+@jit
 def _plant_output(t, x, u, p, y):
-    y[:4] = x
+    # element by element: an array-to-array copy checks for overlap and
+    # cost 20x this kernel's arithmetic
+    for i in range(4):
+        y[i] = x[i]
     y[4] = shaft_torque(x[0], x[2], p[0])
 
 
-@njit(cache=True)
+@jit
 def _perturbation_output(t, x, u, p, y):
     y[0] = load_perturbation(u[0], u[1], u[2], u[3],
                              p[0], p[1], p[2], p[3], p[4], p[5])

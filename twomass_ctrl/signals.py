@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from ._blocks import BlockSystem, Kernel, check_params, finite, nonnegative
+from ._blocks import BlockSystem, Kernel, check_params, finite, jit, \
+    nonnegative
 
 __all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",
            "sine_load_torque", "smoothstep"]
@@ -29,7 +29,7 @@ REFERENCE_OUTPUTS = ["theta_ref", "theta_ref_dot", "theta_ref_ddot",
 _SMOOTHSTEP = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], float)
 
 
-@njit(cache=True)
+@jit
 def smoothstep(tau, order):
     """``order``-th derivative of the C4 smoothstep at ``tau`` (0 outside)."""
     if tau <= 0.0:
@@ -45,7 +45,7 @@ def smoothstep(tau, order):
     return total
 
 
-@njit(cache=True)
+@jit
 def _sine_reference_output(t, x, u, p, y):
     amp, w = p[0], 2.0 * math.pi * p[1]
     s, c = math.sin(w * t), math.cos(w * t)
@@ -53,7 +53,7 @@ def _sine_reference_output(t, x, u, p, y):
     y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
 
 
-@njit(cache=True)
+@jit
 def _staircase_output(t, x, u, p, y):
     # p = [rise_time, n, times[0:n], levels[0:n+1]]
     rise, n = p[0], int(p[1])
@@ -70,7 +70,7 @@ def _staircase_output(t, x, u, p, y):
                 y[k] += step * smoothstep(tau, k) / rise ** k
 
 
-@njit(cache=True)
+@jit
 def _sine_load_output(t, x, u, p, y):
     y[0] = p[0] * math.sin(2.0 * math.pi * p[1] * t)
 

@@ -12,9 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, \
+from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
     nonnegative, positive
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 
@@ -45,7 +44,7 @@ SMC_SPECS = {
 SMOOTHING = {"atan": 0, "tanh": 1, "sat": 2, "sign": 3}
 
 
-@njit(cache=True)
+@jit
 def switching(s, q, kind):
     """Approximation of ``sgn(s)`` used in Eq. (24).
 
@@ -62,7 +61,7 @@ def switching(s, q, kind):
     return (s > 0.0) - (s < 0.0)
 
 
-@njit(cache=True)
+@jit
 def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
               delta_l_hat, a1n, a2n, b1n, k_l, lambda_l):
     """Upper-subsystem SMC, Eq. (12)-(16).
@@ -78,7 +77,7 @@ def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
     return (u_ln + u_ls) / b1n, s_l, e_l, e_l_dot             # Eq. (14)
 
 
-@njit(cache=True)
+@jit
 def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
               c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, kind, T_max):
     """Lower-subsystem SMC, Eq. (20)-(28), with ``lambda_2 = lambda_m``.
@@ -97,7 +96,7 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
     return min(T_max, max(-T_max, T_m)), s_m, e_m
 
 
-@njit(cache=True)
+@jit
 def _upper_output(t, x, u, p, y):
     a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
                                                    p[4])
@@ -105,7 +104,7 @@ def _upper_output(t, x, u, p, y):
                                        a1n, a2n, b1n, p[5], p[6])
 
 
-@njit(cache=True)
+@jit
 def _lower_output(t, x, u, p, y):
     _, _, _, c1n, c2n, c3n, b2n = model_coefficients(p[0], p[1], p[2], p[3],
                                                      p[4])
