@@ -37,9 +37,11 @@ def test_three_paths_agree_on_the_paper_run(paper_loop):
     assert plain.state_labels == comp.state_labels == flat.state_labels
 
 
-@pytest.mark.parametrize("name", tm.scenario_names())
+@pytest.mark.parametrize("name", ["piecewise", "piecewise-smooth"])
 def test_compiled_equals_flattened_input_output_response(paper_loop, name):
-    # 0.6 s covers the start-up and the staircases' first switching time
+    # the quick check of the staircases: 0.6 s covers the start-up and the
+    # first switching time (the sine runs: above, and all of them in full
+    # below)
     sc = tm.scenario(name, t_final=0.6)
     flat = tm.flatten(_close(paper_loop, sc))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
@@ -49,8 +51,9 @@ def test_compiled_equals_flattened_input_output_response(paper_loop, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", tm.scenario_names())
+@pytest.mark.parametrize("name", ["ks22", "ks26", "ks36", "piecewise"])
 def test_compiled_equals_flattened_over_whole_run(paper_loop, name):
+    # the paper's four scenarios, 5 s each; python-control needs 30-90 s
     sc = tm.scenario(name)
     flat = tm.flatten(_close(paper_loop, sc))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
@@ -79,13 +82,14 @@ def test_lti_prefilter_loop_flattens_exactly():
                  name="half")
     src = tm.sine_reference(name="src")
     src_r = ct.interconnect([src], outlist=["src.theta_ref"], outputs=["r"],
-                            name="src_r")
+                            name="src_r", check_unused=False)
     sys = ct.interconnect([src_r, pre, gain, tm.plant(),
                            ct.ss([], [], [], [[2.0]], inputs="theta_ref",
                                  outputs="T_m", name="p_gain")],
                           inplist=["T_L"], inputs=["T_L"],
                           outlist=["theta_l", "r_f", "T_m"],
-                          outputs=["theta_l", "r_f", "T_m"], name="pre_loop")
+                          outputs=["theta_l", "r_f", "T_m"], name="pre_loop",
+                          check_unused=False)
     flat = tm.flatten(sys)
     assert flat.state_labels == sys.state_labels
     T = np.linspace(0, 1, 501)
@@ -94,6 +98,61 @@ def test_lti_prefilter_loop_flattens_exactly():
     a = ct.input_output_response(sys, T, U, np.zeros(sys.nstates), **kw)
     b = ct.input_output_response(flat, T, U, np.zeros(sys.nstates), **kw)
     np.testing.assert_allclose(b.outputs, a.outputs, atol=1e-9)
+
+
+@tm.jit
+def _dirty_output(t, x, u, p, y):
+    y[0] = (u[0] - x[0]) / p[0]
+
+
+@tm.jit
+def _dirty_update(t, x, u, p, dx):
+    dx[0] = (u[0] - x[0]) / p[0]
+
+
+def _dirty_derivative(T_d):
+    # a user's own compiled block: s / (T_d s + 1) on theta_ref
+    kernel = tm.Kernel(output=_dirty_output, update=_dirty_update,
+                       param_names=("T_d",))
+    spec = tm.ParamSpec(0.0, np.inf, True, True, "s", "time constant T_d")
+    return tm.BlockSystem(kernel, params={"T_d": T_d},
+                          param_specs={"T_d": spec}, inputs=["theta_ref"],
+                          outputs=["y"], states=["z"], name="dirty")
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_user_kernel_block_matches_its_analytic_response(engine):
+    # z' = (u - z)/T, z(0) = 0, u = sin(w t): z = (sin wt - wT cos wt
+    # + wT e^{-t/T}) / (1 + (wT)^2), and y = (u - z)/T
+    T_d, w = 0.05, 2 * np.pi
+    r = tm.simulate(_dirty_derivative(T_d), tm.scenario("ks22", t_final=1.0),
+                    engine=engine, rtol=1e-9, atol=1e-12)
+    t = r.time
+    z = (np.sin(w * t) - w * T_d * np.cos(w * t)
+         + w * T_d * np.exp(-t / T_d)) / (1 + (w * T_d) ** 2)
+    np.testing.assert_allclose(signal(r, "y"), (np.sin(w * t) - z) / T_d,
+                               atol=1e-6)
+    with pytest.raises(ValueError, match="'T_d' = -1 is out of range"):
+        tm.simulate(_dirty_derivative(T_d), "ks22", engine=engine,
+                    params={"T_d": -1.0})
+
+
+def test_kernel_that_cannot_be_imported_is_refused_by_name():
+    @tm.jit
+    def local_output(t, x, u, p, y):
+        y[0] = 2.0 * u[0]
+
+    block = tm.BlockSystem(tm.Kernel(output=local_output), params={},
+                           param_specs={}, inputs=["theta_ref"],
+                           outputs=["y"], name="local_gain")
+    sc = tm.scenario("ks22", t_final=0.1)
+    with pytest.raises(tm.EngineError, match="'.*local_output' of block "
+                       "'local_gain' cannot be imported"):
+        tm.simulate(block, sc, engine="compiled")
+    with pytest.warns(UserWarning, match="'local_gain'"):
+        r = tm.simulate(block, sc, engine="auto")
+    np.testing.assert_allclose(signal(r, "y"), 2 * np.sin(2 * np.pi * r.time),
+                               atol=1e-12)
 
 
 def test_algebraic_loop_is_named():

@@ -1,6 +1,7 @@
 """Every example script and notebook runs headless; notebooks are clean."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,3 +44,16 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     errors = [o for c in nb.cells if c.cell_type == "code"
               for o in c.outputs if o.output_type == "error"]
     assert not errors
+
+
+def test_readme_code_runs(tmp_path):
+    # every ```python block of the README, in order, as one script (a file,
+    # so that numba can cache the kernels the README defines)
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= 3
+    script = tmp_path / "readme.py"
+    script.write_text("\n\n".join(blocks))
+    res = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=ENV,
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]

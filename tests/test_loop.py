@@ -145,7 +145,7 @@ def test_user_python_block_runs_on_python_engine_with_warning():
                     outputs=["delta_l_hat"], name="no_estimator")
     loop = tm.smc_loop(estimator=zero)
     sc = tm.scenario("ks22", t_final=0.02)
-    with pytest.warns(UserWarning, match="block 'no_estimator' has no "
+    with pytest.warns(UserWarning, match="block 'no_estimator' .*has no "
                       "compiled kernel"):
         r = tm.simulate(loop, sc)
     assert np.all(signal(r, "delta_l_hat") == 0)

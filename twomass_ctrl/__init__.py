@@ -5,6 +5,7 @@ kernels; loops are ``control.interconnect`` systems; :func:`simulate` runs
 them on the paper's scenarios with python-control or a compiled engine.
 """
 
+from ._blocks import BlockSystem, Kernel, ParamSpec, jit
 from .engine import (EngineError, FlatSystem, SimulationError, flatten,
                      simulate, simulate_batch)
 from .estimators import ESTIMATOR_GAINS, smd, smpe
@@ -22,7 +23,7 @@ from .report import compare
 __version__ = "0.1.0"
 
 __all__ = [
-    "EngineError", "FlatSystem", "SimulationError", "flatten", "simulate",
+    "BlockSystem", "Kernel", "ParamSpec", "jit", "EngineError", "FlatSystem", "SimulationError", "flatten", "simulate",
     "simulate_batch", "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS",
     "LOOP_INPUTS", "SMC_OUTPUTS", "close_loop", "smc_gains", "smc_loop",
     "NOMINAL_PARAMS", "PLANT_PARAMS", "linear_plant", "perturbation_block",

@@ -236,10 +236,12 @@ class BlockSystem(ct.NonlinearIOSystem):
         out_k, upd_k = kernel.output, kernel.update
         n_out, n_states = len(outputs), len(states)
 
+        # contiguous copies: scipy may pass strided views, which numba would
+        # compile as a second specialisation of every kernel
         def outfcn(t, x, u, params):
             y = np.empty(n_out)
-            out_k(float(t), np.asarray(x, dtype=float),
-                  np.asarray(u, dtype=float), pack(params), y)
+            out_k(float(t), np.ascontiguousarray(x, dtype=float),
+                  np.ascontiguousarray(u, dtype=float), pack(params), y)
             return y
 
         if upd_k is None:
@@ -247,8 +249,8 @@ class BlockSystem(ct.NonlinearIOSystem):
         else:
             def updfcn(t, x, u, params):
                 dx = np.empty(n_states)
-                upd_k(float(t), np.asarray(x, dtype=float),
-                      np.asarray(u, dtype=float), pack(params), dx)
+                upd_k(float(t), np.ascontiguousarray(x, dtype=float),
+                      np.ascontiguousarray(u, dtype=float), pack(params), dx)
                 return dx
 
         kwargs = {"states": list(states)} if states else {}

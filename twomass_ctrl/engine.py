@@ -113,8 +113,28 @@ def _lti_kernel(ss):
                   feedthrough=tuple(np.nonzero(np.any(D != 0, axis=0))[0]))
 
 
+def _ref(fn):
+    py = getattr(fn, "py_func", fn)
+    return py.__module__, py.__qualname__
+
+
+def _check_importable(fn, block):
+    """The generated module imports each kernel by module and name."""
+    mod, qual = _ref(fn)
+    found = getattr(sys.modules.get(mod or ""), qual, None) \
+        if "<locals>" not in qual else None
+    if found is not fn:
+        raise EngineError(
+            f"kernel {qual!r} of block {block!r} cannot be imported as "
+            f"{mod}.{qual}; define kernels at the top level of a module or "
+            "notebook cell")
+
+
 def _kernel_of(leaf):
     if isinstance(leaf, BlockSystem):
+        for fn in (leaf.kernel.output, leaf.kernel.update):
+            if fn is not None:
+                _check_importable(fn, leaf.name)
         return leaf.kernel
     if isinstance(leaf, ct.StateSpace):
         if not leaf.isctime():
@@ -202,16 +222,13 @@ def _expr(coeffs, symbol):
     return terms
 
 
-def _ref(fn):
-    py = getattr(fn, "py_func", fn)
-    return py.__module__, py.__qualname__
-
-
 def _generate(kernels, order, MY, MU, NY, NU, offs):
     x_off, in_off, out_off, p_off = offs
     imports, names = {}, {}
-    for fn in {k.output for k in kernels} | {k.update for k in kernels
-                                             if k.update is not None}:
+    # in block order (not a set's, which follows memory addresses): the
+    # same loop must give the same source, hence the same cache file
+    fns = [f for k in kernels for f in (k.output, k.update) if f is not None]
+    for fn in {id(f): f for f in fns}.values():
         mod, qual = _ref(fn)
         alias = f"_k{len(names)}"
         names[id(fn)] = alias
@@ -300,11 +317,14 @@ def _generate(kernels, order, MY, MU, NY, NU, offs):
     body += ["_SIG = types.void(types.CPointer(types.float64), types.float64,",
              "                  types.CPointer(types.float64),",
              "                  types.CPointer(types.float64))",
-             "_NO_INPUT = np.zeros(NU_EXT)",
              "",
+             "# the solver's loop is closed (NU_EXT = 0); a writable empty u",
+             "# (not a global, which numba freezes read-only) lets this share",
+             "# rhs_into's machine code with the python path's calls",
              "@cfunc(_SIG, cache=True, nogil=True, error_model='numpy')",
              "def rhs_c(dy, t, y, args):",
-             "    rhs_into(t, carray(y, (NX,)), _NO_INPUT, carray(args, (NP,)),",
+             "    u = carray(stack_empty(1), (NU_EXT,))",
+             "    rhs_into(t, carray(y, (NX,)), u, carray(args, (NP,)),",
              "             carray(dy, (NX,)))",
              ""]
     return "\n".join(lines + body)
@@ -376,12 +396,17 @@ def _user_sources(kernels):
         for fn in (k.output, k.update):
             if fn is None:
                 continue
+            py = getattr(fn, "py_func", fn)
             try:
-                f = Path(inspect.getsourcefile(getattr(fn, "py_func", fn)))
-            except TypeError:
+                f = Path(inspect.getsourcefile(py))
+            except TypeError:               # no source file at all
+                out.append(repr((py.__code__.co_code, py.__code__.co_consts)))
                 continue
-            if f.parent != own:
-                out.append(f.read_text())
+            if f.parent == own:
+                continue
+            # the whole file covers helpers the kernel calls; a kernel
+            # defined in a notebook cell has no file, only its own source
+            out.append(f.read_text() if f.is_file() else inspect.getsource(py))
     return out
 
 
@@ -414,13 +439,15 @@ class FlatSystem(ct.NonlinearIOSystem):
         rhs, out = module.rhs, module.outputs
         pack = self.pack
 
+        # contiguous, as the compiled engine passes them: one specialisation
+        # of the generated code serves both engines
         def updfcn(t, x, u, params):
-            return rhs(float(t), np.asarray(x, dtype=float),
-                       np.asarray(u, dtype=float), pack(params))
+            return rhs(float(t), np.ascontiguousarray(x, dtype=float),
+                       np.ascontiguousarray(u, dtype=float), pack(params))
 
         def outfcn(t, x, u, params):
-            return out(float(t), np.asarray(x, dtype=float),
-                       np.asarray(u, dtype=float), pack(params))
+            return out(float(t), np.ascontiguousarray(x, dtype=float),
+                       np.ascontiguousarray(u, dtype=float), pack(params))
 
         super().__init__(updfcn, outfcn, params=dict(loop.params),
                          inputs=loop.input_labels, outputs=loop.output_labels,
@@ -490,16 +517,23 @@ def flatten(loop, name=None):
                       name or loop.name)
 
 
-def compiled_available(loop):
-    """Name of the first block without a kernel, or None if all have one."""
+def _not_compilable(loop):
+    """``(block name, EngineError)`` of the first block without a usable
+    kernel, or None if every block has one."""
     if isinstance(loop, FlatSystem):
         return None
     for leaf in leaf_systems(loop):
         try:
             _kernel_of(leaf)
-        except EngineError:
-            return leaf.name
+        except EngineError as err:
+            return leaf.name, err
     return None
+
+
+def compiled_available(loop):
+    """Name of the first block without a kernel, or None if all have one."""
+    found = _not_compilable(loop)
+    return found and found[0]
 
 
 # ---------------------------------------------------------------- simulate
@@ -574,7 +608,7 @@ def _python_segment(system, a, b, grid, x, params, method, rtol, atol):
     t_eval = np.unique(np.concatenate(([a], grid, [b])))
 
     def diverged(t, x):
-        return DIVERGENCE_LIMIT - np.max(np.abs(x))
+        return DIVERGENCE_LIMIT - np.max(np.abs(x), initial=0.0)
     diverged.terminal = True
     resp = ct.input_output_response(
         system, t_eval, 0, x, params=params, solve_ivp_method=method,
@@ -586,12 +620,16 @@ def _python_segment(system, a, b, grid, x, params, method, rtol, atol):
         raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
                               f"{why}", when)
     keep = np.isin(resp.time, grid)
-    X, Y = resp.states[:, keep], resp.outputs[:, keep]
+    # a loop without states (a static block on a source) has x = None
+    Xall = np.zeros((0, resp.time.size)) if resp.x is None else \
+        np.asarray(resp.x).reshape(system.nstates, -1)
+    X, Y = Xall[:, keep], np.asarray(resp.y).reshape(system.noutputs, -1)[
+        :, keep]
     when = _divergence(grid, np.vstack([X, Y]))
     if when is not None:
         raise SimulationError(f"simulation diverged at t = {when:.6g} s "
                               "(a signal left finite values)", when)
-    return X, Y, resp.states[:, -1]
+    return X, Y, Xall[:, -1]
 
 
 # CyRK's C API, the one ``CyRK.nbsolve2_ivp`` calls (see the module notes).
@@ -657,15 +695,16 @@ def _choose_engine(closed, engine):
     if engine not in ("python", "compiled", "auto"):
         raise ValueError(f"engine={engine!r}; choose 'python', 'compiled' "
                          "or 'auto'")
-    missing = compiled_available(closed)
-    if missing is None:
+    found = _not_compilable(closed)
+    if found is None:
         return "python" if engine == "python" else "compiled"
+    why = found[1]                  # names the block
     if engine == "compiled":
-        raise EngineError(f"block {missing!r} has no compiled kernel; use "
-                          "engine='python' (or 'auto') for this loop")
+        raise EngineError(f"{why}; use engine='python' (or 'auto') for "
+                          "this loop")
     if engine == "auto":
-        warnings.warn(f"block {missing!r} has no compiled kernel; simulating "
-                      "on the slower python engine", stacklevel=3)
+        warnings.warn(f"{why}; simulating on the slower python engine",
+                      stacklevel=4)
     return "python"
 
 
