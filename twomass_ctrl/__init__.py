@@ -23,7 +23,8 @@ from .report import compare
 __version__ = "0.1.0"
 
 __all__ = [
-    "BlockSystem", "Kernel", "ParamSpec", "jit", "EngineError", "FlatSystem", "SimulationError", "flatten", "simulate",
+    "BlockSystem", "Kernel", "ParamSpec", "jit", "EngineError", "FlatSystem",
+    "SimulationError", "flatten", "simulate",
     "simulate_batch", "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS",
     "LOOP_INPUTS", "SMC_OUTPUTS", "close_loop", "smc_gains", "smc_loop",
     "NOMINAL_PARAMS", "PLANT_PARAMS", "linear_plant", "perturbation_block",

@@ -504,9 +504,9 @@ def flatten(loop, name=None):
     """
     leaves, MY, MU, NY, NU = _maps(loop)
     kernels = [_kernel_of(leaf) for leaf in leaves]
-    x_off = np.concatenate(([0], np.cumsum([l.nstates for l in leaves])))
-    in_off = np.concatenate(([0], np.cumsum([l.ninputs for l in leaves])))
-    out_off = np.concatenate(([0], np.cumsum([l.noutputs for l in leaves])))
+    x_off = np.concatenate(([0], np.cumsum([leaf.nstates for leaf in leaves])))
+    in_off = np.concatenate(([0], np.cumsum([leaf.ninputs for leaf in leaves])))
+    out_off = np.concatenate(([0], np.cumsum([leaf.noutputs for leaf in leaves])))
     p_off = np.concatenate(([0], np.cumsum(
         [len(k.param_names) + k.constants.size for k in kernels])))
     order = _order(leaves, kernels, MY, in_off, out_off)

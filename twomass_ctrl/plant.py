@@ -26,7 +26,8 @@ from ._blocks import BlockSystem, Kernel, check_params, jit, nonnegative, \
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
     "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
-    "load_perturbation", "motor_perturbation", "flatness_matrix", "plant", "linear_plant",
+    "load_perturbation", "motor_perturbation", "flatness_matrix", "plant",
+    "linear_plant",
     "perturbation_block", "resonance_frequencies",
 ]
 
