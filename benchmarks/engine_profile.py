@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import ctypes
-import statistics
-import time
 
 import numpy as np
 from numba import carray, cfunc, njit
@@ -33,14 +31,11 @@ from twomass_ctrl._blocks import stack_empty
 from twomass_ctrl.engine import (DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL,
                                  _close, _cyrk, _initial_state)
 
+from engine import _median_time     # benchmarks/engine.py, beside this file
+
 
 def _median_ms(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+    return 1e3 * _median_time(fn, repeat)
 
 
 def _solve(address, x0, p, t_end, method, rtol, atol, t_eval):

@@ -434,6 +434,17 @@ def pid_blocks(design, *, nominal=None, feedforward=True, T_max=math.inf):
     ]
 
 
+def _baseline_loop(plant_block, controller_blocks, outputs, name):
+    """Plant (default :func:`plant`) and controller blocks, closed; inputs
+    the reference and its derivatives and ``T_L``."""
+    blocks = [plant_block if plant_block is not None else plant(),
+              *controller_blocks]
+    inputs = REFERENCE_OUTPUTS + ["T_L"]
+    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=_outlist(blocks, outputs), outputs=outputs,
+                           check_unused=False, name=name)
+
+
 def pid_loop(design=None, *, feedforward=True, T_max=math.inf, nominal=None,
              plant_block=None, name="pid_loop"):
     """PID position loop around the two-mass plant.
@@ -460,14 +471,9 @@ def pid_loop(design=None, *, feedforward=True, T_max=math.inf, nominal=None,
         :data:`BASELINE_OUTPUTS`.
     """
     d = design if design is not None else tune_pid(nominal)
-    blocks = [plant_block if plant_block is not None else plant(),
-              *pid_blocks(d, nominal=nominal, feedforward=feedforward,
-                          T_max=T_max)]
-    inputs = REFERENCE_OUTPUTS + ["T_L"]
-    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
-                           outlist=_outlist(blocks, BASELINE_OUTPUTS),
-                           outputs=BASELINE_OUTPUTS, check_unused=False,
-                           name=name)
+    return _baseline_loop(plant_block, pid_blocks(
+        d, nominal=nominal, feedforward=feedforward, T_max=T_max),
+        BASELINE_OUTPUTS, name)
 
 
 def rrc_loop(design=None, *, feedforward=True, nominal=None, plant_block=None,
@@ -495,11 +501,7 @@ def rrc_loop(design=None, *, feedforward=True, nominal=None, plant_block=None,
     """
     d = design if design is not None else tune_rrc(nominal=nominal,
                                                    **design_kwargs)
-    blocks = [plant_block if plant_block is not None else plant(),
-              *rrc_blocks(d, nominal=nominal, feedforward=feedforward)]
-    inputs = REFERENCE_OUTPUTS + ["T_L"]
-    outputs = BASELINE_OUTPUTS + ["T_sp_hat"]
-    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
-                           outlist=_outlist(blocks, outputs), outputs=outputs,
-                           check_unused=False, name=name)
+    return _baseline_loop(plant_block, rrc_blocks(
+        d, nominal=nominal, feedforward=feedforward),
+        BASELINE_OUTPUTS + ["T_sp_hat"], name)
 
