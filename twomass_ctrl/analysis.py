@@ -50,10 +50,15 @@ def plant_bode(params=None, omega=None, ax=None):
         for w, name in ((w_a, "omega_a"), (w_r, "omega_r")):
             a.axvline(w, color="0.4", lw=0.8, ls="--")
     top = np.ravel(cplt.axes)[0]
-    for w, name in ((w_a, "omega_a"), (w_r, "omega_r")):
-        top.annotate(f"{name} = {w:.1f} rad/s", (w, 1), xycoords=(
-            "data", "axes fraction"), rotation=90, va="top", ha="right",
+    # labels low beside the lines and the legend bottom left, where no
+    # curve runs (the notch and the peak stay visible)
+    for w, name in ((w_a, r"\omega_a"), (w_r, r"\omega_r")):
+        top.annotate(f"${name}$ = {w:.1f}", (w, 0.03), xycoords=(
+            "data", "axes fraction"), rotation=90, va="bottom", ha="left",
             fontsize=8)
+    for a in np.ravel(cplt.axes):
+        if a.get_legend() is not None:
+            a.get_legend().set_loc("lower left")
     return cplt
 
 
