@@ -16,7 +16,7 @@ def main(name="ks22", out="simulate_and_plot.png"):
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True,
                              layout="constrained")
     t = resp.time
-    get = lambda k: resp.outputs[resp.output_labels.index(k)]
+    get = lambda k: resp.outputs[k]
     axes[0].plot(t, get("theta_ref"), "k--", label="theta_ref")
     axes[0].plot(t, get("theta_l"), label="theta_l")
     axes[0].set_ylabel("angle (rad)")

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 
 import twomass_ctrl as tm
-from twomass_ctrl.metrics import max_abs_after, settling_time, signal
+from twomass_ctrl.metrics import max_abs_after, settling_time
 
 
 def main(n=10):
@@ -16,8 +16,8 @@ def main(n=10):
     for preset in ("paper", "tuned"):
         runs = tm.simulate_batch(tm.smc_loop(preset), "ks22",
                                  [{"K_s": k} for k in ks])
-        err = [max_abs_after(r.time, signal(r, "e_l"), 2.0) for r in runs]
-        ts = [settling_time(r.time, signal(r, "e_l"), 2e-4, 0.5)
+        err = [max_abs_after(r.time, r.outputs["e_l"], 2.0) for r in runs]
+        ts = [settling_time(r.time, r.outputs["e_l"], 2e-4, 0.5)
               for r in runs]
         i = int(np.argmax(err))
         print(f"{preset:6s}: worst max|e_l| (t >= 2 s) = {err[i]:.3g} rad "

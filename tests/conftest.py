@@ -18,11 +18,6 @@ def paper_runs(paper_loop):
             for name in tm.scenario_names()}
 
 
-def signal(resp, name):
-    """One named output of a response as a 1-D array."""
-    return resp.outputs[resp.output_labels.index(name)]
-
-
 def assert_poles_equal(actual, desired, rtol, atol=1e-6):
     """Compare two sets of poles regardless of order.
 

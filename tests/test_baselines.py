@@ -10,7 +10,7 @@ import twomass_ctrl as tm
 from twomass_ctrl import analysis, baselines as bl
 from twomass_ctrl.plant import flatness_matrix
 
-from conftest import assert_poles_equal, signal
+from conftest import assert_poles_equal
 
 J_M, J_L = 0.02, 0.165
 
@@ -204,9 +204,9 @@ def test_tracking_bounds(baseline_loops, controller, scenario_name, ff):
     loop = baseline_loops[(controller, ff)]
     for K_s in (21.0, 30.0, 39.0):
         r = tm.simulate(loop, scenario_name, params={"K_s": K_s})
-        e = signal(r, "e_l")
+        e = r.outputs["e_l"]
         assert np.abs(e[r.time >= 2]).max() < BOUNDS[(scenario_name, ff)]
-        assert np.all(np.isfinite(signal(r, "T_m")))
+        assert np.all(np.isfinite(r.outputs["T_m"]))
 
 
 @pytest.mark.parametrize("controller", ["pid", "rrc"])
@@ -227,7 +227,7 @@ def test_feedforward_is_exact_on_the_nominal_plant(baseline_loops,
         x0["dob_z"] = bl.tune_rrc().g * J_M * om_m
     sc = tm.scenario("ks22", K_s=30.0, x0=x0, params={"T_L_amplitude": 0.0})
     r = tm.simulate(loop, sc, rtol=1e-8, atol=1e-10)
-    assert np.abs(signal(r, "e_l")).max() < 1e-6
+    assert np.abs(r.outputs["e_l"]).max() < 1e-6
 
 
 def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
@@ -245,7 +245,7 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     for label, Tt in (("aw", pid_design.Tt), ("none", 1e6)):
         d = dataclasses.replace(pid_design, Tt=Tt)
         r = tm.simulate(bl.pid_loop(d, T_max=2.0), sc)
-        T, e, T_m = r.time, signal(r, "e_l"), signal(r, "T_m")
+        T, e, T_m = r.time, r.outputs["e_l"], r.outputs["T_m"]
         assert np.abs(T_m).max() <= 2.0 + 1e-12 and np.abs(T_m).max() > 1.99
         res[label] = (iae(T, e), [np.abs(e[(T > a - 0.3) & (T < a)]).max()
                                   for a in hold_ends])

@@ -9,7 +9,6 @@ import pytest
 import twomass_ctrl as tm
 from twomass_ctrl.cli import main
 
-from conftest import signal
 
 
 def test_simulate_writes_every_signal(tmp_path, capsys):
@@ -23,7 +22,7 @@ def test_simulate_writes_every_signal(tmp_path, capsys):
     ref = tm.simulate(tm.smc_loop(), tm.scenario("ks26", t_final=0.2))
     # CSV keeps 10 significant digits
     np.testing.assert_allclose(data[:, header.index("theta_l")],
-                               signal(ref, "theta_l"), rtol=1e-9, atol=1e-12)
+                               ref.outputs["theta_l"], rtol=1e-9, atol=1e-12)
     assert "ks26: 201 points" in capsys.readouterr().out
 
 

@@ -10,23 +10,21 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine import _close
 
-from conftest import signal
 
 COMPARED = ["theta_l", "T_m", "delta_l_hat", "u_l_dot_hat", "u_l_ddot_hat"]
 TIGHT = {"rtol": 1e-8, "atol": 1e-10, "method": "RK45"}
 
 
 def _max_diff(a, b):
-    return {k: np.abs(signal(a, k) - signal(b, k)).max() for k in COMPARED}
+    return {k: np.abs(a.outputs[k] - b.outputs[k]).max() for k in COMPARED}
 
 
 def test_three_paths_agree_on_the_paper_run(paper_loop):
     # the plain interconnect is ~25x slower per call: 0.2 s of ks22, which
     # covers the start-up transient where every signal moves fastest
     sc = tm.scenario("ks22", t_final=0.2)
-    flat = tm.flatten(_close(paper_loop, sc))
+    flat = tm.flatten(sc.close(paper_loop))
     plain = tm.simulate(paper_loop, sc, engine="python", **TIGHT)
     flat_r = tm.simulate(flat, sc, engine="python", **TIGHT)
     comp = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
@@ -43,7 +41,7 @@ def test_compiled_equals_flattened_input_output_response(paper_loop, name):
     # first switching time (the sine runs: above, and all of them in full
     # below)
     sc = tm.scenario(name, t_final=0.6)
-    flat = tm.flatten(_close(paper_loop, sc))
+    flat = tm.flatten(sc.close(paper_loop))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
     b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
     for key, d in _max_diff(a, b).items():
@@ -55,7 +53,7 @@ def test_compiled_equals_flattened_input_output_response(paper_loop, name):
 def test_compiled_equals_flattened_over_whole_run(paper_loop, name):
     # the paper's four scenarios, 5 s each; python-control needs 30-90 s
     sc = tm.scenario(name)
-    flat = tm.flatten(_close(paper_loop, sc))
+    flat = tm.flatten(sc.close(paper_loop))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
     b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
     for key, d in _max_diff(a, b).items():
@@ -68,8 +66,8 @@ def test_default_solver_accuracy(paper_runs, paper_loop):
     ref = tm.simulate(paper_loop, "ks22", method="DOP853", rtol=1e-12,
                       atol=1e-14)
     r = paper_runs["ks22"]
-    assert np.abs(signal(r, "theta_l") - signal(ref, "theta_l")).max() < 1e-6
-    assert np.abs(signal(r, "T_m") - signal(ref, "T_m")).max() < 1e-3
+    assert np.abs(r.outputs["theta_l"] - ref.outputs["theta_l"]).max() < 1e-6
+    assert np.abs(r.outputs["T_m"] - ref.outputs["T_m"]).max() < 1e-3
 
 
 def test_lti_prefilter_loop_flattens_exactly():
@@ -101,13 +99,13 @@ def test_lti_prefilter_loop_flattens_exactly():
 
 
 @tm.jit
-def _dirty_output(t, x, u, p, y):
-    y[0] = (u[0] - x[0]) / p[0]
+def _dirty_output(t, x, u, y, T_d):
+    y[0] = (u[0] - x[0]) / T_d
 
 
 @tm.jit
-def _dirty_update(t, x, u, p, dx):
-    dx[0] = (u[0] - x[0]) / p[0]
+def _dirty_update(t, x, u, dx, T_d):
+    dx[0] = (u[0] - x[0]) / T_d
 
 
 def _dirty_derivative(T_d):
@@ -130,7 +128,7 @@ def test_user_kernel_block_matches_its_analytic_response(engine):
     t = r.time
     z = (np.sin(w * t) - w * T_d * np.cos(w * t)
          + w * T_d * np.exp(-t / T_d)) / (1 + (w * T_d) ** 2)
-    np.testing.assert_allclose(signal(r, "y"), (np.sin(w * t) - z) / T_d,
+    np.testing.assert_allclose(r.outputs["y"], (np.sin(w * t) - z) / T_d,
                                atol=1e-6)
     with pytest.raises(ValueError, match="'T_d' = -1 is out of range"):
         tm.simulate(_dirty_derivative(T_d), "ks22", engine=engine,
@@ -139,7 +137,7 @@ def test_user_kernel_block_matches_its_analytic_response(engine):
 
 def test_kernel_that_cannot_be_imported_is_refused_by_name():
     @tm.jit
-    def local_output(t, x, u, p, y):
+    def local_output(t, x, u, y):
         y[0] = 2.0 * u[0]
 
     block = tm.BlockSystem(tm.Kernel(output=local_output), params={},
@@ -151,7 +149,7 @@ def test_kernel_that_cannot_be_imported_is_refused_by_name():
         tm.simulate(block, sc, engine="compiled")
     with pytest.warns(UserWarning, match="'local_gain'"):
         r = tm.simulate(block, sc, engine="auto")
-    np.testing.assert_allclose(signal(r, "y"), 2 * np.sin(2 * np.pi * r.time),
+    np.testing.assert_allclose(r.outputs["y"], 2 * np.sin(2 * np.pi * r.time),
                                atol=1e-12)
 
 
@@ -249,7 +247,7 @@ def test_bad_scenarios(kwargs, match):
 def test_initial_state_is_settable(paper_loop):
     sc = tm.scenario("ks22", t_final=0.01, x0={"plant_theta_l": 0.2})
     r = tm.simulate(paper_loop, sc)
-    assert signal(r, "theta_l")[0] == 0.2
+    assert r.outputs["theta_l"][0] == 0.2
 
 
 def test_second_process_loads_compiled_code_from_disk(tmp_path):
@@ -257,7 +255,7 @@ def test_second_process_loads_compiled_code_from_disk(tmp_path):
     # must not compile the loop again
     code = (
         "import json, twomass_ctrl as tm\n"
-        "from twomass_ctrl.engine import _runner\n"
+        "from twomass_ctrl.engine.simulate import _runner\n"
         "loop = tm.smc_loop(); sc = tm.scenario('ks22', t_final=0.01)\n"
         "tm.simulate(loop, sc, engine='compiled')\n"
         "m = _runner(loop, sc, 'compiled').flat.module\n"

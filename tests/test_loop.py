@@ -11,7 +11,6 @@ import pytest
 
 import twomass_ctrl as tm
 
-from conftest import signal
 
 SINE_RUNS = ["ks22", "ks26", "ks36"]
 
@@ -32,14 +31,14 @@ def test_true_K_s_changes_plant_not_controller(paper_loop):
     r22 = tm.simulate(paper_loop, sc)
     r30 = tm.simulate(paper_loop, sc, params={"K_s": 30.0})
     # the shaft torque differs (true plant changed) ...
-    assert np.abs(signal(r22, "T_sp") - signal(r30, "T_sp")).max() > 1e-3
+    assert np.abs(r22.outputs["T_sp"] - r30.outputs["T_sp"]).max() > 1e-3
     # ... while at t = 0, from rest, the controller's output is identical:
     # it depends only on the nominal model and the (equal) states
-    assert signal(r22, "T_m")[0] == signal(r30, "T_m")[0]
+    assert r22.outputs["T_m"][0] == r30.outputs["T_m"][0]
     assert r22.params["K_s"] == 22.0 and r22.params["K_s_n"] == 30.0
     # the true perturbation is Eq. (7): with K_s = K_s_n only d = -T_L/J_l
-    np.testing.assert_allclose(signal(r30, "delta_l"),
-                               -signal(r30, "T_L") / 0.165, rtol=1e-12,
+    np.testing.assert_allclose(r30.outputs["delta_l"],
+                               -r30.outputs["T_L"] / 0.165, rtol=1e-12,
                                atol=1e-12)
 
 
@@ -50,7 +49,7 @@ def test_s_l_decays_at_rate_k_l(paper_runs, name):
     # tracks (t >= 1 s); the SMPE and SMD errors perturb it by a few percent
     # (measured ratio 0.38-0.40 on ks22 against e^-1 = 0.368).
     r = paper_runs[name]
-    T, s_l = r.time, signal(r, "s_l")
+    T, s_l = r.time, r.outputs["s_l"]
     env = [np.abs(s_l[(T >= a) & (T < a + 1)]).max() for a in (1, 2, 3, 4)]
     rates = -np.log(np.array(env[1:]) / env[:-1])
     np.testing.assert_allclose(rates, 1.0, rtol=0.15)
@@ -59,7 +58,7 @@ def test_s_l_decays_at_rate_k_l(paper_runs, name):
 @pytest.mark.parametrize("name", SINE_RUNS)
 def test_theta_l_converges_to_reference(paper_runs, name):
     r = paper_runs[name]
-    T, e = r.time, signal(r, "e_l")
+    T, e = r.time, r.outputs["e_l"]
     # e_l(0) = 0, but s_l(0) = -2 pi; the error peaks near 0.4 rad and then
     # decays with s_l (k_l = 1 s^-1 and lambda_l = 25 s^-1): max over the
     # last second is 1.0e-2..1.2e-2 rad measured, bounded here by 2e-2
@@ -70,7 +69,7 @@ def test_theta_l_converges_to_reference(paper_runs, name):
 @pytest.mark.parametrize("name", SINE_RUNS)
 def test_s_m_reaches_and_stays_near_zero(paper_runs, name):
     r = paper_runs[name]
-    T, s_m = r.time, signal(r, "s_m")
+    T, s_m = r.time, r.outputs["s_m"]
     # from rest s_m(0) = -lambda_m u_l(0) - ... = -22.5; the smoothed
     # switching with k_m = 450(|x1| + |x3|) keeps it in a boundary layer of
     # width ~ (SMD error)/(k_m q_m): after 0.5 s |s_m| <= 0.082 measured
@@ -83,7 +82,7 @@ def test_s_m_reaches_and_stays_near_zero(paper_runs, name):
 def test_smpe_follows_true_perturbation(paper_runs, name):
     r = paper_runs[name]
     T = r.time
-    d, dh = signal(r, "delta_l"), signal(r, "delta_l_hat")
+    d, dh = r.outputs["delta_l"], r.outputs["delta_l_hat"]
     m = T >= 0.5
     # after the start-up transient the estimate lags by ~tau_1 = 1 ms: the
     # error is below 1% of max |delta_l| (0.7% measured on ks22), 2% allowed
@@ -95,20 +94,20 @@ def test_smd_outputs_follow_numerical_derivatives(paper_runs, name):
     r = paper_runs[name]
     T = r.time
     m = T >= 0.5
-    ul_dot = np.gradient(signal(r, "u_l"), T)
-    ul_ddot = np.gradient(signal(r, "u_l_dot_hat"), T)
+    ul_dot = np.gradient(r.outputs["u_l"], T)
+    ul_ddot = np.gradient(r.outputs["u_l_dot_hat"], T)
     # each SMD lags by ~tau = 1 ms; on the 1 Hz content that is a 0.6% phase
     # error per stage, plus the central difference's own O(dt^2) error:
     # 0.7% (first) and 3.4% (second, cascaded) of the peak measured
-    assert np.abs(ul_dot - signal(r, "u_l_dot_hat"))[m].max() < \
+    assert np.abs(ul_dot - r.outputs["u_l_dot_hat"])[m].max() < \
         0.02 * np.abs(ul_dot[m]).max()
-    assert np.abs(ul_ddot - signal(r, "u_l_ddot_hat"))[m].max() < \
+    assert np.abs(ul_ddot - r.outputs["u_l_ddot_hat"])[m].max() < \
         0.06 * np.abs(ul_ddot[m]).max()
 
 
 def test_piecewise_jumps_are_simulated_exactly(paper_runs):
     r = paper_runs["piecewise"]
-    T, ref = r.time, signal(r, "theta_ref")
+    T, ref = r.time, r.outputs["theta_ref"]
     times, levels = tm.scenarios.STAIRCASE
     for k, t in enumerate(times):
         i = np.searchsorted(T, t)
@@ -117,8 +116,8 @@ def test_piecewise_jumps_are_simulated_exactly(paper_runs):
     smooth = paper_runs["piecewise-smooth"]
     # the C4 blend keeps the motor torque small (4.4 N m measured vs 42 N m
     # for ideal steps) and the error small after the start-up
-    assert np.abs(signal(smooth, "T_m")).max() < \
-        0.25 * np.abs(signal(r, "T_m")).max()
+    assert np.abs(smooth.outputs["T_m"]).max() < \
+        0.25 * np.abs(r.outputs["T_m"]).max()
 
 
 def test_user_block_replaces_smd_and_runs():
@@ -133,10 +132,10 @@ def test_user_block_replaces_smd_and_runs():
     sc = tm.scenario("ks22", t_final=1.0)
     r = tm.simulate(loop, sc, engine="compiled")
     rp = tm.simulate(loop, tm.scenario("ks22", t_final=0.1), engine="python")
-    np.testing.assert_allclose(signal(r, "theta_l")[:101],
-                               signal(rp, "theta_l"), atol=1e-6)
+    np.testing.assert_allclose(r.outputs["theta_l"][:101],
+                               rp.outputs["theta_l"], atol=1e-6)
     # still tracks: the error shrinks over the second
-    e = signal(r, "e_l")
+    e = r.outputs["e_l"]
     assert np.abs(e[-100:]).max() < np.abs(e).max()
 
 
@@ -148,6 +147,6 @@ def test_user_python_block_runs_on_python_engine_with_warning():
     with pytest.warns(UserWarning, match="block 'no_estimator' .*has no "
                       "compiled kernel"):
         r = tm.simulate(loop, sc)
-    assert np.all(signal(r, "delta_l_hat") == 0)
+    assert np.all(r.outputs["delta_l_hat"] == 0)
     with pytest.raises(tm.EngineError, match="'no_estimator'"):
         tm.simulate(loop, sc, engine="compiled")

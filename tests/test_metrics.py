@@ -54,38 +54,11 @@ def test_high_frequency_fraction_of_a_two_tone_signal():
         0.25 / 1.25, rel=1e-6)
 
 
-def test_second_order_step_overshoot_and_rise_time():
-    zeta, wn = 0.3, 10.0
-    wd = wn * math.sqrt(1 - zeta**2)
-    phi = math.acos(zeta)
-    y = 1 - np.exp(-zeta * wn * T) / math.sqrt(1 - zeta**2) * \
-        np.sin(wd * T + phi)
-    expected = 100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
-    assert m.overshoot(T, y, 1.0) == pytest.approx(expected, rel=1e-5)
-    # rise time 10-90 %: solve y(t) = 0.1 and 0.9 on the first rise
-    from scipy.optimize import brentq
-    f = lambda t, lev: 1 - math.exp(-zeta * wn * t) / math.sqrt(
-        1 - zeta**2) * math.sin(wd * t + phi) - lev
-    t_peak = math.pi / wd
-    tr = brentq(f, 0, t_peak, args=(0.9,)) - brentq(f, 0, t_peak,
-                                                    args=(0.1,))
-    assert m.rise_time(T, y, 1.0) == pytest.approx(tr, abs=2e-4)
-
-
-def test_worst_case_and_nan():
-    assert m.worst_case([0.1, 0.5, 0.2]) == (0.5, 1)
-    assert m.worst_case([3.0, 1.0], larger_is_worse=False) == (1.0, 1)
-    with pytest.raises(ValueError, match="NaN"):
-        m.worst_case([0.1, float("nan")])
-    with pytest.raises(ValueError, match="empty"):
-        m.worst_case([])
-
-
 @pytest.mark.parametrize("call, match", [
     (lambda: m.iae([0, 1], [1.0]), "same length"),
     (lambda: m.rms([1, 0], [0, 0]), "strictly increasing"),
+    (lambda: m.iae([0, 1, 2], [0.0, np.nan, 1.0]), r"not finite .* t = 1"),
     (lambda: m.max_abs_after(T, T, 9.0), "no sample at or after"),
-    (lambda: m.overshoot(T, T, 0.0), "target != start"),
     (lambda: m.high_frequency_fraction([0, 1, 3], [0, 1, 0]), "uniform"),
 ])
 def test_bad_metric_inputs(call, match):
@@ -97,5 +70,5 @@ def test_summary_on_a_response(paper_runs):
     s = m.summary(paper_runs["ks22"])
     assert set(s) == set(m.METRICS)
     assert all(np.isfinite(v) or v == math.inf for v in s.values())
-    with pytest.raises(ValueError, match="no signal 'x9'"):
-        m.signal(paper_runs["ks22"], "x9")
+    with pytest.raises(ValueError, match="unknown signal name 'x9'"):
+        paper_runs["ks22"].outputs["x9"]

@@ -88,7 +88,10 @@ def test_perturbation_is_eq_7(K_s):
     J_l, B_l = 0.165, 0.007
     # Eq. (7): Delta a1 x1 + Delta b1 x3 + d, Delta a1 = -(K_s - 30)/J_l
     expected = -(K_s - 30) / J_l * x1 + (K_s - 30) / J_l * x3 - T_L / J_l
-    got = load_perturbation(x1, x2, x3, T_L, K_s, J_l, B_l, 30.0, J_l, B_l)
+    a1, a2, b1, *_ = model_coefficients(K_s, 0.02, J_l, 0.002, B_l)
+    a1n, a2n, b1n, *_ = model_coefficients(30.0, 0.02, J_l, 0.002, B_l)
+    got = load_perturbation(x1, x2, x3, T_L, a1 - a1n, a2 - a2n, b1 - b1n,
+                            J_l)
     np.testing.assert_allclose(got, expected, rtol=1e-12)
     blk = tm.perturbation_block({"K_s": K_s})
     np.testing.assert_allclose(blk.output(0, [], [x1, x2, x3, T_L]),

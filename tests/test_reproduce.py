@@ -8,7 +8,6 @@ import pytest
 from twomass_ctrl import reproduce as rp
 from twomass_ctrl.metrics import max_abs_after, settling_time
 
-from conftest import signal
 
 
 @pytest.fixture(scope="module")
@@ -32,15 +31,15 @@ def test_every_figure_is_written_with_its_data(reproduction, paper_runs):
             if label in ("time",):
                 np.testing.assert_array_equal(y, run.time)
             elif label.startswith("theta_l"):
-                np.testing.assert_allclose(y, signal(run, "theta_l"))
+                np.testing.assert_allclose(y, run.outputs["theta_l"])
             elif label.startswith("delta_l_hat"):
-                np.testing.assert_allclose(y, signal(run, "delta_l_hat"))
+                np.testing.assert_allclose(y, run.outputs["delta_l_hat"])
             assert np.all(np.isfinite(y))
     assert set(rep.figures[9][1]) == {"time", "du_l/dt (numerical)",
                                       "u_l_dot_hat (SMD)"}
     assert "|e_l|" in rep.figures[10][1]        # the error panel of Fig. 10
     np.testing.assert_allclose(rep.figures[7][1]["e_l"],
-                               signal(paper_runs["ks22"], "e_l"))
+                               paper_runs["ks22"].outputs["e_l"])
 
 
 def test_claims_are_recomputed_from_the_runs(reproduction, paper_runs):
@@ -48,7 +47,7 @@ def test_claims_are_recomputed_from_the_runs(reproduction, paper_runs):
     rows = {r["claim"]: r for r in rep.claims}
     for name in ("ks22", "ks26", "ks36", "piecewise"):
         r = paper_runs[name]
-        e = signal(r, "e_l")
+        e = r.outputs["e_l"]
         got = rows["|e_l| < 2e-4 after that"]["measured"]["paper"][name]
         assert got == max_abs_after(r.time, e, 0.3)
         got = rows["x1 follows x1d (Fig. 10)"]["measured"]["paper"][name]

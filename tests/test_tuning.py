@@ -7,7 +7,7 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl import tuning
-from twomass_ctrl.metrics import max_abs_after, settling_time, signal
+from twomass_ctrl.metrics import max_abs_after, settling_time
 
 
 def test_search_is_deterministic_for_a_seed():
@@ -40,7 +40,7 @@ TUNED_WORST_SETTLING = 0.27       # 0.267 s stated in loops.GAIN_PRESETS
 @pytest.mark.parametrize("K_s", list(np.linspace(21, 39, 7)) + [22.0, 26.0])
 def test_tuned_preset_meets_its_stated_worst_case(K_s):
     r = tm.simulate(tm.smc_loop("tuned"), "ks22", params={"K_s": K_s})
-    e = signal(r, "e_l")
+    e = r.outputs["e_l"]
     assert settling_time(r.time, e, 2e-4, 0.5) <= TUNED_WORST_SETTLING
     assert max_abs_after(r.time, e, TUNED_WORST_SETTLING) <= 2e-4
 

@@ -6,31 +6,35 @@ them on the paper's scenarios with python-control or a compiled engine.
 """
 
 from ._blocks import BlockSystem, Kernel, ParamSpec, jit
-from .engine import (EngineError, FlatSystem, SimulationError, flatten,
-                     simulate, simulate_batch)
+from .engine import (CacheWarning, EngineError, FlatSystem, LoopStructure,
+                     SimulationError, close_loop, flatten)
 from .estimators import ESTIMATOR_GAINS, smd, smpe
-from .loops import (GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, close_loop,
-                    smc_gains, smc_loop)
+from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, \
+    smc_loop
 from .plant import (NOMINAL_PARAMS, PLANT_PARAMS, linear_plant,
                     perturbation_block, plant, resonance_frequencies)
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
+from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
-from . import analysis, baselines, metrics, report, reproduce, tuning
+from . import (analysis, baselines, controllers, metrics, paper, report,
+               reproduce, tuning)
 from .baselines import pid_loop, rrc_loop
+from .controllers import CONTROLLERS, build_loop
 from .report import compare
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
-    "BlockSystem", "Kernel", "ParamSpec", "jit", "EngineError", "FlatSystem",
-    "SimulationError", "flatten", "simulate",
-    "simulate_batch", "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS",
-    "LOOP_INPUTS", "SMC_OUTPUTS", "close_loop", "smc_gains", "smc_loop",
-    "NOMINAL_PARAMS", "PLANT_PARAMS", "linear_plant", "perturbation_block",
-    "plant", "resonance_frequencies", "SCENARIOS", "Scenario", "scenario",
-    "scenario_names", "sine_load_torque", "sine_reference",
-    "staircase_reference", "SMC_GAINS", "SMOOTHING", "lower_smc",
-    "upper_smc", "analysis", "baselines", "metrics", "report", "reproduce",
-    "tuning", "pid_loop", "rrc_loop", "compare",
+    "BlockSystem", "Kernel", "ParamSpec", "jit", "CacheWarning",
+    "EngineError", "FlatSystem", "LoopStructure", "SimulationError",
+    "close_loop", "flatten", "simulate", "simulate_batch",
+    "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS", "LOOP_INPUTS",
+    "SMC_OUTPUTS", "smc_gains", "smc_loop", "NOMINAL_PARAMS", "PLANT_PARAMS",
+    "linear_plant", "perturbation_block", "plant", "resonance_frequencies",
+    "SCENARIOS", "Scenario", "scenario", "scenario_names",
+    "sine_load_torque", "sine_reference", "staircase_reference", "SMC_GAINS",
+    "SMOOTHING", "lower_smc", "upper_smc", "analysis", "baselines",
+    "controllers", "metrics", "paper", "report", "reproduce", "tuning",
+    "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
 ]

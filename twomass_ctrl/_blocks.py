@@ -2,12 +2,12 @@
 
 Every block of the toolbox is a :class:`BlockSystem`, a
 ``control.NonlinearIOSystem`` whose update and output functions are thin
-adapters around numba-compiled *kernels* with the fixed signature
-``kernel(t, x, u, p, out)``, which writes its result into ``out`` (so the
-compiled engine evaluates a loop without allocating per block). ``p`` is the
-block's parameter vector:
-the values of :attr:`Kernel.param_names` taken from python-control's params
-dict, followed by the block's fixed :attr:`Kernel.constants`.
+adapters around numba-compiled *kernels* with the signature
+``kernel(t, x, u, out, *params)``, which write their result into ``out`` (so
+the compiled engine evaluates a loop without allocating per block). The
+parameters are named arguments: :class:`Kernel` maps python-control's params
+dict onto them by name (through an optional ``derive`` step that does the
+parameter-only arithmetic once per run), never by position.
 
 python-control calls the kernels through the adapters; the compiled engine
 (:mod:`twomass_ctrl.engine`) calls the very same kernels from generated
@@ -19,7 +19,9 @@ a user's own kernel should be too.
 
 from __future__ import annotations
 
+import inspect
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, NamedTuple
 
@@ -101,12 +103,14 @@ def finite(unit: str, doc: str) -> ParamSpec:
 
 def check_value(name: str, value, spec: ParamSpec) -> float:
     """Return ``value`` as float or raise ``ValueError`` naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
+    # bool is an int to Python and '22' converts with float(): both are
+    # refused, a number is a number
+    if isinstance(value, (bool, np.bool_)) or \
+            not isinstance(value, numbers.Real):
         raise ValueError(
             f"parameter {name!r} = {value!r} is not a number; "
-            f"{spec.describe()}") from None
+            f"{spec.describe()}")
+    v = float(value)
     # +inf is allowed only where the range explicitly closes at +inf
     ok = math.isfinite(v) or (v == math.inf and spec.high == math.inf
                               and not spec.open_high)
@@ -157,22 +161,69 @@ def check_params(params: Mapping, specs: Mapping[str, ParamSpec],
     return out
 
 
+#: The fixed leading arguments of every kernel function.
+KERNEL_HEAD = ("t", "x", "u", "out")
+
+
+def _arg_names(fn) -> tuple:
+    """Names of a kernel function's parameter arguments (after the head)."""
+    py = getattr(fn, "py_func", fn)
+    try:
+        sig = inspect.signature(py)
+    except (TypeError, ValueError):
+        raise ValueError(f"kernel function {fn!r} has no inspectable "
+                         "signature") from None
+    names = list(sig.parameters)
+    kinds = {p.kind for p in sig.parameters.values()}
+    if len(names) >= 5 and names[3] == "p":
+        raise ValueError(
+            f"kernel function {py.__qualname__!r} takes (t, x, u, p, out): "
+            "parameters are named arguments now, (t, x, u, out, name1, "
+            "name2, ...), and the Kernel maps the params dict onto them by "
+            "name")
+    if len(names) < 4 or names[:3] != ["t", "x", "u"]:
+        raise ValueError(
+            f"kernel function {py.__qualname__!r} must start with the "
+            "arguments (t, x, u, out), then one argument per parameter; it "
+            f"has ({', '.join(names)})")
+    if kinds - {inspect.Parameter.POSITIONAL_OR_KEYWORD}:
+        raise ValueError(f"kernel function {py.__qualname__!r}: only plain "
+                         "positional arguments are allowed (no *args, "
+                         "**kwargs or keyword-only arguments)")
+    return tuple(names[4:])
+
+
 @dataclass(frozen=True, eq=False)
 class Kernel:
-    """The compiled mathematics of one block.
+    """The compiled mathematics of one block, with named parameters.
+
+    A kernel function has the signature ``f(t, x, u, out, *params)``: time,
+    state, input and output arrays, then one argument per parameter, each
+    *named*. It writes its result into ``out``: the outputs for
+    :attr:`output`, dx/dt for :attr:`update`. Both functions take the same
+    parameter arguments. Nothing reads a parameter by position: the engine
+    and the python-control adapter pass every argument by its name, from
+    :meth:`arguments`.
 
     Attributes
     ----------
     output : numba dispatcher
-        ``output(t, x, u, p, y)`` writes the outputs into ``y``.
+        ``output(t, x, u, y, *params)`` writes the outputs into ``y``.
     update : numba dispatcher or None
-        ``update(t, x, u, p, dx)`` writes dx/dt into ``dx``; None for a
-        static block.
+        ``update(t, x, u, dx, *params)`` writes dx/dt into ``dx``; None for
+        a static block.
     param_names : tuple of str
-        Keys of python-control's params dict that form the head of ``p``.
-    constants : ndarray
-        Fixed numbers appended to ``p`` (matrices of an LTI block, the
-        levels of a staircase); not user parameters.
+        Keys of python-control's params dict that the block reads.
+    derive : callable, optional
+        ``derive(values) -> dict``: the kernel arguments computed from the
+        params (``values`` maps each of :attr:`param_names` to its value).
+        This is where parameter-only arithmetic lives (e.g. the nominal
+        model's coefficients ``a1n = -K_s_n/J_l_n``), done once per run
+        instead of at every evaluation. Default: each argument is the
+        param of the same name.
+    constants : dict of str to float or 1-D array
+        Fixed arguments that are not user parameters (the matrices of an LTI
+        block, the levels of a staircase, a smoothing choice).
     feedthrough : bool or tuple of int
         Whether ``output`` depends on ``u`` (True: on every input), or the
         indices of the inputs it depends on; decides evaluation order.
@@ -184,9 +235,56 @@ class Kernel:
     output: Callable
     update: Callable | None = None
     param_names: tuple = ()
-    constants: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    derive: Callable | None = None
+    constants: Mapping = field(default_factory=dict)
     feedthrough: bool | tuple = True
     breakpoints: tuple = ()
+
+    def __post_init__(self):
+        if not callable(self.output):
+            raise ValueError(f"Kernel(output={self.output!r}): give the "
+                             "compiled output function")
+        for fn in (self.output, self.update):
+            if fn is not None and not hasattr(fn, "py_func"):
+                raise ValueError(
+                    f"kernel function {getattr(fn, '__qualname__', fn)!r} is "
+                    "not compiled: decorate it with twomass_ctrl.jit")
+        args = _arg_names(self.output)
+        if self.update is not None and _arg_names(self.update) != args:
+            raise ValueError(
+                f"kernel functions {self.output.py_func.__qualname__!r} and "
+                f"{self.update.py_func.__qualname__!r} must take the same "
+                f"parameter arguments; they take {args} and "
+                f"{_arg_names(self.update)}")
+        object.__setattr__(self, "param_names", tuple(self.param_names))
+        object.__setattr__(self, "_args", args)
+        consts = {}
+        for key, value in dict(self.constants).items():
+            v = np.asarray(value, dtype=float)
+            if v.ndim > 1:
+                raise ValueError(f"kernel constant {key!r} must be a scalar "
+                                 "or a 1-D array (flatten matrices)")
+            consts[key] = float(v) if v.ndim == 0 else \
+                np.ascontiguousarray(v)
+        object.__setattr__(self, "constants", consts)
+        unknown = sorted(set(consts) - set(args))
+        if unknown:
+            raise ValueError(f"kernel constants {unknown} are not arguments "
+                             f"of {self.output.py_func.__qualname__!r}")
+        if self.derive is None:
+            missing = [a for a in args if a not in consts
+                       and a not in self.param_names]
+            if missing:
+                raise ValueError(
+                    f"kernel {self.output.py_func.__qualname__!r} takes "
+                    f"{missing}, which are neither params "
+                    f"({list(self.param_names)}) nor constants; give a "
+                    "derive function")
+
+    @property
+    def arg_names(self) -> tuple:
+        """Names of the kernel functions' parameter arguments, in order."""
+        return self._args
 
     def direct_inputs(self, n_inputs: int) -> tuple:
         """Indices of the inputs the output depends on directly."""
@@ -196,15 +294,60 @@ class Kernel:
             return ()
         return tuple(self.feedthrough)
 
-    def pack(self, params: Mapping) -> np.ndarray:
-        """Parameter vector ``p`` from a python-control params dict."""
+    def arguments(self, params: Mapping) -> dict:
+        """Every kernel argument by name, from a python-control params dict.
+
+        Raises ``ValueError`` naming a missing parameter.
+        """
         try:
-            head = [params[k] for k in self.param_names]
+            values = {k: params[k] for k in self.param_names}
         except KeyError as err:
             raise ValueError(
                 f"missing parameter {err.args[0]!r}; this block needs "
                 f"{', '.join(self.param_names)}") from None
-        return np.concatenate((np.asarray(head, dtype=float), self.constants))
+        derived = dict(self.derive(values)) if self.derive is not None \
+            else values
+        out = {}
+        for name in self.arg_names:
+            if name in self.constants:
+                out[name] = self.constants[name]
+            elif name in derived:
+                out[name] = derived[name]
+            else:
+                raise ValueError(
+                    f"the derive function of "
+                    f"{self.output.py_func.__qualname__!r} gives no "
+                    f"argument {name!r}")
+        return out
+
+    def layout(self) -> list:
+        """``(name, size)`` of each argument in the packed vector; size None
+        marks a scalar (one slot, passed as a float), an int an array of
+        that many slots (passed as a 1-D slice)."""
+        out = []
+        for name in self.arg_names:
+            c = self.constants.get(name)
+            out.append((name, c.size if isinstance(c, np.ndarray) else None))
+        return out
+
+    def pack(self, params: Mapping) -> list:
+        """Flat parameter vector as a list: scalars one slot each, arrays
+        in full (:meth:`layout`)."""
+        args = self.arguments(params)
+        out = []
+        for name in self._args:
+            v = args[name]
+            if isinstance(v, np.ndarray):
+                out.extend(v.tolist())
+            else:
+                out.append(float(v))
+        return out
+
+    def call_args(self, params: Mapping) -> tuple:
+        """The parameter arguments as a tuple for a call from Python."""
+        args = self.arguments(params)
+        return tuple(args[n] if isinstance(args[n], np.ndarray)
+                     else float(args[n]) for n in self.arg_names)
 
 
 class BlockSystem(ct.NonlinearIOSystem):
@@ -226,22 +369,36 @@ class BlockSystem(ct.NonlinearIOSystem):
 
     def __init__(self, kernel: Kernel, *, params, param_specs, inputs,
                  outputs, states=(), name=None):
+        if not isinstance(kernel, Kernel):
+            raise ValueError(f"kernel = {kernel!r} must be a "
+                             "twomass_ctrl.Kernel")
         missing = set(kernel.param_names) - set(param_specs)
         if missing:
             raise ValueError(f"no range given for {sorted(missing)}")
         self.kernel = kernel
         self.param_specs = dict(param_specs)
         params = check_params(params, self.param_specs, where=name or "")
-        pack = kernel.pack
         out_k, upd_k = kernel.output, kernel.update
         n_out, n_states = len(outputs), len(states)
+        # one (params dict, arguments) pair, replaced as a whole: python-
+        # control passes the same dict to every call of one run, and a
+        # tuple is read atomically by another thread
+        cache = [(None, ())]
+
+        def args_of(params):
+            last = cache[0]
+            if last[0] is params:
+                return last[1]
+            args = kernel.call_args(params)
+            cache[0] = (params, args)
+            return args
 
         # contiguous copies: scipy may pass strided views, which numba would
         # compile as a second specialisation of every kernel
         def outfcn(t, x, u, params):
             y = np.empty(n_out)
             out_k(float(t), np.ascontiguousarray(x, dtype=float),
-                  np.ascontiguousarray(u, dtype=float), pack(params), y)
+                  np.ascontiguousarray(u, dtype=float), y, *args_of(params))
             return y
 
         if upd_k is None:
@@ -250,7 +407,8 @@ class BlockSystem(ct.NonlinearIOSystem):
             def updfcn(t, x, u, params):
                 dx = np.empty(n_states)
                 upd_k(float(t), np.ascontiguousarray(x, dtype=float),
-                      np.ascontiguousarray(u, dtype=float), pack(params), dx)
+                      np.ascontiguousarray(u, dtype=float), dx,
+                      *args_of(params))
                 return dx
 
         kwargs = {"states": list(states)} if states else {}

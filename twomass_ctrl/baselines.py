@@ -65,9 +65,10 @@ import scipy.optimize
 
 from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
     nonnegative, positive
-from .plant import NOMINAL_PARAMS, flatness_matrix, linear_plant, plant, \
-    resonance_frequencies
-from .loops import _outlist
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, flatness_matrix, \
+    linear_plant, plant, resonance_frequencies
+from .loops import output_specs
+from .paper import k_s_grid
 from .signals import REFERENCE_OUTPUTS
 
 __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
@@ -76,7 +77,7 @@ __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
            "pid_loop", "rrc_loop", "rrc_speed_poles", "stability_degree"]
 
 #: K_s grid over which the tuning rules require stability (N m/rad).
-ROBUST_K_S = (21.0, 25.5, 30.0, 34.5, 39.0)
+ROBUST_K_S = k_s_grid(5)
 
 #: Outputs of both baseline loops (names shared with the SMC loop).
 BASELINE_OUTPUTS = ["theta_l", "omega_l", "theta_m", "omega_m", "T_sp",
@@ -87,7 +88,6 @@ FF_OUTPUTS = ["theta_m_ff", "omega_m_ff", "T_sp_ff", "T_m_ff"]
 
 def _nominal(nominal):
     """Nominal model as plain plant keys (``K_s`` ...), checked."""
-    from .plant import NOMINAL_SPECS
     nom = dict(NOMINAL_PARAMS)
     nom.update(check_params(nominal or {}, NOMINAL_SPECS, where="nominal"))
     return {k[:-2]: v for k, v in nom.items()}
@@ -151,15 +151,20 @@ def pid_law(e_l, e_m, T_ff, I, x_f, Kp, Kd, Tf, T_max):
 
 
 @jit
-def _pid_output(t, x, u, p, y):
-    y[0], _ = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
+def _pid_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max):
+    y[0], _ = pid_law(u[0], u[1], u[2], x[0], x[1], Kp, Kd, Tf, T_max)
 
 
 @jit
-def _pid_update(t, x, u, p, dx):
-    T_m, raw = pid_law(u[0], u[1], u[2], x[0], x[1], p[0], p[2], p[3], p[5])
-    dx[0] = -p[1] * u[0] + (T_m - raw) / p[4]     # back-calculation
-    dx[1] = (u[1] - x[1]) / p[3]                  # Kd s/(Tf s + 1) filter
+def _pid_update(t, x, u, dx, Kp, Ki, Kd, Tf, Tt, T_max):
+    T_m, raw = pid_law(u[0], u[1], u[2], x[0], x[1], Kp, Kd, Tf, T_max)
+    dx[0] = -Ki * u[0] + (T_m - raw) / Tt         # back-calculation
+    dx[1] = (u[1] - x[1]) / Tf                    # Kd s/(Tf s + 1) filter
+
+
+def _pid_arguments(p):
+    return {"Kp": p["Kp_pid"], "Ki": p["Ki_pid"], "Kd": p["Kd_pid"],
+            "Tf": p["Tf_pid"], "Tt": p["Tt_pid"], "T_max": p["T_max"]}
 
 
 def pid_block(params, name="pid"):
@@ -180,7 +185,8 @@ def pid_block(params, name="pid"):
     """
     values = check_params(params, PID_SPECS, where=name)
     kernel = Kernel(output=_pid_output, update=_pid_update,
-                    param_names=tuple(PID_SPECS), feedthrough=True)
+                    param_names=tuple(PID_SPECS), derive=_pid_arguments,
+                    feedthrough=True)
     return BlockSystem(kernel, params=values, param_specs=PID_SPECS,
                        inputs=["e_l", "e_m", "T_ff"], outputs=["T_m"],
                        states=["I", "x_f"], name=name)
@@ -441,7 +447,7 @@ def _baseline_loop(plant_block, controller_blocks, outputs, name):
               *controller_blocks]
     inputs = REFERENCE_OUTPUTS + ["T_L"]
     return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
-                           outlist=_outlist(blocks, outputs), outputs=outputs,
+                           outlist=output_specs(blocks, outputs), outputs=outputs,
                            check_unused=False, name=name)
 
 

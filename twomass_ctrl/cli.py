@@ -7,13 +7,13 @@ prints one line naming it and exits with status 2; nothing is half-written.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from ._files import atomic_write, check_file_target, check_output_folder
 
 __all__ = ["main", "write_csv"]
 
@@ -38,36 +38,24 @@ def write_csv(path, resp):
     Parameters
     ----------
     path : str or Path
-        Destination; written through a temporary file in the same folder
-        and renamed, so an existing file is replaced only by a complete one.
+        Destination (see :func:`twomass_ctrl._files.atomic_write`: an
+        existing file is replaced only by a complete one and keeps its
+        mode; a symlink's target is written; a FIFO or device is refused).
     resp : control.TimeResponseData
         One column ``time``, then one per output, named by its label.
     """
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
     header = ",".join(["time", *resp.output_labels])
     data = np.column_stack([resp.time, resp.outputs.T])
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.",
-                               suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            np.savetxt(fh, data, delimiter=",", header=header, comments="",
-                       fmt="%.10g")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    atomic_write(path, lambda fh: np.savetxt(
+        fh, data, delimiter=",", header=header, comments="", fmt="%.10g"),
+        "--csv")
 
 
 def _check_writable_file(path, option="--csv"):
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise UsageError(f"{option} {path}: is a directory; give a file name")
-    if not folder.is_dir():
-        raise UsageError(f"{option} {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise UsageError(f"{option} {path}: folder {folder} is not writable")
+    try:
+        check_file_target(path, option)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
 
 
 def _add_run_options(p):
@@ -91,13 +79,17 @@ def _add_run_options(p):
 
 
 def _parser():
-    from .report import CONTROLLERS, DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
+    from . import __version__
+    from .controllers import CONTROLLERS
+    from .report import DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
     from .scenarios import scenario_names
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
         description="Back-stepping sliding-mode control of a two-mass "
         "drive: simulate the paper's scenarios, reproduce its figures and "
         "claims, tune gains.")
+    parser.add_argument("--version", action="version",
+                        version=f"twomass-ctrl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     p = sub.add_parser("simulate", help="simulate one scenario, write a CSV",
                        description="Simulate one scenario and write every "
@@ -110,10 +102,12 @@ def _parser():
                    default="smc", help="the paper's SMC (default, with "
                    "--gains), the tuned SMC, or a linear baseline: PID or "
                    "resonance-ratio control")
-    p.add_argument("--gains", default="paper", metavar="PRESET",
-                   help="SMC gain preset (default paper: Table 3)")
-    p.add_argument("--feedforward", choices=["on", "off"], default="on",
-                   help="baselines' flatness feedforward (default on)")
+    p.add_argument("--gains", default=None, metavar="PRESET",
+                   help="gain preset of --controller smc (default paper: "
+                   "Table 3); refused for the other controllers")
+    p.add_argument("--feedforward", choices=["on", "off"], default=None,
+                   help="flatness feedforward of --controller pid or rrc "
+                   "(default on); refused for the SMC")
     _add_run_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
@@ -194,15 +188,12 @@ def _float_list(text, option):
 
 
 def _report(args):
-    from .report import compare
+    from .report import REPORT_FILES, compare
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    parent = out if out.exists() else out.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not os.access(parent, os.W_OK):
-        raise UsageError(f"--out {out}: {parent} is not writable")
+    try:
+        check_output_folder(out, lambda n: n in REPORT_FILES, "--out")
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     names = lambda text: [v.strip() for v in text.split(",") if v.strip()]
     ks = [] if args.K_s.strip().lower() == "none" else \
         _float_list(args.K_s, "--K-s")
@@ -248,7 +239,7 @@ def _tune(args):
     for k, v in sorted(res.gains.items()):
         print(f"  {k:9s} = {v:.6g}")
     if args.json:
-        _write_text(args.json, res.to_json())
+        atomic_write(args.json, res.to_json(), "--json")
     return 0
 
 
@@ -262,19 +253,10 @@ def _reaching(args):
     return 0
 
 
-def _write_text(path, text):
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                               prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def _simulate(args):
-    from .engine import simulate
-    from .report import build_loop
+    from .controllers import build_loop
     from .scenarios import scenario
+    from .simulation import simulate
     _check_writable_file(args.csv)
     overrides = {}
     if args.t_final is not None:
@@ -283,7 +265,8 @@ def _simulate(args):
         overrides["K_s"] = args.K_s
     sc = scenario(args.scenario, **overrides)
     loop = build_loop(args.controller, gains=args.gains,
-                      feedforward=args.feedforward == "on")
+                      feedforward=None if args.feedforward is None else
+                      args.feedforward == "on")
     start = time.perf_counter()
     resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
                     atol=args.atol, method=args.method)
@@ -310,8 +293,15 @@ def main(argv=None):
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
+        where = f" ({err.filename})" if getattr(err, "filename", None) and \
+            str(err.filename) not in str(err) else ""
+        print(f"twomass-ctrl {args.command}: error: {err}{where}",
+              file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"twomass-ctrl {args.command}: interrupted; nothing was "
+              "written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

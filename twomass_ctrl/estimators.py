@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import math
 
-
 from ._blocks import BlockSystem, Kernel, check_params, jit, positive
-from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
+from .paper import TABLE3
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
 
 __all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
            "smd_rates", "smpe", "smd"]
 
 #: Table 3 of the paper; Remark 4: ``tau_3 = tau_2``, ``gamma_3 = gamma_2``.
-ESTIMATOR_GAINS = {"k_o1": 150.0, "gamma_1": 50.0, "tau_1": 1e-3,
-                   "k_o2": 100.0, "gamma_2": 50.0, "tau_2": 1e-3,
-                   "k_o3": 100.0, "gamma_3": 50.0, "tau_3": 1e-3}
+ESTIMATOR_GAINS = {k: TABLE3[k] for k in (
+    "k_o1", "gamma_1", "tau_1", "k_o2", "gamma_2", "tau_2", "k_o3", "gamma_3",
+    "tau_3")}
 
 
 def _specs(i):
@@ -43,7 +43,7 @@ def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
                k_o1, gamma_1, tau_1):
     """SMPE, Eq. (29): rates of ``(omega_l_hat, v1)``; ``delta_l_hat = v1``.
 
-    Driven by the measured motor angle ``theta_m`` (NOTES.md), not by u_l.
+    Driven by the measured motor angle ``theta_m`` (the notes, docs/paper-notes.md), not by u_l.
     """
     eta1 = injection(omega_l - omega_l_hat, k_o1, gamma_1)
     return (a1n * theta_l + a2n * omega_l + b1n * theta_m + eta1,
@@ -58,21 +58,42 @@ def smd_rates(eta, v, u, k_o, gamma, tau):
 
 
 @jit
-def _smpe_update(t, x, u, p, dx):
-    a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
-                                                   p[4])
+def _smpe_update(t, x, u, dx, a1n, a2n, b1n, k_o, gamma, tau):
     dx[0], dx[1] = smpe_rates(x[0], x[1], u[0], u[1], u[2], a1n, a2n, b1n,
-                              p[5], p[6], p[7])
+                              k_o, gamma, tau)
 
 
 @jit
-def _second_state(t, x, u, p, y):
+def _smpe_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau):
     y[0] = x[1]
 
 
 @jit
-def _smd_update(t, x, u, p, dx):
-    dx[0], dx[1] = smd_rates(x[0], x[1], u[0], p[0], p[1], p[2])
+def _smd_update(t, x, u, dx, k_o, gamma, tau):
+    dx[0], dx[1] = smd_rates(x[0], x[1], u[0], k_o, gamma, tau)
+
+
+@jit
+def _smd_output(t, x, u, y, k_o, gamma, tau):
+    y[0] = x[1]
+
+
+def _observer_gains(p, i):
+    """The generic gain names of observer ``i``'s kernel, from its keys."""
+    return {"k_o": p[f"k_o{i}"], "gamma": p[f"gamma_{i}"],
+            "tau": p[f"tau_{i}"]}
+
+
+def _smpe_arguments(p):
+    c = nominal_coefficients(p)
+    return {"a1n": c["a1n"], "a2n": c["a2n"], "b1n": c["b1n"],
+            **_observer_gains(p, 1)}
+
+
+def _smd_arguments(index):
+    def derive(p):
+        return _observer_gains(p, index)
+    return derive
 
 
 def smpe(params=None, name="smpe"):
@@ -109,8 +130,9 @@ def smpe(params=None, name="smpe"):
     values = {**NOMINAL_PARAMS,
               **{k: ESTIMATOR_GAINS[k] for k in _specs(1)}}
     values.update(check_params(params or {}, specs, where=name))
-    kernel = Kernel(output=_second_state, update=_smpe_update,
-                    param_names=keys, feedthrough=False)
+    kernel = Kernel(output=_smpe_output, update=_smpe_update,
+                    param_names=keys, derive=_smpe_arguments,
+                    feedthrough=False)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=["theta_l", "omega_l", "theta_m"],
                        outputs=["delta_l_hat"],
@@ -155,8 +177,9 @@ def smd(index=2, input="u_l", output="u_l_dot_hat", params=None, name=None):
     values = {k: ESTIMATOR_GAINS[k] for k in specs}
     name = name or f"smd{index}"
     values.update(check_params(params or {}, specs, where=name))
-    kernel = Kernel(output=_second_state, update=_smd_update,
-                    param_names=tuple(specs), feedthrough=False)
+    kernel = Kernel(output=_smd_output, update=_smd_update,
+                    param_names=tuple(specs), derive=_smd_arguments(index),
+                    feedthrough=False)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=[input], outputs=[output], states=["eta", "v"],
                        name=name)

@@ -2,16 +2,17 @@
 
 A loop built here has the reference signals and the load torque as external
 inputs, so it can be driven by any signals through
-``control.input_output_response``. :func:`close_loop` attaches source blocks
-(a scenario's reference and load torque) to those inputs and returns a
-single-level interconnect, so python-control evaluates the sources exactly
-at every solver time instead of interpolating sampled inputs.
+``control.input_output_response``. :func:`twomass_ctrl.close_loop` attaches
+source blocks (a scenario's reference and load torque) to those inputs and
+returns a single-level interconnect, so python-control evaluates the sources
+exactly at every solver time instead of interpolating sampled inputs.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import control as ct
-import numpy as np
 
 from ._blocks import check_params
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
@@ -19,7 +20,7 @@ from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
 
 __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
-           "smc_loop", "close_loop", "leaf_systems", "param_specs"]
+           "smc_loop", "output_specs"]
 
 #: Named gain sets of the SMC loop.
 #:
@@ -81,6 +82,9 @@ def smc_gains(gains="paper"):
     dict
         Every SMC and estimator gain.
     """
+    if not isinstance(gains, (str, Mapping)):
+        raise ValueError(f"gains = {gains!r} must be a preset name "
+                         f"({', '.join(GAIN_PRESETS)}) or a dict of gains")
     if isinstance(gains, str):
         if gains not in GAIN_PRESETS:
             raise ValueError(f"unknown gain preset {gains!r}; known presets: "
@@ -148,7 +152,8 @@ def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
     g = smc_gains(gains)
     nom = dict(NOMINAL_PARAMS)
     if nominal:
-            nom.update(check_params(nominal, NOMINAL_SPECS, where="nominal model"))
+        nom.update(check_params(nominal, NOMINAL_SPECS,
+                                where="nominal model"))
     blocks = [
         plant_block if plant_block is not None else plant(),
         upper if upper is not None else upper_smc(
@@ -167,15 +172,19 @@ def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
                 _pick(g, ("k_o3", "gamma_3", "tau_3")))]
     blocks += list(differentiators)
     blocks.append(perturbation if perturbation is not None
-                  else perturbation_block(_pick(nom, ("K_s_n", "J_l_n", "B_l_n"))))
+                  else perturbation_block(nom))
     return ct.interconnect(blocks, inplist=LOOP_INPUTS, inputs=LOOP_INPUTS,
-                           outlist=_outlist(blocks, SMC_OUTPUTS),
+                           outlist=output_specs(blocks, SMC_OUTPUTS),
                            outputs=SMC_OUTPUTS, name=name)
 
 
-def _outlist(blocks, names):
-    """Output specs by name: a block output, else a block input (a loop
-    input such as ``theta_ref`` is reported as the signal a block receives)."""
+def output_specs(blocks, names):
+    """``outlist`` entries of ``control.interconnect`` for signal names.
+
+    A block output by its name; else a block input (a loop input such as
+    ``theta_ref`` is reported as the signal a block receives), as
+    ``'block.signal'``. ``ValueError`` if no block has the signal.
+    """
     specs = []
     for label in names:
         if any(label in b.output_labels for b in blocks):
@@ -185,126 +194,4 @@ def _outlist(blocks, names):
         if owner is None:
             raise ValueError(f"no block of the loop has a signal {label!r}")
         specs.append(f"{owner.name}.{label}")
-    return specs
-
-
-def _signal(sys, kind, index):
-    labels = sys.input_labels if kind == "input" else sys.output_labels
-    return f"{sys.name}.{labels[index]}"
-
-
-def _locate(offsets, sizes, index):
-    """Subsystem number and local index of a global signal index."""
-    for k, (off, n) in enumerate(zip(offsets, sizes)):
-        if off <= index < off + n:
-            return k, index - off
-    raise IndexError(index)
-
-
-def close_loop(loop, *sources, name=None):
-    """Attach source blocks to a loop's external inputs, in one level.
-
-    Parameters
-    ----------
-    loop : control.InputOutputSystem
-        The loop; an ``InterconnectedSystem`` is rebuilt flat from its
-        subsystems and connection maps (no nesting, so python-control does
-        not re-solve an inner interconnect on every call), anything else is
-        wrapped.
-    *sources : IO systems without inputs
-        Each output feeds the loop input of the same name.
-    name : str, optional
-        Name of the result (default: the loop's).
-
-    Returns
-    -------
-    control.InterconnectedSystem
-        The loop's outputs and states, with the inputs no source covers left
-        as external inputs, and the sources' params merged in.
-    """
-    name = name or loop.name
-    params = {k: v for src in sources for k, v in src.params.items()}
-    params.update(loop.params)
-    provided = {}
-    for src in sources:
-        if src.ninputs:
-            raise ValueError(f"source {src.name!r} has inputs; a source "
-                             "block must have none")
-        for j, label in enumerate(src.output_labels):
-            provided[label] = (src, j)
-    ext_inputs = [u for u in loop.input_labels if u not in provided]
-    if len(ext_inputs) == loop.ninputs:
-        return loop         # nothing to attach (e.g. an already closed loop)
-
-    if not isinstance(loop, ct.InterconnectedSystem):
-        connections = [[f"{loop.name}.{u}", f"{provided[u][0].name}.{u}"]
-                       for u in loop.input_labels if u in provided]
-        ignored = [f"{src.name}.{label}" for label, (src, _) in
-                   provided.items() if label not in loop.input_labels]
-        return ct.interconnect(
-            [loop, *sources], connections=connections, ignore_outputs=ignored,
-            inplist=[f"{loop.name}.{u}" for u in ext_inputs],
-            inputs=ext_inputs,
-            outlist=[f"{loop.name}.{y}" for y in loop.output_labels],
-            outputs=loop.output_labels, name=name, params=params)
-
-    subs = loop.syslist
-    in_sizes = [s.ninputs for s in subs]
-    out_sizes = [s.noutputs for s in subs]
-    n_sub_out = sum(out_sizes)
-
-    def sub_input(i):
-        k, j = _locate(loop.input_offset, in_sizes, i)
-        return subs[k], j
-
-    connections = []
-    for i, j in zip(*np.nonzero(loop.connect_map)):
-        s_in, li = sub_input(i)
-        k, lj = _locate(loop.output_offset, out_sizes, j)
-        connections.append([_signal(s_in, "input", li),
-                            (subs[k].name, subs[k].output_labels[lj],
-                             loop.connect_map[i, j])])
-    inplist = [[] for _ in ext_inputs]
-    for i, e in zip(*np.nonzero(loop.input_map)):
-        s_in, li = sub_input(i)
-        label = loop.input_labels[e]
-        if label in provided:
-            src, sj = provided[label]
-            connections.append([_signal(s_in, "input", li),
-                                (src.name, src.output_labels[sj],
-                                 loop.input_map[i, e])])
-        else:
-            inplist[ext_inputs.index(label)].append(_signal(s_in, "input", li))
-
-    outlist = []
-    for row in loop.output_map:
-        terms = []
-        for j in np.nonzero(row)[0]:
-            if j < n_sub_out:
-                k, lj = _locate(loop.output_offset, out_sizes, j)
-                terms.append((subs[k].name, subs[k].output_labels[lj], row[j]))
-            else:
-                s_in, li = sub_input(j - n_sub_out)
-                terms.append((s_in.name, s_in.input_labels[li], row[j]))
-        outlist.append(terms)
-    # the loop's own unused signals were the loop author's choice: no warning
-    return ct.interconnect(
-        [*subs, *sources], connections=connections, inplist=inplist,
-        check_unused=False,
-        inputs=ext_inputs, outlist=outlist, outputs=loop.output_labels,
-        states=loop.state_labels, name=name, params=params)
-
-
-def leaf_systems(sys):
-    """All non-interconnect subsystems of ``sys``, depth first, in order."""
-    if isinstance(sys, ct.InterconnectedSystem):
-        return [leaf for sub in sys.syslist for leaf in leaf_systems(sub)]
-    return [sys]
-
-
-def param_specs(sys):
-    """Allowed ranges of every parameter a system's kernel blocks read."""
-    specs = {}
-    for leaf in leaf_systems(sys):
-        specs.update(getattr(leaf, "param_specs", {}))
     return specs

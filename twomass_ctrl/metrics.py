@@ -1,9 +1,12 @@
 """Performance measures of a response, one function each.
 
 Every function takes plain arrays (time and a signal) so it applies to any
-``control.TimeResponseData`` (``resp.time``, ``resp.outputs[i]``) or to any
-other source; :func:`signal` picks a named output. Integrals use the
-trapezoidal rule on the response's own grid.
+``control.TimeResponseData`` (``resp.time``, ``resp.outputs['e_l']``) or to
+any other source. Integrals use the trapezoidal rule on the response's own
+grid. A signal with a NaN or an infinite value is refused (``ValueError``
+naming the first such time): a metric of a diverged run is not a number to
+compare. Overshoot and rise time of a step are python-control's
+``control.step_info``.
 """
 
 from __future__ import annotations
@@ -13,20 +16,24 @@ import math
 import numpy as np
 from scipy.integrate import trapezoid
 
-__all__ = ["signal", "iae", "ise", "itae", "rms", "max_abs_after",
-           "settling_time", "first_entry_time", "overshoot", "rise_time",
-           "peak", "energy", "total_variation", "high_frequency_fraction",
-           "worst_case", "METRICS", "summary"]
+from .paper import TRACKING_BAND
+
+__all__ = ["iae", "ise", "itae", "rms", "max_abs_after", "settling_time",
+           "first_entry_time", "peak", "energy", "total_variation",
+           "high_frequency_fraction", "METRICS", "summary"]
 
 
-def signal(resp, name):
-    """Named output of a response as a float array."""
+def _scalar(name, v, positive=True):
+    """A finite real number (``> 0`` if ``positive``), else ``ValueError``."""
+    ok = np.ndim(v) == 0 and not isinstance(v, (bool, str, np.bool_))
     try:
-        return np.asarray(resp.outputs[resp.output_labels.index(name)],
-                          dtype=float)
-    except ValueError:
-        raise ValueError(f"response has no signal {name!r}; signals: "
-                         f"{', '.join(resp.output_labels)}") from None
+        f = float(v) if ok else math.nan
+    except (TypeError, ValueError):
+        f = math.nan
+    if not math.isfinite(f) or (positive and f <= 0):
+        raise ValueError(f"{name} = {v!r} must be a finite number"
+                         f"{' > 0' if positive else ''}")
+    return f
 
 
 def _check(t, x):
@@ -34,8 +41,13 @@ def _check(t, x):
     if t.ndim != 1 or t.shape != x.shape or t.size < 2:
         raise ValueError("time and signal must be 1-D arrays of the same "
                          f"length >= 2 (got {t.shape} and {x.shape})")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("time must be strictly increasing")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError("time must be finite and strictly increasing")
+    bad = np.nonzero(~np.isfinite(x))[0]
+    if bad.size:
+        raise ValueError(f"the signal is not finite (nan or inf) from t = "
+                         f"{t[bad[0]]:g} s: a metric of it would mean "
+                         "nothing")
     return t, x
 
 
@@ -66,6 +78,7 @@ def rms(t, x):
 def max_abs_after(t, x, t0):
     """``max |x(t)|`` over ``t >= t0``."""
     t, x = _check(t, x)
+    t0 = _scalar("t0", t0, positive=False)
     sel = t >= t0
     if not np.any(sel):
         raise ValueError(f"no sample at or after t0 = {t0:g} s")
@@ -80,6 +93,7 @@ def settling_time(t, x, band, min_dwell=0.0):
     happens to cross zero as the run stops has not settled).
     """
     t, x = _check(t, x)
+    band = _scalar("band", band)
     outside = np.nonzero(np.abs(x) > band)[0]
     if outside.size == 0:
         return float(t[0])
@@ -94,24 +108,6 @@ def first_entry_time(t, x, band):
     t, x = _check(t, x)
     inside = np.nonzero(np.abs(x) <= band)[0]
     return float(t[inside[0]]) if inside.size else math.inf
-
-
-def overshoot(t, y, target, start=0.0):
-    """Percent overshoot of a step from ``start`` to ``target``."""
-    t, y = _check(t, y)
-    step = target - start
-    if step == 0:
-        raise ValueError("overshoot needs target != start")
-    return float(max(0.0, np.max((y - start) / step) - 1.0) * 100.0)
-
-
-def rise_time(t, y, target, start=0.0, low=0.1, high=0.9):
-    """10-90 % rise time of a step (``inf`` if it never gets there)."""
-    t, y = _check(t, y)
-    frac = (y - start) / (target - start)
-    t_low, t_high = first_entry_time(t, frac - 1, 1 - low), \
-        first_entry_time(t, frac - 1, 1 - high)
-    return t_high - t_low if math.isfinite(t_high) else math.inf
 
 
 def peak(t, x):
@@ -152,55 +148,41 @@ def high_frequency_fraction(t, u, f_cut=50.0):
     return float(spec[freq > f_cut].sum() / total) if total > 0 else 0.0
 
 
-def worst_case(values, larger_is_worse=True):
-    """Worst value of a metric over a robustness set; NaN never hides.
-
-    Returns ``(worst, index)``.
-    """
-    v = np.asarray(values, dtype=float)
-    if v.size == 0:
-        raise ValueError("worst_case of an empty set")
-    if np.any(np.isnan(v)):
-        raise ValueError("worst_case: a value is NaN; mark diverged runs "
-                         "explicitly instead")
-    i = int(np.argmax(v) if larger_is_worse else np.argmin(v))
-    return float(v[i]), i
-
-
 #: Least time in the band at the end of a run for it to count as settled.
 SETTLE_DWELL = 0.5
 
 #: The summary metrics of a tracking run: name -> (function of a response,
 #: unit, description). Used by the report and the CLI.
 METRICS = {
-    "IAE": (lambda r: iae(r.time, signal(r, "e_l")), "rad s",
+    "IAE": (lambda r: iae(r.time, r.outputs["e_l"]), "rad s",
             "integral of |e_l|"),
-    "ISE": (lambda r: ise(r.time, signal(r, "e_l")), "rad^2 s",
+    "ISE": (lambda r: ise(r.time, r.outputs["e_l"]), "rad^2 s",
             "integral of e_l^2"),
-    "ITAE": (lambda r: itae(r.time, signal(r, "e_l")), "rad s^2",
+    "ITAE": (lambda r: itae(r.time, r.outputs["e_l"]), "rad s^2",
              "integral of t |e_l|"),
-    "RMS e_l": (lambda r: rms(r.time, signal(r, "e_l")), "rad",
+    "RMS e_l": (lambda r: rms(r.time, r.outputs["e_l"]), "rad",
                 "RMS tracking error"),
-    "max|e_l| t>=2s": (lambda r: max_abs_after(r.time, signal(r, "e_l"),
+    "max|e_l| t>=2s": (lambda r: max_abs_after(r.time, r.outputs["e_l"],
                                                2.0), "rad",
                        "largest error after 2 s"),
-    "t_settle 2e-4": (lambda r: settling_time(r.time, signal(r, "e_l"),
-                                              2e-4, SETTLE_DWELL), "s",
+    "t_settle 2e-4": (lambda r: settling_time(r.time, r.outputs["e_l"],
+                                              TRACKING_BAND, SETTLE_DWELL),
+                      "s",
                       "time after which |e_l| <= 2e-4 rad (for good, and "
                       "for at least 0.5 s)"),
-    "peak|T_m|": (lambda r: peak(r.time, signal(r, "T_m")), "N m",
+    "peak|T_m|": (lambda r: peak(r.time, r.outputs["T_m"]), "N m",
                   "peak motor torque"),
-    "RMS T_m": (lambda r: rms(r.time, signal(r, "T_m")), "N m",
+    "RMS T_m": (lambda r: rms(r.time, r.outputs["T_m"]), "N m",
                 "RMS motor torque"),
-    "energy T_m": (lambda r: energy(r.time, signal(r, "T_m")), "N^2 m^2 s",
+    "energy T_m": (lambda r: energy(r.time, r.outputs["T_m"]), "N^2 m^2 s",
                    "integral of T_m^2"),
-    "TV T_m": (lambda r: total_variation(r.time, signal(r, "T_m")),
+    "TV T_m": (lambda r: total_variation(r.time, r.outputs["T_m"]),
                "N m/s", "total variation of T_m per second (chattering)"),
-    "HF T_m": (lambda r: high_frequency_fraction(r.time, signal(r, "T_m")),
+    "HF T_m": (lambda r: high_frequency_fraction(r.time, r.outputs["T_m"]),
                "", "share of T_m power above 50 Hz (chattering)"),
-    "RMS T_sp": (lambda r: rms(r.time, signal(r, "T_sp")), "N m",
+    "RMS T_sp": (lambda r: rms(r.time, r.outputs["T_sp"]), "N m",
                  "RMS shaft torque (vibration)"),
-    "peak|T_sp|": (lambda r: peak(r.time, signal(r, "T_sp")), "N m",
+    "peak|T_sp|": (lambda r: peak(r.time, r.outputs["T_sp"]), "N m",
                    "peak shaft torque"),
 }
 

@@ -22,18 +22,18 @@ import numpy as np
 
 from ._blocks import BlockSystem, Kernel, check_params, jit, nonnegative, \
     positive
+from .paper import TABLE2
 
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
     "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
-    "load_perturbation", "motor_perturbation", "flatness_matrix", "plant",
+    "load_perturbation", "nominal_coefficients", "motor_perturbation", "flatness_matrix", "plant",
     "linear_plant",
     "perturbation_block", "resonance_frequencies",
 ]
 
 #: Table 2 of the paper, SI units (N m/rad, kg m^2, N m s/rad).
-PLANT_PARAMS = {"K_s": 30.0, "J_m": 0.02, "J_l": 0.165, "B_m": 0.002,
-                "B_l": 0.007}
+PLANT_PARAMS = dict(TABLE2)
 
 #: The controller's nominal model: Table 2 again, under ``*_n`` keys.
 NOMINAL_PARAMS = {k + "_n": v for k, v in PLANT_PARAMS.items()}
@@ -79,7 +79,7 @@ def model_coefficients(K_s, J_m, J_l, B_m, B_l):
 
     Returns ``(a1, a2, b1, c1, c2, c3, b2)`` with ``a1 = -K_s/J_l``,
     ``a2 = -B_l/J_l``, ``b1 = K_s/J_l``, ``c1 = K_s/J_m``, ``c2 = -K_s/J_m``,
-    ``c3 = -B_m/J_m``, ``b2 = 1/J_m`` (signs per NOTES.md: Table 4 lists
+    ``c3 = -B_m/J_m``, ``b2 = 1/J_m`` (signs per the notes, docs/paper-notes.md: Table 4 lists
     magnitudes only).
     """
     return (-K_s / J_l, -B_l / J_l, K_s / J_l,
@@ -87,20 +87,27 @@ def model_coefficients(K_s, J_m, J_l, B_m, B_l):
 
 
 @jit
-def load_perturbation(theta_l, omega_l, theta_m, T_L, K_s, J_l, B_l,
-                      K_s_n, J_l_n, B_l_n):
+def load_perturbation(theta_l, omega_l, theta_m, T_L, d_a1, d_a2, d_b1, J_l):
     """True lumped perturbation of the upper subsystem, Eq. (6)-(7).
 
     ``delta_l = omega_l' - (a1n x1 + a2n x2 + b1n x3)``, which with only
     K_s uncertain is Eq. (7): ``Delta a1 x1 + Delta b1 x3 + d(t)`` with
-    ``d = -T_L/J_l``. Written as the difference of the true and nominal
-    right-hand sides so that it stays exact if J_l or B_l are perturbed too.
+    ``d = -T_L/J_l``. ``d_a1, d_a2, d_b1`` are the differences of the true
+    and nominal coefficients of Eq. (5) (:func:`model_coefficients`), so it
+    stays exact if J_l or B_l are perturbed too.
     """
-    a1, a2, b1 = -K_s / J_l, -B_l / J_l, K_s / J_l
-    a1n, a2n, b1n = -K_s_n / J_l_n, -B_l_n / J_l_n, K_s_n / J_l_n
-    d = -T_L / J_l
-    return (a1 - a1n) * theta_l + (a2 - a2n) * omega_l \
-        + (b1 - b1n) * theta_m + d
+    return d_a1 * theta_l + d_a2 * omega_l + d_b1 * theta_m - T_L / J_l
+
+
+def nominal_coefficients(p):
+    """Eq. (5) and (9)'s nominal coefficients from a params dict, by name.
+
+    Parameter-only arithmetic, done once per run by the blocks' ``derive``
+    step instead of at every evaluation.
+    """
+    names = ("a1n", "a2n", "b1n", "c1n", "c2n", "c3n", "b2n")
+    return dict(zip(names, model_coefficients(
+        *(float(p[k]) for k in NOMINAL_PARAMS))))
 
 
 def motor_perturbation(theta_l, theta_m, omega_m, T_m, true, nominal):
@@ -152,26 +159,35 @@ def flatness_matrix(K_s, J_m, J_l, B_m, B_l):
 
 
 @jit
-def _plant_update(t, x, u, p, dx):
+def _plant_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l):
     dx[0] = x[1]
     dx[2] = x[3]
     dx[1], dx[3] = two_mass_accelerations(x[0], x[1], x[2], x[3], u[0], u[1],
-                                          p[0], p[1], p[2], p[3], p[4])
+                                          K_s, J_m, J_l, B_m, B_l)
 
 
 @jit
-def _plant_output(t, x, u, p, y):
+def _plant_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l):
     # element by element: an array-to-array copy checks for overlap and
     # cost 20x this kernel's arithmetic
     for i in range(4):
         y[i] = x[i]
-    y[4] = shaft_torque(x[0], x[2], p[0])
+    y[4] = shaft_torque(x[0], x[2], K_s)
 
 
 @jit
-def _perturbation_output(t, x, u, p, y):
-    y[0] = load_perturbation(u[0], u[1], u[2], u[3],
-                             p[0], p[1], p[2], p[3], p[4], p[5])
+def _perturbation_output(t, x, u, y, d_a1, d_a2, d_b1, J_l):
+    y[0] = load_perturbation(u[0], u[1], u[2], u[3], d_a1, d_a2, d_b1, J_l)
+
+
+def _perturbation_arguments(p):
+    # parameter-only arithmetic, once per run: Eq. (5)'s coefficients of the
+    # true plant minus the nominal model's
+    a1, a2, b1, *_ = model_coefficients(*(p[k] for k in PLANT_PARAMS))
+    a1n, a2n, b1n, *_ = model_coefficients(
+        *(p[k + "_n"] for k in PLANT_PARAMS))
+    return {"d_a1": a1 - a1n, "d_a2": a2 - a2n, "d_b1": b1 - b1n,
+            "J_l": p["J_l"]}
 
 
 _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
@@ -223,14 +239,14 @@ def plant(params=None, name="plant"):
 def perturbation_block(params=None, name="perturbation"):
     """Static block giving the true ``delta_l`` of Eq. (7), for comparison.
 
-    It reads the true plant's keys (``K_s``, ``J_l``, ``B_l``, the same
-    values the plant uses) and the nominal ones (``K_s_n``, ``J_l_n``,
-    ``B_l_n``, the same values the controller uses).
+    It reads the true plant's keys (``K_s`` ..., the same values the plant
+    uses) and the nominal ones (``K_s_n`` ..., the same values the
+    controller uses).
 
     Parameters
     ----------
     params : dict, optional
-        Overrides of the six keys above.
+        Overrides of those keys.
     name : str, optional
         System name.
 
@@ -240,13 +256,12 @@ def perturbation_block(params=None, name="perturbation"):
         Inputs ``theta_l``, ``omega_l``, ``theta_m``, ``T_L``; output
         ``delta_l`` (rad/s^2).
     """
-    keys = ("K_s", "J_l", "B_l", "K_s_n", "J_l_n", "B_l_n")
+    keys = (*PLANT_PARAMS, *NOMINAL_PARAMS)
     specs = {**PLANT_SPECS, **NOMINAL_SPECS}
-    specs = {k: specs[k] for k in keys}
     values = {**PLANT_PARAMS, **NOMINAL_PARAMS}
-    values = {k: values[k] for k in keys}
     values.update(check_params(params or {}, specs, where=name))
-    kernel = Kernel(output=_perturbation_output, param_names=keys)
+    kernel = Kernel(output=_perturbation_output, param_names=keys,
+                    derive=_perturbation_arguments)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=["theta_l", "omega_l", "theta_m", "T_L"],
                        outputs=["delta_l"], name=name)
@@ -306,7 +321,7 @@ def resonance_frequencies(params=None):
     --------
     >>> import twomass_ctrl as tm
     >>> [round(w, 2) for w in tm.resonance_frequencies()]
-    [13.48, 40.92]
+    [13.48, 41.01]
     """
     p = dict(PLANT_PARAMS)
     p.update(check_params(params or {}, PLANT_SPECS))

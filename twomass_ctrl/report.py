@@ -14,32 +14,29 @@ import html
 import io
 import json
 import math
-import os
 import platform
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ._files import output_folder
+from .controllers import CONTROLLERS, build_loop
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, \
-    SimulationError, simulate, simulate_batch
-from .metrics import METRICS, max_abs_after, signal
+    SimulationError
+from .metrics import METRICS, max_abs_after
+from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import scenario, scenario_names
+from .simulation import simulate, simulate_batch
 
-__all__ = ["CONTROLLERS", "DEFAULT_SCENARIOS", "DEFAULT_ROBUST_K_S",
-           "Comparison", "compare", "build_loop"]
+__all__ = ["DEFAULT_SCENARIOS", "DEFAULT_ROBUST_K_S", "Comparison",
+           "compare", "REPORT_FILES"]
 
-#: Controllers known by name, with a one-line description.
-CONTROLLERS = {
-    "smc": "back-stepping SMC, Table 3 gains (the paper)",
-    "smc-tuned": "back-stepping SMC, tuned preset (worst-case search)",
-    "pid": "PID, collocated derivative, flatness feedforward",
-    "rrc": "resonance-ratio control (Hori 1999), flatness feedforward",
-}
 DEFAULT_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
-DEFAULT_ROBUST_K_S = tuple(np.linspace(21.0, 39.0, 10))
+DEFAULT_ROBUST_K_S = k_s_grid(10)
+#: The files a report folder holds (anything else there is refused).
+REPORT_FILES = ("report.html", "metrics.csv", "metrics.json")
 
 #: Metrics in the summary table (worst case over the scenarios) and whether
 #: a smaller value is better (all are).
@@ -47,26 +44,6 @@ SUMMARY_METRICS = ["IAE", "RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
                    "peak|T_m|", "RMS T_m", "TV T_m", "RMS T_sp"]
 #: Robustness measure per K_s.
 ROBUST_METRIC = "max|e_l| t>=2s"
-
-
-def build_loop(controller, gains="paper", feedforward=True):
-    """The closed loop of a controller name (see :data:`CONTROLLERS`).
-
-    ``gains`` is the SMC preset of ``'smc'``; ``feedforward`` switches the
-    baselines' flatness feedforward.
-    """
-    from .baselines import pid_loop, rrc_loop
-    from .loops import smc_loop
-    if controller == "smc":
-        return smc_loop(gains)
-    if controller == "smc-tuned":
-        return smc_loop("tuned")
-    if controller == "pid":
-        return pid_loop(feedforward=feedforward)
-    if controller == "rrc":
-        return rrc_loop(feedforward=feedforward)
-    raise ValueError(f"unknown controller {controller!r}; known: "
-                     f"{', '.join(CONTROLLERS)}")
 
 
 @dataclass
@@ -188,25 +165,25 @@ class Comparison:
             r = self.runs[(c, scenario_name)]
             t = r.time
             if i == 0:
-                axes[0].plot(t, signal(r, "theta_ref"), "k--", lw=1.0,
+                axes[0].plot(t, r.outputs["theta_ref"], "k--", lw=1.0,
                              label="theta_ref")
-            axes[0].plot(t, signal(r, "theta_l"), lw=1.1, label=c)
-            axes[1].semilogy(t, np.maximum(np.abs(signal(r, "e_l")), 1e-9),
+            axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c)
+            axes[1].semilogy(t, np.maximum(np.abs(r.outputs["e_l"]), 1e-9),
                              lw=1.0, label=c)
-            axes[2].plot(t, signal(r, "T_m"), lw=1.0, label=c)
-            axes[3].plot(t, signal(r, "T_sp"), lw=1.0, label=c)
+            axes[2].plot(t, r.outputs["T_m"], lw=1.0, label=c)
+            axes[3].plot(t, r.outputs["T_sp"], lw=1.0, label=c)
         for ax, lab in zip(axes, ("theta_l (rad)", "|e_l| (rad)",
                                   "T_m (N m)", "T_sp (N m)")):
             ax.set_ylabel(lab)
             ax.grid(True, alpha=0.3)
-        axes[1].axhline(2e-4, color="k", ls=":", lw=0.8)
+        axes[1].axhline(TRACKING_BAND, color="k", ls=":", lw=0.8)
         axes[0].legend(loc="upper right", fontsize=8, ncol=3)
         axes[2].legend(loc="upper right", fontsize=8, ncol=2)
         axes[-1].set_xlabel("time (s)")
         sc = scenario(scenario_name)
         axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=10)
-        _clip_torque_axis(axes[2], [signal(self.runs[(c, scenario_name)],
-                                           "T_m")
+        _clip_torque_axis(axes[2], [self.runs[(c, scenario_name)].outputs[
+                                           "T_m"]
                                     for c in self.controllers])
         return fig
 
@@ -235,15 +212,15 @@ class Comparison:
     def write(self, out):
         """Write ``report.html``, ``metrics.csv``, ``metrics.json`` in ``out``.
 
-        All files are first written to a temporary folder inside ``out`` and
-        then moved into place, so an existing report is replaced whole or
-        left as it was.
+        The folder is built beside ``out`` and switched in as a whole
+        (:func:`twomass_ctrl._files.output_folder`), so an existing report
+        is replaced whole or left as it was; a folder that holds files other
+        than a report's is refused (``ValueError``).
         """
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
         records = self.records()
-        with tempfile.TemporaryDirectory(dir=out, prefix=".report-") as tmp:
-            tmp = Path(tmp)
+        with output_folder(out, lambda n: n in REPORT_FILES,
+                           "report folder") as tmp:
             (tmp / "metrics.json").write_text(json.dumps(
                 {"settings": self.settings, "records": records}, indent=2,
                 default=_json_default))
@@ -255,8 +232,6 @@ class Comparison:
                     w.writerow({k: ("" if v is None else v)
                                 for k, v in row.items()})
             (tmp / "report.html").write_text(self.to_html())
-            for name in ("metrics.json", "metrics.csv", "report.html"):
-                os.replace(tmp / name, out / name)
         return out / "report.html"
 
     def to_html(self):
@@ -453,7 +428,7 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
                                  errors="return")
             robustness[c] = [
                 (k, None, r.time) if isinstance(r, SimulationError) else
-                (k, max_abs_after(r.time, signal(r, "e_l"), 2.0), None)
+                (k, max_abs_after(r.time, r.outputs["e_l"], 2.0), None)
                 for k, r in zip(ks, res)]
             bar.update()
     bar.close()

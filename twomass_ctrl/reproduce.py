@@ -10,17 +10,20 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .engine import simulate
+from ._files import output_folder
 from .loops import GAIN_PRESETS, smc_loop
 from .metrics import (SETTLE_DWELL, first_entry_time,
                       high_frequency_fraction, max_abs_after, settling_time,
-                      signal, total_variation)
+                      total_variation)
+from .paper import S_M_CLAIM_TIME, TRACKING_BAND, TRACKING_CLAIM_TIME
 from .scenarios import scenario
+from .simulation import simulate
 
 __all__ = ["CAPTIONS", "FIGURES", "Reproduction", "claims", "draw_figure",
            "reproduce", "claims_markdown"]
@@ -83,8 +86,8 @@ FIGURES = {
 
 def _curve(resp, name):
     if name == "du_l":
-        return np.gradient(signal(resp, "u_l"), resp.time)
-    return signal(resp, name)
+        return np.gradient(resp.outputs["u_l"], resp.time)
+    return resp.outputs[name]
 
 
 def draw_figure(number, runs):
@@ -114,7 +117,7 @@ def draw_figure(number, runs):
     data = {"time": t}
     if curves is None:                              # Fig. 7, phase plot
         fig, ax = plt.subplots(figsize=(7.5, 6), layout="constrained")
-        e, ed = signal(r, "e_l"), signal(r, "e_l_dot")
+        e, ed = r.outputs["e_l"], r.outputs["e_l_dot"]
         ax.plot(e, ed, lw=1.2)
         ax.plot(e[0], ed[0], "o", color="C3", label="start (t = 0)")
         ax.plot(e[-1], ed[-1], "s", color="C2", label=f"end (t = {t[-1]:g} s)")
@@ -150,14 +153,16 @@ def draw_figure(number, runs):
     ax.set_title(title, fontsize=11, wrap=True)
     if zoom == "error":
         bx = axes[1, 0]
-        e = np.abs(signal(r, "e_l"))
+        e = np.abs(r.outputs["e_l"])
         data["|e_l|"] = e
         bx.semilogy(t, np.maximum(e, 1e-12), color="C3", lw=1.0,
                     label="|e_l| = |x1 - x1d|")
         bx.set_ylim(max(1e-7, 0.3 * e[t >= 0.05].min()), 2 * e.max())
-        bx.axhline(2e-4, color="k", ls="--", lw=0.9,
-                   label="2e-4 rad (paper's bound)")
-        bx.axvline(0.3, color="0.4", ls=":", lw=0.9, label="t = 0.3 s")
+        bx.axhline(TRACKING_BAND, color="k", ls="--", lw=0.9,
+                   label=f"{TRACKING_BAND:.0e} rad (paper's bound)".replace(
+                       "e-0", "e-"))
+        bx.axvline(TRACKING_CLAIM_TIME, color="0.4", ls=":", lw=0.9,
+                   label=f"t = {TRACKING_CLAIM_TIME:g} s")
         bx.set_xlabel("time (s)")
         bx.set_ylabel("|e_l| (rad)")
         bx.grid(True, which="both", alpha=0.3)
@@ -171,8 +176,8 @@ def draw_figure(number, runs):
         bx.set_ylabel(ylabel)
         bx.set_title(f"zoom: {zoom[0]:g} to {zoom[1]:g} s", fontsize=10)
         if number == 4:
-            bx.axvline(0.06, color="k", ls="--", lw=0.9,
-                       label="0.06 s (paper's claim)")
+            bx.axvline(S_M_CLAIM_TIME, color="k", ls="--", lw=0.9,
+                       label=f"{S_M_CLAIM_TIME:g} s (paper's claim)")
             bx.legend(loc="lower right")
         bx.grid(True, alpha=0.3)
     return fig, data
@@ -188,7 +193,7 @@ class Reproduction:
 
 
 def _sm_times(r):
-    s_m = signal(r, "s_m")
+    s_m = r.outputs["s_m"]
     band = 0.01 * np.max(np.abs(s_m))
     return first_entry_time(r.time, s_m, band), \
         settling_time(r.time, s_m, band, SETTLE_DWELL)
@@ -222,29 +227,32 @@ def claims(runs, torque_runs=None):
         rows.append({"claim": claim, "paper": paper, "unit": unit,
                      "definition": definition, "measured": measured})
 
-    row("s_m reaches zero (Fig. 4)", "< 0.06", "s",
+    row("s_m reaches zero (Fig. 4)", f"< {S_M_CLAIM_TIME:g}", "s",
         "first time |s_m| <= 1% of max |s_m|", lambda r: _sm_times(r)[0])
-    row("s_m stays at zero", "after 0.06", "s",
+    row("s_m stays at zero", f"after {S_M_CLAIM_TIME:g}", "s",
         "time after which |s_m| <= 1% of max |s_m| for good (and for 0.5 s)",
         lambda r: _sm_times(r)[1])
-    row("x1 follows x1d (Fig. 10)", "< 0.3", "s",
-        f"settling time of |e_l| <= 2e-4 rad (in the band for good and for "
-        f"at least {SETTLE_DWELL:g} s)",
-        lambda r: settling_time(r.time, signal(r, "e_l"), 2e-4,
+    band, t_c = TRACKING_BAND, TRACKING_CLAIM_TIME
+    b = f"{band:.0e}".replace("e-0", "e-")             # 2e-4
+    row("x1 follows x1d (Fig. 10)", f"< {t_c:g}", "s",
+        f"settling time of |e_l| <= {b} rad (in the band for good and "
+        f"for at least {SETTLE_DWELL:g} s)",
+        lambda r: settling_time(r.time, r.outputs["e_l"], band,
                                 SETTLE_DWELL))
-    row("|e_l| < 2e-4 after that", "< 2e-4", "rad", "max |e_l| over t >= 0.3 s",
-        lambda r: max_abs_after(r.time, signal(r, "e_l"), 0.3))
+    row(f"|e_l| < {b} after that", f"< {b}", "rad",
+        f"max |e_l| over t >= {t_c:g} s",
+        lambda r: max_abs_after(r.time, r.outputs["e_l"], t_c))
     row("estimate follows delta_l (Figs. 8, 13, 15)", "follows", "",
         "max |delta_l - delta_l_hat| / max |delta_l| over t >= 0.3 s",
-        lambda r: max_abs_after(r.time, signal(r, "delta_l")
-                                - signal(r, "delta_l_hat"), 0.3)
-        / max_abs_after(r.time, signal(r, "delta_l"), 0.3),
+        lambda r: max_abs_after(r.time, r.outputs["delta_l"]
+                                - r.outputs["delta_l_hat"], 0.3)
+        / max_abs_after(r.time, r.outputs["delta_l"], 0.3),
         names=("ks22", "ks26", "ks36"))
     if torque_runs is None:
         torque_runs = {p: {"atan": per["ks22"]} for p, per in runs.items()}
     horizon = next(iter(next(iter(torque_runs.values())).values())).time[-1]
-    tv = lambda r: total_variation(r.time, signal(r, "T_m"))
-    hf = lambda r: high_frequency_fraction(r.time, signal(r, "T_m"))
+    tv = lambda r: total_variation(r.time, r.outputs["T_m"])
+    hf = lambda r: high_frequency_fraction(r.time, r.outputs["T_m"])
     for kind, claim in (("atan", "control torque is smooth (Fig. 11)"),
                         ("sign", "  the same with bare sgn(s_m)")):
         src = {p: {"ks22": d[kind]} for p, d in torque_runs.items()
@@ -311,6 +319,24 @@ def _torque_run(preset, smoothing, horizon, engine):
         return None
 
 
+def _own_file(name):
+    """Whether a file name is one :func:`reproduce` writes."""
+    return re.fullmatch(r"fig\d\d\.\w+|claims\.(md|json)", name) is not None
+
+
+def _draw_all(rep, folder, formats, plt):
+    for number in FIGURES:
+        fig, data = draw_figure(number, rep.runs["paper"])
+        paths = []
+        if folder is not None:
+            for ext in formats:
+                path = folder / f"fig{number:02d}.{ext}"
+                fig.savefig(path, dpi=110)
+                paths.append(path)
+        plt.close(fig)
+        rep.figures[number] = (paths, data)
+
+
 def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
               sign_horizon=0.5, formats=("png", "svg"), progress=None):
     """Run the paper's scenarios, draw Figs. 4-16, measure the claims.
@@ -346,8 +372,6 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
             raise ValueError(f"unknown gain preset {p!r}; known presets: "
                              f"{', '.join(GAIN_PRESETS)}")
     out = Path(out) if out is not None else None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
     runs, torque_runs = {}, None
     for p in presets:
         loop = smc_loop(p)
@@ -364,20 +388,17 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
                            if (r := _torque_run(p, k, sign_horizon, engine))
                            is not None} for p in presets}
     rep = Reproduction(runs)
-    for number in FIGURES:
-        fig, data = draw_figure(number, runs["paper"])
-        paths = []
-        if out is not None:
-            for ext in formats:
-                path = out / f"fig{number:02d}.{ext}"
-                fig.savefig(path, dpi=110)
-                paths.append(path)
-        plt.close(fig)
-        rep.figures[number] = (paths, data)
-    rows = claims(runs, torque_runs)
-    rep.claims = rows
-    if out is not None:
-        (out / "claims.md").write_text(claims_markdown(rows))
-        (out / "claims.json").write_text(json.dumps(
-            rows, indent=2, default=lambda v: None if v != v else v))
+    rep.claims = claims(runs, torque_runs)
+    if out is None:
+        _draw_all(rep, None, formats, plt)
+        return rep
+    # the folder is built beside out and switched in whole: a full disk or
+    # a kill leaves the old figures, never a truncated one
+    with output_folder(out, _own_file, "reproduction folder") as stage:
+        _draw_all(rep, stage, formats, plt)
+        (stage / "claims.md").write_text(claims_markdown(rep.claims))
+        (stage / "claims.json").write_text(json.dumps(
+            rep.claims, indent=2, default=lambda v: None if v != v else v))
+    for number, (paths, data) in rep.figures.items():
+        rep.figures[number] = ([out / p.name for p in paths], data)
     return rep

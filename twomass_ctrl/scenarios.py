@@ -30,6 +30,7 @@ error after each step is larger than with ideal steps.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
@@ -40,7 +41,7 @@ from .plant import PLANT_SPECS
 from .signals import sine_load_torque, sine_reference, staircase_reference
 
 __all__ = ["Scenario", "SCENARIOS", "STAIRCASE", "SMOOTH_RISE_TIME",
-           "scenario", "scenario_names"]
+           "scenario", "scenario_names", "as_scenario"]
 
 #: Switching times (s) and levels (rad) of the piecewise-constant reference.
 STAIRCASE = ((0.5, 1.5, 2.5, 3.5), (0.0, 0.5, 1.0, 0.25, -0.5))
@@ -80,13 +81,26 @@ class Scenario:
     dt: float = 1e-3
     x0: dict = field(default_factory=dict)
 
+    #: The true plant's keys: a loop without the plant (a test rig, a bare
+    #: filter) ignores them rather than refusing the scenario.
+    optional_params = tuple(PLANT_SPECS)
+
     def __post_init__(self):
         for key in ("t_final", "dt"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)
+            if isinstance(v, (bool, np.bool_)) or not (
+                    isinstance(v, numbers.Real) and math.isfinite(v)
                     and v > 0):
                 raise ValueError(f"scenario {self.name!r}: {key} = {v!r} "
                                  "must be a finite number > 0 s")
+            object.__setattr__(self, key, float(v))
+        if not isinstance(self.params, dict):
+            raise ValueError(f"scenario {self.name!r}: params must be a "
+                             f"dict (got {type(self.params).__name__})")
+        if not isinstance(self.x0, dict):
+            raise ValueError(f"scenario {self.name!r}: x0 must be a dict "
+                             "by state name (got "
+                             f"{type(self.x0).__name__})")
         if self.dt > self.t_final:
             raise ValueError(f"scenario {self.name!r}: dt = {self.dt:g} s "
                              f"exceeds t_final = {self.t_final:g} s")
@@ -103,6 +117,19 @@ class Scenario:
     def sources(self):
         """Fresh source blocks ``(reference, load_torque)``."""
         return self.reference(), self.load_torque()
+
+    @property
+    def source_key(self):
+        """Equal for scenarios with the same sources (a closed, compiled
+        loop is reused for them)."""
+        return (self.reference, self.load_torque)
+
+    def close(self, loop):
+        """The loop closed with this scenario's sources (what both engines
+        run); ``ValueError`` if an input is left undriven or a signal the
+        scenario provides would be dropped."""
+        from .engine import closed_loop
+        return closed_loop(loop, self)
 
 
 def _sine_run(name, K_s, figs):
@@ -179,3 +206,13 @@ def scenario(name, **overrides):
     return replace(base, params=params, **overrides)
 
 
+
+
+def as_scenario(value) -> Scenario:
+    """A :class:`Scenario` itself, or the built-in one of that name."""
+    if isinstance(value, Scenario):
+        return value
+    if isinstance(value, str):
+        return scenario(value)
+    raise ValueError(f"scenario must be a Scenario or the name of a "
+                     f"built-in one ({', '.join(SCENARIOS)}); got {value!r}")

@@ -16,6 +16,7 @@ import numpy as np
 
 from ._blocks import BlockSystem, Kernel, check_params, finite, jit, \
     nonnegative
+from .paper import LOAD_TORQUE_AMPLITUDE, LOAD_TORQUE_FREQUENCY
 
 __all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",
            "sine_load_torque", "smoothstep"]
@@ -46,33 +47,33 @@ def smoothstep(tau, order):
 
 
 @jit
-def _sine_reference_output(t, x, u, p, y):
-    amp, w = p[0], 2.0 * math.pi * p[1]
+def _sine_reference_output(t, x, u, y, ref_amplitude, ref_frequency):
+    amp, w = ref_amplitude, 2.0 * math.pi * ref_frequency
     s, c = math.sin(w * t), math.cos(w * t)
     y[0], y[1], y[2] = amp * s, amp * w * c, -amp * w ** 2 * s
     y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
 
 
 @jit
-def _staircase_output(t, x, u, p, y):
-    # p = [rise_time, n, times[0:n], levels[0:n+1]]
-    rise, n = p[0], int(p[1])
-    y[:] = 0.0
-    y[0] = p[2 + n]
-    for i in range(n):
-        step = p[3 + n + i] - p[2 + n + i]
+def _staircase_output(t, x, u, y, ref_rise_time, times, levels):
+    rise = ref_rise_time
+    for k in range(5):
+        y[k] = 0.0
+    y[0] = levels[0]
+    for i in range(times.size):
+        step = levels[i + 1] - levels[i]
         if rise == 0.0:
-            if t >= p[2 + i]:
+            if t >= times[i]:
                 y[0] += step
         else:
-            tau = (t - p[2 + i]) / rise
+            tau = (t - times[i]) / rise
             for k in range(5):
                 y[k] += step * smoothstep(tau, k) / rise ** k
 
 
 @jit
-def _sine_load_output(t, x, u, p, y):
-    y[0] = p[0] * math.sin(2.0 * math.pi * p[1] * t)
+def _sine_load_output(t, x, u, y, T_L_amplitude, T_L_frequency):
+    y[0] = T_L_amplitude * math.sin(2.0 * math.pi * T_L_frequency * t)
 
 
 def sine_reference(amplitude=1.0, frequency=1.0, name="reference"):
@@ -149,13 +150,14 @@ def staircase_reference(times, levels, rise_time=0.0, name="reference"):
     if rise > 0:
         breaks |= set((times + rise).tolist())
     kernel = Kernel(output=_staircase_output, param_names=("ref_rise_time",),
-                    constants=np.concatenate(([times.size], times, levels)),
+                    constants={"times": times, "levels": levels},
                     feedthrough=False, breakpoints=tuple(sorted(breaks)))
     return BlockSystem(kernel, params=values, param_specs=specs, inputs=[],
                        outputs=REFERENCE_OUTPUTS, name=name)
 
 
-def sine_load_torque(amplitude=0.35, frequency=1.0, name="load_torque"):
+def sine_load_torque(amplitude=LOAD_TORQUE_AMPLITUDE,
+                     frequency=LOAD_TORQUE_FREQUENCY, name="load_torque"):
     """Load torque ``T_L = amplitude sin(2 pi frequency t)`` (Section V).
 
     Parameters

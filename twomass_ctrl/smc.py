@@ -15,16 +15,20 @@ import numpy as np
 
 from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
     nonnegative, positive
-from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
+from .paper import K_M_COEFFICIENT, TABLE3
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
 
-__all__ = ["SMC_GAINS", "SMC_SPECS", "SMOOTHING", "switching", "upper_law",
-           "lower_law", "upper_smc", "lower_smc"]
+__all__ = ["SMC_GAINS", "SMC_SPECS", "SMOOTHING", "switching",
+           "switching_gain", "upper_law", "lower_law", "upper_smc",
+           "lower_smc"]
 
 #: Table 3 and Section V of the paper. ``k_m = k_m0 + k_m1 |x1| + k_m3 |x3|``
-#: (Section V: ``450 |x1| + 450 |x3|``). ``T_max`` is an actuator limit on
-#: ``T_m`` (the paper has none).
-SMC_GAINS = {"k_l": 1.0, "lambda_l": 25.0, "lambda_m": 25.0, "q_m": 34.0,
-             "k_m0": 0.0, "k_m1": 450.0, "k_m3": 450.0, "T_max": math.inf}
+#: (:func:`switching_gain`; Section V: ``450 |x1| + 450 |x3|``). ``T_max``
+#: is an actuator limit on ``T_m`` (the paper has none).
+SMC_GAINS = {**{k: TABLE3[k] for k in ("k_l", "lambda_l", "lambda_m",
+                                       "q_m")},
+             "k_m0": 0.0, "k_m1": K_M_COEFFICIENT, "k_m3": K_M_COEFFICIENT,
+             "T_max": math.inf}
 
 SMC_SPECS = {
     "k_l": positive("1/s", "upper reaching gain k_l"),
@@ -62,6 +66,17 @@ def switching(s, q, kind):
 
 
 @jit
+def switching_gain(theta_l, theta_m, k_m0, k_m1, k_m3):
+    """Switching gain of Eq. (24), ``k_m = k_m0 + k_m1 |x1| + k_m3 |x3|``.
+
+    Section V uses ``k_m0 = 0``, ``k_m1 = k_m3 = 450``: a state-dependent
+    bound on ``|delta_m|`` of Eq. (11). Works on scalars and on arrays (a
+    whole response).
+    """
+    return k_m0 + k_m1 * np.abs(theta_l) + k_m3 * np.abs(theta_m)
+
+
+@jit
 def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
               delta_l_hat, a1n, a2n, b1n, k_l, lambda_l):
     """Upper-subsystem SMC, Eq. (12)-(16).
@@ -90,38 +105,35 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
     s_m = e_m_dot + lambda_m * e_m                            # Eq. (20)
     u_mn = (-c1n * theta_l - c2n * theta_m - c3n * omega_m + u_l_ddot
             - lambda_m * e_m_dot)                             # Eq. (23)
-    k_m = k_m0 + k_m1 * abs(theta_l) + k_m3 * abs(theta_m)   # Section V
+    k_m = switching_gain(theta_l, theta_m, k_m0, k_m1, k_m3)  # Section V
     u_ms = -k_m * switching(s_m, q_m, kind)                  # Eq. (24), (28)
     T_m = (u_mn + u_ms) / b2n                                 # Eq. (22)
     return min(T_max, max(-T_max, T_m)), s_m, e_m
 
 
 @jit
-def _upper_output(t, x, u, p, y):
-    a1n, a2n, b1n, _, _, _, _ = model_coefficients(p[0], p[1], p[2], p[3],
-                                                   p[4])
+def _upper_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l):
     y[0], y[1], y[2], y[3] = upper_law(u[0], u[1], u[2], u[3], u[4], u[5],
-                                       a1n, a2n, b1n, p[5], p[6])
+                                       a1n, a2n, b1n, k_l, lambda_l)
 
 
 @jit
-def _lower_output(t, x, u, p, y):
-    _, _, _, c1n, c2n, c3n, b2n = model_coefficients(p[0], p[1], p[2], p[3],
-                                                     p[4])
+def _lower_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1,
+                  k_m3, T_max, kind):
     y[0], y[1], y[2] = lower_law(u[0], u[1], u[2], u[3], u[4], u[5],
-                                 c1n, c2n, c3n, b2n, p[5], p[6], p[7], p[8],
-                                 p[9], int(p[11]), p[10])
-
-
-_NOMINAL_KEYS = tuple(NOMINAL_PARAMS)
+                                 c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0,
+                                 k_m1, k_m3, int(kind), T_max)
 
 
 def _block(kernel_fn, gain_keys, params, constants, name, inputs, outputs):
     specs = {**NOMINAL_SPECS, **{k: SMC_SPECS[k] for k in gain_keys}}
     values = {**NOMINAL_PARAMS, **{k: SMC_GAINS[k] for k in gain_keys}}
     values.update(check_params(params or {}, specs, where=name))
-    kernel = Kernel(output=kernel_fn, param_names=_NOMINAL_KEYS + gain_keys,
-                    constants=np.asarray(constants, dtype=float))
+
+    def derive(p):
+        return {**nominal_coefficients(p), **{k: p[k] for k in gain_keys}}
+    kernel = Kernel(output=kernel_fn, param_names=tuple(NOMINAL_PARAMS)
+                    + gain_keys, derive=derive, constants=constants)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=inputs, outputs=outputs, name=name)
 
@@ -156,7 +168,7 @@ def upper_smc(params=None, name="upper_smc"):
     With a perfect estimate, ``s_l' = -k_l s_l`` (Eq. 19): ``s_l`` decays
     with time constant ``1/k_l``.
     """
-    return _block(_upper_output, ("k_l", "lambda_l"), params, (), name,
+    return _block(_upper_output, ("k_l", "lambda_l"), params, {}, name,
                   ["theta_ref", "theta_ref_dot", "theta_ref_ddot", "theta_l",
                    "omega_l", "delta_l_hat"],
                   ["u_l", "s_l", "e_l", "e_l_dot"])
@@ -200,7 +212,7 @@ def lower_smc(params=None, smoothing="atan", name="lower_smc"):
                          f"of {', '.join(SMOOTHING)}")
     return _block(_lower_output,
                   ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3", "T_max"), params,
-                  (SMOOTHING[smoothing],), name,
+                  {"kind": SMOOTHING[smoothing]}, name,
                   ["theta_l", "theta_m", "omega_m", "u_l", "u_l_dot_hat",
                    "u_l_ddot_hat"],
                   ["T_m", "s_m", "e_m"])

@@ -25,11 +25,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .engine import SimulationError, simulate_batch
-from .loops import GAIN_PRESETS, smc_gains, smc_loop
-from .metrics import settling_time, signal
+from .engine import SimulationError
+from .loops import smc_gains, smc_loop
+from .metrics import settling_time
+from .paper import K_M_COEFFICIENT, K_S_RANGE, TRACKING_BAND, k_s_grid
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS, motor_perturbation
 from .scenarios import scenario
+from .simulation import simulate_batch
+from .smc import switching_gain
 
 __all__ = ["SEARCH_SPACE", "ROBUST_GRID", "Evaluation", "SearchResult",
            "evaluate", "search", "ReachingReport", "reaching_check"]
@@ -38,7 +41,7 @@ __all__ = ["SEARCH_SPACE", "ROBUST_GRID", "Evaluation", "SearchResult",
 SEARCH_SPACE = {
     "k_l": (1.0, 80.0), "lambda_l": (10.0, 120.0),
     "lambda_m": (10.0, 250.0), "q_m": (10.0, 600.0),
-    "k_m1": (450.0, 4000.0),
+    "k_m1": (K_M_COEFFICIENT, 4000.0),
     "k_o1": (100.0, 6000.0), "gamma_1": (10.0, 300.0),
     "tau_1": (2e-5, 2e-3),
     "k_o2": (100.0, 6000.0), "gamma_2": (10.0, 300.0),
@@ -52,7 +55,7 @@ TIES = {"k_m3": "k_m1", "k_o3": "k_o2", "gamma_3": "gamma_2",
 MAX_STEPS = 200_000
 
 #: Default robustness grid: 7 stiffnesses over [21, 39], ends included.
-ROBUST_GRID = tuple(np.linspace(21.0, 39.0, 7))
+ROBUST_GRID = k_s_grid(7)
 
 
 @dataclass
@@ -67,15 +70,15 @@ class Evaluation:
 
 
 def _full(gains):
-    g = smc_gains({k: v for k, v in gains.items()
-                   if k in GAIN_PRESETS["paper"]})
+    # smc_gains refuses a misspelled key (nothing is silently dropped)
+    g = smc_gains(dict(gains))
     for tied, leader in TIES.items():
         if leader in gains:
             g[tied] = gains[leader]
     return g
 
 
-def evaluate(gains, K_s_values=ROBUST_GRID, horizon=2.0, band=2e-4,
+def evaluate(gains, K_s_values=ROBUST_GRID, horizon=2.0, band=TRACKING_BAND,
              T_max=math.inf):
     """Worst-case settling time of a gain set over the K_s grid.
 
@@ -114,10 +117,10 @@ def evaluate(gains, K_s_values=ROBUST_GRID, horizon=2.0, band=2e-4,
             diverged[k] = r.time
             scores.append(2 * horizon + 10.0)
             continue
-        e = signal(r, "e_l")
+        e = r.outputs["e_l"]
         t_s = settling_time(r.time, e, band, min_dwell=0.1 * horizon)
         settle[k] = t_s
-        peak = max(peak, float(np.max(np.abs(signal(r, "T_m")))))
+        peak = max(peak, float(np.max(np.abs(r.outputs["T_m"]))))
         if math.isfinite(t_s):
             scores.append(t_s)
         else:
@@ -145,7 +148,7 @@ class SearchResult:
 
 
 def search(budget=100, seed=0, start="paper", K_s_values=ROBUST_GRID,
-           horizon=2.0, band=2e-4, T_max=math.inf, sigma=0.5,
+           horizon=2.0, band=TRACKING_BAND, T_max=math.inf, sigma=0.5,
            progress=None):
     """Seeded (1+1)-ES minimising the worst-case settling time.
 
@@ -210,7 +213,8 @@ class ReachingReport:
     min_ratio: float               # min of k_m / |delta_m| where delta_m != 0
 
 
-def reaching_check(gains="paper", K_s_values=(21.0, 30.0, 39.0),
+def reaching_check(gains="paper", K_s_values=(K_S_RANGE[0], 30.0,
+                                              K_S_RANGE[1]),
                    scenario_name="ks22"):
     """Check the reaching condition Eq. (27) along simulated runs.
 
@@ -235,11 +239,12 @@ def reaching_check(gains="paper", K_s_values=(21.0, 30.0, 39.0),
     runs = simulate_batch(loop, sc, [{"K_s": float(k)} for k in K_s_values])
     out = []
     for k, r in zip(K_s_values, runs):
-        x1, x3 = signal(r, "theta_l"), signal(r, "theta_m")
+        x1, x3 = r.outputs["theta_l"], r.outputs["theta_m"]
         d_m = np.abs(motor_perturbation(
-            x1, x3, signal(r, "omega_m"), signal(r, "T_m"),
+            x1, x3, r.outputs["omega_m"], r.outputs["T_m"],
             {**PLANT_PARAMS, "K_s": float(k)}, NOMINAL_PARAMS))
-        k_m = g["k_m0"] + g["k_m1"] * np.abs(x1) + g["k_m3"] * np.abs(x3)
+        k_m = switching_gain(np.asarray(x1), np.asarray(x3), g["k_m0"],
+                             g["k_m1"], g["k_m3"])
         margin = k_m - d_m
         nz = d_m > 1e-12
         ratio = float(np.min(k_m[nz] / d_m[nz])) if np.any(nz) else math.inf

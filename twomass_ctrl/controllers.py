@@ -1,0 +1,62 @@
+"""The controllers known by name: one registry for the report, the CLI and
+the sweeps.
+
+Each name maps to a description and a factory of its closed loop; the
+factories take the options a controller understands, and an option a
+controller does not use is refused rather than ignored.
+"""
+
+from __future__ import annotations
+
+from .baselines import pid_loop, rrc_loop
+from .loops import smc_loop
+
+__all__ = ["CONTROLLERS", "build_loop"]
+
+#: Controllers known by name, with a one-line description.
+CONTROLLERS = {
+    "smc": "back-stepping SMC, Table 3 gains (the paper)",
+    "smc-tuned": "back-stepping SMC, tuned preset (worst-case search)",
+    "pid": "PID, collocated derivative, flatness feedforward",
+    "rrc": "resonance-ratio control (Hori 1999), flatness feedforward",
+}
+
+
+def build_loop(controller, gains=None, feedforward=None):
+    """The closed loop of a controller name (see :data:`CONTROLLERS`).
+
+    Parameters
+    ----------
+    controller : str
+        A key of :data:`CONTROLLERS`.
+    gains : str or dict, optional
+        The SMC's gain preset or gains (``'smc'`` only; default the paper's).
+    feedforward : bool, optional
+        The baselines' flatness feedforward (``'pid'``, ``'rrc'`` only;
+        default on).
+
+    Returns
+    -------
+    control.InterconnectedSystem
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller, or an option it does not take.
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"unknown controller {controller!r}; known: "
+                         f"{', '.join(CONTROLLERS)}")
+    if gains is not None and controller != "smc":
+        raise ValueError(f"gains apply to controller 'smc' only, not "
+                         f"{controller!r} (whose gains are its design's)")
+    if feedforward is not None and controller not in ("pid", "rrc"):
+        raise ValueError(f"feedforward applies to the baselines 'pid' and "
+                         f"'rrc' only, not {controller!r}")
+    if controller == "smc":
+        return smc_loop("paper" if gains is None else gains)
+    if controller == "smc-tuned":
+        return smc_loop("tuned")
+    ff = True if feedforward is None else bool(feedforward)
+    return pid_loop(feedforward=ff) if controller == "pid" else \
+        rrc_loop(feedforward=ff)

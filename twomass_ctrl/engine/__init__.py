@@ -1,0 +1,28 @@
+"""The engine: a loop's structure, its generated compiled code, two solvers.
+
+One job a module:
+
+* :mod:`.structure`: :class:`LoopStructure`, python-control's connection
+  maps decoded once; :func:`close_loop`;
+* :mod:`.lti`: the kernel of an LTI block;
+* :mod:`.codegen`: the generated module's template and lines;
+* :mod:`.cache`: the disk cache and what may be trusted in it;
+* :mod:`.solvers`: CyRK's C API with named arguments;
+* :mod:`.flat`: :class:`FlatSystem` and :func:`flatten`;
+* :mod:`.simulate`: :func:`run` and :func:`run_batch` on both engines.
+
+Nothing here imports the plant, the controllers or the scenarios: the
+domain comes in through the arguments.
+"""
+
+from .cache import CacheWarning, cache_dir
+from .flat import FlatSystem, flatten
+from .simulate import (DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL,
+                       DIVERGENCE_LIMIT, SimulationError, closed_loop, run,
+                       run_batch)
+from .structure import EngineError, LoopStructure, close_loop
+
+__all__ = ["CacheWarning", "cache_dir", "FlatSystem", "flatten",
+           "DEFAULT_ATOL", "DEFAULT_METHOD", "DEFAULT_RTOL",
+           "DIVERGENCE_LIMIT", "SimulationError", "closed_loop", "run",
+           "run_batch", "EngineError", "LoopStructure", "close_loop"]

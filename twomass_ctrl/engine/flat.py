@@ -1,0 +1,160 @@
+"""A loop flattened into one compiled ``NonlinearIOSystem``.
+
+python-control's interconnect re-evaluates every block up to n+1 times per
+call until its signals settle; the flattened loop evaluates each block once,
+in dependency order, inside one numba-compiled function generated for that
+loop's structure (:mod:`.codegen`) and cached on disk (:mod:`.cache`).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import control as ct
+import numpy as np
+
+from .._blocks import BlockSystem, Kernel
+from .cache import kernel_sources, load_module
+from .codegen import KernelRef, generate
+from .lti import lti_kernel
+from .structure import EngineError, LoopStructure, leaf_systems, param_specs
+
+__all__ = ["FlatSystem", "flatten", "kernel_of", "not_compilable"]
+
+
+def kernel_of(leaf) -> Kernel:
+    """The compiled kernel of one block.
+
+    Raises
+    ------
+    EngineError
+        Naming the block, if it has none the generated code can import.
+    """
+    if isinstance(leaf, BlockSystem):
+        for fn in (leaf.kernel.output, leaf.kernel.update):
+            if fn is not None:
+                ref = KernelRef.of(fn, leaf.name)
+                found = getattr(sys.modules.get(ref.module),
+                                ref.name, None)
+                if found is not fn:
+                    raise EngineError(
+                        f"kernel {ref.name!r} of block {leaf.name!r} cannot "
+                        f"be imported as {ref.module}.{ref.name}; define "
+                        "kernels at the top level of a module or notebook "
+                        "cell")
+        return leaf.kernel
+    if isinstance(leaf, ct.StateSpace):
+        return lti_kernel(leaf)
+    raise EngineError(
+        f"block {leaf.name!r} ({type(leaf).__name__}) has no compiled kernel;"
+        " build it as a twomass_ctrl BlockSystem or a python-control LTI "
+        "system, or simulate with engine='python'")
+
+
+def not_compilable(loop):
+    """The ``EngineError`` of the first block without a usable kernel, or
+    None if every block has one."""
+    if isinstance(loop, FlatSystem):
+        return None
+    for leaf in leaf_systems(loop):
+        try:
+            kernel_of(leaf)
+        except EngineError as err:
+            return err
+    return None
+
+
+class FlatSystem(ct.NonlinearIOSystem):
+    """A loop flattened into one compiled ``NonlinearIOSystem``.
+
+    Same inputs, outputs, states and params as the loop it came from.
+    ``module`` is the generated code (read its source with
+    ``inspect.getsource(flat.module)``), ``breakpoints`` the times where
+    the sources jump.
+    """
+
+    def __init__(self, structure: LoopStructure, kernels, module, p_off,
+                 name):
+        loop = structure.system
+        self.kernels, self.module = list(kernels), module
+        self.param_specs = param_specs(loop)
+        self.breakpoints = tuple(sorted({b for k in kernels
+                                         for b in k.breakpoints}))
+        self._p_off = tuple(p_off)
+        # (params dict, vector) replaced as a whole: python-control passes
+        # one dict to every call of a run, and another thread reads the
+        # tuple atomically
+        self._last = (None, None)
+        rhs, out = module.rhs, module.outputs
+        pack = self.pack
+
+        # contiguous, as the compiled engine passes them: one specialisation
+        # of the generated code serves both engines
+        def updfcn(t, x, u, params):
+            return rhs(float(t), np.ascontiguousarray(x, dtype=float),
+                       np.ascontiguousarray(u, dtype=float), pack(params))
+
+        def outfcn(t, x, u, params):
+            return out(float(t), np.ascontiguousarray(x, dtype=float),
+                       np.ascontiguousarray(u, dtype=float), pack(params))
+
+        super().__init__(updfcn, outfcn, params=dict(loop.params),
+                         inputs=loop.input_labels, outputs=loop.output_labels,
+                         states=loop.state_labels, name=name)
+
+    def pack(self, params) -> np.ndarray:
+        """The flat parameter vector of the generated code.
+
+        Each block's arguments by name (:meth:`Kernel.pack`), including the
+        parameter-only arithmetic of its ``derive`` step, once per params
+        dict.
+        """
+        last = self._last
+        if last[0] is params:
+            return last[1]
+        p = np.array([v for k in self.kernels for v in k.pack(params)],
+                     dtype=float)
+        self._last = (params, p)
+        return p
+
+
+def flatten(loop, name=None) -> FlatSystem:
+    """Flatten an interconnect into one compiled :class:`FlatSystem`.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        An (optionally nested) interconnect of :class:`BlockSystem` blocks
+        and continuous-time python-control LTI systems (``ss``, ``tf``,
+        summing junctions, static gains).
+    name : str, optional
+        Name of the result (default: the loop's).
+
+    Returns
+    -------
+    FlatSystem
+        ``control.input_output_response`` on it gives the same response as
+        on ``loop``.
+
+    Raises
+    ------
+    EngineError
+        If a block has no compiled kernel (the message names it) or the
+        feedthrough blocks form an algebraic loop (it names them).
+
+    Notes
+    -----
+    The generated module is written to
+    :func:`~twomass_ctrl.engine.cache_dir` under a name that hashes the
+    loop's structure and the kernels' sources; numba caches its machine
+    code beside it, so a second process does not compile again.
+    """
+    structure = LoopStructure.of(loop)
+    kernels = [kernel_of(leaf) for leaf in structure.leaves]
+    sizes = [sum(1 if size is None else size for _, size in k.layout())
+             for k in kernels]
+    p_off = np.concatenate(([0], np.cumsum(sizes))).astype(int).tolist()
+    source = generate(structure, kernels, p_off)
+    fns = [f for k in kernels for f in (k.output, k.update) if f is not None]
+    module = load_module(source, kernel_sources(fns))
+    return FlatSystem(structure, kernels, module, p_off, name or loop.name)

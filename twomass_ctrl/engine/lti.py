@@ -1,0 +1,59 @@
+"""The compiled kernel of a python-control LTI block (``ss``, ``tf``, gains).
+
+``x' = A x + B u``, ``y = C x + D u``; the matrices are the kernel's
+constants, stored row-major, so a new design (other gains) reuses the
+compiled loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._blocks import Kernel, jit
+from .structure import EngineError
+
+__all__ = ["lti_kernel"]
+
+
+@jit
+def _affine(M, rows, x, N, u, out):
+    # out = M x + N u, with M (rows x nx) and N (rows x nu) row-major
+    nx, nu = x.size, u.size
+    for i in range(rows):
+        acc = 0.0
+        for j in range(nx):
+            acc += M[i * nx + j] * x[j]
+        for j in range(nu):
+            acc += N[i * nu + j] * u[j]
+        out[i] = acc
+
+
+@jit
+def _lti_output(t, x, u, y, A, B, C, D):
+    _affine(C, y.size, x, D, u, y)
+
+
+@jit
+def _lti_update(t, x, u, dx, A, B, C, D):
+    _affine(A, x.size, x, B, u, dx)
+
+
+def lti_kernel(ss) -> Kernel:
+    """Kernel of a continuous-time ``control.StateSpace`` block.
+
+    Raises
+    ------
+    EngineError
+        If the block is discrete-time.
+    """
+    if not ss.isctime():
+        raise EngineError(f"block {ss.name!r} is discrete-time; the compiled "
+                          "engine handles continuous time only")
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C,
+                                                         ss.D))
+    return Kernel(output=_lti_output,
+                  update=_lti_update if ss.nstates else None,
+                  constants={"A": A.ravel(), "B": B.ravel(), "C": C.ravel(),
+                             "D": D.ravel()},
+                  feedthrough=tuple(int(i) for i in
+                                    np.nonzero(np.any(D != 0, axis=0))[0]))

@@ -1,0 +1,513 @@
+"""Running a closed loop on a run description, on two engines.
+
+:func:`run` takes a loop and a *scenario*: any object with ``name``,
+``sources()`` (source blocks without inputs), ``source_key`` (hashable,
+equal for equal sources: the compiled loop is reused for it), ``params``,
+``time_grid()``, ``x0`` and ``optional_params`` (keys that a loop without
+the matching block may ignore). :class:`twomass_ctrl.scenarios.Scenario` is one; the
+engine knows nothing else of the domain.
+
+* ``engine='python'`` closes the loop with the sources and calls
+  ``control.input_output_response`` (scipy's ``solve_ivp``);
+* ``engine='compiled'`` integrates the flattened loop with CyRK's C++
+  solver (:mod:`.solvers`), calling its disk-cached right-hand side.
+
+Both restart the integrator at the sources' breakpoints (steps of a
+staircase), evaluate the sources exactly at every solver time, stop at a
+step limit, and report a failure as :class:`SimulationError`, never as NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import threading
+import warnings
+import weakref
+from concurrent.futures import ThreadPoolExecutor
+
+import control as ct
+import numpy as np
+
+from .._blocks import BlockSystem, check_params, jit
+from .flat import FlatSystem, flatten, not_compilable
+from .solvers import METHODS, solve
+from .structure import (EngineError, LoopStructure, close_loop,
+                        leaf_systems, param_specs, unconnected_inputs)
+
+__all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
+           "DEFAULT_ATOL", "DIVERGENCE_LIMIT", "run", "run_batch",
+           "closed_loop", "choose_engine", "check_solver", "check_memory"]
+
+#: Default solver of both engines. The loop is stiff: the 1 ms filters, the
+#: observers' injection slopes (k_o gamma up to 7500 1/s) and the lower
+#: loop's smoothed switching (k_m q_m 2/pi, ~2e4 1/s) force an explicit
+#: RK45 to steps of ~0.1 ms (58,000 steps for 5 s at rtol 1e-6), and the
+#: error accumulated over those steps is larger than Radau's (measured on
+#: ks22 against DOP853 at rtol 1e-12: RK45 at rtol 1e-6 is off by 1e-5 rad
+#: in theta_l and 1e-2 N m in T_m; Radau at rtol 1e-6 by 1e-7 rad and 8e-5
+#: N m, in 2,800 steps). The implicit Radau IIA (order 5) of both scipy and
+#: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
+DEFAULT_METHOD = "Radau"
+DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-8
+#: A state beyond this magnitude counts as diverged.
+DIVERGENCE_LIMIT = 1e8
+#: CyRK keeps the whole solution in memory and aborts the process when an
+#: allocation fails; a run whose storage would exceed this is refused first.
+SOLVER_RAM_MB = 2000
+
+
+class SimulationError(RuntimeError):
+    """The solver failed or the states diverged; ``time`` says when."""
+
+    def __init__(self, message, time):
+        super().__init__(message)
+        self.time = time
+
+
+# ----------------------------------------------------------------- checks
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
+def check_solver(rtol, atol, method, max_steps) -> None:
+    """Refuse bad solver settings with a ``ValueError`` naming them."""
+    for key, v in (("rtol", rtol), ("atol", atol)):
+        if not (_is_number(v) and math.isfinite(v) and 0 < v < 1):
+            raise ValueError(f"{key} = {v!r} must lie in (0, 1)")
+    if method not in METHODS:
+        raise ValueError(f"method={method!r}; choose one of "
+                         f"{', '.join(METHODS)}")
+    if max_steps is not None and not (
+            isinstance(max_steps, (int, np.integer)) and
+            not isinstance(max_steps, bool) and max_steps > 0):
+        raise ValueError(f"max_steps = {max_steps!r} must be an integer > 0 "
+                         "(or None: no limit)")
+
+
+def _initial_state(system, x0):
+    x = np.zeros(system.nstates)
+    if x0 is None:
+        return x
+    if isinstance(x0, dict):
+        for key, value in x0.items():
+            if key not in system.state_labels:
+                raise ValueError(f"initial state {key!r} is not a state of "
+                                 f"{system.name!r}; states: "
+                                 f"{', '.join(system.state_labels)}")
+            if not _is_number(value):
+                raise ValueError(f"initial state {key!r} = {value!r} is not "
+                                 "a number")
+            x[system.state_labels.index(key)] = value
+    else:
+        arr = np.asarray(x0)
+        if arr.ndim != 1 or arr.dtype.kind not in "iuf":
+            raise ValueError(f"x0 must be a 1-D array of numbers (or a dict "
+                             f"by state name); got shape {arr.shape}, dtype "
+                             f"{arr.dtype}")
+        x = arr.astype(float)
+        if x.size != system.nstates:
+            raise ValueError(f"x0 has {x.size} entries; {system.name!r} has "
+                             f"{system.nstates} states")
+    if not np.all(np.isfinite(x)):
+        raise ValueError("x0 must be finite")
+    return x
+
+
+def _available_memory() -> float:
+    """Bytes this process may still allocate: the smaller of the system's
+    MemAvailable and what RLIMIT_AS leaves; inf where neither is known."""
+    limit = math.inf
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    limit = min(limit, float(line.split()[1]) * 1024)
+    except OSError:
+        pass
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+        if soft != resource.RLIM_INFINITY:
+            with open("/proc/self/statm") as fh:
+                pages = float(fh.read().split()[0])
+            limit = min(limit, soft - pages * os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, ImportError, AttributeError):
+        pass
+    return limit
+
+
+def check_memory(n_points, nstates, noutputs, what) -> None:
+    """Refuse a run whose arrays would not fit, before allocating them."""
+    per_point = 8.0 * (2 * (nstates + 1) + 2 * noutputs + nstates)
+    need = n_points * per_point
+    solver = n_points * 8.0 * (nstates + 1) / 2**20
+    if solver > SOLVER_RAM_MB:
+        raise ValueError(
+            f"{what}: {n_points} output points would need {solver:.0f} MB "
+            f"of solver storage (limit {SOLVER_RAM_MB} MB); shorten t_final "
+            "or use a larger dt")
+    avail = _available_memory()
+    if need > 0.8 * avail:
+        raise ValueError(
+            f"{what}: {n_points} output points need about "
+            f"{need / 2**20:.0f} MB, more than the {avail / 2**20:.0f} MB "
+            "this process can allocate; shorten t_final or use a larger dt")
+
+
+# --------------------------------------------------------------- segments
+def _segments(T, breakpoints):
+    """Split the output grid at breakpoints inside ``(T[0], T[-1])``.
+
+    Returns ``(t_start, t_end, grid)`` triples; ``grid`` holds the output
+    times in ``[t_start, t_end)`` (the last segment includes its end), so a
+    point at a breakpoint is reported from the right, after the jump.
+    """
+    cuts = [b for b in breakpoints if T[0] < b < T[-1]]
+    edges = [T[0], *cuts, T[-1]]
+    out = []
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        last = k == len(edges) - 2
+        sel = (T >= a) & ((T <= b) if last else (T < b))
+        out.append((a, b, T[sel]))
+    return out
+
+
+@jit
+def _first_bad_row(A, limit):
+    # index of the first row of A with a non-finite entry or one beyond
+    # +-limit (``not abs <= limit`` is true for nan); -1 if none
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if not abs(A[i, j]) <= limit:
+                return i
+    return -1
+
+
+def _solver_failure(status, message, when):
+    what = {-52: "step limit reached", -54: "step size collapsed"}.get(
+        status, "solver failure")
+    return SimulationError(f"simulation stopped at t = {when:.6g} s: {what}"
+                           f" ({message})", when)
+
+
+def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
+                    max_steps):
+    t_eval = np.unique(np.concatenate(([a], grid, [b])))
+    steps = [0]
+
+    # events are evaluated once per accepted step: they count the steps and
+    # watch for divergence, and stop the integration at either limit
+    def diverged(t, x):
+        return DIVERGENCE_LIMIT - np.max(np.abs(x), initial=0.0)
+    diverged.terminal = True
+
+    def step_limit(t, x):
+        steps[0] += 1
+        return 1.0 if max_steps is None or steps[0] <= max_steps else -1.0
+    step_limit.terminal = True
+    resp = ct.input_output_response(
+        system, t_eval, 0, x, params=params, solve_ivp_method=method,
+        solve_ivp_kwargs={"rtol": rtol, "atol": atol,
+                          "events": [diverged, step_limit]},
+        ignore_errors=True)
+    if not resp.success or resp.time[-1] < b:
+        when = resp.time[-1] if resp.time.size else a
+        if max_steps is not None and steps[0] > max_steps:
+            raise _solver_failure(-52, f"more than {max_steps} steps", when)
+        why = resp.message or "a state exceeded %g" % DIVERGENCE_LIMIT
+        raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
+                              f"{why}", when)
+    keep = np.isin(resp.time, grid)
+    # a loop without states (a static block on a source) has x = None
+    Xall = np.zeros((0, resp.time.size)) if resp.x is None else \
+        np.asarray(resp.x).reshape(system.nstates, -1)
+    X = Xall[:, keep]
+    Y = np.asarray(resp.y).reshape(system.noutputs, -1)[:, keep]
+    bad = _first_bad_row(np.ascontiguousarray(np.vstack([X, Y]).T),
+                         DIVERGENCE_LIMIT)
+    if bad >= 0:
+        raise SimulationError(f"simulation diverged at t = {grid[bad]:.6g} s"
+                              " (a signal left finite values)", grid[bad])
+    return X, Y, Xall[:, -1]
+
+
+def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,
+                      max_steps):
+    if flat.nstates == 0:
+        # nothing to integrate (CyRK aborts on an empty state)
+        X = np.zeros((grid.size, 0))
+    else:
+        # grid lies in [a, b], sorted; the solver must also stop exactly
+        # at b
+        ends_at_b = grid.size and grid[-1] == b
+        t_eval = grid if ends_at_b else np.append(grid, b)
+        sol = solve(flat.module.rhs_c.address, a, b, x, p, method=method,
+                    rtol=rtol, atol=atol, t_eval=t_eval,
+                    max_steps=max_steps or 0, max_ram_mb=SOLVER_RAM_MB)
+        bad = _first_bad_row(sol.y, DIVERGENCE_LIMIT)
+        if bad >= 0:
+            when = sol.t[bad]
+            raise SimulationError(
+                f"simulation stopped at t = {when:.6g} s: a state exceeded "
+                f"{DIVERGENCE_LIMIT:g} or left finite values", when)
+        if not sol.success or sol.t.size != t_eval.size:
+            when = sol.t[-1] if sol.t.size else a
+            raise _solver_failure(sol.status, sol.message, when)
+        X = sol.y[:grid.size]
+        x = sol.y[-1]
+    Y = flat.module.outputs_grid(np.ascontiguousarray(grid), X, p)
+    bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
+    if bad >= 0:
+        raise SimulationError(f"simulation diverged at t = {grid[bad]:.6g} s "
+                              "(an output left finite values)", grid[bad])
+    return X.T, Y.T, x
+
+
+# ------------------------------------------------------------ the runner
+def _probe_feedthrough(leaf) -> tuple:
+    """Inputs a plain python-control block's output depends on, probed at
+    rest (its output at u = 0 against u = e_i); all if it cannot be
+    probed."""
+    try:
+        x = np.zeros(leaf.nstates)
+        y0 = np.asarray(leaf.output(0.0, x, np.zeros(leaf.ninputs)))
+        out = []
+        for i in range(leaf.ninputs):
+            u = np.zeros(leaf.ninputs)
+            u[i] = 1.0
+            if not np.array_equal(np.asarray(leaf.output(0.0, x, u)), y0):
+                out.append(i)
+        return tuple(out)
+    except Exception:
+        return tuple(range(leaf.ninputs))
+
+
+def _direct_inputs(leaf) -> tuple:
+    if isinstance(leaf, BlockSystem):
+        return leaf.kernel.direct_inputs(leaf.ninputs)
+    if isinstance(leaf, ct.StateSpace):
+        return tuple(int(i) for i in np.nonzero(np.any(
+            np.asarray(leaf.D) != 0, axis=0))[0])
+    return _probe_feedthrough(leaf)
+
+
+def _check_algebraic_loops(closed) -> None:
+    """Refuse a loop whose feedthrough blocks form an algebraic loop (both
+    engines: python-control's fixed-point iteration either fails without
+    naming the blocks or, for a singular loop, returns one of many
+    solutions)."""
+    s = LoopStructure.of(closed)
+    s.evaluation_order([_direct_inputs(leaf) for leaf in s.leaves])
+
+
+class _Runner:
+    """Integrates one closed loop, segment by segment, on one engine."""
+
+    def __init__(self, closed, engine):
+        self.closed, self.engine = closed, engine
+        self.specs = param_specs(closed)
+        self.breaks = tuple(sorted({
+            b for leaf in leaf_systems(closed)
+            for b in (leaf.breakpoints if isinstance(leaf, FlatSystem) else
+                      leaf.kernel.breakpoints if isinstance(leaf, BlockSystem)
+                      else ())}))
+        # python-control keeps a run's params on the system object: one
+        # python run at a time per closed loop (the GIL serialises them
+        # anyway); compiled runs share nothing and run in parallel
+        self.lock = threading.Lock()
+        if engine == "compiled":
+            self.flat = closed if isinstance(closed, FlatSystem) else \
+                flatten(closed)
+        elif not isinstance(closed, FlatSystem):
+            _check_algebraic_loops(closed)
+
+    def params(self, scenario, params):
+        closed = self.closed
+        if params is not None and not isinstance(params, dict):
+            raise ValueError(f"params must be a dict of parameter values "
+                             f"(got {type(params).__name__})")
+        optional = set(getattr(scenario, "optional_params", ()))
+        # a scenario's optional keys (the true plant's) do not apply to a
+        # loop without that block (a test rig, a bare filter)
+        preset = {k: v for k, v in scenario.params.items()
+                  if k in closed.params or k not in optional}
+        merged = {**preset, **(params or {})}
+        unknown = sorted(set(merged) - set(closed.params))
+        if unknown:
+            raise ValueError(
+                f"unknown parameter(s) {', '.join(map(repr, unknown))} for "
+                f"{closed.name!r}; known: {', '.join(sorted(closed.params))}")
+        checked = {k: v for k, v in merged.items() if k in self.specs}
+        # a plain python-control block's params have no declared range:
+        # they pass as given, as python-control would take them
+        return {**merged, **check_params(checked, self.specs,
+                                         where=closed.name)}
+
+    def __call__(self, scenario, params, x0, rtol, atol, method,
+                 max_steps=None):
+        closed = self.closed
+        run_params = self.params(scenario, params)
+        x = _initial_state(closed, x0 if x0 is not None else scenario.x0)
+        T = scenario.time_grid()
+        check_memory(T.size, closed.nstates, closed.noutputs,
+                     f"scenario {scenario.name!r}")
+        Xs, Ys = [], []
+        if self.engine == "compiled":
+            p = self.flat.pack({**self.flat.params, **run_params})
+            for a, b, grid in _segments(T, self.breaks):
+                Xk, Yk, x = _compiled_segment(self.flat, a, b, grid, x, p,
+                                              method, rtol, atol, max_steps)
+                Xs.append(Xk)
+                Ys.append(Yk)
+        else:
+            with self.lock:
+                for a, b, grid in _segments(T, self.breaks):
+                    Xk, Yk, x = _python_segment(
+                        closed, a, b, grid, x, run_params, method, rtol,
+                        atol, max_steps)
+                    Xs.append(Xk)
+                    Ys.append(Yk)
+        # every segment has checked its states and outputs
+        X, Y = (Xs[0], Ys[0]) if len(Xs) == 1 else (np.hstack(Xs),
+                                                    np.hstack(Ys))
+        return ct.TimeResponseData(
+            T, Y, X, None, issiso=False, output_labels=closed.output_labels,
+            state_labels=closed.state_labels, sysname=closed.name,
+            title=f"{closed.name} on {scenario.name} ({self.engine})",
+            params={**closed.params, **run_params}, plot_inputs=False)
+
+
+def closed_loop(loop, scenario):
+    """The loop closed with the scenario's sources.
+
+    Raises ``ValueError`` if an input of the loop is left undriven, or if a
+    block's input that the scenario provides (``T_L`` say) is connected to
+    nothing, so the scenario's signal would be silently dropped.
+    """
+    if not isinstance(loop, ct.InputOutputSystem):
+        raise ValueError(f"loop must be a python-control input/output "
+                         f"system (got {type(loop).__name__})")
+    sources = scenario.sources()
+    closed = close_loop(loop, *sources)
+    if closed.ninputs:
+        raise ValueError(
+            f"the loop's input(s) {', '.join(closed.input_labels)} are not "
+            f"driven by scenario {scenario.name!r}'s sources (which give "
+            f"{', '.join(y for s in sources for y in s.output_labels)})")
+    given = {y for s in sources for y in s.output_labels}
+    if not isinstance(closed, FlatSystem):
+        dropped = [(b, i) for b, i in unconnected_inputs(
+            LoopStructure.of(closed)) if i in given]
+        if dropped:
+            names = ", ".join(f"{b}.{i}" for b, i in dropped)
+            raise ValueError(
+                f"input(s) {names} of {loop.name!r} are connected to "
+                f"nothing, so scenario {scenario.name!r}'s "
+                f"{', '.join(sorted({i for _, i in dropped}))} would be "
+                "dropped; make them inputs of the loop (inplist/inputs of "
+                "control.interconnect)")
+    return closed
+
+
+def choose_engine(closed, engine):
+    """``'python'`` or ``'compiled'`` for a closed loop and a request."""
+    if engine not in ("python", "compiled", "auto"):
+        raise ValueError(f"engine={engine!r}; choose 'python', 'compiled' "
+                         "or 'auto'")
+    err = not_compilable(closed)
+    if err is None:
+        return "python" if engine == "python" else "compiled"
+    if engine == "compiled":
+        raise EngineError(f"{err}; use engine='python' (or 'auto') for "
+                          "this loop")
+    if engine == "auto":
+        warnings.warn(f"{err}; simulating on the slower python engine",
+                      stacklevel=5)
+    return "python"
+
+
+_RUNNERS = weakref.WeakKeyDictionary()
+_RUNNERS_LOCK = threading.Lock()
+
+
+def _runner(loop, scenario, engine):
+    """The closed (and flattened) loop for ``(loop, sources, engine)``.
+
+    Kept per loop object (weakly) so repeated runs skip the interconnect
+    and code generation; the key includes the loop's params, so editing
+    ``loop.params`` between runs is honoured.
+    """
+    if not isinstance(loop, ct.InputOutputSystem):
+        raise ValueError(f"loop must be a python-control input/output "
+                         f"system (got {type(loop).__name__})")
+    key = (scenario.source_key, engine,
+           tuple(sorted((k, repr(v)) for k, v in loop.params.items())))
+    with _RUNNERS_LOCK:
+        per_loop = _RUNNERS.setdefault(loop, {})
+        if key in per_loop:
+            return per_loop[key]
+    closed = closed_loop(loop, scenario)
+    runner = _Runner(closed, choose_engine(closed, engine))
+    with _RUNNERS_LOCK:
+        return per_loop.setdefault(key, runner)
+
+
+def run(loop, scenario, *, engine="auto", params=None, x0=None,
+        rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
+        max_steps=None):
+    """Run a loop on a scenario object (see the module notes).
+
+    The arguments are those of :func:`twomass_ctrl.simulate`, which also
+    accepts a scenario's name.
+    """
+    check_solver(rtol, atol, method, max_steps)
+    return _runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
+                                           method, max_steps)
+
+
+def run_batch(loop, scenario, params_list, *, workers=None,
+              rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
+              errors="raise", max_steps=None):
+    """Many parameter sets of one loop on the compiled engine, on threads.
+
+    The arguments are those of :func:`twomass_ctrl.simulate_batch`.
+    """
+    check_solver(rtol, atol, method, max_steps)
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors={errors!r}; choose 'raise' or 'return'")
+    if isinstance(params_list, dict) or not hasattr(params_list, "__iter__"):
+        raise ValueError("params_list must be a sequence of dicts, one per "
+                         "run")
+    params_list = list(params_list)
+    if workers is not None and not (
+            isinstance(workers, (int, np.integer)) and
+            not isinstance(workers, bool) and workers > 0):
+        raise ValueError(f"workers = {workers!r} must be an integer > 0")
+    runner = _runner(loop, scenario, "compiled")
+    checked = []
+    for i, params in enumerate(params_list):
+        try:
+            checked.append(runner.params(scenario, params))
+        except ValueError as err:
+            if errors == "raise":
+                raise ValueError(f"params_list[{i}]: {err}") from None
+            checked.append(ValueError(f"params_list[{i}]: {err}"))
+
+    def one(item):
+        if isinstance(item, Exception):
+            return item
+        try:
+            return runner(scenario, item, None, rtol, atol, method,
+                          max_steps)
+        except SimulationError as err:
+            if errors == "raise":
+                raise
+            return err
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) \
+            as pool:
+        return list(pool.map(one, checked))
+
+

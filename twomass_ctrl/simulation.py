@@ -1,0 +1,102 @@
+"""``simulate`` and ``simulate_batch``: a loop on a scenario, by name or
+object, on either engine (:mod:`twomass_ctrl.engine` does the work)."""
+
+from __future__ import annotations
+
+from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, \
+    run_batch
+from .scenarios import as_scenario
+
+__all__ = ["simulate", "simulate_batch"]
+
+
+def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
+             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
+             max_steps=None):
+    """Simulate a loop on a scenario.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        A loop with inputs ``theta_ref``, ``theta_ref_dot``,
+        ``theta_ref_ddot``, ``T_L`` (and optionally ``theta_ref_d3``,
+        ``theta_ref_d4``), e.g. from :func:`~twomass_ctrl.loops.smc_loop`.
+    scenario : Scenario or str
+        The run (sources, true parameters, grid, initial state), or the
+        name of a built-in one.
+    engine : {'auto', 'python', 'compiled'}, optional
+        ``'python'``: ``control.input_output_response`` on the closed loop.
+        ``'compiled'``: the flattened loop under CyRK's C++ integrator.
+        ``'auto'`` (default): compiled when every block has a kernel, else
+        python with a warning naming the block.
+    params : dict, optional
+        Parameter overrides on top of the scenario's (checked: an unknown
+        key or a value out of range is a ``ValueError``).
+    x0 : dict or array_like, optional
+        Initial state (by state name, or a full 1-D vector); default the
+        scenario's (at rest).
+    rtol, atol : float, optional
+        Solver tolerances (see :data:`~twomass_ctrl.engine.DEFAULT_RTOL`).
+    method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
+        Integration method, the same algorithm on both engines (scipy's and
+        CyRK's implementations).
+    max_steps : int, optional
+        Give up (``SimulationError``, "step limit reached") after this many
+        solver steps in one segment, on either engine, e.g. to bound the
+        cost of a candidate in a search. Default: no limit.
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs and states on the scenario's grid, with named signals
+        (``resp.outputs['theta_l']``).
+
+    Raises
+    ------
+    SimulationError
+        If the solver fails or a state diverges; ``err.time`` is when.
+    ValueError
+        For a bad argument, naming it and its allowed range.
+
+    Examples
+    --------
+    >>> import twomass_ctrl as tm
+    >>> r = tm.simulate(tm.smc_loop(), tm.scenario("ks22", t_final=0.01))
+    >>> r.outputs["theta_l"].shape
+    (11,)
+    """
+    return run(loop, as_scenario(scenario), engine=engine, params=params,
+               x0=x0, rtol=rtol, atol=atol, method=method,
+               max_steps=max_steps)
+
+
+def simulate_batch(loop, scenario, params_list, *, workers=None,
+                   rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
+                   method=DEFAULT_METHOD, errors="raise", max_steps=None):
+    """Simulate one loop over many parameter sets on the compiled engine.
+
+    Parameters
+    ----------
+    loop, scenario
+        As in :func:`simulate`.
+    params_list : sequence of dict
+        One parameter override dict per run (e.g. ``[{'K_s': k} for k in
+        ...]``), all checked before any run starts.
+    workers : int, optional
+        Threads (default: the machine's cores). CyRK's solver releases the
+        GIL, so the runs proceed in parallel; the kernels are compiled once.
+    errors : {'raise', 'return'}, optional
+        On a bad parameter set or a failed run, raise (naming the index
+        ``params_list[i]``), or put the exception (``ValueError`` or
+        :class:`~twomass_ctrl.SimulationError`) in its place in the result.
+    max_steps : int, optional
+        Step limit per segment (see :func:`simulate`).
+
+    Returns
+    -------
+    list of control.TimeResponseData (or exceptions)
+        One per parameter set, in input order.
+    """
+    return run_batch(loop, as_scenario(scenario), params_list,
+                     workers=workers, rtol=rtol, atol=atol, method=method,
+                     errors=errors, max_steps=max_steps)
