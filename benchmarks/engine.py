@@ -1,6 +1,6 @@
 """Engine benchmark: the paper run through three paths, side by side.
 
-Run:  python benchmarks/engine.py [--t-final 5] [--repeat-plain 1]
+Run:  python benchmarks/engine.py [--t-final 5] [--baseline REV]
 
 Prints the median wall time of one run (K_s = 22, sine reference, default
 5 s) through
@@ -13,6 +13,12 @@ Prints the median wall time of one run (K_s = 22, sine reference, default
 then the ratios, a batch of 100 runs over K_s in [21, 39], and the first-call
 compile time measured in a fresh process with an empty cache. All in one
 process, one after the other, so the ratios share the machine's state.
+
+``--baseline REV`` also times the compiled default run of an older commit
+(checked out in a temporary git worktree, run in a child process with its
+own cache), alternating with this one's in rounds, and prints the ratio:
+the side-by-side measure of an engine change. ``--skip-plain`` leaves out
+the slow python-control paths.
 """
 
 from __future__ import annotations
@@ -24,11 +30,27 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine import _close
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Times ``repeat`` default runs of the paper loop in a child process and
+#: prints their median (ms); it uses only API that every version has.
+_CHILD = """
+import statistics, sys, time
+import twomass_ctrl as tm
+loop, sc = tm.smc_loop(), tm.scenario("ks22", t_final={t_final})
+tm.simulate(loop, sc)
+ts = []
+for _ in range({repeat}):
+    t = time.perf_counter(); tm.simulate(loop, sc)
+    ts.append(time.perf_counter() - t)
+print(1e3 * statistics.median(ts))
+"""
 
 
 def _median_time(fn, repeat):
@@ -54,57 +76,95 @@ def _compile_time():
     return runs
 
 
+def _baseline_rounds(rev, t_final, rounds=3, repeat=21):
+    """Alternate rounds of this code's and ``rev``'s compiled default run;
+    returns (this, baseline) medians in ms over all rounds."""
+    loop, sc = tm.smc_loop(), tm.scenario("ks22", t_final=t_final)
+    tm.simulate(loop, sc)
+    with tempfile.TemporaryDirectory() as tmp:
+        wt = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q",
+                        "--detach", str(wt), rev], check=True)
+        env = {**os.environ, "PYTHONPATH": str(wt),
+               "TWOMASS_CTRL_CACHE": str(Path(tmp) / "cache"),
+               "NUMBA_CACHE_DIR": str(Path(tmp) / "cache" / "numba")}
+        code = _CHILD.format(t_final=t_final, repeat=repeat)
+        mine, base = [], []
+        try:
+            for _ in range(rounds):
+                mine.append(1e3 * _median_time(
+                    lambda: tm.simulate(loop, sc), repeat))
+                out = subprocess.run([sys.executable, "-c", code], env=env,
+                                     cwd=tmp, check=True,
+                                     capture_output=True, text=True)
+                base.append(float(out.stdout.split()[-1]))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove",
+                            "--force", str(wt)], check=False)
+    return statistics.median(mine), statistics.median(base)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-final", type=float, default=5.0)
     ap.add_argument("--repeat-plain", type=int, default=1)
     ap.add_argument("--repeat-flat", type=int, default=3)
     ap.add_argument("--repeat-compiled", type=int, default=21)
+    ap.add_argument("--baseline", metavar="REV",
+                    help="also time the compiled run of this git revision, "
+                    "side by side")
+    ap.add_argument("--skip-plain", action="store_true",
+                    help="leave out the python-control paths (minutes)")
     args = ap.parse_args(argv)
 
     loop = tm.smc_loop()
     sc = tm.scenario("ks22", t_final=args.t_final)
-    flat = tm.flatten(_close(loop, sc))
     rk45 = {"method": "RK45", "rtol": 1e-6, "atol": 1e-8}
-    # warm every path (numba compilation, caches) before timing
-    tm.simulate(loop, tm.scenario("ks22", t_final=0.01), engine="python")
-    tm.simulate(flat, tm.scenario("ks22", t_final=0.01), engine="python")
-    tm.simulate(loop, sc, engine="compiled", **rk45)
-    tm.simulate(loop, sc, engine="compiled")
-
     print(f"paper run: K_s = 22, sin(2 pi t), {args.t_final:g} s, "
           f"{os.cpu_count()} cores")
-    t_plain = _median_time(
-        lambda: tm.simulate(loop, sc, engine="python", **rk45),
-        args.repeat_plain)
-    t_flat = _median_time(
-        lambda: tm.simulate(flat, sc, engine="python", **rk45),
-        args.repeat_flat)
+    tm.simulate(loop, sc, engine="compiled", **rk45)
+    tm.simulate(loop, sc, engine="compiled")
     t_comp45 = _median_time(
         lambda: tm.simulate(loop, sc, engine="compiled", **rk45),
         args.repeat_compiled)
     t_comp = _median_time(lambda: tm.simulate(loop, sc, engine="compiled"),
                           args.repeat_compiled)
-    rows = [("plain interconnect, input_output_response, RK45", t_plain),
-            ("flattened loop, input_output_response, RK45", t_flat),
-            ("compiled engine, RK45", t_comp45),
+    rows = [("compiled engine, RK45", t_comp45),
             ("compiled engine, Radau (default)", t_comp)]
+    if not args.skip_plain:
+        flat = tm.flatten(sc.close(loop))
+        # warm both python paths (numba compilation) before timing
+        tm.simulate(loop, tm.scenario("ks22", t_final=0.01), engine="python")
+        tm.simulate(flat, tm.scenario("ks22", t_final=0.01), engine="python")
+        t_plain = _median_time(
+            lambda: tm.simulate(loop, sc, engine="python", **rk45),
+            args.repeat_plain)
+        t_flat = _median_time(
+            lambda: tm.simulate(flat, sc, engine="python", **rk45),
+            args.repeat_flat)
+        rows = [("plain interconnect, input_output_response, RK45", t_plain),
+                ("flattened loop, input_output_response, RK45", t_flat),
+                *rows]
+    ref = rows[0][1]
     for label, t in rows:
-        print(f"  {label:50s} {t * 1e3:10.1f} ms   x{t_plain / t:8.1f}")
-    print(f"ratio plain / flattened          : {t_plain / t_flat:8.1f}"
-          "  (target >= 10)")
-    print(f"ratio plain / compiled (RK45)    : {t_plain / t_comp45:8.1f}")
-    print(f"ratio plain / compiled (default) : {t_plain / t_comp:8.1f}"
-          "  (target >= 500)")
-    print(f"compiled per run (default)       : {t_comp * 1e3:8.1f} ms"
-          "  (target <= 30 ms)")
+        print(f"  {label:50s} {t * 1e3:10.1f} ms   x{ref / t:8.1f}")
+    if not args.skip_plain:
+        print(f"ratio plain / flattened          : {t_plain / t_flat:8.1f}"
+              "  (target >= 10)")
+        print(f"ratio plain / compiled (default) : {t_plain / t_comp:8.1f}"
+              "  (target >= 500)")
+    print(f"compiled per run (default)       : {t_comp * 1e3:8.1f} ms")
+
+    if args.baseline:
+        mine, base = _baseline_rounds(args.baseline, args.t_final)
+        print(f"side by side, compiled default run: this tree {mine:.2f} ms,"
+              f" {args.baseline} {base:.2f} ms, ratio {mine / base:.3f}")
 
     ks = np.linspace(21, 39, 100)
     start = time.perf_counter()
     res = tm.simulate_batch(loop, sc, [{"K_s": k} for k in ks])
     t_batch = time.perf_counter() - start
-    worst = max(np.abs(r.outputs[r.output_labels.index("e_l")]).max()
-                for r in res)
+    worst = max(np.abs(r.outputs["e_l"]).max() for r in res)
     print(f"batch of 100 runs, K_s in [21, 39]: {t_batch:.2f} s on "
           f"{os.cpu_count()} threads (target < 5 s); worst max|e_l| "
           f"{worst:.3f} rad")

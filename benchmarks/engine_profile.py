@@ -21,32 +21,19 @@ integrator's own work.
 from __future__ import annotations
 
 import argparse
-import ctypes
 
 import numpy as np
+from engine import _median_time  # benchmarks/engine.py, beside this file
 from numba import carray, cfunc, njit
 
 import twomass_ctrl as tm
 from twomass_ctrl._blocks import stack_empty
-from twomass_ctrl.engine import (DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL,
-                                 _close, _cyrk, _initial_state)
-
-from engine import _median_time     # benchmarks/engine.py, beside this file
+from twomass_ctrl.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+from twomass_ctrl.engine.solvers import solve
 
 
 def _median_ms(fn, repeat):
     return 1e3 * _median_time(fn, repeat)
-
-
-def _solve(address, x0, p, t_end, method, rtol, atol, t_eval):
-    ns, method_int = _cyrk()
-    y0 = np.ascontiguousarray(x0, dtype=float)
-    rt, at = np.array([rtol]), np.array([atol])
-    return ns.c_numba_cysolve_ivp(
-        address, 0.0, float(t_end), y0.ctypes.data, y0.size,
-        method_int(method), 0, 0, p.ctypes.data, p.size * 8, 0, 2000, False,
-        t_eval.ctypes.data, t_eval.size, None, None, 0, rt.ctypes.data, 1,
-        at.ctypes.data, 1, ns.MAX_SIZE, 0.0, True)
 
 
 def main(argv=None):
@@ -58,17 +45,17 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     loop, sc = tm.smc_loop(), tm.scenario(args.scenario)
-    closed = _close(loop, sc)
+    closed = sc.close(loop)
     flat = tm.flatten(closed)
     if flat.breakpoints:
         ap.error(f"scenario {args.scenario!r} has breakpoints; this profile "
                  "integrates one segment")
     p = flat.pack({**flat.params, **sc.params})
-    x0 = _initial_state(closed, sc.x0)
+    x0 = np.zeros(closed.nstates)
     T = np.ascontiguousarray(sc.time_grid())
     m = flat.module
-    ns, _ = _cyrk()
-    opts = (args.method, DEFAULT_RTOL, DEFAULT_ATOL)
+    opts = {"method": args.method, "rtol": DEFAULT_RTOL,
+            "atol": DEFAULT_ATOL}
 
     # a counting copy of the generated right-hand side
     rhs_into, NX, NP, NU = m.rhs_into, m.NX, m.NP, m.NU_EXT
@@ -81,13 +68,9 @@ def main(argv=None):
         rhs_into(t, carray(y, (NX,)), u, a[:NP], carray(dy, (NX,)))
 
     pc = np.append(p, 0.0)
-    ptr = _solve(counting_rhs.address, x0, pc, T[-1], *opts,
-                 np.zeros(0))
-    steps = ns.c_get_steps(ptr)
-    n_rhs = np.ctypeslib.as_array(ctypes.cast(
-        ns.c_get_args_ptr(ptr), ctypes.POINTER(ctypes.c_double)),
-        (pc.size,))[NP]
-    ns.c_free(ptr)
+    sol = solve(counting_rhs.address, 0.0, T[-1], x0, pc, t_eval=T,
+                return_args=True, **opts)
+    steps, n_rhs = sol.steps, sol.args[NP]
 
     @njit
     def rhs_loop(n, x, u, p, dx):
@@ -105,7 +88,7 @@ def main(argv=None):
         * 1e3 / n_loop
 
     def solver_only():
-        ns.c_free(_solve(m.rhs_c.address, x0, p, T[-1], *opts, T))
+        solve(m.rhs_c.address, 0.0, T[-1], x0, p, t_eval=T, **opts)
 
     X = np.ascontiguousarray(tm.simulate(loop, sc).states.T)
     solver_only()

@@ -5,12 +5,12 @@ import math
 import control as ct
 import numpy as np
 import pytest
+from conftest import assert_poles_equal
 
 import twomass_ctrl as tm
-from twomass_ctrl import analysis, baselines as bl
+from twomass_ctrl import analysis
+from twomass_ctrl import baselines as bl
 from twomass_ctrl.plant import flatness_matrix
-
-from conftest import assert_poles_equal
 
 J_M, J_L = 0.02, 0.165
 
@@ -237,6 +237,7 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     # each hold closer to its level (measured 0.026/0.024/0.072/0.020 rad
     # against 0.041/0.042/0.117/0.055) and the IAE is lower
     import dataclasses
+
     from twomass_ctrl.metrics import iae
     sc = tm.scenario("piecewise-smooth", K_s=30.0,
                      params={"T_L_amplitude": 0.0})

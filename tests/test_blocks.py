@@ -172,3 +172,96 @@ def test_staircase_levels_and_breakpoints():
 def test_bad_block_inputs(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+# Every block once more with all-distinct parameter values: a kernel that
+# read one parameter in another's place (k_m1 for k_m3, tau_2 for gamma_2)
+# passes with Table 3, where several are equal, and fails here.
+DISTINCT_NOMINAL = {"K_s_n": 27.0, "J_m_n": 0.023, "J_l_n": 0.171,
+                    "B_m_n": 0.0031, "B_l_n": 0.0077}
+
+
+def _coeffs(n):
+    K, Jm, Jl, Bm, Bl = (n[k] for k in ("K_s_n", "J_m_n", "J_l_n", "B_m_n",
+                                        "B_l_n"))
+    return -K / Jl, -Bl / Jl, K / Jl, K / Jm, -K / Jm, -Bm / Jm, 1 / Jm
+
+
+def test_upper_block_with_distinct_values():
+    g = {"k_l": 3.1, "lambda_l": 17.0}
+    a1n, a2n, b1n, *_ = _coeffs(DISTINCT_NOMINAL)
+    r, rd, rdd, x1, x2, dh = 0.5, 6.0, -20.0, 0.45, 5.2, 3.0
+    e, ed = x1 - r, x2 - rd
+    s = ed + g["lambda_l"] * e
+    u = (-a1n * x1 - a2n * x2 + rdd - g["lambda_l"] * ed - dh
+         - g["k_l"] * s) / b1n
+    blk = tm.upper_smc({**DISTINCT_NOMINAL, **g})
+    np.testing.assert_allclose(blk.output(0.0, [], [r, rd, rdd, x1, x2, dh]),
+                               (u, s, e, ed), rtol=1e-13)
+
+
+def test_lower_block_with_distinct_values():
+    g = {"lambda_m": 23.0, "q_m": 41.0, "k_m0": 7.0, "k_m1": 310.0,
+         "k_m3": 520.0, "T_max": 1e6}
+    _, _, _, c1n, c2n, c3n, b2n = _coeffs(DISTINCT_NOMINAL)
+    x1, x3, x4, ul, uld, uldd = 0.4, -0.55, 3.0, 0.5, 2.5, -30.0
+    e, ed = x3 - ul, x4 - uld
+    s = ed + g["lambda_m"] * e
+    k_m = g["k_m0"] + g["k_m1"] * abs(x1) + g["k_m3"] * abs(x3)
+    T = (-c1n * x1 - c2n * x3 - c3n * x4 + uldd - g["lambda_m"] * ed
+         - k_m * 2 / math.pi * math.atan(g["q_m"] * s)) / b2n
+    blk = tm.lower_smc({**DISTINCT_NOMINAL, **g})
+    np.testing.assert_allclose(blk.output(0.0, [], [x1, x3, x4, ul, uld,
+                                                     uldd]), (T, s, e),
+                               rtol=1e-13)
+
+
+def test_estimators_with_distinct_values():
+    a1n, a2n, b1n, *_ = _coeffs(DISTINCT_NOMINAL)
+    g1 = {"k_o1": 130.0, "gamma_1": 45.0, "tau_1": 2e-3}
+    x2h, v1, x1, x2, x3 = 1.0, 0.5, 0.2, 1.01, 0.25
+    eta = g1["k_o1"] * math.atan(g1["gamma_1"] * (x2 - x2h))
+    blk = tm.smpe({**DISTINCT_NOMINAL, **g1})
+    np.testing.assert_allclose(
+        blk.dynamics(0.0, [x2h, v1], [x1, x2, x3]),
+        (a1n * x1 + a2n * x2 + b1n * x3 + eta, (-v1 + eta) / g1["tau_1"]),
+        rtol=1e-13)
+    for i, (k, gam, tau) in ((2, (90.0, 35.0, 3e-3)), (3, (70.0, 55.0, 4e-3))):
+        blk = tm.smd(i, params={f"k_o{i}": k, f"gamma_{i}": gam,
+                                f"tau_{i}": tau})
+        w = k * math.atan(gam * (0.32 - 0.3))
+        np.testing.assert_allclose(blk.dynamics(0.0, [0.3, -1.0], [0.32]),
+                                   (w, (1.0 + w) / tau), rtol=1e-13)
+
+
+def test_plant_and_perturbation_with_distinct_values():
+    p = {"K_s": 24.0, "J_m": 0.021, "J_l": 0.17, "B_m": 0.0025,
+         "B_l": 0.0081}
+    x, u = np.array([0.3, -1.2, 0.5, 2.0]), np.array([1.5, 0.2])
+    twist = p["K_s"] * (x[2] - x[0])
+    np.testing.assert_allclose(tm.plant(p).dynamics(0.0, x, u), [
+        x[1], (twist - p["B_l"] * x[1] - u[1]) / p["J_l"],
+        x[3], (u[0] - twist - p["B_m"] * x[3]) / p["J_m"]], rtol=1e-14)
+    n = DISTINCT_NOMINAL
+    blk = tm.perturbation_block({**p, **n})
+    x1, x2, x3, T_L = 0.4, -0.7, 0.9, 0.3
+    true = (-p["K_s"] * x1 - p["B_l"] * x2 + p["K_s"] * x3) / p["J_l"]
+    nom = (-n["K_s_n"] * x1 - n["B_l_n"] * x2 + n["K_s_n"] * x3) / n["J_l_n"]
+    np.testing.assert_allclose(blk.output(0, [], [x1, x2, x3, T_L]),
+                               [true - nom - T_L / p["J_l"]], rtol=1e-12)
+
+
+def test_pid_block_with_distinct_values():
+    from twomass_ctrl import baselines as bl
+    g = {"Kp_pid": 7.0, "Ki_pid": 12.0, "Kd_pid": 1.6, "Tf_pid": 2.5e-3,
+         "Tt_pid": 0.36, "T_max": 3.0}
+    e_l, e_m, T_ff, I, x_f = 0.1, 0.02, 0.5, 0.4, 0.01
+    raw = T_ff - g["Kp_pid"] * e_l + I - g["Kd_pid"] * (e_m - x_f) / g[
+        "Tf_pid"]
+    T = min(g["T_max"], max(-g["T_max"], raw))
+    blk = bl.pid_block(g)
+    np.testing.assert_allclose(blk.output(0, [I, x_f], [e_l, e_m, T_ff]), [T])
+    np.testing.assert_allclose(
+        blk.dynamics(0, [I, x_f], [e_l, e_m, T_ff]),
+        [-g["Ki_pid"] * e_l + (T - raw) / g["Tt_pid"],
+         (e_m - x_f) / g["Tf_pid"]], rtol=1e-13)

@@ -10,7 +10,6 @@ import twomass_ctrl as tm
 from twomass_ctrl.cli import main
 
 
-
 def test_simulate_writes_every_signal(tmp_path, capsys):
     out = tmp_path / "run.csv"
     assert main(["simulate", "--scenario", "ks26", "--t-final", "0.2",

@@ -11,7 +11,6 @@ import pytest
 
 import twomass_ctrl as tm
 
-
 COMPARED = ["theta_l", "T_m", "delta_l_hat", "u_l_dot_hat", "u_l_ddot_hat"]
 TIGHT = {"rtol": 1e-8, "atol": 1e-10, "method": "RK45"}
 

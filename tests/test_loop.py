@@ -11,7 +11,6 @@ import pytest
 
 import twomass_ctrl as tm
 
-
 SINE_RUNS = ["ks22", "ks26", "ks36"]
 
 

@@ -3,12 +3,14 @@
 import control as ct
 import numpy as np
 import pytest
+from conftest import assert_poles_equal
 
 import twomass_ctrl as tm
-from twomass_ctrl.plant import (load_perturbation, model_coefficients,
-                                two_mass_accelerations)
-
-from conftest import assert_poles_equal
+from twomass_ctrl.plant import (
+    load_perturbation,
+    model_coefficients,
+    two_mass_accelerations,
+)
 
 K_S_VALUES = [21.0, 30.0, 39.0]
 

@@ -87,6 +87,7 @@ def test_robustness_covers_every_K_s(small):
 def test_diverged_runs_are_shown_as_diverged(monkeypatch, tmp_path):
     # a controller whose robustness run diverges: reported with its time
     import control as ct
+
     import twomass_ctrl as tm
     # x' = 5 x + theta_ref crosses the divergence limit near t = 4.5 s
     unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],

@@ -9,7 +9,6 @@ from twomass_ctrl import reproduce as rp
 from twomass_ctrl.metrics import max_abs_after, settling_time
 
 
-
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")

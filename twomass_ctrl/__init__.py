@@ -5,23 +5,43 @@ kernels; loops are ``control.interconnect`` systems; :func:`simulate` runs
 them on the paper's scenarios with python-control or a compiled engine.
 """
 
+from . import (
+                     analysis,
+                     baselines,
+                     controllers,
+                     metrics,
+                     paper,
+                     report,
+                     reproduce,
+                     tuning,
+)
 from ._blocks import BlockSystem, Kernel, ParamSpec, jit
-from .engine import (CacheWarning, EngineError, FlatSystem, LoopStructure,
-                     SimulationError, close_loop, flatten)
+from .baselines import pid_loop, rrc_loop
+from .controllers import CONTROLLERS, build_loop
+from .engine import (
+                     CacheWarning,
+                     EngineError,
+                     FlatSystem,
+                     LoopStructure,
+                     SimulationError,
+                     close_loop,
+                     flatten,
+)
 from .estimators import ESTIMATOR_GAINS, smd, smpe
-from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, \
-    smc_loop
-from .plant import (NOMINAL_PARAMS, PLANT_PARAMS, linear_plant,
-                    perturbation_block, plant, resonance_frequencies)
+from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
+from .plant import (
+                     NOMINAL_PARAMS,
+                     PLANT_PARAMS,
+                     linear_plant,
+                     perturbation_block,
+                     plant,
+                     resonance_frequencies,
+)
+from .report import compare
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
-from . import (analysis, baselines, controllers, metrics, paper, report,
-               reproduce, tuning)
-from .baselines import pid_loop, rrc_loop
-from .controllers import CONTROLLERS, build_loop
-from .report import compare
 
 __version__ = "0.2.0"
 

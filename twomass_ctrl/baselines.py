@@ -63,12 +63,25 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
-from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
-    nonnegative, positive
-from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, flatness_matrix, \
-    linear_plant, plant, resonance_frequencies
+from ._blocks import (
+    BlockSystem,
+    Kernel,
+    ParamSpec,
+    check_params,
+    jit,
+    nonnegative,
+    positive,
+)
 from .loops import output_specs
 from .paper import k_s_grid
+from .plant import (
+    NOMINAL_PARAMS,
+    NOMINAL_SPECS,
+    flatness_matrix,
+    linear_plant,
+    plant,
+    resonance_frequencies,
+)
 from .signals import REFERENCE_OUTPUTS
 
 __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
@@ -140,13 +153,13 @@ PID_SPECS = {
 
 
 @jit
-def pid_law(e_l, e_m, T_ff, I, x_f, Kp, Kd, Tf, T_max):
+def pid_law(e_l, e_m, T_ff, integral, x_f, Kp, Kd, Tf, T_max):
     """PID torque: ``sat(T_ff - Kp e_l + I - Kd (e_m - x_f)/Tf)``.
 
-    ``I`` is the integral torque and ``x_f`` the derivative filter state;
+    ``integral`` (``I``) is the integral torque and ``x_f`` the derivative filter state;
     returns ``(T_m, T_m_unsaturated)``.
     """
-    u = T_ff - Kp * e_l + I - Kd * (e_m - x_f) / Tf
+    u = T_ff - Kp * e_l + integral - Kd * (e_m - x_f) / Tf
     return min(T_max, max(-T_max, u)), u
 
 

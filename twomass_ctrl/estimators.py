@@ -43,7 +43,8 @@ def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
                k_o1, gamma_1, tau_1):
     """SMPE, Eq. (29): rates of ``(omega_l_hat, v1)``; ``delta_l_hat = v1``.
 
-    Driven by the measured motor angle ``theta_m`` (the notes, docs/paper-notes.md), not by u_l.
+    Driven by the measured motor angle ``theta_m``, not by u_l (the
+    reading notes, ``docs/paper-notes.md``).
     """
     eta1 = injection(omega_l - omega_l_hat, k_o1, gamma_1)
     return (a1n * theta_l + a2n * omega_l + b1n * theta_m + eta1,

@@ -20,16 +20,22 @@ import math
 import control as ct
 import numpy as np
 
-from ._blocks import BlockSystem, Kernel, check_params, jit, nonnegative, \
-    positive
+from ._blocks import (
+    BlockSystem,
+    Kernel,
+    check_params,
+    jit,
+    nonnegative,
+    positive,
+)
 from .paper import TABLE2
 
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
     "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
-    "load_perturbation", "nominal_coefficients", "motor_perturbation", "flatness_matrix", "plant",
-    "linear_plant",
-    "perturbation_block", "resonance_frequencies",
+    "load_perturbation", "nominal_coefficients", "motor_perturbation",
+    "flatness_matrix", "plant", "linear_plant", "perturbation_block",
+    "resonance_frequencies",
 ]
 
 #: Table 2 of the paper, SI units (N m/rad, kg m^2, N m s/rad).
@@ -79,8 +85,8 @@ def model_coefficients(K_s, J_m, J_l, B_m, B_l):
 
     Returns ``(a1, a2, b1, c1, c2, c3, b2)`` with ``a1 = -K_s/J_l``,
     ``a2 = -B_l/J_l``, ``b1 = K_s/J_l``, ``c1 = K_s/J_m``, ``c2 = -K_s/J_m``,
-    ``c3 = -B_m/J_m``, ``b2 = 1/J_m`` (signs per the notes, docs/paper-notes.md: Table 4 lists
-    magnitudes only).
+    ``c3 = -B_m/J_m``, ``b2 = 1/J_m`` (signs per the reading notes,
+    ``docs/paper-notes.md``: Table 4 lists magnitudes only).
     """
     return (-K_s / J_l, -B_l / J_l, K_s / J_l,
             K_s / J_m, -K_s / J_m, -B_m / J_m, 1.0 / J_m)

@@ -23,8 +23,7 @@ import numpy as np
 
 from ._files import output_folder
 from .controllers import CONTROLLERS, build_loop
-from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, \
-    SimulationError
+from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import scenario, scenario_names
@@ -237,6 +236,7 @@ class Comparison:
     def to_html(self):
         """The whole report as one self-contained HTML page."""
         import matplotlib.pyplot as plt
+
         from .analysis import plant_bode
         parts = [f"<h1>twomass_ctrl: baseline vs SMC</h1>"
                  f"<p>{len(self.runs)} runs and "

@@ -18,9 +18,14 @@ import numpy as np
 
 from ._files import output_folder
 from .loops import GAIN_PRESETS, smc_loop
-from .metrics import (SETTLE_DWELL, first_entry_time,
-                      high_frequency_fraction, max_abs_after, settling_time,
-                      total_variation)
+from .metrics import (
+    SETTLE_DWELL,
+    first_entry_time,
+    high_frequency_fraction,
+    max_abs_after,
+    settling_time,
+    total_variation,
+)
 from .paper import S_M_CLAIM_TIME, TRACKING_BAND, TRACKING_CLAIM_TIME
 from .scenarios import scenario
 from .simulation import simulate

@@ -10,21 +10,22 @@ name                   K_s     reference
 ``piecewise-smooth``   22      the same staircase, C4-blended steps
 =====================  ======  =========================================
 
-All use ``T_L = 0.35 sin(2 pi t)`` N m, 5 s on a 1 ms output grid, and
-start at rest (every state zero). The paper gives neither the staircase nor
-the run length (NOTES.md); the staircase chosen here is :data:`STAIRCASE`:
-0 rad, then 0.5 rad at 0.5 s, 1.0 rad at 1.5 s, 0.25 rad at 2.5 s,
--0.5 rad at 3.5 s. Each hold lasts 1 s, five time constants of ``s_l``'s
-decay only with the tuned gains: with Table 3's ``k_l = 1`` the load does
-not settle within a hold, which is what the paper's equations give. The
-smooth variant blends each step over :data:`SMOOTH_RISE_TIME` = 0.5 s with
-the C4 smoothstep. Why 0.5 s: the SMC feeds ``theta_ref''`` into ``u_l``
-(Eq. 15), so ``u_l''`` carries ``theta_ref''''/b1n``, and an SMD can only
-follow a derivative below ``k_o pi/2`` (157 with Table 3's ``k_o = 100``).
-The smoothstep's fourth derivative peaks at 622 h/T^4 for a step h over T
-seconds; for the largest step (0.75 rad) that stays below the SMD's limit
-only for T > 0.36 s. With 0.2 s the second SMD saturates and the tracking
-error after each step is larger than with ideal steps.
+All use ``T_L = 0.35 sin(2 pi t)`` N m, 5 s on a 1 ms output grid, and start
+at rest (every state zero). The paper gives neither the staircase nor the
+run length (the reading notes, ``docs/paper-notes.md``); the staircase
+chosen here is :data:`STAIRCASE`: 0 rad, then 0.5 rad at 0.5 s, 1.0 rad at
+1.5 s, 0.25 rad at 2.5 s, -0.5 rad at 3.5 s. Each hold lasts 1 s, five time
+constants of ``s_l``'s decay only with the tuned gains: with Table 3's ``k_l
+= 1`` the load does not settle within a hold, which is what the paper's
+equations give. The smooth variant blends each step over
+:data:`SMOOTH_RISE_TIME` = 0.5 s with the C4 smoothstep. Why 0.5 s: the SMC
+feeds ``theta_ref''`` into ``u_l`` (Eq. 15), so ``u_l''`` carries
+``theta_ref''''/b1n``, and an SMD can only follow a derivative below ``k_o
+pi/2`` (157 with Table 3's ``k_o = 100``). The smoothstep's fourth
+derivative peaks at 622 h/T^4 for a step h over T seconds; for the largest
+step (0.75 rad) that stays below the SMD's limit only for T > 0.36 s. With
+0.2 s the second SMD saturates and the tracking error after each step is
+larger than with ideal steps.
 """
 
 from __future__ import annotations

@@ -14,8 +14,14 @@ import math
 
 import numpy as np
 
-from ._blocks import BlockSystem, Kernel, check_params, finite, jit, \
-    nonnegative
+from ._blocks import (
+    BlockSystem,
+    Kernel,
+    check_params,
+    finite,
+    jit,
+    nonnegative,
+)
 from .paper import LOAD_TORQUE_AMPLITUDE, LOAD_TORQUE_FREQUENCY
 
 __all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",

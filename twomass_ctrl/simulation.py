@@ -3,8 +3,7 @@ object, on either engine (:mod:`twomass_ctrl.engine` does the work)."""
 
 from __future__ import annotations
 
-from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, \
-    run_batch
+from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, run_batch
 from .scenarios import as_scenario
 
 __all__ = ["simulate", "simulate_batch"]

@@ -13,8 +13,15 @@ import math
 
 import numpy as np
 
-from ._blocks import BlockSystem, Kernel, ParamSpec, check_params, jit, \
-    nonnegative, positive
+from ._blocks import (
+    BlockSystem,
+    Kernel,
+    ParamSpec,
+    check_params,
+    jit,
+    nonnegative,
+    positive,
+)
 from .paper import K_M_COEFFICIENT, TABLE3
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
 

@@ -17,9 +17,16 @@ domain comes in through the arguments.
 
 from .cache import CacheWarning, cache_dir
 from .flat import FlatSystem, flatten
-from .simulate import (DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL,
-                       DIVERGENCE_LIMIT, SimulationError, closed_loop, run,
-                       run_batch)
+from .simulate import (
+                       DEFAULT_ATOL,
+                       DEFAULT_METHOD,
+                       DEFAULT_RTOL,
+                       DIVERGENCE_LIMIT,
+                       SimulationError,
+                       closed_loop,
+                       run,
+                       run_batch,
+)
 from .structure import EngineError, LoopStructure, close_loop
 
 __all__ = ["CacheWarning", "cache_dir", "FlatSystem", "flatten",

@@ -110,8 +110,9 @@ def check_identifier(text: str, what: str, dotted: bool = False) -> str:
     parts = text.split(".") if dotted and isinstance(text, str) else [text]
     if not all(isinstance(p, str) and _IDENT.match(p) and
                not keyword.iskeyword(p) for p in parts):
-        raise EngineError(f"{what} {text!r} is not a{' dotted' if dotted else 'n'}"
-                          " Python identifier, so the generated code cannot "
+        kind = "a dotted" if dotted else "an"
+        raise EngineError(f"{what} {text!r} is not {kind} Python "
+                          "identifier, so the generated code cannot "
                           "import it; define kernels at the top level of an "
                           "importable module (or notebook cell)")
     return text
@@ -219,8 +220,11 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
             name = f"{locals_[a]}_{role}"
             alias[(a, role)] = name
             imports.setdefault(ref.module, []).append(f"{ref.name} as {name}")
-    import_lines = [f"from {mod} import {', '.join(items)}"
-                    for mod, items in sorted(imports.items())]
+    import_lines = []
+    for mod, items in sorted(imports.items()):
+        import_lines.append(f"from {mod} import (")
+        import_lines += [f"    {item}," for item in items]
+        import_lines.append(")")
 
     def args(a):
         """Parameter arguments of leaf ``a``, by name, with their slots."""

@@ -4,8 +4,8 @@
 ``sources()`` (source blocks without inputs), ``source_key`` (hashable,
 equal for equal sources: the compiled loop is reused for it), ``params``,
 ``time_grid()``, ``x0`` and ``optional_params`` (keys that a loop without
-the matching block may ignore). :class:`twomass_ctrl.scenarios.Scenario` is one; the
-engine knows nothing else of the domain.
+the matching block may ignore). :class:`twomass_ctrl.scenarios.Scenario`
+is one; the engine knows nothing else of the domain.
 
 * ``engine='python'`` closes the loop with the sources and calls
   ``control.input_output_response`` (scipy's ``solve_ivp``);
@@ -33,8 +33,14 @@ import numpy as np
 from .._blocks import BlockSystem, check_params, jit
 from .flat import FlatSystem, flatten, not_compilable
 from .solvers import METHODS, solve
-from .structure import (EngineError, LoopStructure, close_loop,
-                        leaf_systems, param_specs, unconnected_inputs)
+from .structure import (
+    EngineError,
+    LoopStructure,
+    close_loop,
+    leaf_systems,
+    param_specs,
+    unconnected_inputs,
+)
 
 __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
            "DEFAULT_ATOL", "DIVERGENCE_LIMIT", "run", "run_batch",

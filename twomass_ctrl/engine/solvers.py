@@ -90,6 +90,7 @@ class Solution:
     success: bool
     status: int
     steps: int
+    args: np.ndarray | None = None   # the args as the solver left them
 
     @property
     def message(self) -> str:
@@ -99,7 +100,7 @@ class Solution:
 def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
           method: str, rtol: float, atol: float, t_eval, max_steps: int = 0,
           max_ram_mb: int = 2000, max_step: float = math.inf,
-          first_step: float = 0.0) -> Solution:
+          first_step: float = 0.0, return_args: bool = False) -> Solution:
     """Integrate ``dy/dt = f(t, y, args)`` from ``t_start`` to ``t_end``.
 
     Parameters
@@ -123,6 +124,9 @@ def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
         Step limit; 0 for CyRK's default.
     max_ram_mb, max_step, first_step
         CyRK's limits and step controls.
+    return_args : bool, optional
+        Copy the solver's own copy of ``args`` back (a right-hand side may
+        write into it, e.g. to count its calls).
 
     Returns
     -------
@@ -156,6 +160,9 @@ def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
             :, :y0.size].copy() if n else np.zeros((0, y0.size))
         status = int(ns.c_get_status(ptr))
         steps = int(ns.c_get_steps(ptr))
+        out_args = np.ctypeslib.as_array(ctypes.cast(
+            ns.c_get_args_ptr(ptr), ctypes.POINTER(ctypes.c_double)),
+            (args.size,)).copy() if return_args and args.size else None
     finally:
         ns.c_free(ptr)
-    return Solution(t, y, ok, status, steps)
+    return Solution(t, y, ok, status, steps, out_args)

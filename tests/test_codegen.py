@@ -1,0 +1,69 @@
+"""The generated module, read as text; the solver binding, read as a C
+signature."""
+
+import ctypes
+import inspect
+from pathlib import Path
+
+import control as ct
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.engine import solvers
+from twomass_ctrl.engine.codegen import check_identifier
+
+EXPECTED = Path(__file__).parent / "data" / "tiny_loop_generated.py.txt"
+
+
+def _tiny_loop():
+    # the plant driven by a lagged, scaled copy of its load torque: one
+    # kernel block, one dynamic and one static LTI block, a loop input
+    # that feeds two blocks
+    lag = ct.ss([[-2.0]], [[2.0]], [[1.0]], [[0.0]], inputs="T_L",
+                outputs="T_f", states="z", name="lag")
+    gain = ct.ss([], [], [], [[-0.5]], inputs="T_f", outputs="T_m",
+                 name="gain")
+    return ct.interconnect([tm.plant(), lag, gain],
+                           inplist=[["plant.T_L", "lag.T_L"]], inputs=["T_L"],
+                           outlist=["theta_l", "T_m"],
+                           outputs=["theta_l", "T_m"], name="tiny",
+                           check_unused=False)
+
+
+def test_generated_source_of_a_small_loop_is_the_expected_text():
+    # pydy's way: the generated code is compared as text, so a change of
+    # the generator shows up as a diff a reviewer reads (regenerate the
+    # file from this loop when the change is meant)
+    source = inspect.getsource(tm.flatten(_tiny_loop()).module)
+    assert source == EXPECTED.read_text()
+
+
+def test_generated_lines_name_blocks_and_signals():
+    source = inspect.getsource(tm.flatten(tm.smc_loop()).module)
+    assert "U[11] = Y[5]  # lower_smc.u_l <- upper_smc.u_l" in source
+    assert "p[17],  # k_m1" in source and "p[18],  # k_m3" in source
+    # the perturbation probe feeds no derivative: rhs_into skips it
+    rhs = source[source.index("def rhs_into"):source.index("def outputs_into")]
+    assert "perturbation_output(" not in rhs
+    assert "perturbation_output(" in source[source.index("def outputs_into"):]
+
+
+@pytest.mark.parametrize("text, dotted", [
+    ("os.system('x')", True), ("a\nimport os", True), ("1abc", False),
+    ("class", False), ("a.b", False), ("", True)])
+def test_names_pasted_into_source_are_identifiers(text, dotted):
+    with pytest.raises(tm.EngineError, match="not a.*identifier"):
+        check_identifier(text, "name", dotted=dotted)
+    assert check_identifier("pkg.mod_1", "m", dotted=True) == "pkg.mod_1"
+
+
+def test_cyrk_c_signature_is_the_one_bound():
+    import CyRK.nb.numba_solver as ns
+    solvers.check_signature(ns.solve_func_sig)      # the installed CyRK
+    assert len(solvers.C_SIGNATURE) == 25
+    # a release that changed one argument would be refused by name
+    wrong = ctypes.CFUNCTYPE(ctypes.c_void_p, *[
+        ctypes.c_int if name == "t_eval_len" else t
+        for name, t in solvers.C_SIGNATURE])
+    with pytest.raises(tm.EngineError, match="another C signature"):
+        solvers.check_signature(wrong)
