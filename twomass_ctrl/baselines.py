@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import control as ct
@@ -241,7 +242,8 @@ def _pid_closed_A(Kp, Ki, Kd, Tf, K_s, nominal):
     return ct.feedback(P, -pid_controller_ss(Kp, Ki, Kd, Tf), sign=-1).A
 
 
-def tune_pid(nominal=None, K_s_grid=ROBUST_K_S):
+def tune_pid(nominal: Mapping | None = None, K_s_grid=ROBUST_K_S
+             ) -> PIDDesign:
     """The PID tuning rule (see the module notes).
 
     Parameters
@@ -381,7 +383,9 @@ def _rrc_closed_A(design, K_s, nominal, K_pos=None):
     return sys.A
 
 
-def tune_rrc(H=math.sqrt(5), g=None, nominal=None, K_s_grid=ROBUST_K_S):
+def tune_rrc(H: float = math.sqrt(5), g: float | None = None,
+             nominal: Mapping | None = None, K_s_grid=ROBUST_K_S
+             ) -> RRCDesign:
     """The RRC design rule (see the module notes).
 
     Parameters
@@ -464,8 +468,10 @@ def _baseline_loop(plant_block, controller_blocks, outputs, name):
                            check_unused=False, name=name)
 
 
-def pid_loop(design=None, *, feedforward=True, T_max=math.inf, nominal=None,
-             plant_block=None, name="pid_loop"):
+def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
+             T_max: float = math.inf, nominal: Mapping | None = None,
+             plant_block=None, name: str = "pid_loop"
+             ) -> ct.InterconnectedSystem:
     """PID position loop around the two-mass plant.
 
     Parameters
@@ -495,8 +501,10 @@ def pid_loop(design=None, *, feedforward=True, T_max=math.inf, nominal=None,
         BASELINE_OUTPUTS, name)
 
 
-def rrc_loop(design=None, *, feedforward=True, nominal=None, plant_block=None,
-             name="rrc_loop", **design_kwargs):
+def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
+             nominal: Mapping | None = None, plant_block=None,
+             name: str = "rrc_loop", **design_kwargs
+             ) -> ct.InterconnectedSystem:
     """Resonance-ratio-control loop around the two-mass plant.
 
     Parameters

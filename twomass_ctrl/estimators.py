@@ -8,6 +8,7 @@ low-pass filter of time constant ``tau`` (Eq. 29-31).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from ._blocks import BlockSystem, Kernel, check_params, jit, positive
 from .paper import TABLE3
@@ -97,7 +98,7 @@ def _smd_arguments(index):
     return derive
 
 
-def smpe(params=None, name="smpe"):
+def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
     """Sliding-mode perturbation estimator of Eq. (29).
 
     Parameters
@@ -140,7 +141,8 @@ def smpe(params=None, name="smpe"):
                        states=["omega_l_hat", "delta_l_hat"], name=name)
 
 
-def smd(index=2, input="u_l", output="u_l_dot_hat", params=None, name=None):
+def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
+        params: Mapping | None = None, name: str | None = None) -> BlockSystem:
     """First-order sliding-mode differentiator of Eq. (30)/(31).
 
     Parameters

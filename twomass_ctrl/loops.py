@@ -68,7 +68,7 @@ SMC_OUTPUTS = ["theta_l", "omega_l", "theta_m", "omega_m", "T_sp",
                "u_l_ddot_hat"]
 
 
-def smc_gains(gains="paper"):
+def smc_gains(gains: str | Mapping = "paper") -> dict:
     """Resolve a gain preset name or dict into a full, checked gain dict.
 
     Parameters
@@ -101,9 +101,11 @@ def _pick(values, keys):
     return {k: values[k] for k in keys if k in values}
 
 
-def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
-             upper=None, lower=None, estimator=None, differentiators=None,
-             perturbation=None, name="smc_loop"):
+def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
+             smoothing: str = "atan", plant_block=None, upper=None,
+             lower=None, estimator=None, differentiators=None,
+             perturbation=None, name: str = "smc_loop"
+             ) -> ct.InterconnectedSystem:
     """The paper's back-stepping SMC loop around the two-mass plant.
 
     Parameters
@@ -178,7 +180,7 @@ def smc_loop(gains="paper", *, nominal=None, smoothing="atan", plant_block=None,
                            outputs=SMC_OUTPUTS, name=name)
 
 
-def output_specs(blocks, names):
+def output_specs(blocks, names) -> list:
     """``outlist`` entries of ``control.interconnect`` for signal names.
 
     A block output by its name; else a block input (a loop input such as

@@ -51,31 +51,31 @@ def _check(t, x):
     return t, x
 
 
-def iae(t, e):
+def iae(t, e) -> float:
     """Integral of the absolute error, ``int |e| dt``."""
     t, e = _check(t, e)
     return float(trapezoid(np.abs(e), t))
 
 
-def ise(t, e):
+def ise(t, e) -> float:
     """Integral of the squared error, ``int e^2 dt``."""
     t, e = _check(t, e)
     return float(trapezoid(e**2, t))
 
 
-def itae(t, e):
+def itae(t, e) -> float:
     """Integral of time times absolute error, ``int t |e| dt``."""
     t, e = _check(t, e)
     return float(trapezoid(t * np.abs(e), t))
 
 
-def rms(t, x):
+def rms(t, x) -> float:
     """Root mean square over the run, ``sqrt(int x^2 dt / T)``."""
     t, x = _check(t, x)
     return math.sqrt(trapezoid(x**2, t) / (t[-1] - t[0]))
 
 
-def max_abs_after(t, x, t0):
+def max_abs_after(t, x, t0) -> float:
     """``max |x(t)|`` over ``t >= t0``."""
     t, x = _check(t, x)
     t0 = _scalar("t0", t0, positive=False)
@@ -85,7 +85,7 @@ def max_abs_after(t, x, t0):
     return float(np.max(np.abs(x[sel])))
 
 
-def settling_time(t, x, band, min_dwell=0.0):
+def settling_time(t, x, band, min_dwell=0.0) -> float:
     """Earliest time after which ``|x| <= band`` for the rest of the run.
 
     Returns ``inf`` if the signal is outside the band at the end, or inside
@@ -103,25 +103,25 @@ def settling_time(t, x, band, min_dwell=0.0):
     return t_s if t[-1] - t_s >= min_dwell else math.inf
 
 
-def first_entry_time(t, x, band):
+def first_entry_time(t, x, band) -> float:
     """First time ``|x| <= band`` (``inf`` if never)."""
     t, x = _check(t, x)
     inside = np.nonzero(np.abs(x) <= band)[0]
     return float(t[inside[0]]) if inside.size else math.inf
 
 
-def peak(t, x):
+def peak(t, x) -> float:
     """``max |x|``."""
     _check(t, x)
     return float(np.max(np.abs(x)))
 
 
-def energy(t, u):
+def energy(t, u) -> float:
     """Control energy ``int u^2 dt`` (N^2 m^2 s for a torque)."""
     return ise(t, u)
 
 
-def total_variation(t, u):
+def total_variation(t, u) -> float:
     """Total variation per second, ``sum |u[k+1] - u[k]| / T``.
 
     A chattering measure: a smooth torque of amplitude A and frequency f
@@ -131,7 +131,7 @@ def total_variation(t, u):
     return float(np.sum(np.abs(np.diff(u))) / (t[-1] - t[0]))
 
 
-def high_frequency_fraction(t, u, f_cut=50.0):
+def high_frequency_fraction(t, u, f_cut=50.0) -> float:
     """Share of the power of ``u - mean(u)`` above ``f_cut`` Hz.
 
     A Hann window keeps the leakage of a run that is not a whole number of
@@ -187,7 +187,7 @@ METRICS = {
 }
 
 
-def summary(resp, names=None):
+def summary(resp, names=None) -> dict:
     """Dict of :data:`METRICS` (or the named subset) for one response."""
     names = list(METRICS) if names is None else names
     return {n: METRICS[n][0](resp) for n in names}

@@ -16,6 +16,7 @@ shaft of the plant and nothing in the controller.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import control as ct
 import numpy as np
@@ -105,7 +106,7 @@ def load_perturbation(theta_l, omega_l, theta_m, T_L, d_a1, d_a2, d_b1, J_l):
     return d_a1 * theta_l + d_a2 * omega_l + d_b1 * theta_m - T_L / J_l
 
 
-def nominal_coefficients(p):
+def nominal_coefficients(p: Mapping) -> dict:
     """Eq. (5) and (9)'s nominal coefficients from a params dict, by name.
 
     Parameter-only arithmetic, done once per run by the blocks' ``derive``
@@ -140,7 +141,8 @@ def motor_perturbation(theta_l, theta_m, omega_m, T_m, true, nominal):
         + (c3 - c3n) * omega_m + (b2 - b2n) * T_m
 
 
-def flatness_matrix(K_s, J_m, J_l, B_m, B_l):
+def flatness_matrix(K_s: float, J_m: float, J_l: float, B_m: float,
+                    B_l: float) -> np.ndarray:
     """Nominal motor-side signals from the load trajectory (T_L = 0).
 
     The plant is flat in ``theta_l``: inverting Eq. (2) and then Eq. (1),
@@ -200,7 +202,7 @@ _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
                        param_names=tuple(PLANT_PARAMS), feedthrough=False)
 
 
-def plant(params=None, name="plant"):
+def plant(params: Mapping | None = None, name: str = "plant") -> BlockSystem:
     """Nonlinear two-mass plant of Eq. (1)-(3).
 
     Parameters
@@ -242,7 +244,8 @@ def plant(params=None, name="plant"):
                        states=STATES, name=name)
 
 
-def perturbation_block(params=None, name="perturbation"):
+def perturbation_block(params: Mapping | None = None,
+                       name: str = "perturbation") -> BlockSystem:
     """Static block giving the true ``delta_l`` of Eq. (7), for comparison.
 
     It reads the true plant's keys (``K_s`` ..., the same values the plant
@@ -273,7 +276,8 @@ def perturbation_block(params=None, name="perturbation"):
                        outputs=["delta_l"], name=name)
 
 
-def linear_plant(params=None, name="plant_lin", inputs=("T_m", "T_L")):
+def linear_plant(params: Mapping | None = None, name: str = "plant_lin",
+                 inputs=("T_m", "T_L")) -> ct.StateSpace:
     """Exact linear state-space model of the plant (it is linear).
 
     Parameters
@@ -308,7 +312,8 @@ def linear_plant(params=None, name="plant_lin", inputs=("T_m", "T_L")):
                  outputs=STATES + ["T_sp"], states=STATES, name=name)
 
 
-def resonance_frequencies(params=None):
+def resonance_frequencies(params: Mapping | None = None
+                          ) -> tuple[float, float]:
     """Anti-resonance and resonance frequencies of the undamped plant.
 
     Parameters

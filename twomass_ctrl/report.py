@@ -363,7 +363,7 @@ def _versions():
 
 def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
-            progress=True):
+            progress=True) -> Comparison:
     """Run every controller on every scenario and over a K_s grid.
 
     Parameters

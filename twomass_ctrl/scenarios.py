@@ -163,12 +163,12 @@ SCENARIOS = {
 }
 
 
-def scenario_names():
+def scenario_names() -> list[str]:
     """Names of the built-in scenarios."""
     return list(SCENARIOS)
 
 
-def scenario(name, **overrides):
+def scenario(name: str, **overrides) -> Scenario:
     """A built-in scenario, optionally modified.
 
     Parameters

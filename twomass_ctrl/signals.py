@@ -82,7 +82,8 @@ def _sine_load_output(t, x, u, y, T_L_amplitude, T_L_frequency):
     y[0] = T_L_amplitude * math.sin(2.0 * math.pi * T_L_frequency * t)
 
 
-def sine_reference(amplitude=1.0, frequency=1.0, name="reference"):
+def sine_reference(amplitude: float = 1.0, frequency: float = 1.0,
+                   name: str = "reference") -> BlockSystem:
     """Reference ``theta_ref = amplitude sin(2 pi frequency t)``.
 
     Parameters
@@ -110,7 +111,8 @@ def sine_reference(amplitude=1.0, frequency=1.0, name="reference"):
                        outputs=REFERENCE_OUTPUTS, name=name)
 
 
-def staircase_reference(times, levels, rise_time=0.0, name="reference"):
+def staircase_reference(times, levels, rise_time: float = 0.0,
+                        name: str = "reference") -> BlockSystem:
     """Piecewise-constant reference, optionally blended smoothly.
 
     Parameters
@@ -162,8 +164,9 @@ def staircase_reference(times, levels, rise_time=0.0, name="reference"):
                        outputs=REFERENCE_OUTPUTS, name=name)
 
 
-def sine_load_torque(amplitude=LOAD_TORQUE_AMPLITUDE,
-                     frequency=LOAD_TORQUE_FREQUENCY, name="load_torque"):
+def sine_load_torque(amplitude: float = LOAD_TORQUE_AMPLITUDE,
+                     frequency: float = LOAD_TORQUE_FREQUENCY,
+                     name: str = "load_torque") -> BlockSystem:
     """Load torque ``T_L = amplitude sin(2 pi frequency t)`` (Section V).
 
     Parameters

@@ -3,15 +3,19 @@ object, on either engine (:mod:`twomass_ctrl.engine` does the work)."""
 
 from __future__ import annotations
 
+import control as ct
+
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, run_batch
-from .scenarios import as_scenario
+from .scenarios import Scenario, as_scenario
 
 __all__ = ["simulate", "simulate_batch"]
 
 
-def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
-             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
-             max_steps=None):
+def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
+             engine: str = "auto", params: dict | None = None, x0=None,
+             rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+             method: str = DEFAULT_METHOD, max_steps: int | None = None
+             ) -> ct.TimeResponseData:
     """Simulate a loop on a scenario.
 
     Parameters
@@ -69,9 +73,11 @@ def simulate(loop, scenario, *, engine="auto", params=None, x0=None,
                max_steps=max_steps)
 
 
-def simulate_batch(loop, scenario, params_list, *, workers=None,
-                   rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL,
-                   method=DEFAULT_METHOD, errors="raise", max_steps=None):
+def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
+                   params_list, *, workers: int | None = None,
+                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                   method: str = DEFAULT_METHOD, errors: str = "raise",
+                   max_steps: int | None = None) -> list:
     """Simulate one loop over many parameter sets on the compiled engine.
 
     Parameters

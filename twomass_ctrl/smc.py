@@ -10,6 +10,7 @@ produce. The lower block, Eq. (20)-(28), makes the motor angle follow
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -145,7 +146,8 @@ def _block(kernel_fn, gain_keys, params, constants, name, inputs, outputs):
                        inputs=inputs, outputs=outputs, name=name)
 
 
-def upper_smc(params=None, name="upper_smc"):
+def upper_smc(params: Mapping | None = None,
+              name: str = "upper_smc") -> BlockSystem:
     """Upper (load) sliding-mode block, Eq. (12)-(16).
 
     Parameters
@@ -181,7 +183,8 @@ def upper_smc(params=None, name="upper_smc"):
                   ["u_l", "s_l", "e_l", "e_l_dot"])
 
 
-def lower_smc(params=None, smoothing="atan", name="lower_smc"):
+def lower_smc(params: Mapping | None = None, smoothing: str = "atan",
+              name: str = "lower_smc") -> BlockSystem:
     """Lower (motor) sliding-mode block, Eq. (20)-(28).
 
     Parameters
