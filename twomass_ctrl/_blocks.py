@@ -31,6 +31,8 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from ._cachedir import refresh_kernel_caches
+
 __all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params", "jit"]
 
 #: Decorator of every kernel and equation function: ``njit`` cached on disk,
@@ -258,6 +260,9 @@ class Kernel:
                 f"{_arg_names(self.update)}")
         object.__setattr__(self, "param_names", tuple(self.param_names))
         object.__setattr__(self, "_args", args)
+        # numba's disk cache of these functions, made safe to load before
+        # their first call (stale helpers, a damaged index)
+        refresh_kernel_caches((self.output, self.update))
         consts = {}
         for key, value in dict(self.constants).items():
             v = np.asarray(value, dtype=float)

@@ -19,82 +19,23 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
-import os
-import stat
 import sys
 import tempfile
 import threading
 import warnings
 from pathlib import Path
 
+from .._cachedir import (
+    CacheWarning,
+    cache_dir,
+    jit_closure,
+    private_dir,
+    trusted,
+    write_private,
+)
+
 __all__ = ["cache_dir", "load_module", "kernel_sources", "trusted",
            "CacheWarning"]
-
-
-class CacheWarning(UserWarning):
-    """The disk cache could not be used as it is; what was done instead."""
-
-
-def cache_dir() -> Path:
-    """Folder of generated loop modules and numba's cache for them.
-
-    ``$TWOMASS_CTRL_CACHE`` if set, else ``$XDG_CACHE_HOME/twomass_ctrl``
-    (``~/.cache/twomass_ctrl``).
-    """
-    env = os.environ.get("TWOMASS_CTRL_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "twomass_ctrl"
-
-
-def trusted(path: Path) -> str | None:
-    """Why ``path`` must not be trusted, or None if it may.
-
-    A path is trusted when it is owned by this user (or root) and not
-    writable by group or others; a symlink is judged by its target.
-    """
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        return None
-    uid = os.getuid() if hasattr(os, "getuid") else None
-    if uid is not None and st.st_uid not in (uid, 0):
-        return f"{path} is owned by another user (uid {st.st_uid})"
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return (f"{path} is writable by group or others (mode "
-                f"{stat.S_IMODE(st.st_mode):o})")
-    return None
-
-
-def _private_dir(path: Path) -> None:
-    """Create ``path`` (and parents) as 0700 folders, umask or not."""
-    missing = []
-    p = path
-    while not p.exists():
-        missing.append(p)
-        p = p.parent
-    for p in reversed(missing):
-        try:
-            p.mkdir(mode=0o700)
-        except FileExistsError:
-            pass
-        os.chmod(p, 0o700)
-
-
-def _write_private(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole, as a 0600 file (rename into place)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}"
-                         ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o600)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 _SALT = None
@@ -121,39 +62,13 @@ def _salt() -> str:
     return _SALT
 
 
-def _jit_closure(fn) -> list:
-    """``fn`` and every jit function it calls through its globals,
-    recursively (numba inlines them, so all of their sources matter)."""
-    seen, todo, out = set(), [fn], []
-    while todo:
-        f = todo.pop()
-        py = getattr(f, "py_func", None)
-        if py is None or id(py) in seen:
-            continue
-        seen.add(id(py))
-        out.append(py)
-        codes = [py.__code__]
-        while codes:
-            code = codes.pop()
-            codes.extend(c for c in code.co_consts
-                         if inspect.iscode(c))
-            for name in code.co_names:
-                obj = py.__globals__.get(name)
-                if hasattr(obj, "py_func"):
-                    todo.append(obj)
-                elif inspect.ismodule(obj):
-                    todo.extend(v for v in vars(obj).values()
-                                if hasattr(v, "py_func"))
-    return out
-
-
 def kernel_sources(functions) -> list:
     """Source text of kernel functions defined outside this package and of
     the jit helpers they call (part of the cache key)."""
     pkg = Path(__file__).resolve().parent.parent
     out = []
     for fn in functions:
-        for py in _jit_closure(fn):
+        for py in (d.py_func for d in jit_closure(fn)):
             try:
                 f = Path(inspect.getsourcefile(py)).resolve()
             except TypeError:               # no source file at all
@@ -182,7 +97,7 @@ def _folder() -> Path:
     root = cache_dir()
     folder = root / "loops"
     try:
-        _private_dir(folder / "__pycache__")       # numba's, beside it
+        private_dir(folder / "__pycache__")       # numba's, beside it
         for p in (root, folder, folder / "__pycache__"):
             why = trusted(p)
             if why:
@@ -215,14 +130,14 @@ def load_module(source: str, extra_sources=()):
         try:
             if not path.exists() or trusted(path) or \
                     path.read_text() != source:
-                _write_private(path, source)
+                write_private(path, source)
         except OSError as err:
             warnings.warn(f"twomass_ctrl cache file {path} not written: "
                           f"{err.strerror or err}; compiling in a private "
                           "temporary folder instead", CacheWarning,
                           stacklevel=4)
             path = _fallback_dir() / path.name
-            _write_private(path, source)
+            write_private(path, source)
         modname = f"twomass_ctrl_loop_{key}"
         spec = importlib.util.spec_from_file_location(modname, path)
         module = importlib.util.module_from_spec(spec)

@@ -149,7 +149,9 @@ def check_memory(n_points, nstates, noutputs, what) -> None:
     """Refuse a run whose arrays would not fit, before allocating them."""
     per_point = 8.0 * (2 * (nstates + 1) + 2 * noutputs + nstates)
     need = n_points * per_point
-    solver = n_points * 8.0 * (nstates + 1) / 2**20
+    # CyRK stores time and state per output point in vectors that grow by
+    # doubling: up to twice that at the last reallocation
+    solver = 2 * n_points * 8.0 * (nstates + 1) / 2**20
     if solver > SOLVER_RAM_MB:
         raise ValueError(
             f"{what}: {n_points} output points would need {solver:.0f} MB "
@@ -202,17 +204,26 @@ def _solver_failure(status, message, when):
 def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
                     max_steps):
     t_eval = np.unique(np.concatenate(([a], grid, [b])))
-    steps = [0]
+    count = {"n": 0, "last": a, "stop": None}
 
-    # events are evaluated once per accepted step: they count the steps and
-    # watch for divergence, and stop the integration at either limit
+    # events are evaluated once per accepted step: they watch for
+    # divergence and count the steps; the step limit's event is made
+    # continuous in t (zero half way into the first step past the limit),
+    # so scipy's root search on it is well posed
     def diverged(t, x):
         return DIVERGENCE_LIMIT - np.max(np.abs(x), initial=0.0)
     diverged.terminal = True
 
     def step_limit(t, x):
-        steps[0] += 1
-        return 1.0 if max_steps is None or steps[0] <= max_steps else -1.0
+        if count["stop"] is None:
+            if max_steps is not None and count["n"] >= max_steps and \
+                    t > count["last"]:
+                count["stop"] = 0.5 * (count["last"] + t)
+            else:
+                count["n"] += 1
+                count["last"] = t
+                return 1.0
+        return count["stop"] - t
     step_limit.terminal = True
     resp = ct.input_output_response(
         system, t_eval, 0, x, params=params, solve_ivp_method=method,
@@ -221,7 +232,7 @@ def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
         ignore_errors=True)
     if not resp.success or resp.time[-1] < b:
         when = resp.time[-1] if resp.time.size else a
-        if max_steps is not None and steps[0] > max_steps:
+        if count["stop"] is not None:
             raise _solver_failure(-52, f"more than {max_steps} steps", when)
         why = resp.message or "a state exceeded %g" % DIVERGENCE_LIMIT
         raise SimulationError(f"simulation stopped at t = {when:.6g} s: "

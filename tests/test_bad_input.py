@@ -1,0 +1,499 @@
+"""The catalogue of bad input and faults: each class, its exact outcome.
+
+One test per class of the reliability review (a silent wrong answer, a
+crash, a lost or damaged file, a security hole, a vague error), asserting
+the error type, the culprit named in the message, files left untouched and
+the CLI's exit code. ``test_properties.py`` adds property-based tests.
+"""
+
+import concurrent.futures
+import os
+import stat
+import subprocess
+import sys
+import textwrap
+import warnings
+
+import control as ct
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl import metrics
+from twomass_ctrl._files import atomic_write, output_folder
+from twomass_ctrl.cli import main
+
+SHORT = tm.scenario("ks22", t_final=0.05)
+
+
+def _exit(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+# ------------------------------------------------------ silent wrong answers
+def _python_block_loop():
+    # a plain nlsys block (python engine only) whose output depends on a
+    # param of its own: delta_l_hat = gain_x * theta_l
+    est = ct.nlsys(None, lambda t, x, u, params: [params["gain_x"] * u[0]],
+                   inputs=["theta_l"], outputs=["delta_l_hat"],
+                   params={"gain_x": 0.0}, name="py_estimator")
+    return tm.smc_loop(estimator=est)
+
+
+def test_python_engine_is_thread_safe():
+    loop = _python_block_loop()
+    ks = [21.0, 25.0, 29.0, 33.0]
+    with pytest.warns(UserWarning, match="py_estimator"):
+        alone = {k: tm.simulate(loop, SHORT, params={"K_s": k})
+                 for k in ks}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with concurrent.futures.ThreadPoolExecutor(4) as pool:
+            together = dict(zip(ks, pool.map(
+                lambda k: tm.simulate(loop, SHORT, params={"K_s": k}), ks)))
+    for k in ks:
+        assert together[k].params["K_s"] == k
+        np.testing.assert_array_equal(together[k].outputs,
+                                      alone[k].outputs)
+
+
+def test_a_plain_blocks_own_param_is_accepted():
+    with pytest.warns(UserWarning, match="py_estimator"):
+        r = tm.simulate(_python_block_loop(), SHORT,
+                        params={"gain_x": 2.0})
+    np.testing.assert_allclose(r.outputs["delta_l_hat"],
+                               2.0 * r.outputs["theta_l"])
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"K_s": True}, r"'K_s' = True is not a number"),
+    ({"K_s": "22"}, r"'K_s' = '22' is not a number"),
+    ({"T_max": True}, r"'T_max' = True is not a number"),
+])
+def test_bools_and_strings_are_not_numbers(paper_loop, bad, match):
+    with pytest.raises(ValueError, match=match):
+        tm.simulate(paper_loop, SHORT, params=bad)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"t_final": True}, r"t_final = True must be a finite number > 0"),
+    ({"dt": "0.001"}, r"dt = '0.001' must be a finite number > 0"),
+])
+def test_scenario_numbers(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        tm.scenario("ks22", **kwargs)
+    # numpy numbers are numbers
+    assert tm.scenario("ks22", t_final=np.int64(1)).t_final == 1.0
+
+
+def test_x0_of_the_wrong_shape_is_refused(paper_loop):
+    with pytest.raises(ValueError, match=r"x0 must be a 1-D array .* shape "
+                       r"\(2, 5\)"):
+        tm.simulate(paper_loop, SHORT, x0=np.zeros((2, 5)))
+
+
+def test_a_dropped_load_torque_is_refused():
+    blocks = [tm.plant(), tm.upper_smc(), tm.lower_smc(), tm.smpe(),
+              tm.smd(2, "u_l", "u_l_dot_hat"),
+              tm.smd(3, "u_l_dot_hat", "u_l_ddot_hat")]
+    inputs = ["theta_ref", "theta_ref_dot", "theta_ref_ddot"]   # no T_L
+    loop = ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=["theta_l"], outputs=["theta_l"],
+                           check_unused=False)
+    with pytest.raises(ValueError, match=r"plant\.T_L of .* connected to "
+                       r"nothing, so scenario 'ks22''s T_L would be "
+                       "dropped"):
+        tm.simulate(loop, SHORT)
+
+
+def test_a_singular_algebraic_loop_is_refused_on_both_engines():
+    g1 = ct.ss([], [], [], [[1.0]], inputs="a", outputs="b", name="g_one")
+    g2 = ct.ss([], [], [], [[1.0]], inputs="b", outputs="a", name="g_two")
+    out = ct.ss([], [], [], [[1.0, 1.0]], inputs=["a", "T_L"],
+                outputs="theta_l", name="out")
+    loop = ct.interconnect([g1, g2, out], inplist=["T_L"], inputs=["T_L"],
+                           outlist=["theta_l"], outputs=["theta_l"],
+                           check_unused=False)
+    for engine in ("python", "compiled"):
+        with pytest.raises(tm.EngineError, match="algebraic loop .*g_one, "
+                           "g_two"):
+            tm.simulate(loop, SHORT, engine=engine)
+
+
+def test_metrics_refuse_nan():
+    t = np.linspace(0, 1, 11)
+    x = np.zeros(11)
+    x[4] = np.nan
+    for fn in (metrics.iae, metrics.rms, metrics.peak,
+               metrics.total_variation, metrics.high_frequency_fraction):
+        with pytest.raises(ValueError, match=r"not finite .* t = 0\.4 s"):
+            fn(t, x)
+    with pytest.raises(ValueError, match="not finite"):
+        metrics.settling_time(t, x, 1e-3)
+
+
+def test_helper_edit_in_another_module_is_seen_by_a_new_process(tmp_path):
+    # a user kernel in one module calls a jit helper in another; editing
+    # the helper must change the result in a fresh process (numba alone
+    # keys the kernel's cache by the kernel's own file)
+    (tmp_path / "helper_mod.py").write_text(textwrap.dedent("""
+        import twomass_ctrl as tm
+        @tm.jit
+        def gain():
+            return 2.0
+    """))
+    (tmp_path / "kernel_mod.py").write_text(textwrap.dedent("""
+        import twomass_ctrl as tm
+        from helper_mod import gain
+        @tm.jit
+        def out(t, x, u, y):
+            y[0] = gain() * u[0]
+        def block():
+            return tm.BlockSystem(tm.Kernel(output=out), params={},
+                                  param_specs={}, inputs=["theta_ref"],
+                                  outputs=["y"], name="scaled")
+    """))
+    code = ("import twomass_ctrl as tm, kernel_mod\n"
+            "sc = tm.scenario('ks22', t_final=0.25)\n"
+            "for e in ('python', 'compiled'):\n"
+            "    r = tm.simulate(kernel_mod.block(), sc, engine=e)\n"
+            "    print(e, r.outputs['y'][-1])\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path),
+           "TWOMASS_CTRL_CACHE": str(tmp_path / "cache"),
+           "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+
+    def run():
+        res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path,
+                             env=env, capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr[-2000:]
+        return {ln.split()[0]: float(ln.split()[1])
+                for ln in res.stdout.splitlines()}
+    assert run() == {"python": 2.0, "compiled": 2.0}      # sin(pi/2) = 1
+    helper = tmp_path / "helper_mod.py"
+    helper.write_text(helper.read_text().replace("2.0", "3.0"))
+    assert run() == {"python": 3.0, "compiled": 3.0}
+
+
+def test_cli_refuses_options_a_controller_does_not_take(tmp_path, capsys):
+    out = tmp_path / "x.csv"
+    for argv, match in (
+            (["--controller", "pid", "--gains", "bogus"],
+             "gains apply to controller 'smc' only"),
+            (["--controller", "smc", "--feedforward", "off"],
+             "feedforward applies to the baselines")):
+        assert _exit(["simulate", *argv, "--csv", str(out)]) == 2
+        assert match in capsys.readouterr().err
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------ crashes
+@tm.jit
+def _double_output(t, x, u, y):
+    y[0] = 2.0 * u[0]
+
+
+def test_a_loop_without_states_runs_on_the_compiled_engine():
+    block = tm.BlockSystem(tm.Kernel(output=_double_output), params={},
+                           param_specs={}, inputs=["theta_ref"],
+                           outputs=["y"], name="double")
+    r = tm.simulate(block, SHORT, engine="compiled")
+    np.testing.assert_allclose(r.outputs["y"],
+                               2 * np.sin(2 * np.pi * r.time), atol=1e-12)
+
+
+def test_a_run_too_long_for_memory_is_refused_before_allocating(capsys,
+                                                                tmp_path):
+    sc = tm.scenario("ks22", t_final=19000.0)
+    with pytest.raises(ValueError, match=r"19000001 output points would "
+                       r"need .* MB of solver storage"):
+        tm.simulate(tm.smc_loop(), sc)
+    assert _exit(["simulate", "--t-final", "19000", "--csv",
+                  str(tmp_path / "x.csv")]) == 2
+    assert "solver storage" in capsys.readouterr().err
+
+
+def test_a_damaged_kernel_cache_index_is_reset(tmp_path):
+    # an emptied .nbi of a kernel: the next process warns and recompiles
+    # (the kernel is built at import: the warning goes to stderr)
+    code = ("import twomass_ctrl as tm\n"
+            "r = tm.simulate(tm.smc_loop(), tm.scenario('ks22', "
+            "t_final=0.01), engine='python')\n"
+            "print(r.outputs['theta_l'][-1])\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
+           "TWOMASS_CTRL_CACHE": str(tmp_path / "cache")}
+    first = subprocess.run([sys.executable, "-c", code], env=env,
+                           capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr[-2000:]
+    index = [p for p in (tmp_path / "numba").rglob("*.nbi")
+             if "_plant_update" in p.name]
+    assert index
+    index[0].write_bytes(b"")
+    second = subprocess.run([sys.executable, "-c", code], env=env,
+                            capture_output=True, text=True)
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "'_plant_update' could not be read (damaged)" in second.stderr
+    assert float(second.stdout) == float(first.stdout)
+
+
+def test_a_kernel_module_that_is_not_an_identifier(tmp_path):
+    (tmp_path / "my-kernels.py").write_text(textwrap.dedent("""
+        import twomass_ctrl as tm
+        @tm.jit
+        def out(t, x, u, y):
+            y[0] = u[0]
+    """))
+    code = textwrap.dedent("""
+        import importlib.util, sys, warnings, twomass_ctrl as tm
+        spec = importlib.util.spec_from_file_location("my-kernels",
+                                                      "my-kernels.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["my-kernels"] = mod
+        spec.loader.exec_module(mod)
+        blk = tm.BlockSystem(tm.Kernel(output=mod.out), params={},
+                             param_specs={}, inputs=["theta_ref"],
+                             outputs=["y"], name="b")
+        sc = tm.scenario("ks22", t_final=0.01)
+        try:
+            tm.simulate(blk, sc, engine="compiled")
+        except tm.EngineError as err:
+            print("ERR", err)
+        with warnings.catch_warnings(record=True):
+            warnings.simplefilter("always")
+            print("AUTO", tm.simulate(blk, sc).outputs["y"][-1] > 0)
+    """)
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path,
+                         capture_output=True, text=True,
+                         env={**os.environ,
+                              "TWOMASS_CTRL_CACHE": str(tmp_path / "c")})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "ERR module of kernel 'out' of block 'b' 'my-kernels' is not a " \
+        "dotted Python identifier" in res.stdout
+    assert "AUTO True" in res.stdout
+
+
+def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys, tmp_path):
+    from twomass_ctrl import report
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(report, "compare", interrupted)
+    assert main(["report", "--out", str(tmp_path / "r")]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err
+    assert "Traceback" not in err and not (tmp_path / "r").exists()
+
+
+# ------------------------------------------------------- lost or damaged files
+@pytest.fixture(scope="module")
+def short_run():
+    return tm.simulate(tm.smc_loop(), tm.scenario("ks22", t_final=0.01))
+
+
+def test_csv_onto_a_fifo_or_device_is_refused(tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for target in (fifo, "/dev/null"):
+        assert _exit(["simulate", "--t-final", "0.01", "--csv",
+                      str(target)]) == 2
+        assert "is not a regular file" in capsys.readouterr().err
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_csv_keeps_mode_follows_symlinks_and_hard_links(tmp_path, capsys,
+                                                        short_run):
+    target = tmp_path / "data.csv"
+    target.write_text("old\n")
+    os.chmod(target, 0o644)
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    atomic_write(link, "new\n")
+    assert link.is_symlink() and target.read_text() == "new\n"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
+    hard = tmp_path / "hard.csv"
+    os.link(target, hard)
+    with pytest.raises(ValueError, match="has 2 hard links"):
+        atomic_write(target, "newer\n")
+    assert hard.read_text() == "new\n"
+
+
+def test_a_new_file_gets_the_umask(tmp_path, short_run):
+    old = os.umask(0o027)
+    try:
+        from twomass_ctrl.cli import write_csv
+        write_csv(tmp_path / "u.csv", short_run)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "u.csv").stat().st_mode) == 0o640
+
+
+def test_report_folder_is_switched_whole(tmp_path):
+    out = tmp_path / "rep"
+    out.mkdir()
+    (out / "report.html").write_text("old report")
+    with pytest.raises(RuntimeError, match="killed"):
+        with output_folder(out, lambda n: n == "report.html") as stage:
+            (stage / "report.html").write_text("half")
+            raise RuntimeError("killed")
+    assert (out / "report.html").read_text() == "old report"
+    assert [p.name for p in tmp_path.iterdir()] == ["rep"]
+    # a leftover of a killed run (its process gone) is removed next time
+    dead = tmp_path / ".twomass_ctrl-rep-999999999-abc"
+    dead.mkdir()
+    with output_folder(out, lambda n: n == "report.html") as stage:
+        (stage / "report.html").write_text("new report")
+    assert (out / "report.html").read_text() == "new report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+    # a folder with the user's own files in it is never replaced
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match=r"holds files .* \(notes\.txt\)"):
+        with output_folder(out, lambda n: n == "report.html"):
+            pass
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_reproduce_on_a_full_disk_leaves_the_old_figures(tmp_path,
+                                                         monkeypatch):
+    import matplotlib.figure
+    from twomass_ctrl import reproduce as rp
+    out = tmp_path / "repro"
+    out.mkdir()
+    (out / "fig04.png").write_bytes(b"old figure")
+    calls = []
+
+    def full_disk(self, path, **kw):
+        calls.append(path)
+        if len(calls) > 3:
+            raise OSError(28, "No space left on device", str(path))
+        with open(path, "wb") as fh:
+            fh.write(b"x")
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", full_disk)
+    monkeypatch.setattr(rp, "CLAIM_SCENARIOS", ("ks22",))
+    monkeypatch.setitem(rp.FIGURES, 16, ("ks22", *rp.FIGURES[16][1:]))
+    monkeypatch.setitem(rp.FIGURES, 12, ("ks22", *rp.FIGURES[12][1:]))
+    monkeypatch.setitem(rp.FIGURES, 13, ("ks22", *rp.FIGURES[13][1:]))
+    monkeypatch.setitem(rp.FIGURES, 14, ("ks22", *rp.FIGURES[14][1:]))
+    monkeypatch.setitem(rp.FIGURES, 15, ("ks22", *rp.FIGURES[15][1:]))
+    with pytest.raises(OSError, match="No space left"):
+        rp.reproduce(out, presets=("paper",), sign_horizon=0)
+    assert (out / "fig04.png").read_bytes() == b"old figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["repro"]
+
+
+def test_report_out_below_a_file_fails_before_any_run(tmp_path, capsys,
+                                                      monkeypatch):
+    from twomass_ctrl import report
+    monkeypatch.setattr(report, "compare", lambda *a, **k: pytest.fail(
+        "ran the comparison"))
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["report", "--out", str(f / "sub")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- security
+def test_cache_is_private_whatever_the_umask(tmp_path, monkeypatch):
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path / "cache"))
+    old = os.umask(0)
+    try:
+        tm.flatten(tm.smc_loop(name="umask_loop"))
+    finally:
+        os.umask(old)
+    loops = tmp_path / "cache" / "loops"
+    assert stat.S_IMODE(loops.stat().st_mode) == 0o700
+    for f in loops.glob("loop_*.py"):
+        assert stat.S_IMODE(f.stat().st_mode) == 0o600
+
+
+def test_a_cache_writable_by_others_is_not_used(tmp_path, monkeypatch):
+    shared = tmp_path / "shared"
+    (shared / "loops").mkdir(parents=True)
+    os.chmod(shared, 0o777)
+    planted = shared / "loops" / "planted.py"
+    planted.write_text("raise SystemExit('ran planted code')\n")
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(shared))
+    with pytest.warns(tm.CacheWarning, match="writable by group or others"):
+        flat = tm.flatten(tm.smc_loop(name="shared_loop"))
+    assert str(shared) not in flat.module.__file__
+    r = tm.simulate(flat, SHORT)
+    assert np.all(np.isfinite(r.outputs["theta_l"]))
+
+
+def test_a_qualname_with_code_in_it_never_reaches_the_source():
+    @tm.jit
+    def sneaky(t, x, u, y):
+        y[0] = u[0]
+    sneaky.py_func.__qualname__ = "sneaky\nimport os; os.system('echo x')"
+    sneaky.py_func.__module__ = __name__
+    blk = tm.BlockSystem(tm.Kernel(output=sneaky), params={},
+                         param_specs={}, inputs=["theta_ref"],
+                         outputs=["y"], name="sneaky")
+    with pytest.raises(tm.EngineError, match="is not an Python identifier"
+                       "|cannot be imported|not a.*identifier"):
+        tm.flatten(blk)
+
+
+# ------------------------------------------------------------- vague errors
+@pytest.mark.parametrize("call, exc, match", [
+    (lambda: tm.simulate(tm.smc_loop(), SHORT, params=[("K_s", 22)]),
+     ValueError, r"params must be a dict"),
+    (lambda: tm.smc_loop(gains=None), ValueError,
+     r"gains = None must be a preset name"),
+    (lambda: tm.simulate(None, SHORT), ValueError,
+     r"loop must be a python-control input/output system \(got NoneType\)"),
+    (lambda: tm.simulate(tm.smc_loop(), None), ValueError,
+     r"scenario must be a Scenario or the name"),
+    (lambda: tm.Kernel(output=None), ValueError,
+     r"Kernel\(output=None\): give the compiled output function"),
+    (lambda: tm.Kernel(output=lambda t, x, u, y: None), ValueError,
+     r"is not compiled: decorate it with twomass_ctrl.jit"),
+    (lambda: tm.simulate(tm.smc_loop(), SHORT, max_steps=0), ValueError,
+     r"max_steps = 0 must be an integer > 0"),
+])
+def test_vague_errors_name_the_culprit(call, exc, match):
+    with pytest.raises(exc, match=match):
+        call()
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_step_limit_is_named_on_both_engines(paper_loop, engine):
+    with pytest.raises(tm.SimulationError, match="step limit reached"):
+        tm.simulate(paper_loop, SHORT, engine=engine, max_steps=5)
+
+
+def test_an_nlsys_algebraic_loop_names_its_blocks():
+    a = ct.nlsys(None, lambda t, x, u, p: [0.5 * u[0] + 1.0], inputs=["b"],
+                 outputs=["a"], name="nl_a")
+    b = ct.nlsys(None, lambda t, x, u, p: [0.5 * u[0]], inputs=["a"],
+                 outputs=["b"], name="nl_b")
+    out = ct.ss([], [], [], [[1.0, 1.0]], inputs=["a", "T_L"],
+                outputs=["theta_l"], name="out")
+    loop = ct.interconnect([a, b, out], inplist=["T_L"], inputs=["T_L"],
+                           outlist=["theta_l"], outputs=["theta_l"],
+                           check_unused=False)
+    with pytest.raises(tm.EngineError, match="algebraic loop .*nl_a, nl_b"):
+        tm.simulate(loop, SHORT, engine="python")
+
+
+def test_an_unusable_cache_folder_is_named(tmp_path, monkeypatch):
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(f))
+    with pytest.warns(tm.CacheWarning, match=r"twomass_ctrl cache .*a_file"
+                      r"/loops not used"):
+        r = tm.simulate(tm.smc_loop(name="file_cache_loop"), SHORT)
+    assert np.all(np.isfinite(r.outputs["theta_l"]))
+
+
+def test_batch_errors_name_the_entry(paper_loop):
+    plist = [{"K_s": 22.0}, {"K_s": -1.0}, {"K_S": 3.0}]
+    with pytest.raises(ValueError, match=r"params_list\[1\]: parameter "
+                       "'K_s' = -1 is out of range"):
+        tm.simulate_batch(paper_loop, SHORT, plist)
+    res = tm.simulate_batch(paper_loop, SHORT, plist, errors="return")
+    assert isinstance(res[0], ct.TimeResponseData)
+    assert isinstance(res[1], ValueError) and "params_list[1]" in str(res[1])
+    assert isinstance(res[2], ValueError) and "'K_S'" in str(res[2])
