@@ -358,6 +358,7 @@ def test_report_folder_is_switched_whole(tmp_path):
 def test_reproduce_on_a_full_disk_leaves_the_old_figures(tmp_path,
                                                          monkeypatch):
     import matplotlib.figure
+
     from twomass_ctrl import reproduce as rp
     out = tmp_path / "repro"
     out.mkdir()
