@@ -255,13 +255,13 @@ def test_pid_block_with_distinct_values():
     from twomass_ctrl import baselines as bl
     g = {"Kp_pid": 7.0, "Ki_pid": 12.0, "Kd_pid": 1.6, "Tf_pid": 2.5e-3,
          "Tt_pid": 0.36, "T_max": 3.0}
-    e_l, e_m, T_ff, I, x_f = 0.1, 0.02, 0.5, 0.4, 0.01
-    raw = T_ff - g["Kp_pid"] * e_l + I - g["Kd_pid"] * (e_m - x_f) / g[
+    e_l, e_m, T_ff, integ, x_f = 0.1, 0.02, 0.5, 0.4, 0.01
+    raw = T_ff - g["Kp_pid"] * e_l + integ - g["Kd_pid"] * (e_m - x_f) / g[
         "Tf_pid"]
     T = min(g["T_max"], max(-g["T_max"], raw))
     blk = bl.pid_block(g)
-    np.testing.assert_allclose(blk.output(0, [I, x_f], [e_l, e_m, T_ff]), [T])
+    np.testing.assert_allclose(blk.output(0, [integ, x_f], [e_l, e_m, T_ff]), [T])
     np.testing.assert_allclose(
-        blk.dynamics(0, [I, x_f], [e_l, e_m, T_ff]),
+        blk.dynamics(0, [integ, x_f], [e_l, e_m, T_ff]),
         [-g["Ki_pid"] * e_l + (T - raw) / g["Tt_pid"],
          (e_m - x_f) / g["Tf_pid"]], rtol=1e-13)
