@@ -419,7 +419,7 @@ def test_a_cache_writable_by_others_is_not_used(tmp_path, monkeypatch):
     with pytest.warns(tm.CacheWarning, match="writable by group or others"):
         flat = tm.flatten(tm.smc_loop(name="shared_loop"))
     assert str(shared) not in flat.module.__file__
-    r = tm.simulate(flat, SHORT)
+    r = tm.simulate(flat, SHORT, engine="python")
     assert np.all(np.isfinite(r.outputs["theta_l"]))
 
 
