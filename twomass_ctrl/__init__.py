@@ -42,6 +42,7 @@ from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
+from .sweeps import SweepResult, sweep
 
 __version__ = "0.2.0"
 
@@ -55,6 +56,8 @@ __all__ = [
     "SCENARIOS", "Scenario", "scenario", "scenario_names",
     "sine_load_torque", "sine_reference", "staircase_reference", "SMC_GAINS",
     "SMOOTHING", "lower_smc", "upper_smc", "analysis", "baselines",
-    "controllers", "metrics", "paper", "report", "reproduce", "tuning",
+    "controllers", "metrics", "paper", "report", "reproduce", "sweeps",
+    "tuning",
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
+    "sweep", "SweepResult",
 ]

@@ -286,6 +286,15 @@ class Kernel:
                     f"({list(self.param_names)}) nor constants; give a "
                     "derive function")
 
+    def __reduce__(self):
+        # kernel functions travel by reference where they can be imported
+        # (to worker processes, dask workers): the generated code imports
+        # them by name, and a copy would be another object
+        return (_rebuild_kernel, (_reference(self.output),
+                                  _reference(self.update), self.param_names,
+                                  self.derive, dict(self.constants),
+                                  self.feedthrough, self.breakpoints))
+
     @property
     def arg_names(self) -> tuple:
         """Names of the kernel functions' parameter arguments, in order."""
@@ -353,6 +362,34 @@ class Kernel:
         args = self.arguments(params)
         return tuple(args[n] if isinstance(args[n], np.ndarray)
                      else float(args[n]) for n in self.arg_names)
+
+
+def _reference(fn):
+    """``('ref', module, name)`` for an importable function, else ``fn``."""
+    if fn is None:
+        return None
+    py = getattr(fn, "py_func", fn)
+    mod, qual = getattr(py, "__module__", None), py.__qualname__
+    if mod and "<" not in qual and "." not in qual:
+        import sys
+        if getattr(sys.modules.get(mod), qual, None) is fn:
+            return ("ref", mod, qual)
+    return fn
+
+
+def _resolve(ref):
+    if isinstance(ref, tuple) and len(ref) == 3 and ref[0] == "ref":
+        import importlib
+        return getattr(importlib.import_module(ref[1]), ref[2])
+    return ref
+
+
+def _rebuild_kernel(output, update, param_names, derive, constants,
+                    feedthrough, breakpoints):
+    return Kernel(output=_resolve(output), update=_resolve(update),
+                  param_names=param_names, derive=derive,
+                  constants=constants, feedthrough=feedthrough,
+                  breakpoints=breakpoints)
 
 
 class BlockSystem(ct.NonlinearIOSystem):

@@ -165,6 +165,44 @@ def _parser():
     p.add_argument("--json", metavar="FILE",
                    help="write the result (gains, evaluation, history)")
     p = sub.add_parser(
+        "sweep", help="Monte Carlo / grid sweep: metrics only, resumable",
+        description="Run controllers over sampled parameter sets, keep "
+        "only the chosen metrics per run, stream them into a Parquet store "
+        "(resumable), and print percentiles, failures and the worst runs.")
+    p.add_argument("--controllers", default="smc,pid", metavar="LIST",
+                   help=f"comma-separated, from {', '.join(CONTROLLERS)} "
+                   "(default smc,pid)")
+    p.add_argument("--scenario", default="ks22", metavar="NAME",
+                   help="the run every parameter set modifies (default "
+                   "ks22)")
+    p.add_argument("--param", action="append", default=[],
+                   metavar="NAME=DIST", help="a dimension, e.g. "
+                   "K_s=uniform:21:39, B_m=loguniform:1e-3:4e-3, "
+                   "T_L_amplitude=grid:0:1:2 (repeat; default: K_s over "
+                   "[21, 39], J_l +-30 %%, B_m and B_l x0.5-x2, load "
+                   "amplitude 0-2 N m)")
+    p.add_argument("--n", type=int, default=None,
+                   help="parameter sets (default 200; the grid sampler: "
+                   "its size)")
+    p.add_argument("--sampler", default="lhs",
+                   choices=["lhs", "sobol", "random", "grid"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--metrics", default=None, metavar="LIST",
+                   help="comma-separated metric names (default IAE, RMS "
+                   "e_l, peak|T_m|, RMS T_sp)")
+    p.add_argument("--store", metavar="DIR", help="Parquet store folder "
+                   "(rows written as chunks finish)")
+    p.add_argument("--resume", action="store_true",
+                   help="run only what the store lacks")
+    p.add_argument("--executor", default="threads",
+                   choices=["threads", "processes"])
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a dask "
+                   "scheduler (tcp://host:port), or 'local' for a "
+                   "LocalCluster of --workers processes")
+    p.add_argument("--t-final", type=_positive_float, metavar="SECONDS",
+                   help="horizon of every run (default the scenario's)")
+    p = sub.add_parser(
         "reaching", help="check the reaching condition Eq. (27) along runs",
         description="Simulate a gain preset over K_s values and report "
         "whether k_m > |delta_m| (Eq. 27) holds along each run.")
@@ -243,6 +281,47 @@ def _tune(args):
     return 0
 
 
+def _sweep(args):
+    from .controllers import build_loop
+    from .scenarios import scenario
+    from .sweeps import DEFAULT_METRICS, default_space, parse_distribution
+    from .sweeps import sweep as run_sweep
+    names = [v.strip() for v in args.controllers.split(",") if v.strip()]
+    if not names:
+        raise UsageError("--controllers: give at least one")
+    space = {}
+    for item in args.param:
+        key, sep, dist = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"--param {item!r}: give NAME=DIST, e.g. "
+                             "K_s=uniform:21:39")
+        space[key.strip()] = parse_distribution(dist)
+    space = space or default_space()
+    metrics = [m.strip() for m in args.metrics.split(",") if m.strip()] \
+        if args.metrics else list(DEFAULT_METRICS)
+    over = {} if args.t_final is None else {"t_final": args.t_final}
+    sc = scenario(args.scenario, **over)
+    n = args.n if args.n is not None or args.sampler == "grid" else 200
+    loops = {c: build_loop(c) for c in names}
+    res = run_sweep(loops, sc, space, n, sampler=args.sampler,
+                    seed=args.seed, metrics=metrics, store=args.store,
+                    resume=args.resume, executor=args.executor,
+                    workers=args.workers, client=args.scheduler)
+    for m in res.metrics:
+        print(f"{m} percentiles (p50 / p90 / p99):")
+        for c, q in res.percentiles(m).items():
+            print(f"  {c:10s} " + " / ".join(f"{v:.4g}" for v in
+                                              q.values()))
+    m = res.metrics[0]
+    for c in res.controllers:
+        w = res.worst(m, 1, controller=c)[0]
+        corner = ", ".join(f"{p} = {w[p]:.4g}" for p in res.parameters)
+        val = f"{w[m]:.4g}" if w["status"] == "ok" else w["status"]
+        print(f"worst {m} of {c}: {val} at {corner}")
+    print(res.summary() + (f"; store {args.store}" if args.store else ""))
+    return 0
+
+
 def _reaching(args):
     from .tuning import reaching_check
     ks = _float_list(args.K_s, "--K-s")
@@ -287,8 +366,8 @@ def main(argv=None):
         return 2
     try:
         return {"simulate": _simulate, "report": _report,
-                "reproduce": _reproduce,
-                "tune": _tune, "reaching": _reaching}[args.command](args)
+                "reproduce": _reproduce, "tune": _tune, "sweep": _sweep,
+                "reaching": _reaching}[args.command](args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
         return 2
@@ -298,9 +377,10 @@ def main(argv=None):
         print(f"twomass-ctrl {args.command}: error: {err}{where}",
               file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"twomass-ctrl {args.command}: interrupted; nothing was "
-              "written", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"twomass-ctrl {args.command}: "
+              f"{err or 'interrupted; nothing was written'}",
+              file=sys.stderr)
         return 130
 
 
