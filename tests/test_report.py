@@ -16,7 +16,7 @@ def small(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     res = report.compare(["smc", "pid", "rrc"], ["ks22"],
                          robust_K_s=[21.0, 39.0], t_final=2.0,
-                         progress=False)
+                         progress=False, sweep_n=6)
     res.write(out)
     return out, res
 
@@ -148,3 +148,27 @@ def test_cli_report_short(tmp_path, capsys):
                  "2"]) == 0
     assert (out / "report.html").exists()
     assert "wall time" in capsys.readouterr().out
+
+
+def test_robustness_sweep_section(small):
+    out, res = small
+    sw = res.sweep
+    assert sw.controllers == ["smc", "pid", "rrc"]
+    assert len({r["run"] for r in sw.rows}) == 6
+    text = (out / "report.html").read_text()
+    assert "<h2>Robustness sweep</h2>" in text and "sweep CDF" in text
+    # the table's percentiles are the sweep's
+    import numpy as np
+    ok = [r["peak|T_m|"] for r in sw.rows if r["controller"] == "pid"
+          and r["status"] == "ok"]
+    assert sw.percentiles("peak|T_m|")["pid"][90] == np.percentile(ok, 90)
+    rows = [r for r in res.records() if r["table"] == "sweep"]
+    assert {r["controller"] for r in rows} == {"smc", "pid", "rrc"}
+
+
+def test_sweep_can_be_skipped(tmp_path):
+    res = report.compare(["rrc"], [], robust_K_s=[], progress=False,
+                         sweep_n=0)
+    assert res.sweep is None
+    with pytest.raises(ValueError, match="sweep_n = -1 must be"):
+        report.compare(["rrc"], [], progress=False, sweep_n=-1)

@@ -134,6 +134,9 @@ def _parser():
                    "at least 2 s with the robustness pass)")
     p.add_argument("--engine", choices=["auto", "python", "compiled"],
                    default="auto", help="simulation engine (default auto)")
+    p.add_argument("--sweep-n", type=int, default=None, metavar="N",
+                   help="parameter sets of the robustness sweep (default "
+                   "24; 0 skips it)")
     p = sub.add_parser(
         "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
         description="Simulate the paper's scenarios with Table 3's gains, "
@@ -236,8 +239,10 @@ def _report(args):
     ks = [] if args.K_s.strip().lower() == "none" else \
         _float_list(args.K_s, "--K-s")
     start = time.perf_counter()
+    sweep_n = {} if args.sweep_n is None else {"sweep_n": args.sweep_n}
     res = compare(names(args.controllers), names(args.scenarios),
-                  robust_K_s=ks, t_final=args.t_final, engine=args.engine)
+                  robust_K_s=ks, t_final=args.t_final, engine=args.engine,
+                  **sweep_n)
     path = res.write(out)
     print(res)
     print(f"report: {path} (+ metrics.csv, metrics.json); wall time "

@@ -28,6 +28,8 @@ from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import scenario, scenario_names
 from .simulation import simulate, simulate_batch
+from .sweeps import default_space
+from .sweeps import sweep as run_sweep
 
 __all__ = ["DEFAULT_SCENARIOS", "DEFAULT_ROBUST_K_S", "Comparison",
            "compare", "REPORT_FILES"]
@@ -43,6 +45,11 @@ SUMMARY_METRICS = ["IAE", "RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
                    "peak|T_m|", "RMS T_m", "TV T_m", "RMS T_sp"]
 #: Robustness measure per K_s.
 ROBUST_METRIC = "max|e_l| t>=2s"
+#: Parameter sets of the default robustness sweep (``--sweep-n``), and
+#: what it reports.
+DEFAULT_SWEEP_N = 24
+SWEEP_METRICS = ("RMS e_l", "max|e_l| t>=2s", "peak|T_m|")
+SWEEP_QUANTILES = (50, 90, 99)
 
 
 @dataclass
@@ -57,6 +64,9 @@ class Comparison:
         ``(controller, scenario) -> {metric: value}``.
     robustness : dict
         ``controller -> [(K_s, value or None, diverged_at or None)]``.
+    sweep : SweepResult or None
+        The robustness sweep (:func:`twomass_ctrl.sweep` over
+        :func:`~twomass_ctrl.sweeps.default_space`), if one was run.
     settings : dict
         Everything needed to reproduce the runs.
     wall_time : float
@@ -70,6 +80,7 @@ class Comparison:
     robustness: dict
     settings: dict
     wall_time: float = 0.0
+    sweep: object = None
     _figures: dict = field(default_factory=dict, repr=False)
 
     # ---------------------------------------------------------------- tables
@@ -111,7 +122,49 @@ class Comparison:
                              "scenario": "ks22 reference, K_s swept",
                              "K_s": k, "metric": ROBUST_METRIC, "value": v,
                              "diverged_at": d})
+        if self.sweep is not None:
+            for m in self.sweep.metrics:
+                for c, qs in self.sweep.percentiles(m, SWEEP_QUANTILES
+                                                    ).items():
+                    for q, v in qs.items():
+                        rows.append({"table": "sweep", "controller": c,
+                                     "scenario": f"ks22, p{q} over "
+                                     f"{self.sweep_runs(c)} runs",
+                                     "K_s": None, "metric": m,
+                                     "value": None if v != v else v,
+                                     "diverged_at": None})
         return rows
+
+    def sweep_runs(self, controller):
+        """Successful sweep runs of a controller."""
+        return self.sweep.counts()[controller].get("ok", 0)
+
+    def _sweep_html(self):
+        sw = self.sweep
+        head = "".join(f"<th>{html.escape(m)}<br><small>p50 / p90 / p99"
+                       "</small></th>" for m in sw.metrics)
+        rows = []
+        for c in sw.controllers:
+            cells = []
+            for m in sw.metrics:
+                q = sw.percentiles(m, SWEEP_QUANTILES)[c]
+                cells.append("<td>" + " / ".join(
+                    f'<span data-value="{_num(v)}">{_fmt(v)}</span>'
+                    for v in q.values()) + "</td>")
+            counts = sw.counts()[c]
+            bad = sum(v for k, v in counts.items() if k != "ok")
+            rows.append(f"<tr><th>{html.escape(c)}</th>{''.join(cells)}"
+                        f"<td>{bad} of {sum(counts.values())}</td></tr>")
+        space = html.escape(", ".join(
+            f"{k} {v[0]} {', '.join(f'{x:g}' for x in v[1:])}"
+            for k, v in self.settings["sweep"]["space"].items()))
+        return (f"<p>{len({r['run'] for r in sw.rows})} parameter sets "
+                f"(Latin hypercube, seed {self.settings['sweep']['seed']})"
+                f" over {space}, on the ks22 reference and load shape, "
+                "every controller on every set. Percentiles over the "
+                "successful runs; failed runs counted apart.</p>"
+                f"<table class='sweep'><tr><th>controller</th>{head}"
+                f"<th>failed runs</th></tr>{''.join(rows)}</table>")
 
     def to_pandas(self):
         """The per-scenario metrics as a DataFrame (needs pandas)."""
@@ -262,6 +315,15 @@ class Comparison:
             fig = self.plot_robustness()
             parts.append(_img(fig, "robustness"))
             plt.close(fig)
+        if self.sweep is not None:
+            parts.append("<h2>Robustness sweep</h2>")
+            parts.append(self._sweep_html())
+            fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+            self.sweep.plot_cdf(self.sweep.metrics[0], ax=ax)
+            ax.set_title(f"{self.sweep.metrics[0]} over the sweep "
+                         "(empirical CDF)", fontsize=10)
+            parts.append(_img(fig, "sweep CDF"))
+            plt.close(fig)
         parts.append("<h2>Plant</h2>")
         cplt = plant_bode()
         cplt.figure.set_size_inches(8, 6)
@@ -363,7 +425,7 @@ def _versions():
 
 def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
-            progress=True) -> Comparison:
+            progress=True, sweep_n=DEFAULT_SWEEP_N) -> Comparison:
     """Run every controller on every scenario and over a K_s grid.
 
     Parameters
@@ -381,6 +443,10 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
         Simulation engine.
     progress : bool, optional
         Show a tqdm progress bar.
+    sweep_n : int, optional
+        Parameter sets of the robustness sweep (Latin hypercube over
+        :func:`~twomass_ctrl.sweeps.default_space`: K_s, J_l, B_m, B_l,
+        load amplitude; every controller on each); 0 skips it.
 
     Returns
     -------
@@ -407,6 +473,9 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
     if t_final is not None and t_final < 2.0:
         raise ValueError(f"t_final = {t_final:g} s: the metrics (max |e_l| "
                          "over t >= 2 s) need a horizon of at least 2 s")
+    if isinstance(sweep_n, bool) or not isinstance(sweep_n, int) or \
+            sweep_n < 0:
+        raise ValueError(f"sweep_n = {sweep_n!r} must be an integer >= 0")
     start = time.perf_counter()
     loops = {c: build_loop(c) for c in controllers}
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
@@ -432,6 +501,15 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
                 for k, r in zip(ks, res)]
             bar.update()
     bar.close()
+    sweep_res, sweep_settings = None, None
+    if sweep_n:
+        space = default_space()
+        sweep_res = run_sweep(loops, scenario("ks22", **over), space,
+                              sweep_n, sampler="lhs", seed=0,
+                              metrics=list(SWEEP_METRICS), progress=progress)
+        sweep_settings = {"n": sweep_n, "sampler": "lhs", "seed": 0,
+                          "space": {k: d.spec() for k, d in space.items()},
+                          "metrics": list(SWEEP_METRICS)}
     from .loops import GAIN_PRESETS
     settings = {
         "controllers": {c: CONTROLLERS[c] for c in controllers},
@@ -441,9 +519,10 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
                    "atol": DEFAULT_ATOL},
         "gains": {c: dict(loops[c].params) for c in controllers},
         "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
+        "sweep": sweep_settings,
         "versions": _versions(),
     }
     return Comparison(controllers, scenarios, runs, metrics, robustness,
-                      settings, time.perf_counter() - start)
+                      settings, time.perf_counter() - start, sweep_res)
 
 
