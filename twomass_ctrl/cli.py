@@ -384,7 +384,7 @@ def main(argv=None):
         return 2
     except KeyboardInterrupt as err:
         print(f"twomass-ctrl {args.command}: "
-              f"{err or 'interrupted; nothing was written'}",
+              f"{str(err) or 'interrupted; nothing was written'}",
               file=sys.stderr)
         return 130
 
