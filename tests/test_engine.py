@@ -254,10 +254,9 @@ def test_second_process_loads_compiled_code_from_disk(tmp_path):
     # must not compile the loop again
     code = (
         "import json, twomass_ctrl as tm\n"
-        "from twomass_ctrl.engine.simulate import _runner\n"
         "loop = tm.smc_loop(); sc = tm.scenario('ks22', t_final=0.01)\n"
         "tm.simulate(loop, sc, engine='compiled')\n"
-        "m = _runner(loop, sc, 'compiled').flat.module\n"
+        "m = tm.flatten(sc.close(loop)).module\n"
         "print(json.dumps({'hits': len(m.outputs_grid.stats.cache_hits),"
         " 'misses': len(m.outputs_grid.stats.cache_misses)}))\n")
     env = {**os.environ, "TWOMASS_CTRL_CACHE": str(tmp_path)}

@@ -564,7 +564,8 @@ class SweepResult:
                 ax.step(v, np.arange(1, v.size + 1) / v.size, where="post",
                         label=f"{c} ({v.size} runs)")
         ax.set_xscale("log")
-        ax.set_xlabel(metric)
+        _log_ticks(ax.xaxis)
+        ax.set_xlabel(_label(metric))
         ax.set_ylabel("fraction of runs <= value")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
@@ -583,11 +584,27 @@ class SweepResult:
         ok = self._ok(controller)
         ax.semilogy([r[p] for r in ok], [r[metric] for r in ok], ".",
                     ms=4, label=controller)
+        _log_ticks(ax.yaxis)
         ax.set_xlabel(f"{p} (rank correlation {sens[p]:+.2f})")
-        ax.set_ylabel(metric)
+        ax.set_ylabel(_label(metric))
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         return ax
+
+
+def _label(metric):
+    unit = METRICS[metric][1] if metric in METRICS else ""
+    return f"{metric} ({unit})" if unit else metric
+
+
+def _log_ticks(axis):
+    # labels at 1, 2 and 5 per decade, none in between: a range of less
+    # than a decade stays labelled, and minor labels never collide
+    from matplotlib import ticker
+    axis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0),
+                                             numticks=30))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(ticker.NullFormatter())
 
 
 # -------------------------------------------------------------------- sweep

@@ -90,12 +90,14 @@ _SIG = types.void(types.CPointer(types.float64), types.float64,
                   types.CPointer(types.float64))
 
 
-# the solver's loop is closed (NU_EXT = 0); a writable empty u (not a
-# global, which numba freezes read-only) lets this share rhs_into's machine
-# code with the python path's calls
+# the solver integrates closed loops (NU_EXT = 0); a loop with inputs sees
+# them held at zero. A writable u on the stack (not a global, which numba
+# freezes read-only) lets this share rhs_into's machine code with the
+# python path's calls
 @cfunc(_SIG, cache=True, nogil=True, error_model="numpy")
 def rhs_c(dy, t, y, args):
-    u = carray(stack_empty(1), (NU_EXT,))
+    u = carray(stack_empty($nu_alloc), (NU_EXT,))
+    u[:] = 0.0
     rhs_into(t, carray(y, (NX,)), u, carray(args, (NP,)), carray(dy, (NX,)))
 ''')
 
@@ -302,6 +304,7 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
     return TEMPLATE.substitute(
         loop=_comment(repr(s.system.name)), block_table="\n".join(table),
         imports="\n".join(import_lines), sizes=sizes,
+        nu_alloc=max(1, s.MU.shape[1]),
         rhs_body="\n".join(rhs), outputs_body="\n".join(outs))
 
 
