@@ -801,8 +801,14 @@ def _drain(pool, jobs, take):
     try:
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            # every chunk that finished is stored before a failed one's
+            # error goes up (nothing that ran is lost)
+            failed = [f for f in finished if f.exception() is not None]
             for f in finished:
-                take(f.result())
+                if f.exception() is None:
+                    take(f.result())
+            if failed:
+                raise failed[0].exception()
     except BaseException:
         for f in pending:
             f.cancel()
