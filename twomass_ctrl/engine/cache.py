@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import os
 import sys
 import tempfile
 import threading
@@ -96,6 +97,14 @@ def _folder() -> Path:
     else a private temporary one (with a warning saying why)."""
     root = cache_dir()
     folder = root / "loops"
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR")
+    why = numba_dir and trusted(Path(numba_dir))
+    if why:
+        # numba reads machine code from there and the toolbox cannot keep
+        # it from doing so: say it
+        warnings.warn(f"NUMBA_CACHE_DIR is not private: {why}; another "
+                      "user could plant compiled code there", CacheWarning,
+                      stacklevel=5)
     try:
         private_dir(folder / "__pycache__")       # numba's, beside it
         for p in (root, folder, folder / "__pycache__"):
