@@ -1,5 +1,7 @@
 """Analytic truths of the two-mass plant."""
 
+import math
+
 import control as ct
 import numpy as np
 import pytest
@@ -7,6 +9,8 @@ from conftest import assert_poles_equal
 
 import twomass_ctrl as tm
 from twomass_ctrl.plant import (
+    backlash_twist,
+    friction_torque,
     load_perturbation,
     model_coefficients,
     two_mass_accelerations,
@@ -116,3 +120,116 @@ def test_bad_plant_parameters(bad, match):
         tm.plant(bad)
     with pytest.raises(ValueError, match=match):
         tm.linear_plant(bad)
+
+
+# ------------------------------------------------ friction and backlash
+
+
+@pytest.mark.parametrize("twist, expected", [
+    (0.0, 0.0), (0.009, 0.0), (-0.01, 0.0), (0.025, 0.015), (-0.03, -0.02)])
+def test_backlash_is_a_dead_zone(twist, expected):
+    b, K_s = 0.01, 30.0
+    assert backlash_twist(twist, b) == pytest.approx(expected, abs=1e-15)
+    sys = tm.plant(backlash=b)
+    y = sys.output(0.0, [0.1, 0.0, 0.1 + twist, 0.0], [0.0, 0.0])
+    # no shaft torque inside the dead zone; outside, K_s times the excess
+    assert y[4] == pytest.approx(K_s * expected, abs=1e-12)
+
+
+def test_friction_torque_closed_forms():
+    B, F_c, F_s, w_s, w_eps = 0.002, 0.1, 0.15, 0.5, 1e-4
+    assert friction_torque(0.0, B, F_c, F_s, w_s, w_eps) == 0.0
+    for w in (0.3, 2.0, 40.0):
+        f = friction_torque(w, B, F_c, F_s, w_s, w_eps)
+        assert f == pytest.approx(-friction_torque(-w, B, F_c, F_s, w_s,
+                                                   w_eps))   # odd
+        # tanh(w/w_eps) = 1 to double precision this far from rest
+        assert f == pytest.approx(B * w + F_c + (F_s - F_c) * math.exp(
+            -(w / w_s) ** 2), rel=1e-14)
+    # just off rest the breakaway level holds
+    assert friction_torque(1e-2, 0.0, F_c, F_s, w_s, w_eps) == \
+        pytest.approx(F_s, rel=1e-3)
+
+
+def test_without_friction_or_backlash_the_plant_is_unchanged():
+    x, u = np.array([0.3, -1.2, 0.5, 2.0]), np.array([1.5, 0.2])
+    np.testing.assert_array_equal(
+        tm.plant(friction={}, backlash=0.0).dynamics(0.0, x, u),
+        tm.plant().dynamics(0.0, x, u))
+
+
+def test_a_torque_below_breakaway_holds_the_mass():
+    # T = 0.05 N m against F_c = 0.1 N m on the motor: the regularised
+    # model creeps at w_eps atanh(T/F_c) = 5.5e-5 rad/s at most (closed
+    # form of F(w) = T with F_s = F_c), i.e. it is held
+    T, F_c, w_eps = 0.05, 0.1, 1e-4
+    src = tm.sine_load_torque(amplitude=0.0, name="no_load")
+    p = tm.plant(friction={"F_c_m": F_c, "F_c_l": F_c, "w_eps": w_eps})
+    # the motor torque is the loop's input c, held at T
+    loop = ct.interconnect([p, src, ct.ss([], [], [], [[1.0]],
+                                          inputs="c", outputs="T_m",
+                                          name="bias")],
+                           connections=[["plant.T_L", "no_load.T_L"]],
+                           inplist=["bias.c"], inputs=["c"],
+                           outlist=["plant.omega_m", "plant.theta_m"],
+                           outputs=["omega_m", "theta_m"],
+                           check_unused=False)
+    t = np.linspace(0, 2.0, 2001)
+    r = ct.input_output_response(loop, t, T * np.ones_like(t), np.zeros(4),
+                                 solve_ivp_method="Radau",
+                                 solve_ivp_kwargs={"rtol": 1e-9,
+                                                   "atol": 1e-12})
+    creep = w_eps * math.atanh(T / F_c)
+    assert np.abs(r.outputs[0]).max() <= 1.01 * creep
+    assert abs(r.outputs[1][-1]) <= 1.01 * creep * 2.0
+
+
+def test_above_breakaway_the_momentum_grows_at_the_closed_form_rate():
+    # no viscous friction, Coulomb on the motor only, a light free load:
+    # once the motor moves, (J_m w_m + J_l w_l)' = T - F_c exactly. With
+    # J_l = 0.005 the motor's speed rises monotonically (its shaft
+    # oscillation, (a_m - a_mean)/omega_r = 0.17 rad/s, never outruns the
+    # mean acceleration 60 rad/s^2), so the friction never turns round
+    T, F_c, J_m, J_l = 2.0, 0.5, 0.02, 0.005
+    p = tm.plant({"B_m": 0.0, "B_l": 0.0, "J_l": J_l},
+                 friction={"F_c_m": F_c, "w_eps": 1e-4})
+    t = np.linspace(0, 1.0, 1001)
+    U = np.vstack([T * np.ones_like(t), np.zeros_like(t)])
+    r = ct.input_output_response(p, t, U, np.zeros(4),
+                                 solve_ivp_method="Radau",
+                                 solve_ivp_kwargs={"rtol": 1e-9,
+                                                   "atol": 1e-12})
+    w_l, w_m = r.outputs[1], r.outputs[3]
+    momentum = J_m * w_m + J_l * w_l
+    m = t >= 0.01
+    # the motor keeps moving forward (friction = +F_c all along)
+    assert np.all(w_m[m] > 0.01)
+    np.testing.assert_allclose(momentum[m], (T - F_c) * t[m], rtol=1e-4,
+                               atol=1e-6)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"friction": {"F_c_m": -0.1}}, r"'F_c_m' = -0.1 is out of range"),
+    ({"backlash": -1e-3}, r"'b_bl' = -0.001 is out of range: shaft "
+                          r"backlash"),
+    ({"friction": {"mu": 0.1}}, r"unknown parameter 'mu'"),
+    ({"friction": 0.1}, r"friction = 0.1 must be a dict"),
+    ({"friction": {"w_eps": 0.0}}, r"'w_eps' = 0 is out of range"),
+])
+def test_bad_friction_and_backlash(bad, match):
+    with pytest.raises(ValueError, match=match):
+        tm.plant(**bad)
+
+
+def test_friction_and_backlash_on_both_engines():
+    # the SMC loop on a plant with every nonlinearity: the compiled engine
+    # against python-control on the flattened loop (same RK45 settings)
+    p = tm.plant(friction={"F_c_m": 0.05, "F_s_m": 0.08, "F_c_l": 0.1,
+                           "w_eps": 1e-2}, backlash=2e-3)
+    loop = tm.smc_loop(plant_block=p)
+    sc = tm.scenario("ks22", t_final=0.3)
+    tight = {"method": "RK45", "rtol": 1e-8, "atol": 1e-10}
+    a = tm.simulate(tm.flatten(sc.close(loop)), sc, engine="python", **tight)
+    b = tm.simulate(loop, sc, engine="compiled", **tight)
+    assert np.abs(a.outputs["theta_l"] - b.outputs["theta_l"]).max() < 1e-6
+    assert "F_c_m" in b.params and b.params["b_bl"] == 2e-3

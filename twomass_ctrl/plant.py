@@ -33,7 +33,9 @@ from .paper import TABLE2
 
 __all__ = [
     "PLANT_PARAMS", "NOMINAL_PARAMS", "PLANT_SPECS", "NOMINAL_SPECS",
-    "STATES", "two_mass_accelerations", "shaft_torque", "model_coefficients",
+    "STATES", "NONLINEAR_PARAMS", "NONLINEAR_SPECS", "mass_accelerations",
+    "two_mass_accelerations", "shaft_torque", "backlash_twist",
+    "friction_torque", "model_coefficients",
     "load_perturbation", "nominal_coefficients", "motor_perturbation",
     "flatness_matrix", "plant", "linear_plant", "perturbation_block",
     "resonance_frequencies",
@@ -61,23 +63,67 @@ STATES = ["theta_l", "omega_l", "theta_m", "omega_m"]
 
 
 @jit
+def mass_accelerations(T_sp, F_l, F_m, T_m, T_L, J_m, J_l):
+    """Load and motor angular accelerations, Eq. (1)-(2), general form.
+
+    ``J_l theta_l'' = T_sp - F_l - T_L`` and ``J_m theta_m'' = T_m - T_sp -
+    F_m``, with ``T_sp`` the shaft torque and ``F_l``, ``F_m`` the friction
+    torques of load and motor. With ``T_sp = K_s (theta_m - theta_l)`` and
+    viscous friction ``F = B omega`` this is the paper's Eq. (1)-(2).
+    Returns ``(omega_l', omega_m')``.
+    """
+    return ((T_sp - F_l - T_L) / J_l,                # Eq. (2)
+            (T_m - T_sp - F_m) / J_m)                # Eq. (1)
+
+
+@jit
 def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,
                            K_s, J_m, J_l, B_m, B_l):
-    """Load and motor angular accelerations, Eq. (1)-(2).
+    """Load and motor angular accelerations of Eq. (1)-(2) (linear shaft,
+    viscous friction only).
 
     ``J_m theta_m'' = T_m - K_s (theta_m - theta_l) - B_m theta_m'`` and
     ``J_l theta_l'' = K_s (theta_m - theta_l) - B_l theta_l' - T_L``.
     Returns ``(omega_l', omega_m')``.
     """
-    twist = K_s * (theta_m - theta_l)
-    return ((twist - B_l * omega_l - T_L) / J_l,     # Eq. (2)
-            (T_m - twist - B_m * omega_m) / J_m)     # Eq. (1)
+    return mass_accelerations(K_s * (theta_m - theta_l), B_l * omega_l,
+                              B_m * omega_m, T_m, T_L, J_m, J_l)
 
 
 @jit
 def shaft_torque(theta_l, theta_m, K_s):
     """Torsional torque of the shaft, ``T_sp = K_s (theta_m - theta_l)``."""
     return K_s * (theta_m - theta_l)
+
+
+@jit
+def backlash_twist(twist, b):
+    """Effective twist of a shaft with backlash (a dead zone, Nordin and
+    Gutman's model): 0 for ``|twist| <= b``, else ``twist -+ b``; the shaft
+    torque is ``K_s`` times it. ``b = 0`` gives the twist itself."""
+    if twist > b:
+        return twist - b
+    if twist < -b:
+        return twist + b
+    return 0.0
+
+
+@jit
+def friction_torque(omega, B, F_c, F_s, w_s, w_eps):
+    """Viscous, Coulomb and Stribeck friction torque of one mass.
+
+    ``F = B omega + (F_c + (F_s - F_c) exp(-(omega/w_s)^2))
+    tanh(omega/w_eps)``: the Coulomb level ``F_c``, a breakaway level
+    ``F_s`` near rest that decays over the Stribeck speed ``w_s``, and
+    viscous friction ``B``. The sign function of stick-slip is regularised
+    by ``tanh(omega/w_eps)``: smooth, so a stiff solver (Radau) integrates
+    it, and a torque ``T`` below breakaway lets the mass creep at about
+    ``w_eps atanh(T/F_c)`` instead of holding it exactly (choose ``w_eps``
+    small against the speeds of interest; its slope ``F_s/w_eps`` sets the
+    stiffness).
+    """
+    level = F_c + (F_s - F_c) * math.exp(-(omega / w_s) ** 2)
+    return B * omega + level * math.tanh(omega / w_eps)
 
 
 @jit
@@ -202,7 +248,50 @@ _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
                        param_names=tuple(PLANT_PARAMS), feedthrough=False)
 
 
-def plant(params: Mapping | None = None, name: str = "plant") -> BlockSystem:
+@jit
+def _drive_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,
+                  F_c_l, F_s_l, w_s_l, w_eps, b_bl):
+    T_sp = K_s * backlash_twist(x[2] - x[0], b_bl)
+    dx[0] = x[1]
+    dx[2] = x[3]
+    dx[1], dx[3] = mass_accelerations(
+        T_sp, friction_torque(x[1], B_l, F_c_l, F_s_l, w_s_l, w_eps),
+        friction_torque(x[3], B_m, F_c_m, F_s_m, w_s_m, w_eps), u[0], u[1],
+        J_m, J_l)
+
+
+@jit
+def _drive_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,
+                  F_c_l, F_s_l, w_s_l, w_eps, b_bl):
+    for i in range(4):
+        y[i] = x[i]
+    y[4] = K_s * backlash_twist(x[2] - x[0], b_bl)
+
+
+#: Friction and backlash of :func:`plant` (``friction=``, ``backlash=``):
+#: Coulomb level, breakaway level and Stribeck speed of motor (``_m``) and
+#: load (``_l``), the regularisation speed, the backlash half-width.
+NONLINEAR_PARAMS = {"F_c_m": 0.0, "F_s_m": 0.0, "w_s_m": 0.1,
+                    "F_c_l": 0.0, "F_s_l": 0.0, "w_s_l": 0.1,
+                    "w_eps": 1e-3, "b_bl": 0.0}
+NONLINEAR_SPECS = {
+    "F_c_m": nonnegative("N m", "motor Coulomb friction F_c_m"),
+    "F_s_m": nonnegative("N m", "motor breakaway friction F_s_m"),
+    "w_s_m": positive("rad/s", "motor Stribeck speed w_s_m"),
+    "F_c_l": nonnegative("N m", "load Coulomb friction F_c_l"),
+    "F_s_l": nonnegative("N m", "load breakaway friction F_s_l"),
+    "w_s_l": positive("rad/s", "load Stribeck speed w_s_l"),
+    "w_eps": positive("rad/s", "friction regularisation speed w_eps"),
+    "b_bl": nonnegative("rad", "shaft backlash half-width b_bl"),
+}
+_DRIVE_KERNEL = Kernel(output=_drive_output, update=_drive_update,
+                       param_names=(*PLANT_PARAMS, *NONLINEAR_PARAMS),
+                       feedthrough=False)
+
+
+def plant(params: Mapping | None = None, name: str = "plant", *,
+          friction: Mapping | None = None,
+          backlash: float | None = None) -> BlockSystem:
     """Nonlinear two-mass plant of Eq. (1)-(3).
 
     Parameters
@@ -212,6 +301,16 @@ def plant(params: Mapping | None = None, name: str = "plant") -> BlockSystem:
         ``J_l``, ``B_m``, ``B_l``).
     name : str, optional
         System name.
+    friction : dict, optional
+        Coulomb and Stribeck friction on top of the viscous ``B_m``,
+        ``B_l`` (:func:`friction_torque`): any of ``F_c_m``, ``F_s_m``
+        (N m), ``w_s_m`` (rad/s) for the motor, the same with ``_l`` for
+        the load, and ``w_eps`` (rad/s, regularisation); see
+        :data:`NONLINEAR_PARAMS` for the defaults. ``F_s`` defaults to
+        ``F_c`` (no breakaway peak).
+    backlash : float, optional
+        Half-width ``b_bl`` (rad) of a dead zone in the shaft's twist
+        (:func:`backlash_twist`).
 
     Returns
     -------
@@ -219,6 +318,9 @@ def plant(params: Mapping | None = None, name: str = "plant") -> BlockSystem:
         Inputs ``T_m`` (motor torque, N m) and ``T_L`` (load torque, N m);
         states ``theta_l``, ``omega_l``, ``theta_m``, ``omega_m`` (rad,
         rad/s); outputs the four states and the shaft torque ``T_sp``.
+        With ``friction`` or ``backlash`` the block also has the
+        :data:`NONLINEAR_PARAMS` keys (so a sweep can vary them); without
+        them it is exactly the paper's linear plant.
 
     Notes
     -----
@@ -230,16 +332,43 @@ def plant(params: Mapping | None = None, name: str = "plant") -> BlockSystem:
         x4' = (T_m - K_s (x3 - x1) - B_m x4) / J_m
         T_sp = K_s (x3 - x1)
 
+    and with friction and backlash (:func:`mass_accelerations`)::
+
+        T_sp = K_s dz_b(x3 - x1)
+        x2' = (T_sp - F_l(x2) - T_L) / J_l
+        x4' = (T_m - T_sp - F_m(x4)) / J_m
+
     Examples
     --------
     >>> import twomass_ctrl as tm
     >>> sys = tm.plant()
     >>> sys.output_labels
     ['theta_l', 'omega_l', 'theta_m', 'omega_m', 'T_sp']
+    >>> sorted(tm.plant(backlash=0.01).params)[:3]
+    ['B_l', 'B_m', 'F_c_l']
     """
-    values = dict(PLANT_PARAMS)
-    values.update(check_params(params or {}, PLANT_SPECS, where=name))
-    return BlockSystem(_PLANT_KERNEL, params=values, param_specs=PLANT_SPECS,
+    if friction is None and backlash is None:
+        values = dict(PLANT_PARAMS)
+        values.update(check_params(params or {}, PLANT_SPECS, where=name))
+        return BlockSystem(_PLANT_KERNEL, params=values,
+                           param_specs=PLANT_SPECS, inputs=["T_m", "T_L"],
+                           outputs=STATES + ["T_sp"], states=STATES,
+                           name=name)
+    if friction is not None and not isinstance(friction, Mapping):
+        keys = ", ".join(k for k in NONLINEAR_PARAMS if k != "b_bl")
+        raise ValueError(f"friction = {friction!r} must be a dict of {keys}")
+    friction = dict(friction or {})
+    if "b_bl" in friction:
+        raise ValueError("give the backlash as backlash=, not in friction")
+    for side in ("m", "l"):
+        if f"F_c_{side}" in friction and f"F_s_{side}" not in friction:
+            friction[f"F_s_{side}"] = friction[f"F_c_{side}"]
+    extra = {**friction, **({} if backlash is None else {"b_bl": backlash})}
+    specs = {**PLANT_SPECS, **NONLINEAR_SPECS}
+    values = {**PLANT_PARAMS, **NONLINEAR_PARAMS}
+    values.update(check_params({**extra, **(params or {})}, specs,
+                               where=name))
+    return BlockSystem(_DRIVE_KERNEL, params=values, param_specs=specs,
                        inputs=["T_m", "T_L"], outputs=STATES + ["T_sp"],
                        states=STATES, name=name)
 
