@@ -1,4 +1,10 @@
-"""Compare the SMC with the PID and RRC baselines and write the report.
+"""
+Compare the controllers and write the report
+============================================
+
+Compare the SMC with the PID and RRC baselines and write the report.
+
+::
 
     python examples/compare_controllers.py [out_dir]
 """

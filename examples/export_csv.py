@@ -1,4 +1,10 @@
-"""Export a run as CSV, from Python (the CLI's `simulate --csv` does the same).
+"""
+Export a run as CSV
+===================
+
+Export a run as CSV, from Python (the CLI's ``simulate --csv`` does the same).
+
+::
 
     python examples/export_csv.py [scenario] [out.csv]
 """

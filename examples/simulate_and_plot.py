@@ -1,4 +1,10 @@
-"""Simulate one paper scenario with the SMC and plot it.
+"""
+Simulate and plot one scenario
+==============================
+
+Simulate one paper scenario with the SMC and plot it.
+
+::
 
     python examples/simulate_and_plot.py [scenario] [out.png]
 """

@@ -1,6 +1,12 @@
-"""A robustness sweep: SMC against RRC over the default space, resumable.
+"""
+A resumable robustness sweep
+============================
 
-    python examples/sweep_robustness.py [n] [store]
+A robustness sweep: SMC against RRC over the default space, resumable.
+
+::
+
+    python examples/sweep_robustness.py [n] [store] [figure.png]
 
 K_s over [21, 39], J_l +-30 %, B_m and B_l x0.5-x2, load amplitude 0-2 N m
 (``tm.sweeps.default_space()``), Latin hypercube, metrics only; run it
@@ -15,7 +21,7 @@ import twomass_ctrl as tm
 from twomass_ctrl import sweeps as sw
 
 
-def main(n=60, store="sweep_store"):
+def main(n=60, store="sweep_store", png="sweep_robustness.png"):
     res = tm.sweep({"smc": tm.smc_loop(), "rrc": tm.rrc_loop()}, "ks22",
                    sw.default_space(), int(n), seed=0, store=store,
                    resume=True, metrics=["max|e_l| t>=2s", "peak|T_m|"])
@@ -29,7 +35,7 @@ def main(n=60, store="sweep_store"):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
     res.plot_cdf("max|e_l| t>=2s", ax=axes[0])
     res.plot_worst("max|e_l| t>=2s", controller="rrc", ax=axes[1])
-    fig.savefig("sweep_robustness.png", dpi=90)
+    fig.savefig(png, dpi=90)
     return res
 
 

@@ -1,4 +1,10 @@
-"""Sweep the true shaft stiffness over [21, 39] and print the worst case.
+"""
+Sweep the shaft stiffness
+=========================
+
+Sweep the true shaft stiffness over [21, 39] and print the worst case.
+
+::
 
     python examples/sweep_stiffness.py [n_values]
 """

@@ -202,7 +202,7 @@ class Kernel:
     A kernel function has the signature ``f(t, x, u, out, *params)``: time,
     state, input and output arrays, then one argument per parameter, each
     *named*. It writes its result into ``out``: the outputs for
-    :attr:`output`, dx/dt for :attr:`update`. Both functions take the same
+    ``output``, dx/dt for ``update``. Both functions take the same
     parameter arguments. Nothing reads a parameter by position: the engine
     and the python-control adapter pass every argument by its name, from
     :meth:`arguments`.
@@ -218,7 +218,7 @@ class Kernel:
         Keys of python-control's params dict that the block reads.
     derive : callable, optional
         ``derive(values) -> dict``: the kernel arguments computed from the
-        params (``values`` maps each of :attr:`param_names` to its value).
+        params (``values`` maps each of ``param_names`` to its value).
         This is where parameter-only arithmetic lives (e.g. the nominal
         model's coefficients ``a1n = -K_s_n/J_l_n``), done once per run
         instead of at every evaluation. Default: each argument is the
@@ -393,7 +393,7 @@ def _rebuild_kernel(output, update, param_names, derive, constants,
 
 
 class BlockSystem(ct.NonlinearIOSystem):
-    """A ``NonlinearIOSystem`` backed by a :class:`Kernel`.
+    """A ``NonlinearIOSystem`` backed by a :class:`twomass_ctrl.Kernel`.
 
     Parameters
     ----------

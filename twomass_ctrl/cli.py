@@ -38,7 +38,7 @@ def write_csv(path, resp):
     Parameters
     ----------
     path : str or Path
-        Destination (see :func:`twomass_ctrl._files.atomic_write`: an
+        Destination (see ``twomass_ctrl._files.atomic_write``: an
         existing file is replaced only by a complete one and keeps its
         mode; a symlink's target is written; a FIFO or device is refused).
     resp : control.TimeResponseData

@@ -2,10 +2,11 @@
 
 A loop built here has the reference signals and the load torque as external
 inputs, so it can be driven by any signals through
-``control.input_output_response``. :func:`twomass_ctrl.close_loop` attaches
-source blocks (a scenario's reference and load torque) to those inputs and
-returns a single-level interconnect, so python-control evaluates the sources
-exactly at every solver time instead of interpolating sampled inputs.
+``control.input_output_response``.
+:func:`twomass_ctrl.engine.structure.close_loop` attaches source blocks (a
+scenario's reference and load torque) to those inputs and returns a
+single-level interconnect, so python-control evaluates the sources exactly
+at every solver time instead of interpolating sampled inputs.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
 #: ``'tuned'``: found by the worst-case search of :mod:`twomass_ctrl.tuning`
 #: with a 100 N m motor torque limit, reproduced by
 #: ``twomass-ctrl tune --budget 150 --seed 2 --T-max 100`` (seeds 1 and 3
-#: stall at 0.310 s and ~0.31 s). Worst settling time of |e_l| <= 2e-4 rad
+#: stall at 0.310 s and ~0.31 s). Worst settling time of ``|e_l| <= 2e-4`` rad
 #: over K_s = 21, 24, ..., 39 on the paper's sine and load torque: 0.267 s
 #: (2 s horizon; the same on 5 s). It keeps the limit: an SMC tuned this
 #: hard without one needs kN m at start-up. Tuned for the sine: on the

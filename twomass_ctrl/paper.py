@@ -41,13 +41,14 @@ K_S_NOMINAL = TABLE2["K_s"]
 LOAD_TORQUE_AMPLITUDE = 0.35
 LOAD_TORQUE_FREQUENCY = 1.0
 
-#: Table 4's bound on ``|d| = |T_L|/J_l`` (it matches |T_L| <= 0.5 N m, not
+#: Table 4's bound on ``|d| = |T_L|/J_l`` (it matches ``|T_L| <= 0.5`` N m, not
 #: the 0.35 N m of the simulations; the notes keep it as a parameter).
 DISTURBANCE_BOUND = 3.03
 
 #: Fig. 10's claim: the load follows the reference within
 #: :data:`TRACKING_CLAIM_TIME` and stays within this band after (rad).
 TRACKING_BAND = 2e-4
+#: The time of Fig. 10's claim (s).
 TRACKING_CLAIM_TIME = 0.3
 #: Fig. 4's claim: s_m reaches zero in under this time (s).
 S_M_CLAIM_TIME = 0.06

@@ -1,4 +1,4 @@
-"""Baseline-vs-SMC comparison: one call (:func:`compare`), one HTML report.
+"""Baseline-vs-SMC comparison: one call, one HTML report.
 
 :func:`compare` runs every controller on every scenario and over a K_s grid
 (robustness), measures :data:`~twomass_ctrl.metrics.METRICS`, and returns a
@@ -65,7 +65,7 @@ class Comparison:
     robustness : dict
         ``controller -> [(K_s, value or None, diverged_at or None)]``.
     sweep : SweepResult or None
-        The robustness sweep (:func:`twomass_ctrl.sweep` over
+        The robustness sweep (:func:`twomass_ctrl.sweeps.sweep` over
         :func:`~twomass_ctrl.sweeps.default_space`), if one was run.
     settings : dict
         Everything needed to reproduce the runs.
@@ -265,7 +265,7 @@ class Comparison:
         """Write ``report.html``, ``metrics.csv``, ``metrics.json`` in ``out``.
 
         The folder is built beside ``out`` and switched in as a whole
-        (:func:`twomass_ctrl._files.output_folder`), so an existing report
+        (``twomass_ctrl._files.output_folder``), so an existing report
         is replaced whole or left as it was; a folder that holds files other
         than a report's is refused (``ValueError``).
         """
@@ -431,7 +431,7 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
     Parameters
     ----------
     controllers : sequence of str, optional
-        Names from :data:`CONTROLLERS`.
+        Names from :data:`twomass_ctrl.controllers.CONTROLLERS`.
     scenarios : sequence of str, optional
         Scenario names (default the paper's four).
     robust_K_s : sequence of float, optional

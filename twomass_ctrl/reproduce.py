@@ -306,10 +306,10 @@ def claims_markdown(rows):
 
 CLAIM_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
 
-# The bare sign makes the right-hand side discontinuous: Radau's Newton
-# iteration stalls on it, while an explicit RK45 steps through the chattering
-# (0.6 s of wall time for 0.2 s simulated). Both smoothings of the torque
-# comparison use these same settings, so the comparison is like for like.
+#: The bare sign makes the right-hand side discontinuous: Radau's Newton
+#: iteration stalls on it, while an explicit RK45 steps through the chattering
+#: (0.6 s of wall time for 0.2 s simulated). Both smoothings of the torque
+#: comparison use these same settings, so the comparison is like for like.
 TORQUE_SOLVER = {"method": "RK45", "rtol": 1e-5, "atol": 1e-6,
                  "max_steps": 2_000_000}
 

@@ -27,6 +27,8 @@ from .paper import LOAD_TORQUE_AMPLITUDE, LOAD_TORQUE_FREQUENCY
 __all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",
            "sine_load_torque", "smoothstep"]
 
+#: Outputs of every reference block: the angle and its first four
+#: derivatives.
 REFERENCE_OUTPUTS = ["theta_ref", "theta_ref_dot", "theta_ref_ddot",
                      "theta_ref_d3", "theta_ref_d4"]
 

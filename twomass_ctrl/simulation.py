@@ -39,7 +39,7 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
         Initial state (by state name, or a full 1-D vector); default the
         scenario's (at rest).
     rtol, atol : float, optional
-        Solver tolerances (see :data:`~twomass_ctrl.engine.DEFAULT_RTOL`).
+        Solver tolerances (see :data:`~twomass_ctrl.engine.simulate.DEFAULT_RTOL`).
     method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
         Integration method, the same algorithm on both engines (scipy's and
         CyRK's implementations).
@@ -93,7 +93,8 @@ def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
     errors : {'raise', 'return'}, optional
         On a bad parameter set or a failed run, raise (naming the index
         ``params_list[i]``), or put the exception (``ValueError`` or
-        :class:`~twomass_ctrl.SimulationError`) in its place in the result.
+        :class:`~twomass_ctrl.engine.simulate.SimulationError`) in its
+        place in the result.
     max_steps : int, optional
         Step limit per segment (see :func:`simulate`).
 

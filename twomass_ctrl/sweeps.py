@@ -1,6 +1,6 @@
 """Monte Carlo and grid sweeps: many runs, metrics only, resumable.
 
-:func:`sweep` draws parameter sets from a :data:`space` of named
+:func:`sweep` draws parameter sets from a ``space`` of named
 distributions, runs every controller on each (compiled engine), keeps only
 the chosen metrics of each run (a row of well under 1 KB; the response is
 dropped at once) and streams the rows into a store on disk as chunks
@@ -658,7 +658,7 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
     progress : bool, optional
         A tqdm bar with runs/s and ETA.
     rtol, atol, method, max_steps
-        Solver settings (defaults of :func:`twomass_ctrl.simulate`, and a
+        Solver settings (defaults of :func:`twomass_ctrl.simulation.simulate`, and a
         step limit so a runaway candidate fails instead of stalling).
 
     Returns

@@ -2,14 +2,15 @@
 
 One job a module:
 
-* :mod:`.structure`: :class:`LoopStructure`, python-control's connection
-  maps decoded once; :func:`close_loop`;
+* :mod:`.structure`: :class:`~.structure.LoopStructure`, python-control's
+  connection maps decoded once; :func:`~.structure.close_loop`;
 * :mod:`.lti`: the kernel of an LTI block;
 * :mod:`.codegen`: the generated module's template and lines;
 * :mod:`.cache`: the disk cache and what may be trusted in it;
 * :mod:`.solvers`: CyRK's C API with named arguments;
-* :mod:`.flat`: :class:`FlatSystem` and :func:`flatten`;
-* :mod:`.simulate`: :func:`run` and :func:`run_batch` on both engines.
+* :mod:`.flat`: :class:`~.flat.FlatSystem` and :func:`~.flat.flatten`;
+* :mod:`.simulate`: :func:`~.simulate.run` and :func:`~.simulate.run_batch`
+  on both engines.
 
 Nothing here imports the plant, the controllers or the scenarios: the
 domain comes in through the arguments.

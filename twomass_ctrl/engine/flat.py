@@ -105,7 +105,7 @@ class FlatSystem(ct.NonlinearIOSystem):
     def pack(self, params) -> np.ndarray:
         """The flat parameter vector of the generated code.
 
-        Each block's arguments by name (:meth:`Kernel.pack`), including the
+        Each block's arguments by name (:meth:`twomass_ctrl.Kernel.pack`), including the
         parameter-only arithmetic of its ``derive`` step, once per params
         dict.
         """
@@ -124,7 +124,7 @@ def flatten(loop, name=None) -> FlatSystem:
     Parameters
     ----------
     loop : control.InputOutputSystem
-        An (optionally nested) interconnect of :class:`BlockSystem` blocks
+        An (optionally nested) interconnect of :class:`twomass_ctrl.BlockSystem` blocks
         and continuous-time python-control LTI systems (``ss``, ``tf``,
         summing junctions, static gains).
     name : str, optional
@@ -145,7 +145,7 @@ def flatten(loop, name=None) -> FlatSystem:
     Notes
     -----
     The generated module is written to
-    :func:`~twomass_ctrl.engine.cache_dir` under a name that hashes the
+    ``twomass_ctrl.engine.cache_dir()`` under a name that hashes the
     loop's structure and the kernels' sources; numba caches its machine
     code beside it, so a second process does not compile again.
     """

@@ -56,6 +56,7 @@ __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
 #: N m, in 2,800 steps). The implicit Radau IIA (order 5) of both scipy and
 #: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
 DEFAULT_METHOD = "Radau"
+#: Default tolerances of both engines (with :data:`DEFAULT_METHOD`).
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-8
 #: A state beyond this magnitude counts as diverged.
@@ -477,7 +478,7 @@ def run(loop, scenario, *, engine="auto", params=None, x0=None,
         max_steps=None):
     """Run a loop on a scenario object (see the module notes).
 
-    The arguments are those of :func:`twomass_ctrl.simulate`, which also
+    The arguments are those of :func:`twomass_ctrl.simulation.simulate`, which also
     accepts a scenario's name.
     """
     check_solver(rtol, atol, method, max_steps)
@@ -490,7 +491,7 @@ def run_batch(loop, scenario, params_list, *, workers=None,
               errors="raise", max_steps=None):
     """Many parameter sets of one loop on the compiled engine, on threads.
 
-    The arguments are those of :func:`twomass_ctrl.simulate_batch`.
+    The arguments are those of :func:`twomass_ctrl.simulation.simulate_batch`.
     """
     check_solver(rtol, atol, method, max_steps)
     if errors not in ("raise", "return"):

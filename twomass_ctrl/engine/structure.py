@@ -8,7 +8,7 @@ becomes a linear combination of leaf outputs ``Y`` and loop inputs ``u``::
     U = MY @ Y + MU @ u          (leaf inputs)
     y = NY @ Y + NU @ u          (loop outputs)
 
-Code generation (:mod:`.codegen`), :func:`twomass_ctrl.loops.close_loop` and
+Code generation (:mod:`.codegen`), :func:`close_loop` and
 the parameter lookup all use it, so the maps are decoded in one way only.
 """
 
