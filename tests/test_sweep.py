@@ -126,7 +126,7 @@ def test_resume_after_a_killed_process_gives_the_uninterrupted_table(
     script.write_text(textwrap.dedent(f"""
         import twomass_ctrl as tm
         from twomass_ctrl import sweeps as sw
-        sw.sweep(tm.smc_loop(), tm.scenario("ks22", t_final=0.3),
+        sw.sweep(tm.smc_loop(), tm.scenario("ks22", t_final=1.0),
                  {{"K_s": sw.Uniform(21.0, 39.0)}}, {n},
                  store={str(tmp_path / 'store')!r}, progress=False,
                  sampler="lhs", seed=5, metrics=["IAE"], chunk_size=20,
@@ -135,17 +135,17 @@ def test_resume_after_a_killed_process_gives_the_uninterrupted_table(
     proc = subprocess.Popen([sys.executable, str(script)])
     store = tmp_path / "store"
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(store.glob(
-            "part-*.parquet"))) < 2:
-        time.sleep(0.05)
+    # a chunk of 20 one-second runs takes ~0.1 s: kill right after the first
+    while time.time() < deadline and not list(store.glob("part-*.parquet")):
+        time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     parts = len(list(store.glob("part-*.parquet")))
-    assert 2 <= parts < n // 20, "killed too late to test a resume"
-    resumed = sw.sweep(paper_loop, tm.scenario("ks22", t_final=0.3), space,
-                       n, store=store, resume=True, progress=False, **kw)
-    whole = sw.sweep(paper_loop, tm.scenario("ks22", t_final=0.3), space, n,
-                     progress=False, **kw)
+    assert 1 <= parts < n // 20, "killed too late to test a resume"
+    sc = tm.scenario("ks22", t_final=1.0)
+    resumed = sw.sweep(paper_loop, sc, space, n, store=store, resume=True,
+                       progress=False, **kw)
+    whole = sw.sweep(paper_loop, sc, space, n, progress=False, **kw)
     _same(resumed, whole)
     assert len(resumed.rows) == n
     assert len({r["run"] for r in resumed.rows}) == n       # no duplicate
