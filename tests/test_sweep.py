@@ -179,8 +179,11 @@ def test_ctrl_c_keeps_what_finished_and_says_how_to_resume(tmp_path,
     with pytest.raises(KeyboardInterrupt, match="resume=True"):
         sw.sweep(paper_loop, SHORT, SPACE, 12, metrics=[interrupting],
                  store=store, chunk_size=3, workers=1, progress=False)
-    kept = sw._Store(store, None).read()
-    assert len(kept) == 6                  # the two chunks that finished
+    kept = sorted(r["run"] for r in sw._Store(store, None).read())
+    # the chunks that finished are stored (the two before the interrupted
+    # one, and the next if the worker finished it meanwhile); the
+    # interrupted chunk's runs are not
+    assert kept[:6] == list(range(6)) and not {6, 7, 8} & set(kept)
 
     def probe(resp):
         return 0.0

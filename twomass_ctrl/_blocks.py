@@ -103,12 +103,18 @@ def finite(unit: str, doc: str) -> ParamSpec:
     return ParamSpec(-math.inf, math.inf, True, True, unit, doc)
 
 
+def is_number(value) -> bool:
+    """Whether ``value`` is a real number: ints, floats and numpy's, not
+    a bool (an int to Python) and not a string that would convert."""
+    return isinstance(value, numbers.Real) and \
+        not isinstance(value, (bool, np.bool_))
+
+
 def check_value(name: str, value, spec: ParamSpec) -> float:
     """Return ``value`` as float or raise ``ValueError`` naming ``name``."""
     # bool is an int to Python and '22' converts with float(): both are
     # refused, a number is a number
-    if isinstance(value, (bool, np.bool_)) or \
-            not isinstance(value, numbers.Real):
+    if not is_number(value):
         raise ValueError(
             f"parameter {name!r} = {value!r} is not a number; "
             f"{spec.describe()}")

@@ -31,13 +31,12 @@ larger than with ideal steps.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
-from ._blocks import check_params
+from ._blocks import check_params, is_number
 from .plant import PLANT_SPECS
 from .signals import sine_load_torque, sine_reference, staircase_reference
 
@@ -89,8 +88,7 @@ class Scenario:
     def __post_init__(self):
         for key in ("t_final", "dt"):
             v = getattr(self, key)
-            if isinstance(v, (bool, np.bool_)) or not (
-                    isinstance(v, numbers.Real) and math.isfinite(v)
+            if not (is_number(v) and math.isfinite(v)
                     and v > 0):
                 raise ValueError(f"scenario {self.name!r}: {key} = {v!r} "
                                  "must be a finite number > 0 s")

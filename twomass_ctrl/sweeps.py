@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._blocks import is_number
 from .engine import SimulationError
 from .metrics import METRICS
 
@@ -63,8 +64,7 @@ DEFAULT_METRICS = ("IAE", "RMS e_l", "peak|T_m|", "RMS T_sp")
 
 
 def _finite(name, v):
-    if isinstance(v, (bool, np.bool_)) or not isinstance(
-            v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+    if not (is_number(v) and math.isfinite(v)):
         raise ValueError(f"{name} = {v!r} must be a finite number")
     return float(v)
 

@@ -20,7 +20,6 @@ step limit, and report a failure as :class:`SimulationError`, never as NaN.
 from __future__ import annotations
 
 import math
-import numbers
 import os
 import threading
 import warnings
@@ -30,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 import control as ct
 import numpy as np
 
-from .._blocks import BlockSystem, check_params, jit
+from .._blocks import BlockSystem, check_params, is_number, jit
 from .flat import FlatSystem, flatten, not_compilable
 from .solvers import METHODS, solve
 from .structure import (
@@ -75,14 +74,10 @@ class SimulationError(RuntimeError):
 
 
 # ----------------------------------------------------------------- checks
-def _is_number(v) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-
-
 def check_solver(rtol, atol, method, max_steps) -> None:
     """Refuse bad solver settings with a ``ValueError`` naming them."""
     for key, v in (("rtol", rtol), ("atol", atol)):
-        if not (_is_number(v) and math.isfinite(v) and 0 < v < 1):
+        if not (is_number(v) and math.isfinite(v) and 0 < v < 1):
             raise ValueError(f"{key} = {v!r} must lie in (0, 1)")
     if method not in METHODS:
         raise ValueError(f"method={method!r}; choose one of "
@@ -104,7 +99,7 @@ def _initial_state(system, x0):
                 raise ValueError(f"initial state {key!r} is not a state of "
                                  f"{system.name!r}; states: "
                                  f"{', '.join(system.state_labels)}")
-            if not _is_number(value):
+            if not is_number(value):
                 raise ValueError(f"initial state {key!r} = {value!r} is not "
                                  "a number")
             x[system.state_labels.index(key)] = value
