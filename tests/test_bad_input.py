@@ -20,8 +20,8 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl import metrics
-from twomass_ctrl._files import atomic_write, output_folder
 from twomass_ctrl.cli import main
+from twomass_ctrl.files import atomic_write, output_folder
 
 SHORT = tm.scenario("ks22", t_final=0.05)
 

@@ -159,6 +159,8 @@ def test_a_store_of_another_sweep_is_refused_and_kept(tmp_path, paper_loop):
                        r"\(differs in seed\)"):
         sw.sweep(paper_loop, SHORT, SPACE, 4, seed=9, store=store,
                  progress=False)
+    with pytest.raises(ValueError, match="is not a sweep store"):
+        sw.read_store(tmp_path)
     with pytest.raises(ValueError, match="already holds runs"):
         sw.sweep(paper_loop, SHORT, SPACE, 4, store=store, progress=False)
     assert sorted((p.name, p.read_bytes()) for p in store.iterdir()) == \
@@ -179,7 +181,7 @@ def test_ctrl_c_keeps_what_finished_and_says_how_to_resume(tmp_path,
     with pytest.raises(KeyboardInterrupt, match="resume=True"):
         sw.sweep(paper_loop, SHORT, SPACE, 12, metrics=[interrupting],
                  store=store, chunk_size=3, workers=1, progress=False)
-    kept = sorted(r["run"] for r in sw._Store(store, None).read())
+    kept = sorted(r["run"] for r in sw.read_store(store))
     # the chunks that finished are stored (the two before the interrupted
     # one, and the next if the worker finished it meanwhile); the
     # interrupted chunk's runs are not

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._files import atomic_write, check_file_target, check_output_folder
+from .files import atomic_write, check_file_target, check_output_folder
 
 __all__ = ["main", "write_csv"]
 
@@ -38,7 +38,7 @@ def write_csv(path, resp):
     Parameters
     ----------
     path : str or Path
-        Destination (see ``twomass_ctrl._files.atomic_write``: an
+        Destination (see :func:`twomass_ctrl.files.atomic_write`: an
         existing file is replaced only by a complete one and keeps its
         mode; a symlink's target is written; a FIFO or device is refused).
     resp : control.TimeResponseData

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._files import output_folder
 from .controllers import CONTROLLERS, build_loop
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
+from .files import output_folder
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import scenario, scenario_names
@@ -265,7 +265,7 @@ class Comparison:
         """Write ``report.html``, ``metrics.csv``, ``metrics.json`` in ``out``.
 
         The folder is built beside ``out`` and switched in as a whole
-        (``twomass_ctrl._files.output_folder``), so an existing report
+        (:func:`twomass_ctrl.files.output_folder`), so an existing report
         is replaced whole or left as it was; a folder that holds files other
         than a report's is refused (``ValueError``).
         """

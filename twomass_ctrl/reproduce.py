@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._files import output_folder
+from .files import output_folder
 from .loops import GAIN_PRESETS, smc_loop
 from .metrics import (
     SETTLE_DWELL,

@@ -53,7 +53,7 @@ from .metrics import METRICS
 
 __all__ = ["Uniform", "LogUniform", "Normal", "Choice", "Grid", "SAMPLERS",
            "samples", "sweep", "SweepResult", "parse_distribution",
-           "default_space"]
+           "default_space", "read_store"]
 
 #: Samplers by name: a full factorial over Grid/Choice dimensions, seeded
 #: Latin hypercube and scrambled Sobol (scipy.stats.qmc), plain random.
@@ -423,7 +423,7 @@ class _Store:
                                  "files and no sweep.json; give an empty or "
                                  "new folder")
             self.path.mkdir(parents=True, exist_ok=True)
-            from ._files import atomic_write
+            from .files import atomic_write
             atomic_write(meta, json.dumps(self.definition, indent=1),
                          "sweep store")
 
@@ -449,6 +449,15 @@ class _Store:
         tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
         pq.write_table(table, tmp)
         os.replace(tmp, final)
+
+
+def read_store(path) -> list:
+    """The rows a sweep store holds (for analysis without running again:
+    ``SweepResult(read_store(path), ...)`` or ``pandas.DataFrame``)."""
+    path = Path(path)
+    if not (path / "sweep.json").is_file():
+        raise ValueError(f"{path} is not a sweep store (no sweep.json)")
+    return _Store(path, None).read()
 
 
 # ------------------------------------------------------------------- result

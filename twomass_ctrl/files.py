@@ -1,7 +1,8 @@
 """Files written whole or not at all, and folders switched as a whole.
 
-The one home of "write a file atomically" for the CLI, the report and the
-reproduction. The rules:
+The one home of "write a file atomically" for the CLI, the report, the
+reproduction and the sweep store; usable for a user's own outputs too.
+The rules:
 
 * a file is written to a temporary file beside it, flushed to disk and
   renamed over the target, so a reader sees the old file or the new one,
