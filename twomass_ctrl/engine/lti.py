@@ -12,7 +12,7 @@ import numpy as np
 from .._blocks import Kernel, jit
 from .structure import EngineError
 
-__all__ = ["lti_kernel"]
+__all__ = ["lti_kernel", "feedthrough_inputs"]
 
 
 @jit
@@ -38,6 +38,13 @@ def _lti_update(t, x, u, dx, A, B, C, D):
     _affine(A, x.size, x, B, u, dx)
 
 
+def feedthrough_inputs(ss) -> tuple:
+    """Indices of the inputs that reach an LTI block's outputs directly
+    (the nonzero columns of D)."""
+    return tuple(int(i) for i in np.nonzero(np.any(
+        np.asarray(ss.D, dtype=float) != 0, axis=0))[0])
+
+
 def lti_kernel(ss) -> Kernel:
     """Kernel of a continuous-time ``control.StateSpace`` block.
 
@@ -55,5 +62,4 @@ def lti_kernel(ss) -> Kernel:
                   update=_lti_update if ss.nstates else None,
                   constants={"A": A.ravel(), "B": B.ravel(), "C": C.ravel(),
                              "D": D.ravel()},
-                  feedthrough=tuple(int(i) for i in
-                                    np.nonzero(np.any(D != 0, axis=0))[0]))
+                  feedthrough=feedthrough_inputs(ss))

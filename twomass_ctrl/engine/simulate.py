@@ -31,6 +31,7 @@ import numpy as np
 
 from .._blocks import BlockSystem, check_params, is_number, jit
 from .flat import FlatSystem, flatten, not_compilable
+from .lti import feedthrough_inputs
 from .solvers import METHODS, solve
 from .structure import (
     EngineError,
@@ -302,8 +303,7 @@ def _direct_inputs(leaf) -> tuple:
     if isinstance(leaf, BlockSystem):
         return leaf.kernel.direct_inputs(leaf.ninputs)
     if isinstance(leaf, ct.StateSpace):
-        return tuple(int(i) for i in np.nonzero(np.any(
-            np.asarray(leaf.D) != 0, axis=0))[0])
+        return feedthrough_inputs(leaf)
     return _probe_feedthrough(leaf)
 
 
