@@ -169,10 +169,6 @@ def check_params(params: Mapping, specs: Mapping[str, ParamSpec],
     return out
 
 
-#: The fixed leading arguments of every kernel function.
-KERNEL_HEAD = ("t", "x", "u", "out")
-
-
 def _arg_names(fn) -> tuple:
     """Names of a kernel function's parameter arguments (after the head)."""
     py = getattr(fn, "py_func", fn)

@@ -31,7 +31,8 @@ import warnings
 from pathlib import Path
 
 __all__ = ["CacheWarning", "cache_dir", "trusted", "private_dir",
-           "write_private", "jit_closure", "refresh_kernel_caches"]
+           "write_private", "jit_closure", "source_text",
+           "refresh_kernel_caches"]
 
 
 class CacheWarning(UserWarning):
@@ -127,7 +128,9 @@ def jit_closure(fn) -> list:
     return out
 
 
-def _source(py) -> str:
+def source_text(py) -> str:
+    """A function's source, or its code object's bytes where it has none
+    (a cache key either way)."""
     try:
         return inspect.getsource(py)
     except (OSError, TypeError):
@@ -184,7 +187,7 @@ def refresh_kernel_caches(functions) -> None:
         if len(closure) < 2:
             continue                 # no helper whose change numba misses
         digest = hashlib.sha256("\0".join(
-            _source(d.py_func) for d in closure).encode()).hexdigest()
+            source_text(d.py_func) for d in closure).encode()).hexdigest()
         impl = getattr(getattr(fn, "_cache", None), "_cache_file", None)
         index = getattr(impl, "_index_path", None)
         if index is None:

@@ -334,8 +334,7 @@ def _run_chunk(payload, token, items, trace_signals=()):
                "status": "ok", "fail_time": math.nan, "message": ""}
         runner = runners[controller]
         try:
-            checked = runner.params(scenario, params)
-            resp = runner(scenario, checked, None, solver["rtol"],
+            resp = runner(scenario, params, None, solver["rtol"],
                           solver["atol"], solver["method"],
                           solver["max_steps"])
         except ValueError as err:

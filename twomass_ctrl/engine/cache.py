@@ -31,6 +31,7 @@ from .._cachedir import (
     cache_dir,
     jit_closure,
     private_dir,
+    source_text,
     trusted,
     write_private,
 )
@@ -73,15 +74,10 @@ def kernel_sources(functions) -> list:
             try:
                 f = Path(inspect.getsourcefile(py)).resolve()
             except TypeError:               # no source file at all
-                out.append(repr((py.__code__.co_code, py.__code__.co_consts)))
+                out.append(source_text(py))
                 continue
-            if pkg in f.parents:
-                continue
-            try:
-                out.append(inspect.getsource(py))
-            except OSError:
-                out.append(repr((py.__code__.co_code,
-                                 py.__code__.co_consts)))
+            if pkg not in f.parents:
+                out.append(source_text(py))
     return out
 
 

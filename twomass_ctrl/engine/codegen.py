@@ -20,8 +20,6 @@ import re
 import string
 from dataclasses import dataclass
 
-import numpy as np
-
 from .structure import EngineError, LoopStructure
 
 __all__ = ["TEMPLATE", "KernelRef", "check_identifier", "generate"]
@@ -287,7 +285,7 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
                    + _comment(", ".join(skipped)))
 
     out_rows = range(s.NY.shape[0])
-    need_out = _needed_for_outputs(s, direct)
+    need_out = s.needed_for_outputs(direct)
     outs = evaluate(need_out)
     for r in out_rows:
         terms = s.output_terms(r)
@@ -306,18 +304,3 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
         imports="\n".join(import_lines), sizes=sizes,
         nu_alloc=max(1, s.MU.shape[1]),
         rhs_body="\n".join(rhs), outputs_body="\n".join(outs))
-
-
-def _needed_for_outputs(s: LoopStructure, direct) -> set:
-    """Leaves whose outputs the loop's outputs read, with their feedthrough
-    sources."""
-    need = set()
-    todo = [s.locate("output", int(j))[0]
-            for j in np.nonzero(np.any(s.NY != 0, axis=0))[0]]
-    while todo:
-        b = todo.pop()
-        if b in need:
-            continue
-        need.add(b)
-        todo.extend(s.producers([s.u_off[b] + i for i in direct[b]]))
-    return need

@@ -197,10 +197,23 @@ class LoopStructure:
     def needed_for(self, leaves_with_update, direct_inputs) -> set:
         """Leaves whose outputs a derivative needs, directly or through
         feedthrough blocks (the right-hand side evaluates only these)."""
-        need, todo = set(), []
-        for a in leaves_with_update:
-            rows = range(self.u_off[a], self.u_off[a + 1])
-            todo.extend(self.producers(rows))
+        return self._closure(
+            self.producers(r for a in leaves_with_update
+                           for r in range(self.u_off[a], self.u_off[a + 1])),
+            direct_inputs)
+
+    def needed_for_outputs(self, direct_inputs) -> set:
+        """Leaves whose outputs the loop's outputs read, with the
+        feedthrough blocks they depend on."""
+        return self._closure(
+            {self.locate("output", int(j))[0]
+             for j in np.nonzero(np.any(self.NY != 0, axis=0))[0]},
+            direct_inputs)
+
+    def _closure(self, seeds, direct_inputs) -> set:
+        """``seeds`` and every leaf whose output they read through their
+        direct (feedthrough) inputs, transitively."""
+        need, todo = set(), list(seeds)
         while todo:
             b = todo.pop()
             if b in need:
