@@ -40,6 +40,7 @@ from .plant import (
 from .report import compare
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
+from .sampling import SampledSystem, sampled
 from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
 from .sweeps import SweepResult, sweep
@@ -59,5 +60,5 @@ __all__ = [
     "controllers", "metrics", "paper", "report", "reproduce", "sweeps",
     "tuning",
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
-    "sweep", "SweepResult",
+    "sweep", "SweepResult", "SampledSystem", "sampled",
 ]

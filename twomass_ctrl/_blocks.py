@@ -409,10 +409,15 @@ class BlockSystem(ct.NonlinearIOSystem):
         Signal names, python-control conventions.
     name : str
         System name.
+    discrete : callable, optional
+        ``discrete(Ts) -> (Kernel, description)``: the block's own discrete
+        update for :func:`twomass_ctrl.sampling` (a kernel whose ``update``
+        is the step map ``x_{k+1}``); without it a sampled block is stepped
+        by explicit Euler.
     """
 
     def __init__(self, kernel: Kernel, *, params, param_specs, inputs,
-                 outputs, states=(), name=None):
+                 outputs, states=(), name=None, discrete=None):
         if not isinstance(kernel, Kernel):
             raise ValueError(f"kernel = {kernel!r} must be a "
                              "twomass_ctrl.Kernel")
@@ -420,6 +425,7 @@ class BlockSystem(ct.NonlinearIOSystem):
         if missing:
             raise ValueError(f"no range given for {sorted(missing)}")
         self.kernel = kernel
+        self.discrete = discrete
         self.param_specs = dict(param_specs)
         params = check_params(params, self.param_specs, where=name or "")
         out_k, upd_k = kernel.output, kernel.update

@@ -20,9 +20,11 @@ import re
 import string
 from dataclasses import dataclass
 
+from ..sampling import SampledSystem
 from .structure import EngineError, LoopStructure
 
-__all__ = ["TEMPLATE", "KernelRef", "check_identifier", "generate"]
+__all__ = ["TEMPLATE", "SAMPLE_TEMPLATE", "KernelRef", "check_identifier",
+           "generate"]
 
 #: The fixed part of every generated module; ``$names`` are filled in.
 TEMPLATE = string.Template('''\
@@ -83,6 +85,8 @@ def outputs_grid(T, X, p):
     return out
 
 
+$sample_code
+
 _SIG = types.void(types.CPointer(types.float64), types.float64,
                   types.CPointer(types.float64),
                   types.CPointer(types.float64))
@@ -97,6 +101,35 @@ def rhs_c(dy, t, y, args):
     u = carray(stack_empty($nu_alloc), (NU_EXT,))
     u[:] = 0.0
     rhs_into(t, carray(y, (NX,)), u, carray(args, (NP,)), carray(dy, (NX,)))
+''')
+
+#: The sampled-data part of a generated module (loops with
+#: :class:`~twomass_ctrl.sampling.SampledSystem` blocks).
+SAMPLE_TEMPLATE = string.Template('''
+NS, NYK, NXK = $ssizes
+
+
+@jit
+def sample_into(t, x, p, due):
+    """The samples due at t (due[j] for sampled block j): every output the
+    samples read, in signal order, then each due block's step."""
+    Y = carray(stack_empty(NY_LEAF), (NY_LEAF,))
+    U = carray(stack_empty(NU_LEAF), (NU_LEAF,))
+    YK = carray(stack_empty(NYK), (NYK,))
+    XK = carray(stack_empty(NXK), (NXK,))
+    u = carray(stack_empty($nu_alloc), (NU_EXT,))
+    U[:] = 0.0
+    u[:] = 0.0
+$sample_body
+    return
+
+
+# called by twomass_ctrl.engine.stepper.run_sampled through its address
+@cfunc(types.void(types.float64, types.CPointer(types.float64),
+                  types.CPointer(types.float64), types.CPointer(types.int64)),
+       cache=True, nogil=True, error_model="numpy")
+def sample_c(t, x, p, due):
+    sample_into(t, carray(x, (NX,)), carray(p, (NP,)), carray(due, (NS,)))
 ''')
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -200,8 +233,10 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
     s, leaves = structure, structure.leaves
     n = len(leaves)
     in_names = list(s.system.input_labels)
-    direct = [k.direct_inputs(leaves[a].ninputs) for a, k in
-              enumerate(kernels)]
+    sampled = [a for a in range(n) if isinstance(leaves[a], SampledSystem)]
+    # between samples a sampled block's output is its held state
+    direct = [() if a in sampled else k.direct_inputs(leaves[a].ninputs)
+              for a, k in enumerate(kernels)]
     order = s.evaluation_order(direct)
 
     # one alias per imported function, named after its block
@@ -236,8 +271,8 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
             off += 1 if size is None else size
         return out
 
-    def call(a, role, target):
-        x = f"x[{s.x_off[a]}:{s.x_off[a + 1]}]"
+    def call(a, role, target, x=None):
+        x = x or f"x[{s.x_off[a]}:{s.x_off[a + 1]}]"
         U = f"U[{s.u_off[a]}:{s.u_off[a + 1]}]"
         head = f"    {alias[(a, role)]}(t, {x}, {U}, {target}"
         lines = [f"    # {_comment(leaves[a].name)}.{role}"]
@@ -262,15 +297,28 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
                 f"{_comment(_source_names(s, terms, in_names))}")
         return lines
 
+    def y_slot(a):
+        return f"Y[{s.y_off[a]}:{s.y_off[a + 1]}]"
+
+    def held(a, which=0):
+        """x slice of sampled leaf a's held outputs (0) or buffer i."""
+        leaf = leaves[a]
+        lo = s.x_off[a] + leaf.n_discrete + which * leaf.n_held
+        return f"x[{lo}:{lo + leaf.n_held}]"
+
     def evaluate(blocks):
         lines = []
         for a in order:
-            if a in blocks:
+            if a in blocks and a in sampled:
+                lines.append(f"    {y_slot(a)} = {held(a)}  # "
+                             f"{_comment(leaves[a].name)} holds")
+            elif a in blocks:
                 lines += assign_inputs(a, direct[a])
-                lines += call(a, "output", f"Y[{s.y_off[a]}:{s.y_off[a + 1]}]")
+                lines += call(a, "output", y_slot(a))
         return lines
 
-    updated = [a for a, k in enumerate(kernels) if k.update is not None]
+    updated = [a for a, k in enumerate(kernels) if k.update is not None
+               and a not in sampled]
     need_rhs = s.needed_for(updated, direct)
     rhs = evaluate(need_rhs)
     for a in updated:
@@ -278,8 +326,12 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
         rhs += assign_inputs(a, rest if a in need_rhs else
                              range(leaves[a].ninputs))
         rhs += call(a, "update", f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
+    for a in sampled:
+        if leaves[a].nstates:
+            rhs.append(f"    dx[{s.x_off[a]}:{s.x_off[a + 1]}] = 0.0  # "
+                       f"{_comment(leaves[a].name)} changes at samples only")
     skipped = [leaves[a].name for a in range(n)
-               if a not in need_rhs and a not in updated]
+               if a not in need_rhs and a not in updated and a not in sampled]
     if skipped:
         rhs.insert(0, "    # not evaluated here (no derivative reads them): "
                    + _comment(", ".join(skipped)))
@@ -297,10 +349,84 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
              f"{s.x_off[a + 1]}], U[{s.u_off[a]}:{s.u_off[a + 1]}], "
              f"Y[{s.y_off[a]}:{s.y_off[a + 1]}], p[{p_off[a]}:"
              f"{p_off[a + 1]}]" for a in range(n)]
+    sample_code = ""
+    if sampled:
+        sample_code = SAMPLE_TEMPLATE.substitute(
+            ssizes=f"{len(sampled)}, "
+            f"{max([1] + [leaves[a].n_held for a in sampled])}, "
+            f"{max([1] + [leaves[a].n_discrete for a in sampled])}",
+            nu_alloc=max(1, s.MU.shape[1]),
+            sample_body="\n".join(_sample_body(
+                s, kernels, sampled, direct, assign_inputs, call, y_slot,
+                held, p_off[-1])))
     sizes = (f"{s.x_off[-1]}, {s.u_off[-1]}, {s.y_off[-1]}, "
-             f"{s.MU.shape[1]}, {p_off[-1]}, {s.NY.shape[0]}")
+             f"{s.MU.shape[1]}, {p_off[-1] + len(sampled)}, "
+             f"{s.NY.shape[0]}")
     return TEMPLATE.substitute(
         loop=_comment(repr(s.system.name)), block_table="\n".join(table),
         imports="\n".join(import_lines), sizes=sizes,
         nu_alloc=max(1, s.MU.shape[1]),
-        rhs_body="\n".join(rhs), outputs_body="\n".join(outs))
+        rhs_body="\n".join(rhs), outputs_body="\n".join(outs),
+        sample_code=sample_code)
+
+
+def _indent(lines):
+    return ["    " + line for line in lines]
+
+
+def _sample_body(s, kernels, sampled, direct, assign_inputs, call, y_slot,
+                 held, ts_base):
+    """Lines of ``sample_into``: the two phases of
+    :mod:`twomass_ctrl.engine.sampling`, for every sampled leaf ``a``
+    (number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
+    leaves = s.leaves
+    direct_s = [leaves[a].direct_inputs if a in sampled else direct[a]
+                for a in range(len(leaves))]
+    order = s.evaluation_order(direct_s)
+    need = s.needed_for(sampled, direct_s) | set(sampled)
+    lines = ["    # phase 1: the outputs the samples read, in signal order"]
+    for a in order:
+        if a not in need:
+            continue
+        name = _comment(leaves[a].name)
+        if a not in sampled:
+            lines += assign_inputs(a, direct_s[a])
+            lines += call(a, "output", y_slot(a))
+            continue
+        j, leaf = sampled.index(a), leaves[a]
+        xd = f"x[{s.x_off[a]}:{s.x_off[a] + leaf.n_discrete}]"
+        if leaf.delay:
+            due = [f"    {y_slot(a)} = {held(a, leaf.delay)}  # {name} "
+                   f"applies y[k-{leaf.delay}]"]
+        else:
+            due = assign_inputs(a, direct_s[a]) + \
+                call(a, "output", y_slot(a), xd)
+        lines += [f"    if due[{j}]:  # {name} samples"] + _indent(due)
+        lines += ["    else:", f"        {y_slot(a)} = {held(a)}  # {name} "
+                  "holds"]
+    lines.append("    # phase 2: each due block reads all its inputs and "
+                 "steps")
+    for j, a in enumerate(sampled):
+        leaf, k = leaves[a], kernels[a]
+        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
+        x0 = s.x_off[a]
+        xd = f"x[{x0}:{x0 + nd}]"
+        body = assign_inputs(a, range(leaf.ninputs))
+        body += call(a, "output", f"YK[0:{ny}]", xd)
+        if nd:
+            body += call(a, "update", f"XK[0:{nd}]", xd)
+            if leaf.rule == "euler":
+                body += [f"    for i in range({nd}):  # explicit Euler",
+                         f"        x[{x0} + i] += p[{ts_base + j}] * XK[i]"]
+            else:
+                body.append(f"    {xd} = XK[0:{nd}]  # the step map")
+        if d == 0:
+            body.append(f"    {held(a)} = YK[0:{ny}]  # held output")
+        else:
+            body.append(f"    {held(a)} = {held(a, d)}  # y[k-{d}] applied")
+            for i in range(d, 1, -1):
+                body.append(f"    {held(a, i)} = {held(a, i - 1)}")
+            body.append(f"    {held(a, 1)} = YK[0:{ny}]  # y[k] stored")
+        lines += [f"    if due[{j}]:  # {_comment(leaf.name)}: Ts = "
+                  f"p[{ts_base + j}]"] + _indent(body)
+    return lines

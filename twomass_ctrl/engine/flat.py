@@ -14,9 +14,11 @@ import control as ct
 import numpy as np
 
 from .._blocks import BlockSystem, Kernel
+from ..sampling import SampledSystem
 from .cache import kernel_sources, load_module
 from .codegen import KernelRef, generate
 from .lti import lti_kernel
+from .sampling import sample_plan
 from .structure import EngineError, LoopStructure, leaf_systems, param_specs
 
 __all__ = ["FlatSystem", "flatten", "kernel_of", "not_compilable"]
@@ -30,7 +32,12 @@ def kernel_of(leaf) -> Kernel:
     EngineError
         Naming the block, if it has none the generated code can import.
     """
-    if isinstance(leaf, BlockSystem):
+    if isinstance(leaf, SampledSystem) and leaf.kernel is None:
+        raise EngineError(
+            f"sampled block {leaf.name!r} wraps a plain python-control "
+            "system, which has no compiled kernel; simulate with "
+            "engine='python'")
+    if isinstance(leaf, (BlockSystem, SampledSystem)):
         for fn in (leaf.kernel.output, leaf.kernel.update):
             if fn is not None:
                 ref = KernelRef.of(fn, leaf.name)
@@ -70,13 +77,23 @@ class FlatSystem(ct.NonlinearIOSystem):
     Same inputs, outputs, states and params as the loop it came from.
     ``module`` is the generated code (read its source with
     ``inspect.getsource(flat.module)``), ``breakpoints`` the times where
-    the sources jump.
+    the sources jump, ``plan`` the loop's
+    :class:`~twomass_ctrl.engine.sampling.SamplePlan` (None without sampled
+    blocks) and ``cidx`` the indices of the states that are integrated
+    (the sampled blocks' states change at samples only).
     """
 
     def __init__(self, structure: LoopStructure, kernels, module, p_off,
                  name):
         loop = structure.system
         self.kernels, self.module = list(kernels), module
+        self.plan = sample_plan(structure)
+        sampled = [] if self.plan is None else list(self.plan.leaves)
+        self._periods = [structure.leaves[a].Ts for a in sampled]
+        held = {i for a in sampled
+                for i in range(structure.x_off[a], structure.x_off[a + 1])}
+        self.cidx = np.array([i for i in range(structure.x_off[-1])
+                              if i not in held], dtype=np.int64)
         self.param_specs = param_specs(loop)
         self.breakpoints = tuple(sorted({b for k in kernels
                                          for b in k.breakpoints}))
@@ -112,8 +129,8 @@ class FlatSystem(ct.NonlinearIOSystem):
         last = self._last
         if last[0] is params:
             return last[1]
-        p = np.array([v for k in self.kernels for v in k.pack(params)],
-                     dtype=float)
+        p = np.array([v for k in self.kernels for v in k.pack(params)]
+                     + self._periods, dtype=float)
         self._last = (params, p)
         return p
 

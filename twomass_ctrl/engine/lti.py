@@ -45,17 +45,26 @@ def feedthrough_inputs(ss) -> tuple:
         np.asarray(ss.D, dtype=float) != 0, axis=0))[0])
 
 
-def lti_kernel(ss) -> Kernel:
-    """Kernel of a continuous-time ``control.StateSpace`` block.
+def lti_kernel(ss, discrete: bool = False) -> Kernel:
+    """Kernel of a ``control.StateSpace`` block.
+
+    Parameters
+    ----------
+    ss : control.StateSpace
+        Continuous-time (``update`` gives dx/dt), or with ``discrete`` a
+        discrete-time system (``update`` gives ``x_{k+1} = A x_k + B u_k``,
+        for :class:`twomass_ctrl.sampling.SampledSystem`).
+    discrete : bool, optional
+        Accept a discrete-time system.
 
     Raises
     ------
     EngineError
-        If the block is discrete-time.
+        If the block is discrete-time and ``discrete`` is false.
     """
-    if not ss.isctime():
-        raise EngineError(f"block {ss.name!r} is discrete-time; the compiled "
-                          "engine handles continuous time only")
+    if not discrete and not ss.isctime():
+        raise EngineError(f"block {ss.name!r} is discrete-time; put it in a "
+                          "continuous loop with twomass_ctrl.sampling(sys, Ts)")
     A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C,
                                                          ss.D))
     return Kernel(output=_lti_output,

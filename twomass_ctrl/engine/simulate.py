@@ -31,8 +31,10 @@ import numpy as np
 
 from .._blocks import BlockSystem, check_params, is_number, jit
 from .flat import FlatSystem, flatten, not_compilable
-from .lti import feedthrough_inputs
+from .sampling import direct_inputs, python_sample, sample_plan, stops
 from .solvers import METHODS, solve
+from .stepper import METHODS as SAMPLED_METHODS
+from .stepper import run_sampled
 from .structure import (
     EngineError,
     LoopStructure,
@@ -281,39 +283,13 @@ def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,
 
 
 # ------------------------------------------------------------ the runner
-def _probe_feedthrough(leaf) -> tuple:
-    """Inputs a plain python-control block's output depends on, probed at
-    rest (its output at u = 0 against u = e_i); all if it cannot be
-    probed."""
-    try:
-        x = np.zeros(leaf.nstates)
-        y0 = np.asarray(leaf.output(0.0, x, np.zeros(leaf.ninputs)))
-        out = []
-        for i in range(leaf.ninputs):
-            u = np.zeros(leaf.ninputs)
-            u[i] = 1.0
-            if not np.array_equal(np.asarray(leaf.output(0.0, x, u)), y0):
-                out.append(i)
-        return tuple(out)
-    except Exception:
-        return tuple(range(leaf.ninputs))
-
-
-def _direct_inputs(leaf) -> tuple:
-    if isinstance(leaf, BlockSystem):
-        return leaf.kernel.direct_inputs(leaf.ninputs)
-    if isinstance(leaf, ct.StateSpace):
-        return feedthrough_inputs(leaf)
-    return _probe_feedthrough(leaf)
-
-
 def _check_algebraic_loops(closed) -> None:
     """Refuse a loop whose feedthrough blocks form an algebraic loop (both
     engines: python-control's fixed-point iteration either fails without
     naming the blocks or, for a singular loop, returns one of many
     solutions)."""
     s = LoopStructure.of(closed)
-    s.evaluation_order([_direct_inputs(leaf) for leaf in s.leaves])
+    s.evaluation_order([direct_inputs(leaf) for leaf in s.leaves])
 
 
 class _Runner:
@@ -331,11 +307,17 @@ class _Runner:
         # python run at a time per closed loop (the GIL serialises them
         # anyway); compiled runs share nothing and run in parallel
         self.lock = threading.Lock()
+        self.structure = None
         if engine == "compiled":
             self.flat = closed if isinstance(closed, FlatSystem) else \
                 flatten(closed)
-        elif not isinstance(closed, FlatSystem):
+            self.plan = self.flat.plan
+        elif isinstance(closed, FlatSystem):
+            self.plan = closed.plan
+        else:
             _check_algebraic_loops(closed)
+            self.structure = LoopStructure.of(closed)
+            self.plan = sample_plan(self.structure)
 
     def params(self, scenario, params):
         closed = self.closed
@@ -368,7 +350,11 @@ class _Runner:
         check_memory(T.size, closed.nstates, closed.noutputs,
                      f"scenario {scenario.name!r}")
         Xs, Ys = [], []
-        if self.engine == "compiled":
+        if self.plan is not None:
+            X, Y = self._sampled(T, x, run_params, method, rtol, atol,
+                                 max_steps)
+            Xs, Ys = [X], [Y]
+        elif self.engine == "compiled":
             p = self.flat.pack({**self.flat.params, **run_params})
             for a, b, grid in _segments(T, self.breaks):
                 Xk, Yk, x = _compiled_segment(self.flat, a, b, grid, x, p,
@@ -391,6 +377,75 @@ class _Runner:
             state_labels=closed.state_labels, sysname=closed.name,
             title=f"{closed.name} on {scenario.name} ({self.engine})",
             params={**closed.params, **run_params}, plot_inputs=False)
+
+
+    # ------------------------------------------------------ sampled data
+    def _sampled(self, T, x, params, method, rtol, atol, max_steps):
+        """States and outputs on ``T`` of a loop with sampled blocks."""
+        plan = self.plan
+        stop_t, stop_tick, stop_row, stop_reset = stops(plan, T, self.breaks)
+        if self.engine == "compiled":
+            if method not in SAMPLED_METHODS:
+                raise ValueError(
+                    f"method={method!r} is not available for a sampled-data "
+                    f"loop on the compiled engine; choose "
+                    f"{' or '.join(SAMPLED_METHODS)}, or engine='python'")
+            flat = self.flat
+            p = flat.pack({**flat.params, **params})
+            X = np.zeros((T.size, flat.nstates))
+            info = np.zeros(4)
+            run_sampled(flat.module.rhs_c.address,
+                        flat.module.sample_c.address, x.copy(), p, 0,
+                        flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
+                        plan.periods, SAMPLED_METHODS[method], float(rtol),
+                        float(atol), int(max_steps or 0), X, info)
+            status, when = int(info[0]), float(info[1])
+            if status:
+                why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "
+                          "finite values",
+                       2: f"step limit reached (more than {max_steps} "
+                          "steps)",
+                       3: "step size collapsed",
+                       4: "singular Newton matrix"}[status]
+                raise SimulationError(f"simulation stopped after t = "
+                                      f"{when:.6g} s: {why}", when)
+            Y = flat.module.outputs_grid(T, X, p)
+            bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
+            if bad >= 0:
+                raise SimulationError(
+                    f"simulation diverged at t = {T[bad]:.6g} s (an output "
+                    "left finite values)", T[bad])
+            return X.T, Y.T
+        closed = self.closed
+        if isinstance(closed, FlatSystem):
+            p = closed.pack({**closed.params, **params})
+
+            def sample(t, x, tick):
+                due = (tick % plan.periods == 0).astype(np.int64)
+                x = np.array(x, dtype=float)
+                closed.module.sample_into(float(t), x, p, due)
+                return x
+        else:
+            def sample(t, x, tick):
+                return python_sample(self.structure, plan, t, x, params,
+                                     tick)
+        hard = np.nonzero((stop_tick >= 0) | (stop_reset == 1))[0]
+        bounds = sorted({0, stop_t.size - 1, *hard.tolist()})
+        X = np.zeros((closed.nstates, T.size))
+        Y = np.zeros((closed.noutputs, T.size))
+        with self.lock:
+            for k0, k1 in zip(bounds[:-1], bounds[1:]):
+                if stop_tick[k0] >= 0:
+                    x = sample(stop_t[k0], x, int(stop_tick[k0]))
+                last = k1 == stop_t.size - 1
+                sel = np.arange(k0, k1 + 1 if last else k1)
+                sel = sel[stop_row[sel] >= 0]
+                Xk, Yk, x = _python_segment(
+                    closed, stop_t[k0], stop_t[k1], stop_t[sel], x, params,
+                    method, rtol, atol, max_steps)
+                X[:, stop_row[sel]] = Xk
+                Y[:, stop_row[sel]] = Yk
+        return X, Y
 
 
 def closed_loop(loop, scenario):
