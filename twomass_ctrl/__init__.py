@@ -9,6 +9,7 @@ from . import (
                      analysis,
                      baselines,
                      controllers,
+                     drive,
                      metrics,
                      paper,
                      report,
@@ -27,6 +28,7 @@ from .engine import (
                      close_loop,
                      flatten,
 )
+from .drive import DriveSpec, actuator, encoder, speed_estimator
 from .estimators import ESTIMATOR_GAINS, smd, smpe
 from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
 from .plant import (
@@ -60,5 +62,6 @@ __all__ = [
     "controllers", "metrics", "paper", "report", "reproduce", "sweeps",
     "tuning",
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
-    "sweep", "SweepResult", "SampledSystem", "sampled",
+    "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
+    "actuator", "encoder", "speed_estimator", "drive",
 ]

@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 import scipy.optimize
+from numba import carray
 
 from ._blocks import (
     BlockSystem,
@@ -72,6 +73,7 @@ from ._blocks import (
     jit,
     nonnegative,
     positive,
+    stack_empty,
 )
 from .loops import output_specs
 from .paper import k_s_grid
@@ -83,6 +85,8 @@ from .plant import (
     plant,
     resonance_frequencies,
 )
+from .drive import DriveSpec, implement, resolve_drive
+from .sampling import lowpass_step
 from .signals import REFERENCE_OUTPUTS
 
 __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
@@ -176,6 +180,29 @@ def _pid_update(t, x, u, dx, Kp, Ki, Kd, Tf, Tt, T_max):
     dx[1] = (u[1] - x[1]) / Tf                    # Kd s/(Tf s + 1) filter
 
 
+@jit
+def _pid_step(t, x, u, xn, Kp, Ki, Kd, Tf, Tt, T_max, Ts):
+    r = carray(stack_empty(2), (2,))
+    _pid_update(t, x, u, r, Kp, Ki, Kd, Tf, Tt, T_max)
+    xn[0] = x[0] + Ts * r[0]                  # Euler: the integral
+    xn[1] = lowpass_step(x[1], r[1], Tf, Ts)  # exact: the D filter
+
+
+@jit
+def _pid_sampled_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max, Ts):
+    _pid_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max)
+
+
+def _pid_discrete(Ts):
+    """The sampled PID: forward-Euler integral (with back-calculation),
+    the derivative filter stepped exactly, so D stays stable for any Ts."""
+    return Kernel(output=_pid_sampled_output, update=_pid_step,
+                  param_names=tuple(PID_SPECS), derive=_pid_arguments,
+                  constants={"Ts": Ts}, feedthrough=True), (
+        "forward-Euler integral with back-calculation, exact "
+        "zero-order-hold step of the derivative filter")
+
+
 def _pid_arguments(p):
     return {"Kp": p["Kp_pid"], "Ki": p["Ki_pid"], "Kd": p["Kd_pid"],
             "Tf": p["Tf_pid"], "Tt": p["Tt_pid"], "T_max": p["T_max"]}
@@ -203,7 +230,8 @@ def pid_block(params, name="pid"):
                     feedthrough=True)
     return BlockSystem(kernel, params=values, param_specs=PID_SPECS,
                        inputs=["e_l", "e_m", "T_ff"], outputs=["T_m"],
-                       states=["I", "x_f"], name=name)
+                       states=["I", "x_f"], name=name,
+                       discrete=_pid_discrete)
 
 
 # --------------------------------------------------------------- designs
@@ -457,20 +485,26 @@ def pid_blocks(design, *, nominal=None, feedforward=True, T_max=math.inf):
     ]
 
 
-def _baseline_loop(plant_block, controller_blocks, outputs, name):
-    """Plant (default :func:`plant`) and controller blocks, closed; inputs
-    the reference and its derivatives and ``T_L``."""
+def _baseline_loop(plant_block, controller_blocks, outputs, name,
+                   drive=None):
+    """Plant (default :func:`plant`) and controller blocks, implemented on
+    ``drive`` (:func:`twomass_ctrl.drive.implement`) and closed; inputs the
+    reference and its derivatives and ``T_L``."""
+    controller, notes = implement(controller_blocks, drive)
     blocks = [plant_block if plant_block is not None else plant(),
-              *controller_blocks]
+              *controller]
     inputs = REFERENCE_OUTPUTS + ["T_L"]
-    return ct.interconnect(blocks, inplist=inputs, inputs=inputs,
-                           outlist=output_specs(blocks, outputs), outputs=outputs,
-                           check_unused=False, name=name)
+    loop = ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=output_specs(blocks, outputs),
+                           outputs=outputs, check_unused=False, name=name)
+    loop.drive, loop.implementation_notes = drive, notes
+    return loop
 
 
 def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
              T_max: float = math.inf, nominal: Mapping | None = None,
-             plant_block=None, name: str = "pid_loop"
+             plant_block=None, Ts: float | None = None, delay: int = 0,
+             drive: DriveSpec | None = None, name: str = "pid_loop"
              ) -> ct.InterconnectedSystem:
     """PID position loop around the two-mass plant.
 
@@ -486,6 +520,11 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
         Nominal model (``*_n`` keys) used by design and feedforward.
     plant_block : IO system, optional
         Replacement plant (same signal names).
+    Ts, delay, drive : optional
+        The implementation, as for :func:`twomass_ctrl.smc_loop` (the PID
+        sampled with its own discrete update: forward-Euler integral,
+        exact derivative filter; the feedforward and error junctions at
+        the samples). Default: continuous time.
     name : str, optional
         System name.
 
@@ -498,11 +537,13 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
     d = design if design is not None else tune_pid(nominal)
     return _baseline_loop(plant_block, pid_blocks(
         d, nominal=nominal, feedforward=feedforward, T_max=T_max),
-        BASELINE_OUTPUTS, name)
+        BASELINE_OUTPUTS, name, resolve_drive(Ts, delay, drive))
 
 
 def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
              nominal: Mapping | None = None, plant_block=None,
+             Ts: float | None = None, delay: int = 0,
+             drive: DriveSpec | None = None,
              name: str = "rrc_loop", **design_kwargs
              ) -> ct.InterconnectedSystem:
     """Resonance-ratio-control loop around the two-mass plant.
@@ -517,6 +558,10 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         Nominal model (``*_n`` keys).
     plant_block : IO system, optional
         Replacement plant.
+    Ts, delay, drive : optional
+        The implementation, as for :func:`twomass_ctrl.smc_loop` (every
+        RRC block is LTI: exact zero-order-hold discretisation). Default:
+        continuous time.
     name : str, optional
         System name.
 
@@ -530,5 +575,5 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
                                                    **design_kwargs)
     return _baseline_loop(plant_block, rrc_blocks(
         d, nominal=nominal, feedforward=feedforward),
-        BASELINE_OUTPUTS + ["T_sp_hat"], name)
+        BASELINE_OUTPUTS + ["T_sp_hat"], name, resolve_drive(Ts, delay, drive))
 

@@ -3,6 +3,13 @@
 Both are first-order sliding-mode observers with a smooth injection
 ``eta = k atan(gamma s)`` whose equivalent value is recovered by a first-order
 low-pass filter of time constant ``tau`` (Eq. 29-31).
+
+Sampled (:func:`twomass_ctrl.sampled`), both step the injection by explicit
+Euler, which for the SMD is Levant's discrete differentiator (Levant 2003),
+and the filter exactly for a held injection
+(:func:`~twomass_ctrl.sampling.lowpass_step`): the tuned preset's filter
+constants (tau ~ 5e-5 s) are shorter than the sample periods of interest,
+where an Euler step of the filter would diverge beyond Ts = 2 tau.
 """
 
 from __future__ import annotations
@@ -10,9 +17,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from ._blocks import BlockSystem, Kernel, check_params, jit, positive
+from numba import carray
+
+from ._blocks import BlockSystem, Kernel, check_params, jit, positive, \
+    stack_empty
 from .paper import TABLE3
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
+from .sampling import lowpass_step
 
 __all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
            "smd_rates", "smpe", "smd"]
@@ -80,6 +91,47 @@ def _smd_output(t, x, u, y, k_o, gamma, tau):
     y[0] = x[1]
 
 
+@jit
+def _smpe_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+    r = carray(stack_empty(2), (2,))
+    _smpe_update(t, x, u, r, a1n, a2n, b1n, k_o, gamma, tau)
+    xn[0] = x[0] + Ts * r[0]                   # Euler: the observer
+    xn[1] = lowpass_step(x[1], r[1], tau, Ts)  # exact: the filter
+
+
+@jit
+def _smpe_sampled_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+    y[0] = x[1]
+
+
+@jit
+def _smd_step(t, x, u, xn, k_o, gamma, tau, Ts):
+    r = carray(stack_empty(2), (2,))
+    _smd_update(t, x, u, r, k_o, gamma, tau)
+    xn[0] = x[0] + Ts * r[0]                   # Levant's discrete SMD
+    xn[1] = lowpass_step(x[1], r[1], tau, Ts)  # exact: the filter
+
+
+@jit
+def _smd_sampled_output(t, x, u, y, k_o, gamma, tau, Ts):
+    y[0] = x[1]
+
+
+#: How :func:`twomass_ctrl.sampled` discretises the SMPE and the SMDs.
+OBSERVER_RULE = ("explicit Euler of the sliding-mode injection (for the SMD "
+                 "Levant's discrete differentiator), exact zero-order-hold "
+                 "step of the equivalent-injection filter")
+
+
+def _discrete(output, step, param_names, derive):
+    """``discrete(Ts)`` of an observer block: its step-map kernel."""
+    def discrete(Ts):
+        return Kernel(output=output, update=step, param_names=param_names,
+                      derive=derive, constants={"Ts": Ts},
+                      feedthrough=False), OBSERVER_RULE
+    return discrete
+
+
 def _observer_gains(p, i):
     """The generic gain names of observer ``i``'s kernel, from its keys."""
     return {"k_o": p[f"k_o{i}"], "gamma": p[f"gamma_{i}"],
@@ -138,7 +190,9 @@ def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=["theta_l", "omega_l", "theta_m"],
                        outputs=["delta_l_hat"],
-                       states=["omega_l_hat", "delta_l_hat"], name=name)
+                       states=["omega_l_hat", "delta_l_hat"], name=name,
+                       discrete=_discrete(_smpe_sampled_output, _smpe_step,
+                                          keys, _smpe_arguments))
 
 
 def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
@@ -185,4 +239,6 @@ def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
                     feedthrough=False)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=[input], outputs=[output], states=["eta", "v"],
-                       name=name)
+                       name=name, discrete=_discrete(
+                           _smd_sampled_output, _smd_step, tuple(specs),
+                           _smd_arguments(index)))

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 import control as ct
 
 from ._blocks import check_params
+from .drive import DriveSpec, implement, resolve_drive
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
@@ -105,7 +106,8 @@ def _pick(values, keys):
 def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
              smoothing: str = "atan", plant_block=None, upper=None,
              lower=None, estimator=None, differentiators=None,
-             perturbation=None, name: str = "smc_loop"
+             perturbation=None, Ts: float | None = None, delay: int = 0,
+             drive: DriveSpec | None = None, name: str = "smc_loop"
              ) -> ct.InterconnectedSystem:
     """The paper's back-stepping SMC loop around the two-mass plant.
 
@@ -125,6 +127,17 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
     differentiators : list of IO systems, optional
         Replacement of the two SMDs: systems that together produce
         ``u_l_dot_hat`` and ``u_l_ddot_hat`` from ``u_l``.
+    Ts : float, optional
+        Sample period (s) of the controller (every block but the plant and
+        the probe): each block is sampled with :func:`twomass_ctrl.sampled`
+        (the SMPE and SMDs by their own discrete update, the SMC laws at
+        the samples). Default None: continuous time, the loop of the
+        paper, unchanged.
+    delay : int, optional
+        Computation delay in samples, on the torque command.
+    drive : DriveSpec, optional
+        The whole implementation (sensors, actuator; ``Ts``/``delay``
+        given override its own): :func:`twomass_ctrl.drive.implement`.
     name : str, optional
         System name.
 
@@ -174,11 +187,17 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
             smd(3, "u_l_dot_hat", "u_l_ddot_hat",
                 _pick(g, ("k_o3", "gamma_3", "tau_3")))]
     blocks += list(differentiators)
-    blocks.append(perturbation if perturbation is not None
-                  else perturbation_block(nom))
-    return ct.interconnect(blocks, inplist=LOOP_INPUTS, inputs=LOOP_INPUTS,
+    spec = resolve_drive(Ts, delay, drive)
+    controller, notes = implement(blocks[1:], spec)
+    blocks = [blocks[0], *controller,
+              perturbation if perturbation is not None
+              else perturbation_block(nom)]
+    loop = ct.interconnect(blocks, inplist=LOOP_INPUTS, inputs=LOOP_INPUTS,
                            outlist=output_specs(blocks, SMC_OUTPUTS),
-                           outputs=SMC_OUTPUTS, name=name)
+                           outputs=SMC_OUTPUTS, name=name,
+                           check_unused=spec is None or spec.ideal)
+    loop.drive, loop.implementation_notes = spec, notes
+    return loop
 
 
 def output_specs(blocks, names) -> list:

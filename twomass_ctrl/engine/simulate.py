@@ -426,9 +426,11 @@ class _Runner:
                 closed.module.sample_into(float(t), x, p, due)
                 return x
         else:
+            # every block's defaults, as python-control merges them
+            full = {**closed.params, **params}
+
             def sample(t, x, tick):
-                return python_sample(self.structure, plan, t, x, params,
-                                     tick)
+                return python_sample(self.structure, plan, t, x, full, tick)
         hard = np.nonzero((stop_tick >= 0) | (stop_reset == 1))[0]
         bounds = sorted({0, stop_t.size - 1, *hard.tolist()})
         X = np.zeros((closed.nstates, T.size))

@@ -64,6 +64,12 @@ RADAU_TI = np.array([
     [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
     [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
     [0.50287263494578682, -2.57192694985560522, 0.59603920482822492]])
+TI_COMPLEX = RADAU_TI[1] + 1j * RADAU_TI[2]
+# the collocation polynomial (dense output) of the last step: Q = Z^T P
+RADAU_P = np.array([
+    [13 / 3 + 7 * S6 / 3, -23 / 3 - 22 * S6 / 3, 10 / 3 + 5 * S6],
+    [13 / 3 - 7 * S6 / 3, -23 / 3 + 22 * S6 / 3, 10 / 3 - 5 * S6],
+    [1 / 3, -8 / 3, 10 / 3]])
 NEWTON_MAXITER = 6
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -235,21 +241,25 @@ def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
 
 
 @jit
-def _radau_interval(rhs, t, t_bound, z, f, ws, LUr, cws, piv_r, piv_c, J,
+def _radau_interval(rhs, t, t_bound, z, f, F, Z, W, work, f1, ynew, err,
+                    scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c, J,
                     sc, rtol, atol, x, cidx, u, p, dx, max_steps, counts):
     """Radau IIA (5) from ``t`` to ``t_bound``, scipy's ``Radau._step_impl``
     in a loop. ``sc`` holds the solver's scalars between calls: step,
     previous step, previous error norm (nan: none), whether ``J`` is
-    current, whether the LUs are valid. Returns a status code."""
+    current, whether the LUs are valid, the step they were factored for,
+    whether the last step's collocation polynomial (``ws[16:19]``, from
+    ``ws[19]`` at ``sc[7]`` over ``sc[8]``) may seed Newton. Returns a
+    status code.
+
+    Two departures from scipy, both for the sampled regime where every
+    step ends on a sample instant: the LUs are refactored when the step
+    actually taken changes (scipy also refactors whenever the predicted
+    step grows by 20 %, and keeps a stale one when a step is clipped to
+    the interval's end), and the polynomial of the step before seeds
+    Newton across a sample as within an interval."""
     n = z.size
     newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
-    F = ws[1:4]
-    Z = ws[4:7]
-    W = ws[7:10]
-    work, f1, ynew, err, scale, fr = ws[10], ws[11], ws[12], ws[13], \
-        ws[14], ws[15]
-    LUc = cws[0]
-    fc = cws[1, 0]
     while t < t_bound:
         if max_steps > 0 and counts[0] >= max_steps:
             return STEP_LIMIT
@@ -278,7 +288,8 @@ def _radau_interval(rhs, t, t_bound, z, f, ws, LUr, cws, piv_r, piv_c, J,
                 scale[i] = atol + abs(z[i]) * rtol
             converged = False
             while not converged:
-                if sc[4] == 0.0:
+                # the interval ends differ in their last bits: the same h
+                if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
                     mr, mc = MU_REAL / h, MU_COMPLEX / h
                     for i in range(n):
                         for j in range(n):
@@ -290,12 +301,19 @@ def _radau_interval(rhs, t, t_bound, z, f, ws, LUr, cws, piv_r, piv_c, J,
                     if not ok:
                         return SINGULAR
                     sc[4] = 1.0
-                # solve_collocation_system with Z0 = 0
+                    sc[5] = h
+                # solve_collocation_system, seeded by the last polynomial
                 mr, mc = MU_REAL / h, MU_COMPLEX / h
                 for k in range(3):
+                    xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
                     for i in range(n):
-                        Z[k, i] = 0.0
-                        W[k, i] = 0.0
+                        Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
+                            Q[1, i] + xk * Q[2, i])) - z[i]) \
+                            if sc[6] == 1.0 else 0.0
+                for k in range(3):
+                    for i in range(n):
+                        W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
+                                   * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
                 dw_old = np.nan
                 rate = np.nan
                 converged = False
@@ -317,12 +335,8 @@ def _radau_interval(rhs, t, t_bound, z, f, ws, LUr, cws, piv_r, piv_c, J,
                         fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
                                  RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
                                  - mr * W[0, i])
-                        fc[i] = (F[0, i] * (RADAU_TI[1, 0] + 1j *
-                                            RADAU_TI[2, 0]) +
-                                 F[1, i] * (RADAU_TI[1, 1] + 1j *
-                                            RADAU_TI[2, 1]) +
-                                 F[2, i] * (RADAU_TI[1, 2] + 1j *
-                                            RADAU_TI[2, 2])
+                        fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
+                                 TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
                                  - mc * (W[1, i] + 1j * W[2, i]))
                     _lu_solve(LUr, piv_r, fr)
                     _lu_solve(LUc, piv_c, fc)
@@ -398,8 +412,14 @@ def _radau_interval(rhs, t, t_bound, z, f, ws, LUr, cws, piv_r, piv_c, J,
         factor = min(MAX_FACTOR, safety * factor)
         if not recompute_jac and factor < 1.2:
             factor = 1.0
-        else:
+        elif recompute_jac:
             sc[4] = 0.0
+        for i in range(n):
+            yold[i] = z[i]
+            for q in range(3):
+                Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
+                           + Z[2, i] * RADAU_P[2, q])
+        sc[6], sc[7], sc[8] = 1.0, t, h
         for i in range(n):
             z[i] = ynew[i]
         _f(rhs, t_new, z, x, cidx, u, p, dx, f)
@@ -436,13 +456,11 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
 
 
 @jit
-def _rk45_interval(rhs, t, t_bound, z, f, ws, sc, rtol, atol, x, cidx, u, p,
-                   dx, max_steps, counts):
+def _rk45_interval(rhs, t, t_bound, z, f, K, work, ynew, scale, err, sc,
+                   rtol, atol, x, cidx, u, p, dx, max_steps, counts):
     """Dormand-Prince 5(4) from ``t`` to ``t_bound``, scipy's
     ``RungeKutta._step_impl`` in a loop (``sc[0]``: the step)."""
     n = z.size
-    K = ws[0:7]
-    work, ynew, scale, err = ws[7], ws[8], ws[9], ws[10]
     exponent = -1.0 / 5.0
     while t < t_bound:
         if max_steps > 0 and counts[0] >= max_steps:
@@ -558,13 +576,21 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
     f = np.empty(n)
     for i in range(n):
         z[i] = x[cidx[i]]
-    ws = np.zeros((16, n))
-    cws = np.zeros((2, n, max(n, 1)), np.complex128)
+    # every work array made once: slicing per interval costs as much as
+    # the mathematics at one step per sample
+    ws = np.zeros((20, n))
+    F, Z, W = ws[1:4], ws[4:7], ws[7:10]
+    work, f1, ynew, err, scale, fr = ws[10], ws[11], ws[12], ws[13], \
+        ws[14], ws[15]
+    Q, yold = ws[16:19], ws[19]
+    K = ws[0:7]
+    LUc = np.zeros((n, n), np.complex128)
+    fc = np.zeros(n, np.complex128)
     J = np.zeros((n, n))
     LUr = np.zeros((n, n))
     piv_r = np.zeros(n, np.int64)
     piv_c = np.zeros(n, np.int64)
-    sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0])
+    sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     counts = np.zeros(2, np.int64)
     order = 3 if method == 0 else 4
     status = OK
@@ -595,6 +621,7 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
             sc[0] = _initial_step(rhs, t, z, f, stop_t[k + 1], order, rtol,
                                   atol, x, cidx, u, p, dx, ws[0], ws[1])
             sc[1], sc[2] = np.nan, np.nan
+            sc[6] = 0.0
             if method == 0:
                 _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
                           ws[0], ws[1], J)
@@ -603,13 +630,14 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
         elif stop_tick[k] >= 0:
             sc[3] = 0.0
         if method == 0:
-            status = _radau_interval(rhs, t, stop_t[k + 1], z, f, ws, LUr,
-                                     cws, piv_r, piv_c, J, sc, rtol, atol, x,
-                                     cidx, u, p, dx, max_steps, counts)
+            status = _radau_interval(
+                rhs, t, stop_t[k + 1], z, f, F, Z, W, work, f1, ynew, err,
+                scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c, J, sc, rtol,
+                atol, x, cidx, u, p, dx, max_steps, counts)
         else:
-            status = _rk45_interval(rhs, t, stop_t[k + 1], z, f, ws, sc,
-                                    rtol, atol, x, cidx, u, p, dx,
-                                    max_steps, counts)
+            status = _rk45_interval(rhs, t, stop_t[k + 1], z, f, K, work,
+                                    ynew, scale, err, sc, rtol, atol, x,
+                                    cidx, u, p, dx, max_steps, counts)
         if status != OK:
             break
     for i in range(n):

@@ -1,0 +1,490 @@
+"""The drive a controller runs on: sample period, sensors, actuator.
+
+:class:`DriveSpec` describes the implementation: the controller's sample
+period and computation delay, the two position encoders (counts per
+revolution, seeded measurement noise), how speeds are estimated from them,
+and the torque actuator (limit, slew rate, torque-loop lag). Each effect is
+a block of its own (:func:`encoder`, :func:`speed_estimator`,
+:func:`actuator`, and :func:`twomass_ctrl.sampled` for the controller), and
+:func:`implement` wires them around any controller's blocks, so the SMC
+and the baselines run on the same drive. The loop factories
+(:func:`twomass_ctrl.smc_loop`, :func:`twomass_ctrl.pid_loop`,
+:func:`twomass_ctrl.rrc_loop`) take ``Ts=``, ``delay=`` and ``drive=``.
+
+The encoders are static blocks that the sampled controller reads at its
+samples only (so the solver never integrates across a quantisation step);
+a drive with encoders therefore needs a sample period.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._blocks import BlockSystem, Kernel, is_number, jit
+from .sampling import SampledSystem, check_delay, check_period, lowpass_step
+from .sampling import sampled as sample_block
+
+__all__ = ["DriveSpec", "encoder", "speed_estimator", "actuator",
+           "implement", "resolve_drive", "gaussian_noise", "quantise", "torque_rate",
+           "speed_estimate"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+# ------------------------------------------------------------- equations
+@jit
+def _mix(z):
+    """splitmix64's finaliser (Steele, Lea and Flood 2014): a 64-bit hash."""
+    z = z + np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@jit
+def gaussian_noise(seed, channel, k):
+    """Standard normal sample number ``k`` of stream ``(seed, channel)``.
+
+    A counter-based generator (splitmix64 hash of seed, channel and sample
+    number, then Box-Muller): the same numbers on both engines, run after
+    run, and independent of how often or in which order they are asked for.
+    """
+    h = _mix(_mix(np.uint64(seed) * np.uint64(2654435761) +
+                  np.uint64(channel)) ^ np.uint64(k))
+    h2 = _mix(h)
+    u1 = (float(h >> np.uint64(11)) + 0.5) * 2.0 ** -53
+    u2 = float(h2 >> np.uint64(11)) * 2.0 ** -53
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+
+
+@jit
+def quantise(theta, counts):
+    """An encoder's reading of angle ``theta`` (rad) with ``counts`` counts
+    per revolution: the nearest count (error within half a count,
+    ``pi/counts``); ``counts = 0`` reads exactly."""
+    if counts <= 0:
+        return theta
+    q = _TWO_PI / counts
+    return q * math.floor(theta / q + 0.5)
+
+
+@jit
+def speed_estimate(theta, theta_prev, w_prev, primed, tau, Ts):
+    """Speed from two successive encoder readings: the backward difference
+    ``(theta - theta_prev)/Ts``, through a first-order filter of time
+    constant ``tau`` stepped exactly (none for ``tau = 0``). Before the
+    first reading (``primed = 0``) the difference is taken as 0."""
+    raw = (theta - theta_prev) / Ts if primed > 0.5 else 0.0
+    if tau <= 0:
+        return raw
+    return lowpass_step(w_prev, (raw - w_prev) / tau, tau, Ts)
+
+
+@jit
+def torque_rate(T_cmd, T_a, T_max, slew_rate, tau):
+    """Rate of the delivered torque ``T_a`` of a torque (current) loop: a
+    first-order lag ``tau`` towards the limited command ``sat(T_cmd,
+    T_max)``, its rate limited to ``+-slew_rate`` (the inverter's voltage
+    limit on di/dt)."""
+    target = min(T_max, max(-T_max, T_cmd))
+    rate = (target - T_a) / tau
+    return min(slew_rate, max(-slew_rate, rate))
+
+
+# --------------------------------------------------------------- kernels
+@jit
+def _encoder_output(t, x, u, y, counts, noise_std, seed, channel, Ts):
+    theta = u[0]
+    if noise_std > 0:
+        k = math.floor(t / Ts + 0.5)
+        theta += noise_std * gaussian_noise(int(seed), int(channel),
+                                            int(k))
+    y[0] = quantise(theta, counts)
+
+
+@jit
+def _speed_output(t, x, u, y, tau, Ts):
+    y[0] = speed_estimate(u[0], x[0], x[1], x[2], tau, Ts)
+
+
+@jit
+def _speed_step(t, x, u, xn, tau, Ts):
+    xn[1] = speed_estimate(u[0], x[0], x[1], x[2], tau, Ts)
+    xn[0] = u[0]
+    xn[2] = 1.0
+
+
+@jit
+def _saturation_output(t, x, u, y, T_max, slew_rate, tau):
+    y[0] = min(T_max, max(-T_max, u[0]))
+
+
+@jit
+def _lag_output(t, x, u, y, T_max, slew_rate, tau):
+    y[0] = x[0]
+
+
+@jit
+def _lag_update(t, x, u, dx, T_max, slew_rate, tau):
+    dx[0] = torque_rate(u[0], x[0], T_max, slew_rate, tau)
+
+
+# ---------------------------------------------------------------- blocks
+def _check_nonneg(name, value, unit, allow_inf=False):
+    ok = is_number(value) and value >= 0 and (
+        math.isfinite(value) or (allow_inf and value == math.inf))
+    if not ok:
+        rng = "[0, inf]" if allow_inf else "[0, inf)"
+        raise ValueError(f"{name} = {value!r} must lie in {rng} {unit}"
+                         .rstrip())
+    return float(value)
+
+
+def _check_counts(counts):
+    if counts is None:
+        return 0
+    if isinstance(counts, (bool, np.bool_)) or not isinstance(
+            counts, (int, np.integer)) or counts <= 0:
+        raise ValueError(f"encoder_counts = {counts!r} must be a whole "
+                         "number of counts per revolution > 0 (or None: "
+                         "exact angles)")
+    return int(counts)
+
+
+def encoder(signal: str = "theta_l", counts: int | None = None, *,
+            noise_std: float = 0.0, seed: int = 0, channel: int = 0,
+            Ts: float | None = None, name: str | None = None
+            ) -> BlockSystem:
+    """A position encoder: the angle quantised, with seeded noise.
+
+    Parameters
+    ----------
+    signal : str, optional
+        The angle it reads; its output is ``<signal>_meas``.
+    counts : int, optional
+        Counts per revolution (None: exact angles).
+    noise_std : float, optional
+        Standard deviation (rad) of white noise added before quantisation,
+        one value per sample period ``Ts`` (needs ``Ts``).
+    seed, channel : int, optional
+        The noise stream (:func:`gaussian_noise`).
+    Ts : float, optional
+        The period of the noise samples (the controller's).
+    name : str, optional
+        System name (default ``'encoder_<signal>'``).
+
+    Returns
+    -------
+    BlockSystem
+        Static, input ``signal``, output ``<signal>_meas``.
+    """
+    counts = _check_counts(counts)
+    noise_std = _check_nonneg("noise_std", noise_std, "rad")
+    if noise_std > 0 and Ts is None:
+        raise ValueError("noise_std > 0 needs the sample period Ts of the "
+                         "noise")
+    for key, v in (("seed", seed), ("channel", channel)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(
+                v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{key} = {v!r} must be a whole number >= 0")
+    Ts = check_period(Ts) if Ts is not None else 1.0
+    kernel = Kernel(output=_encoder_output, constants={
+        "counts": float(counts), "noise_std": noise_std, "seed": float(seed),
+        "channel": float(channel), "Ts": Ts}, feedthrough=True)
+    return BlockSystem(kernel, params={}, param_specs={}, inputs=[signal],
+                       outputs=[f"{signal}_meas"],
+                       name=name or f"encoder_{signal}")
+
+
+def speed_estimator(signal: str, Ts: float, tau: float = 0.0, *,
+                    output: str | None = None, name: str | None = None
+                    ) -> SampledSystem:
+    """Speed estimated from a sampled encoder reading.
+
+    Parameters
+    ----------
+    signal : str
+        The measured angle it differentiates (e.g. ``'theta_l_meas'``).
+    Ts : float
+        Sample period (s).
+    tau : float, optional
+        Time constant of its first-order filter (s, 0: none).
+    output : str, optional
+        Output name (default: ``signal`` with ``theta`` replaced by
+        ``omega``).
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    SampledSystem
+        States ``theta_prev``, ``omega_f``, ``primed``; output the speed
+        estimate :func:`speed_estimate`.
+    """
+    Ts = check_period(Ts)
+    tau = _check_nonneg("speed_filter", tau, "s")
+    output = output or signal.replace("theta", "omega", 1)
+    kernel = Kernel(output=_speed_output, update=_speed_step,
+                    constants={"tau": tau, "Ts": Ts}, feedthrough=True)
+    doc = ("backward difference of successive readings" +
+           (f", first-order filter tau = {tau:g} s" if tau else ""))
+    return SampledSystem(kernel, Ts, rule="discrete", params={},
+                         param_specs={}, inputs=[signal], outputs=[output],
+                         states=["theta_prev", "omega_f", "primed"],
+                         name=name or f"speed_{output}", rule_doc=doc)
+
+
+def actuator(T_max: float = math.inf, slew_rate: float = math.inf,
+             tau: float = 0.0, *, command: str = "T_m_cmd",
+             output: str = "T_m", name: str = "actuator") -> BlockSystem:
+    """The torque actuator: limit, slew rate and torque-loop lag.
+
+    Parameters
+    ----------
+    T_max : float, optional
+        Torque limit (N m, > 0; inf: none).
+    slew_rate : float, optional
+        Largest rate of the delivered torque (N m/s, > 0; inf: none). It
+        acts through the lag, so it needs ``tau > 0``.
+    tau : float, optional
+        Time constant of the torque (current) loop (s, 0: instantaneous).
+    command, output : str, optional
+        Signal names of the commanded and the delivered torque.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        Static saturation for ``tau = 0``, else one state ``T_a`` with
+        rate :func:`torque_rate`.
+    """
+    for key, v in (("T_max", T_max), ("slew_rate", slew_rate)):
+        if not (is_number(v) and v > 0 and not math.isnan(v)):
+            raise ValueError(f"{key} = {v!r} must lie in (0, inf]")
+    tau = _check_nonneg("tau_torque", tau, "s")
+    if tau == 0 and slew_rate != math.inf:
+        raise ValueError(f"slew_rate = {slew_rate!r} acts through the torque"
+                         " loop's lag: give tau_torque > 0 s with it")
+    consts = {"T_max": float(T_max), "slew_rate": float(slew_rate),
+              "tau": tau}
+    if tau == 0:
+        kernel = Kernel(output=_saturation_output, constants=consts,
+                        feedthrough=True)
+        states = ()
+    else:
+        kernel = Kernel(output=_lag_output, update=_lag_update,
+                        constants=consts, feedthrough=False)
+        states = ("T_a",)
+    return BlockSystem(kernel, params={}, param_specs={}, inputs=[command],
+                       outputs=[output], states=states, name=name)
+
+
+# ------------------------------------------------------------ the drive
+@dataclass(frozen=True)
+class DriveSpec:
+    """How a controller is implemented on the drive.
+
+    Parameters
+    ----------
+    Ts : float, optional
+        Controller sample period (s); None: continuous time (the ideal
+        loop of the paper).
+    delay : int, optional
+        Computation delay in whole samples (needs ``Ts``).
+    encoder_counts : int, optional
+        Counts per revolution of both encoders (None: exact angles). With
+        encoders the controller reads quantised angles and estimated
+        speeds (:func:`speed_estimator`), never the exact ones.
+    noise_std : float, optional
+        Encoder noise (rad per sample), seeded by ``seed``.
+    seed : int, optional
+        Noise seed (the load encoder is channel 0, the motor's 1).
+    speed_filter : float, optional
+        Time constant (s) of the speed estimators' filter.
+    T_max : float, optional
+        Actuator torque limit (N m).
+    slew_rate : float, optional
+        Actuator slew-rate limit (N m/s; needs ``tau_torque``).
+    tau_torque : float, optional
+        Torque-loop time constant (s).
+    """
+
+    Ts: float | None = None
+    delay: int = 0
+    encoder_counts: int | None = None
+    noise_std: float = 0.0
+    seed: int = 0
+    speed_filter: float = 5e-4
+    T_max: float = math.inf
+    slew_rate: float = math.inf
+    tau_torque: float = 0.0
+    notes: tuple = field(default=(), compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.Ts is not None:
+            check_period(self.Ts)
+        check_delay(self.delay)
+        _check_counts(self.encoder_counts)
+        _check_nonneg("noise_std", self.noise_std, "rad")
+        _check_nonneg("speed_filter", self.speed_filter, "s")
+        if self.Ts is None:
+            for key, off in (("delay", self.delay == 0),
+                             ("encoder_counts", self.encoder_counts is None),
+                             ("noise_std", self.noise_std == 0)):
+                if not off:
+                    raise ValueError(
+                        f"{key} = {getattr(self, key)!r} needs a sample "
+                        "period: give Ts (the controller reads its sensors "
+                        "at its samples)")
+        # the actuator's own checks
+        actuator(self.T_max, self.slew_rate, self.tau_torque)
+
+    @property
+    def ideal(self) -> bool:
+        """No effect at all: the continuous loop of the paper."""
+        return self == DriveSpec()
+
+    @property
+    def sensors(self) -> bool:
+        """Whether the controller reads encoders instead of exact states."""
+        return self.encoder_counts is not None or self.noise_std > 0
+
+    @property
+    def has_actuator(self) -> bool:
+        return (self.T_max != math.inf or self.slew_rate != math.inf or
+                self.tau_torque > 0)
+
+    def describe(self) -> str:
+        """One line naming every effect that is on."""
+        if self.ideal:
+            return "ideal: continuous time, exact states, unlimited torque"
+        parts = []
+        if self.Ts is not None:
+            parts.append(f"Ts = {self.Ts:g} s")
+        if self.delay:
+            parts.append(f"{self.delay}-sample delay")
+        if self.encoder_counts is not None:
+            parts.append(f"{self.encoder_counts}-count encoders")
+        if self.noise_std:
+            parts.append(f"noise {self.noise_std:g} rad (seed {self.seed})")
+        if self.T_max != math.inf:
+            parts.append(f"T_max = {self.T_max:g} N m")
+        if self.slew_rate != math.inf:
+            parts.append(f"slew {self.slew_rate:g} N m/s")
+        if self.tau_torque:
+            parts.append(f"torque lag {self.tau_torque:g} s")
+        return ", ".join(parts)
+
+
+def _renamed(block, inputs=None, outputs=None):
+    """A copy of ``block`` with some signals renamed (``{old: new}``)."""
+    if not inputs and not outputs:
+        return block
+    new = copy.copy(block)
+    kw = {}
+    if inputs and set(inputs) & set(block.input_labels):
+        kw["inputs"] = [inputs.get(u, u) for u in block.input_labels]
+    if outputs and set(outputs) & set(block.output_labels):
+        kw["outputs"] = [outputs.get(y, y) for y in block.output_labels]
+    if not kw:
+        return block
+    new.update_names(**kw)
+    return new
+
+
+#: The exact states a controller may read, and the encoder each comes from.
+_MEASURED = {"theta_l": ("theta_l", 0), "omega_l": ("theta_l", 0),
+             "theta_m": ("theta_m", 1), "omega_m": ("theta_m", 1)}
+
+
+def implement(controller_blocks, drive: DriveSpec | None, *,
+              command: str = "T_m"):
+    """A controller's blocks as implemented on ``drive``.
+
+    Parameters
+    ----------
+    controller_blocks : list of IO systems
+        The continuous controller (everything but the plant and the
+        probes), reading ``theta_l``, ``omega_l``, ``theta_m``,
+        ``omega_m`` and producing ``command``.
+    drive : DriveSpec or None
+        None or an ideal spec returns the blocks unchanged.
+    command : str, optional
+        The plant's torque input.
+
+    Returns
+    -------
+    blocks : list
+        Controller, sensor and actuator blocks, to interconnect with the
+        plant: the controller reads ``<signal>_meas`` where the sensors
+        replace a signal, and commands ``T_m_cmd`` where an actuator sits
+        before the plant.
+    notes : list of str
+        What the controller reads instead of the exact states, and how
+        each block was discretised.
+    """
+    if drive is None or drive.ideal:
+        return list(controller_blocks), []
+    if not isinstance(drive, DriveSpec):
+        raise ValueError(f"drive = {drive!r} must be a DriveSpec")
+    blocks, notes = list(controller_blocks), []
+    read = {u for b in blocks for u in b.input_labels}
+    extra = []
+    if drive.sensors:
+        rename = {s: f"{s}_meas" for s in _MEASURED if s in read}
+        blocks = [_renamed(b, inputs=rename) for b in blocks]
+        for angle, channel in (("theta_l", 0), ("theta_m", 1)):
+            needs = [s for s in rename if _MEASURED[s][0] == angle]
+            if not needs:
+                continue
+            extra.append(encoder(angle, drive.encoder_counts,
+                                 noise_std=drive.noise_std, seed=drive.seed,
+                                 channel=channel, Ts=drive.Ts))
+            speed = angle.replace("theta", "omega")
+            if speed in rename:
+                extra.append(speed_estimator(
+                    f"{angle}_meas", drive.Ts, drive.speed_filter,
+                    output=f"{speed}_meas"))
+                notes.append(
+                    f"{speed}: estimated from the {angle} encoder "
+                    f"(backward difference, filter {drive.speed_filter:g} s)")
+            if angle in rename:
+                notes.append(f"{angle}: the encoder's reading")
+    cmd = command
+    if drive.has_actuator:
+        cmd = f"{command}_cmd"
+        blocks = [_renamed(b, inputs={command: cmd}, outputs={command: cmd})
+                  for b in blocks]
+    if drive.Ts is not None:
+        out = []
+        for b in blocks:
+            d = drive.delay if cmd in b.output_labels else 0
+            s = sample_block(b, drive.Ts, delay=d)
+            notes.append(s.description)
+            out.append(s)
+        blocks = out
+    if drive.has_actuator:
+        extra.append(actuator(drive.T_max, drive.slew_rate,
+                              drive.tau_torque, command=cmd,
+                              output=command))
+    return blocks + extra, notes
+
+
+def resolve_drive(Ts=None, delay=0, drive=None) -> DriveSpec | None:
+    """The loop factories' ``Ts``, ``delay`` and ``drive`` as one spec
+    (``Ts``/``delay`` given override the spec's)."""
+    if drive is not None and not isinstance(drive, DriveSpec):
+        raise ValueError(f"drive = {drive!r} must be a twomass_ctrl."
+                         "DriveSpec (or None)")
+    if Ts is None and delay == 0:
+        return drive
+    import dataclasses
+    base = drive or DriveSpec()
+    return dataclasses.replace(
+        base, Ts=base.Ts if Ts is None else Ts,
+        delay=delay if delay != 0 else base.delay)
