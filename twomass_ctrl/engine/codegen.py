@@ -85,9 +85,7 @@ def outputs_grid(T, X, p):
     return out
 
 
-$sample_code
-
-_SIG = types.void(types.CPointer(types.float64), types.float64,
+${sample_code}_SIG = types.void(types.CPointer(types.float64), types.float64,
                   types.CPointer(types.float64),
                   types.CPointer(types.float64))
 
@@ -105,8 +103,7 @@ def rhs_c(dy, t, y, args):
 
 #: The sampled-data part of a generated module (loops with
 #: :class:`~twomass_ctrl.sampling.SampledSystem` blocks).
-SAMPLE_TEMPLATE = string.Template('''
-NS, NYK, NXK = $ssizes
+SAMPLE_TEMPLATE = string.Template('''NS, NYK, NXK = $ssizes
 
 
 @jit
@@ -130,6 +127,8 @@ $sample_body
        cache=True, nogil=True, error_model="numpy")
 def sample_c(t, x, p, due):
     sample_into(t, carray(x, (NX,)), carray(p, (NP,)), carray(due, (NS,)))
+
+
 ''')
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
