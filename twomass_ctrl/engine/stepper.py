@@ -35,11 +35,19 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import types
+from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
 from .._blocks import jit
+
+#: The step loops and their helpers allocate nothing (every array comes
+#: from :func:`run_sampled`), so they are compiled without numba's
+#: reference counting (``_nrt=False``): at one step per sample the atomic
+#: increments and decrements of every array argument cost more than the
+#: arithmetic (perf showed NRT_incref/decref at a third of the run; without
+#: them the paper loop at Ts = 1e-4 runs about twice as fast).
+nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
 __all__ = ["METHODS", "run_sampled"]
 
@@ -92,7 +100,7 @@ DP_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200,
 OK, DIVERGED, STEP_LIMIT, STEP_TOO_SMALL, SINGULAR = 0, 1, 2, 3, 4
 
 
-@jit
+@nonrt
 def _rms(v, scale):
     acc = 0.0
     for i in range(v.size):
@@ -100,9 +108,10 @@ def _rms(v, scale):
     return math.sqrt(acc / max(v.size, 1))
 
 
-@jit
+@nonrt
 def _lu_factor(A, piv):
     """In-place LU with partial pivoting (LAPACK's row swaps in ``piv``);
+    the diagonal of U is stored inverted, so a solve only multiplies.
     False if a pivot is exactly zero."""
     n = A.shape[0]
     for k in range(n):
@@ -116,15 +125,17 @@ def _lu_factor(A, piv):
                 A[k, j], A[p, j] = A[p, j], A[k, j]
         if A[k, k] == 0:
             return False
+        inv = 1.0 / A[k, k]
         for i in range(k + 1, n):
-            A[i, k] /= A[k, k]
+            A[i, k] *= inv
             f = A[i, k]
             for j in range(k + 1, n):
                 A[i, j] -= f * A[k, j]
+        A[k, k] = inv
     return True
 
 
-@jit
+@nonrt
 def _lu_solve(A, piv, b):
     """Solve with :func:`_lu_factor`'s result, in place on ``b``."""
     n = A.shape[0]
@@ -138,7 +149,7 @@ def _lu_solve(A, piv, b):
     for i in range(n - 1, -1, -1):
         for j in range(i + 1, n):
             b[i] -= A[i, j] * b[j]
-        b[i] /= A[i, i]
+        b[i] *= A[i, i]                 # the inverted pivot
 
 
 def _data(context, builder, arrty, value):
@@ -186,7 +197,18 @@ def _call_sample(typingctx, address, t, x, p, due):
     return sig, codegen
 
 
-@jit
+@nonrt
+def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):
+    """:func:`_f` into row ``row`` of ``out`` (a row view would cost a
+    reference count per call, as much as the mathematics)."""
+    for i in range(cidx.size):
+        x[cidx[i]] = z[i]
+    _call_rhs(rhs, dx, t, x, p)
+    for i in range(cidx.size):
+        out[row, i] = dx[cidx[i]]
+
+
+@nonrt
 def _f(rhs, t, z, x, cidx, u, p, dx, out):
     """dz/dt of the continuous states ``z`` (the others held in ``x``);
     ``rhs`` is the address of the loop's ``rhs_c``."""
@@ -197,15 +219,14 @@ def _f(rhs, t, z, x, cidx, u, p, dx, out):
         out[i] = dx[cidx[i]]
 
 
-@jit
+@nonrt
 def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
-                  dx, work, f1):
+                  dx, work, f1, scale):
     """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, I.II.4)."""
     n = z.size
     length = abs(t_bound - t0)
     if n == 0 or length == 0.0:
         return length
-    scale = np.empty(n)
     for i in range(n):
         scale[i] = atol + abs(z[i]) * rtol
     d0, d1 = _rms(z, scale), _rms(f0, scale)
@@ -224,7 +245,7 @@ def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
     return min(100 * h0, h1, length)
 
 
-@jit
+@nonrt
 def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
     """Forward-difference Jacobian of the continuous part."""
     n = z.size
@@ -240,12 +261,57 @@ def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
         work[j] = z[j]
 
 
-@jit
-def _radau_interval(rhs, t, t_bound, z, f, F, Z, W, work, f1, ynew, err,
-                    scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c, J,
-                    sc, rtol, atol, x, cidx, u, p, dx, max_steps, counts):
-    """Radau IIA (5) from ``t`` to ``t_bound``, scipy's ``Radau._step_impl``
-    in a loop. ``sc`` holds the solver's scalars between calls: step,
+@nonrt
+def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+           stop_reset, periods, due, X, u, dx, z, f, work, f1, scale, J, sc,
+           rtol, atol, counts, order):
+    """What happens at stop ``k``: the due samples, the recorded state, and
+    for the interval that follows a fresh derivative (the held inputs may
+    have jumped: the Jacobian is marked stale, refreshed if Newton stalls)
+    and, after a source breakpoint, a fresh first step. Returns
+    ``DIVERGED``, -1 (nothing to integrate) or ``OK``."""
+    n = cidx.size
+    t = stop_t[k]
+    for i in range(n):
+        x[cidx[i]] = z[i]
+    if stop_tick[k] >= 0:
+        for j in range(periods.size):
+            due[j] = 1 if stop_tick[k] % periods[j] == 0 else 0
+        _call_sample(sample, t, x, p, due)
+        for i in range(x.size):
+            if not abs(x[i]) <= DIVERGENCE_LIMIT:
+                return DIVERGED
+    if stop_row[k] >= 0:
+        for i in range(x.size):
+            X[stop_row[k], i] = x[i]
+    if k == stop_t.size - 1 or n == 0:
+        return -1
+    _f(rhs, t, z, x, cidx, u, p, dx, f)
+    counts[1] += 1
+    if stop_reset[k] == 1 or math.isnan(sc[0]):
+        sc[0] = _initial_step(rhs, t, z, f, stop_t[k + 1], order, rtol,
+                              atol, x, cidx, u, p, dx, work, f1, scale)
+        sc[1], sc[2] = np.nan, np.nan
+        sc[6] = 0.0
+        if order == 3:                      # Radau
+            _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1,
+                      J)
+            counts[1] += n
+            sc[3], sc[4] = 1.0, 0.0
+    elif stop_tick[k] >= 0:
+        sc[3] = 0.0
+    return OK
+
+
+@nonrt
+def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+               stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc,
+               rtol, atol, max_steps, counts, tinfo, F, Z, W, ynew, err,
+               scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c):
+    """A whole run on Radau IIA (5): at each stop :func:`_begin`, then
+    scipy's ``Radau._step_impl`` in a loop to the next stop (one call per
+    run: a call per interval, passing two dozen arrays, cost more in
+    reference counts than the step). ``sc`` holds the solver's scalars: step,
     previous step, previous error norm (nan: none), whether ``J`` is
     current, whether the LUs are valid, the step they were factored for,
     whether the last step's collocation polynomial (``ws[16:19]``, from
@@ -260,189 +326,204 @@ def _radau_interval(rhs, t, t_bound, z, f, F, Z, W, work, f1, ynew, err,
     Newton across a sample as within an interval."""
     n = z.size
     newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
-    while t < t_bound:
-        if max_steps > 0 and counts[0] >= max_steps:
-            return STEP_LIMIT
-        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-        h_abs = sc[0]
-        h_abs_old, err_old = sc[1], sc[2]
-        if h_abs < min_step:
-            h_abs = min_step
-            h_abs_old, err_old = np.nan, np.nan
-        rejected = False
-        accepted = False
-        n_iter = 0
-        rate = np.nan
-        error_norm = 0.0
-        h = 0.0
-        t_new = t
-        while not accepted:
+    for k in range(stop_t.size):
+        t = stop_t[k]
+        tinfo[0] = t
+        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
+                    scale, J, sc, rtol, atol, counts, 3)
+        if st == DIVERGED:
+            return DIVERGED
+        if st < 0:
+            continue
+        t_bound = stop_t[k + 1]
+        while t < t_bound:
+            if max_steps > 0 and counts[0] >= max_steps:
+                return STEP_LIMIT
+            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+            h_abs = sc[0]
+            h_abs_old, err_old = sc[1], sc[2]
             if h_abs < min_step:
-                return STEP_TOO_SMALL
-            t_new = t + h_abs
-            if t_new > t_bound:
-                t_new = t_bound
-            h = t_new - t
-            h_abs = abs(h)
-            for i in range(n):
-                scale[i] = atol + abs(z[i]) * rtol
-            converged = False
-            while not converged:
-                # the interval ends differ in their last bits: the same h
-                if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
-                    mr, mc = MU_REAL / h, MU_COMPLEX / h
-                    for i in range(n):
-                        for j in range(n):
-                            LUr[i, j] = -J[i, j]
-                            LUc[i, j] = -J[i, j]
-                        LUr[i, i] += mr
-                        LUc[i, i] += mc
-                    ok = _lu_factor(LUr, piv_r) and _lu_factor(LUc, piv_c)
-                    if not ok:
-                        return SINGULAR
-                    sc[4] = 1.0
-                    sc[5] = h
-                # solve_collocation_system, seeded by the last polynomial
-                mr, mc = MU_REAL / h, MU_COMPLEX / h
-                for k in range(3):
-                    xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
-                    for i in range(n):
-                        Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
-                            Q[1, i] + xk * Q[2, i])) - z[i]) \
-                            if sc[6] == 1.0 else 0.0
-                for k in range(3):
-                    for i in range(n):
-                        W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
-                                   * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
-                dw_old = np.nan
-                rate = np.nan
+                h_abs = min_step
+                h_abs_old, err_old = np.nan, np.nan
+            rejected = False
+            accepted = False
+            n_iter = 0
+            rate = np.nan
+            error_norm = 0.0
+            h = 0.0
+            t_new = t
+            while not accepted:
+                if h_abs < min_step:
+                    return STEP_TOO_SMALL
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    scale[i] = atol + abs(z[i]) * rtol
                 converged = False
-                k_it = 0
-                for k_it in range(NEWTON_MAXITER):
-                    finite = True
-                    for s in range(3):
+                while not converged:
+                    # the interval ends differ in their last bits: the same h
+                    if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
+                        mr, mc = MU_REAL / h, MU_COMPLEX / h
                         for i in range(n):
-                            work[i] = z[i] + Z[s, i]
-                        _f(rhs, t + RADAU_C[s] * h, work, x, cidx, u, p, dx,
-                           F[s])
-                        counts[1] += 1
+                            for j in range(n):
+                                LUr[i, j] = -J[i, j]
+                                LUc[i, j] = -J[i, j]
+                            LUr[i, i] += mr
+                            LUc[i, i] += mc
+                        ok = _lu_factor(LUr, piv_r) and _lu_factor(LUc, piv_c)
+                        if not ok:
+                            return SINGULAR
+                        sc[4] = 1.0
+                        sc[5] = h
+                    # solve_collocation_system, seeded by the last polynomial
+                    mr, mc = MU_REAL / h, MU_COMPLEX / h
+                    for k in range(3):
+                        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
                         for i in range(n):
-                            if not math.isfinite(F[s, i]):
-                                finite = False
-                    if not finite:
-                        break
-                    for i in range(n):
-                        fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
-                                 RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
-                                 - mr * W[0, i])
-                        fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
-                                 TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
-                                 - mc * (W[1, i] + 1j * W[2, i]))
-                    _lu_solve(LUr, piv_r, fr)
-                    _lu_solve(LUc, piv_c, fc)
-                    acc = 0.0
-                    for i in range(n):
-                        acc += (fr[i] / scale[i]) ** 2 + \
-                            (fc[i].real / scale[i]) ** 2 + \
-                            (fc[i].imag / scale[i]) ** 2
-                    dw = math.sqrt(acc / (3 * n))
-                    if not math.isnan(dw_old):
-                        rate = dw / dw_old
-                    if not math.isnan(rate) and (
-                            rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
-                            (1 - rate) * dw > newton_tol):
-                        break
-                    for i in range(n):
-                        W[0, i] += fr[i]
-                        W[1, i] += fc[i].real
-                        W[2, i] += fc[i].imag
-                    for s in range(3):
+                            Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
+                                Q[1, i] + xk * Q[2, i])) - z[i]) \
+                                if sc[6] == 1.0 else 0.0
+                    for k in range(3):
                         for i in range(n):
-                            Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
-                                       RADAU_T[s, 1] * W[1, i] +
-                                       RADAU_T[s, 2] * W[2, i])
-                    if dw == 0 or (not math.isnan(rate) and
-                                   rate / (1 - rate) * dw < newton_tol):
-                        converged = True
-                        break
-                    dw_old = dw
-                n_iter = k_it + 1
+                            W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
+                                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
+                    dw_old = np.nan
+                    rate = np.nan
+                    converged = False
+                    k_it = 0
+                    for k_it in range(NEWTON_MAXITER):
+                        finite = True
+                        for s in range(3):
+                            for i in range(n):
+                                work[i] = z[i] + Z[s, i]
+                            _f_row(rhs, t + RADAU_C[s] * h, work, x, cidx, u, p,
+                                   dx, F, s)
+                            counts[1] += 1
+                            for i in range(n):
+                                if not math.isfinite(F[s, i]):
+                                    finite = False
+                        if not finite:
+                            break
+                        for i in range(n):
+                            fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
+                                     RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
+                                     - mr * W[0, i])
+                            fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
+                                     TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
+                                     - mc * (W[1, i] + 1j * W[2, i]))
+                        _lu_solve(LUr, piv_r, fr)
+                        _lu_solve(LUc, piv_c, fc)
+                        acc = 0.0
+                        for i in range(n):
+                            acc += (fr[i] / scale[i]) ** 2 + \
+                                (fc[i].real / scale[i]) ** 2 + \
+                                (fc[i].imag / scale[i]) ** 2
+                        dw = math.sqrt(acc / (3 * n))
+                        if not math.isnan(dw_old):
+                            rate = dw / dw_old
+                        if not math.isnan(rate) and (
+                                rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
+                                (1 - rate) * dw > newton_tol):
+                            break
+                        for i in range(n):
+                            W[0, i] += fr[i]
+                            W[1, i] += fc[i].real
+                            W[2, i] += fc[i].imag
+                        for s in range(3):
+                            for i in range(n):
+                                Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
+                                           RADAU_T[s, 1] * W[1, i] +
+                                           RADAU_T[s, 2] * W[2, i])
+                        if dw == 0 or (not math.isnan(rate) and
+                                       rate / (1 - rate) * dw < newton_tol):
+                            converged = True
+                            break
+                        dw_old = dw
+                    n_iter = k_it + 1
+                    if not converged:
+                        if sc[3] == 1.0:
+                            break
+                        _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
+                                  work, f1, J)
+                        counts[1] += n
+                        sc[3] = 1.0
+                        sc[4] = 0.0
                 if not converged:
-                    if sc[3] == 1.0:
-                        break
-                    _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
-                              work, f1, J)
-                    counts[1] += n
-                    sc[3] = 1.0
+                    h_abs *= 0.5
                     sc[4] = 0.0
-            if not converged:
-                h_abs *= 0.5
-                sc[4] = 0.0
-                continue
-            for i in range(n):
-                ynew[i] = z[i] + Z[2, i]
-                err[i] = f[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] * RADAU_E[1]
-                                 + Z[2, i] * RADAU_E[2]) / h
-            _lu_solve(LUr, piv_r, err)
-            for i in range(n):
-                scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
-            error_norm = _rms(err, scale)
-            safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
-                                                       n_iter)
-            if rejected and error_norm > 1:
+                    continue
                 for i in range(n):
-                    work[i] = z[i] + err[i]
-                _f(rhs, t, work, x, cidx, u, p, dx, f1)
-                counts[1] += 1
-                for i in range(n):
-                    err[i] = f1[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] *
-                                      RADAU_E[1] + Z[2, i] * RADAU_E[2]) / h
+                    ynew[i] = z[i] + Z[2, i]
+                    err[i] = f[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] * RADAU_E[1]
+                                     + Z[2, i] * RADAU_E[2]) / h
                 _lu_solve(LUr, piv_r, err)
+                for i in range(n):
+                    scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
                 error_norm = _rms(err, scale)
-            if error_norm > 1:
-                factor = _predict_factor(h_abs, h_abs_old, error_norm,
-                                         err_old)
-                h_abs *= max(MIN_FACTOR, safety * factor)
+                safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
+                                                           n_iter)
+                if rejected and error_norm > 1:
+                    for i in range(n):
+                        work[i] = z[i] + err[i]
+                    _f(rhs, t, work, x, cidx, u, p, dx, f1)
+                    counts[1] += 1
+                    for i in range(n):
+                        err[i] = f1[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] *
+                                          RADAU_E[1] + Z[2, i] * RADAU_E[2]) / h
+                    _lu_solve(LUr, piv_r, err)
+                    error_norm = _rms(err, scale)
+                if error_norm > 1:
+                    factor = _predict_factor(h_abs, h_abs_old, error_norm,
+                                             err_old)
+                    h_abs *= max(MIN_FACTOR, safety * factor)
+                    sc[4] = 0.0
+                    rejected = True
+                else:
+                    accepted = True
+            recompute_jac = n_iter > 2 and rate > 1e-3
+            factor = _predict_factor(h_abs, h_abs_old, error_norm, err_old)
+            factor = min(MAX_FACTOR, safety * factor)
+            if not recompute_jac and factor < 1.2:
+                factor = 1.0
+            elif recompute_jac:
                 sc[4] = 0.0
-                rejected = True
+            for i in range(n):
+                yold[i] = z[i]
+                for q in range(3):
+                    Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
+                               + Z[2, i] * RADAU_P[2, q])
+            sc[6], sc[7], sc[8] = 1.0, t, h
+            for i in range(n):
+                z[i] = ynew[i]
+            # at the interval's end the next stop computes it afresh
+            if t_new < t_bound or recompute_jac:
+                _f(rhs, t_new, z, x, cidx, u, p, dx, f)
+                counts[1] += 1
+            if recompute_jac:
+                _jacobian(rhs, t_new, z, f, rtol, atol, x, cidx, u, p, dx, work,
+                          f1, J)
+                counts[1] += n
+                sc[3] = 1.0
             else:
-                accepted = True
-        recompute_jac = n_iter > 2 and rate > 1e-3
-        factor = _predict_factor(h_abs, h_abs_old, error_norm, err_old)
-        factor = min(MAX_FACTOR, safety * factor)
-        if not recompute_jac and factor < 1.2:
-            factor = 1.0
-        elif recompute_jac:
-            sc[4] = 0.0
-        for i in range(n):
-            yold[i] = z[i]
-            for q in range(3):
-                Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
-                           + Z[2, i] * RADAU_P[2, q])
-        sc[6], sc[7], sc[8] = 1.0, t, h
-        for i in range(n):
-            z[i] = ynew[i]
-        _f(rhs, t_new, z, x, cidx, u, p, dx, f)
-        counts[1] += 1
-        if recompute_jac:
-            _jacobian(rhs, t_new, z, f, rtol, atol, x, cidx, u, p, dx, work,
-                      f1, J)
-            counts[1] += n
-            sc[3] = 1.0
-        else:
-            sc[3] = 0.0
-        sc[1] = h_abs
-        sc[2] = error_norm
-        sc[0] = h_abs * factor
-        t = t_new
-        counts[0] += 1
-        for i in range(n):
-            if not abs(z[i]) <= DIVERGENCE_LIMIT:
-                return DIVERGED
+                sc[3] = 0.0
+            sc[1] = h_abs
+            sc[2] = error_norm
+            sc[0] = h_abs * factor
+            t = t_new
+            counts[0] += 1
+            for i in range(n):
+                if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    return DIVERGED
     return OK
 
 
-@jit
+
+
+@nonrt
 def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     """Gustafsson's predictor (scipy's ``predict_factor``)."""
     if math.isnan(error_norm_old) or math.isnan(h_abs_old) or \
@@ -455,73 +536,86 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     return min(1.0, multiplier) * error_norm ** -0.25
 
 
-@jit
-def _rk45_interval(rhs, t, t_bound, z, f, K, work, ynew, scale, err, sc,
-                   rtol, atol, x, cidx, u, p, dx, max_steps, counts):
-    """Dormand-Prince 5(4) from ``t`` to ``t_bound``, scipy's
-    ``RungeKutta._step_impl`` in a loop (``sc[0]``: the step)."""
+@nonrt
+def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+              stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc, rtol,
+              atol, max_steps, counts, tinfo, K, ynew, scale, err):
+    """A whole run on Dormand-Prince 5(4): at each stop :func:`_begin`,
+    then scipy's ``RungeKutta._step_impl`` in a loop to the next stop
+    (``sc[0]``: the step)."""
     n = z.size
     exponent = -1.0 / 5.0
-    while t < t_bound:
-        if max_steps > 0 and counts[0] >= max_steps:
-            return STEP_LIMIT
-        min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-        h_abs = max(sc[0], min_step)
-        accepted = False
-        rejected = False
-        t_new = t
-        while not accepted:
-            if h_abs < min_step:
-                return STEP_TOO_SMALL
-            t_new = t + h_abs
-            if t_new > t_bound:
-                t_new = t_bound
-            h = t_new - t
-            h_abs = abs(h)
-            for i in range(n):
-                K[0, i] = f[i]
-            for s in range(1, 6):
+    for k in range(stop_t.size):
+        t = stop_t[k]
+        tinfo[0] = t
+        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
+                    scale, J, sc, rtol, atol, counts, 4)
+        if st == DIVERGED:
+            return DIVERGED
+        if st < 0:
+            continue
+        t_bound = stop_t[k + 1]
+        while t < t_bound:
+            if max_steps > 0 and counts[0] >= max_steps:
+                return STEP_LIMIT
+            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+            h_abs = max(sc[0], min_step)
+            accepted = False
+            rejected = False
+            t_new = t
+            while not accepted:
+                if h_abs < min_step:
+                    return STEP_TOO_SMALL
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    K[0, i] = f[i]
+                for s in range(1, 6):
+                    for i in range(n):
+                        acc = 0.0
+                        for q in range(s):
+                            acc += K[q, i] * DP_A[s, q]
+                        work[i] = z[i] + acc * h
+                    _f_row(rhs, t + DP_C[s] * h, work, x, cidx, u, p, dx, K, s)
                 for i in range(n):
                     acc = 0.0
-                    for q in range(s):
-                        acc += K[q, i] * DP_A[s, q]
-                    work[i] = z[i] + acc * h
-                _f(rhs, t + DP_C[s] * h, work, x, cidx, u, p, dx, K[s])
-            for i in range(n):
-                acc = 0.0
-                for q in range(6):
-                    acc += K[q, i] * DP_B[q]
-                ynew[i] = z[i] + h * acc
-            _f(rhs, t + h, ynew, x, cidx, u, p, dx, K[6])
-            counts[1] += 6
-            for i in range(n):
-                scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
-                acc = 0.0
-                for q in range(7):
-                    acc += K[q, i] * DP_E[q]
-                err[i] = acc * h
-            error_norm = _rms(err, scale)
-            if error_norm < 1:
-                if error_norm == 0:
-                    factor = MAX_FACTOR
+                    for q in range(6):
+                        acc += K[q, i] * DP_B[q]
+                    ynew[i] = z[i] + h * acc
+                _f_row(rhs, t + h, ynew, x, cidx, u, p, dx, K, 6)
+                counts[1] += 6
+                for i in range(n):
+                    scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
+                    acc = 0.0
+                    for q in range(7):
+                        acc += K[q, i] * DP_E[q]
+                    err[i] = acc * h
+                error_norm = _rms(err, scale)
+                if error_norm < 1:
+                    if error_norm == 0:
+                        factor = MAX_FACTOR
+                    else:
+                        factor = min(MAX_FACTOR, SAFETY * error_norm ** exponent)
+                    if rejected:
+                        factor = min(1.0, factor)
+                    h_abs *= factor
+                    accepted = True
                 else:
-                    factor = min(MAX_FACTOR, SAFETY * error_norm ** exponent)
-                if rejected:
-                    factor = min(1.0, factor)
-                h_abs *= factor
-                accepted = True
-            else:
-                h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** exponent)
-                rejected = True
-        for i in range(n):
-            z[i] = ynew[i]
-            f[i] = K[6, i]
-        sc[0] = h_abs
-        t = t_new
-        counts[0] += 1
-        for i in range(n):
-            if not abs(z[i]) <= DIVERGENCE_LIMIT:
-                return DIVERGED
+                    h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** exponent)
+                    rejected = True
+            for i in range(n):
+                z[i] = ynew[i]
+                f[i] = K[6, i]
+            sc[0] = h_abs
+            t = t_new
+            counts[0] += 1
+            for i in range(n):
+                if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    return DIVERGED
     return OK
 
 
@@ -592,54 +686,20 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
     piv_c = np.zeros(n, np.int64)
     sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     counts = np.zeros(2, np.int64)
-    order = 3 if method == 0 else 4
-    status = OK
-    t = stop_t[0]
-    nstop = stop_t.size
-    for k in range(nstop):
-        t = stop_t[k]
-        for i in range(n):
-            x[cidx[i]] = z[i]
-        if stop_tick[k] >= 0:
-            for j in range(periods.size):
-                due[j] = 1 if stop_tick[k] % periods[j] == 0 else 0
-            _call_sample(sample, t, x, p, due)
-            for i in range(x.size):
-                if not abs(x[i]) <= DIVERGENCE_LIMIT:
-                    status = DIVERGED
-            if status != OK:
-                break
-        if stop_row[k] >= 0:
-            X[stop_row[k]] = x
-        if k == nstop - 1 or n == 0:
-            continue
-        # the held inputs may have jumped: a fresh derivative, a Jacobian
-        # marked stale (refreshed if Newton stalls)
-        _f(rhs, t, z, x, cidx, u, p, dx, f)
-        counts[1] += 1
-        if stop_reset[k] == 1 or math.isnan(sc[0]):
-            sc[0] = _initial_step(rhs, t, z, f, stop_t[k + 1], order, rtol,
-                                  atol, x, cidx, u, p, dx, ws[0], ws[1])
-            sc[1], sc[2] = np.nan, np.nan
-            sc[6] = 0.0
-            if method == 0:
-                _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
-                          ws[0], ws[1], J)
-                counts[1] += n
-                sc[3], sc[4] = 1.0, 0.0
-        elif stop_tick[k] >= 0:
-            sc[3] = 0.0
-        if method == 0:
-            status = _radau_interval(
-                rhs, t, stop_t[k + 1], z, f, F, Z, W, work, f1, ynew, err,
-                scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c, J, sc, rtol,
-                atol, x, cidx, u, p, dx, max_steps, counts)
-        else:
-            status = _rk45_interval(rhs, t, stop_t[k + 1], z, f, K, work,
-                                    ynew, scale, err, sc, rtol, atol, x,
-                                    cidx, u, p, dx, max_steps, counts)
-        if status != OK:
-            break
+    tinfo = np.zeros(1)
+    tinfo[0] = stop_t[0]
+    if method == 0:
+        status = _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
+                            stop_row, stop_reset, periods, due, X, u, dx, z,
+                            f, work, f1, J, sc, rtol, atol, max_steps, counts,
+                            tinfo, F, Z, W, ynew, err, scale, fr, Q, yold,
+                            LUr, LUc, fc, piv_r, piv_c)
+    else:
+        status = _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
+                           stop_row, stop_reset, periods, due, X, u, dx, z, f,
+                           work, f1, J, sc, rtol, atol, max_steps, counts,
+                           tinfo, K, ynew, scale, err)
+    t = tinfo[0]
     for i in range(n):
         x[cidx[i]] = z[i]
     info[0] = status
