@@ -58,6 +58,76 @@ def _check_writable_file(path, option="--csv"):
         raise UsageError(str(err)) from None
 
 
+def _nonneg_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") \
+            from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 0")
+    return v
+
+
+def _nonneg_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not np.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number "
+                                         ">= 0")
+    return v
+
+
+def _add_drive_options(p):
+    """The drive the controller runs on (:class:`twomass_ctrl.DriveSpec`);
+    without any, the ideal continuous loop of the paper."""
+    g = p.add_argument_group(
+        "drive", "the implementation every controller runs on (default: "
+        "ideal, continuous time)")
+    g.add_argument("--Ts", type=_positive_float, metavar="SECONDS",
+                   help="controller sample period (zero-order hold)")
+    g.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
+                   help="computation delay in samples (needs --Ts)")
+    g.add_argument("--encoder-counts", type=_nonneg_int, metavar="N",
+                   help="counts per revolution of both encoders; speeds are "
+                   "then estimated from them (needs --Ts)")
+    g.add_argument("--noise-std", type=_nonneg_float, default=0.0,
+                   metavar="RAD", help="encoder noise per sample (needs --Ts)")
+    g.add_argument("--seed", type=_nonneg_int, default=0,
+                   help="noise seed (default 0)")
+    g.add_argument("--speed-filter", type=_nonneg_float, default=5e-4,
+                   metavar="SECONDS", help="speed estimators' filter time "
+                   "constant (default 5e-4)")
+    g.add_argument("--T-max", dest="T_max", type=_positive_float,
+                   metavar="N_M", help="actuator torque limit (every "
+                   "controller is told it: anti-windup, SMC saturation)")
+    g.add_argument("--slew-rate", type=_positive_float, metavar="N_M_PER_S",
+                   help="actuator slew-rate limit (needs --tau-torque)")
+    g.add_argument("--tau-torque", type=_nonneg_float, default=0.0,
+                   metavar="SECONDS", help="torque-loop time constant")
+
+
+def drive_of(args):
+    """The :class:`~twomass_ctrl.DriveSpec` of parsed drive options (None
+    for the ideal loop)."""
+    import math
+
+    from .drive import DriveSpec
+    if args.encoder_counts == 0:
+        raise UsageError("--encoder-counts must be > 0 (omit it for exact "
+                         "angles)")
+    spec = DriveSpec(
+        Ts=args.Ts, delay=args.delay, encoder_counts=args.encoder_counts,
+        noise_std=args.noise_std, seed=args.seed,
+        speed_filter=args.speed_filter,
+        T_max=math.inf if args.T_max is None else args.T_max,
+        slew_rate=math.inf if args.slew_rate is None else args.slew_rate,
+        tau_torque=args.tau_torque)
+    return None if spec.ideal else spec
+
+
 def _add_run_options(p):
     from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
     p.add_argument("--K-s", dest="K_s", type=_positive_float, metavar="VALUE",
@@ -109,6 +179,7 @@ def _parser():
                    help="flatness feedforward of --controller pid or rrc "
                    "(default on); refused for the SMC")
     _add_run_options(p)
+    _add_drive_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
     p = sub.add_parser(
@@ -348,9 +419,10 @@ def _simulate(args):
     if args.K_s is not None:
         overrides["K_s"] = args.K_s
     sc = scenario(args.scenario, **overrides)
+    drive = drive_of(args)
     loop = build_loop(args.controller, gains=args.gains,
                       feedforward=None if args.feedforward is None else
-                      args.feedforward == "on")
+                      args.feedforward == "on", drive=drive)
     start = time.perf_counter()
     resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
                     atol=args.atol, method=args.method)
@@ -358,6 +430,12 @@ def _simulate(args):
     write_csv(args.csv, resp)
     print(f"{sc.name}: {resp.time.size} points x {len(resp.output_labels)} "
           f"signals -> {args.csv} ({wall:.2f} s)")
+    if drive is not None:
+        print(f"drive: {drive.describe()}")
+        for note in loop.implementation_notes:
+            if not note.startswith(("theta", "omega")):
+                continue
+            print(f"  reads {note}")
     return 0
 
 

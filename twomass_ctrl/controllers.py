@@ -8,8 +8,10 @@ controller does not use is refused rather than ignored.
 
 from __future__ import annotations
 
+import math
+
 from .baselines import pid_loop, rrc_loop
-from .loops import smc_loop
+from .loops import smc_gains, smc_loop
 
 __all__ = ["CONTROLLERS", "build_loop"]
 
@@ -22,7 +24,7 @@ CONTROLLERS = {
 }
 
 
-def build_loop(controller, gains=None, feedforward=None):
+def build_loop(controller, gains=None, feedforward=None, drive=None):
     """The closed loop of a controller name (see :data:`CONTROLLERS`).
 
     Parameters
@@ -34,6 +36,12 @@ def build_loop(controller, gains=None, feedforward=None):
     feedforward : bool, optional
         The baselines' flatness feedforward (``'pid'``, ``'rrc'`` only;
         default on).
+    drive : DriveSpec, optional
+        The implementation (:class:`twomass_ctrl.DriveSpec`), the same for
+        every controller. A finite actuator limit ``T_max`` is also given
+        to the controllers that can use it: the PID's anti-windup and the
+        SMC's own saturation (the smaller of its preset's and the drive's);
+        the RRC's LTI blocks have no use for it.
 
     Returns
     -------
@@ -53,10 +61,13 @@ def build_loop(controller, gains=None, feedforward=None):
     if feedforward is not None and controller not in ("pid", "rrc"):
         raise ValueError(f"feedforward applies to the baselines 'pid' and "
                          f"'rrc' only, not {controller!r}")
-    if controller == "smc":
-        return smc_loop("paper" if gains is None else gains)
-    if controller == "smc-tuned":
-        return smc_loop("tuned")
+    limit = math.inf if drive is None else drive.T_max
+    if controller in ("smc", "smc-tuned"):
+        g = smc_gains("tuned" if controller == "smc-tuned" else
+                      "paper" if gains is None else gains)
+        g["T_max"] = min(g["T_max"], limit)
+        return smc_loop(g, drive=drive)
     ff = True if feedforward is None else bool(feedforward)
-    return pid_loop(feedforward=ff) if controller == "pid" else \
-        rrc_loop(feedforward=ff)
+    if controller == "pid":
+        return pid_loop(feedforward=ff, T_max=limit, drive=drive)
+    return rrc_loop(feedforward=ff, drive=drive)

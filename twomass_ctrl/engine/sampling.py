@@ -172,11 +172,13 @@ def stops(plan, T, breakpoints):
     return stop_t, stop_tick, stop_row, stop_reset
 
 
-def python_sample(structure, plan, t, x, params, tick):
+def python_sample(structure, plan, t, x, tick):
     """The loop's states after the samples due at base sample ``tick``.
 
     ``x`` is the closed loop's state just before ``t``; returns a new
-    array. python-control's output functions evaluate every block.
+    array. python-control's output functions evaluate every block, with
+    the params the interconnect gave it (``_update_params`` of the run,
+    as ``input_output_response`` does).
     """
     s, leaves = structure, structure.leaves
     x = np.array(x, dtype=float)
@@ -189,17 +191,16 @@ def python_sample(structure, plan, t, x, params, tick):
 
     def states(a):
         return x[s.x_off[a]:s.x_off[a + 1]]
+    def params(leaf):
+        return getattr(leaf, "_current_params", leaf.params)
     for a in plan.order:
         leaf = leaves[a]
-        if isinstance(leaf, SampledSystem):
-            y = leaf.applied_output(t, states(a), inputs(a), params) \
-                if a in due else leaf.output(t, states(a), inputs(a))
-        elif isinstance(leaf, ct.StateSpace):      # it takes no params
-            y = leaf.output(t, states(a), inputs(a))
+        if a in due:
+            y = leaf.applied_output(t, states(a), inputs(a), params(leaf))
         else:
-            y = leaf.output(t, states(a), inputs(a), params)
+            y = leaf._out(t, states(a), inputs(a))
         Y[s.y_off[a]:s.y_off[a + 1]] = np.asarray(y, dtype=float).ravel()
     for a in sorted(due):
         x[s.x_off[a]:s.x_off[a + 1]] = leaves[a].sample(
-            t, states(a), inputs(a), params)
+            t, states(a), inputs(a), params(leaves[a]))
     return x

@@ -250,6 +250,76 @@ def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
     return X, Y, Xall[:, -1]
 
 
+def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
+                    stop_reset, method, rtol, atol, max_steps):
+    """The python engine's sampled-data run: scipy's ``solve_ivp`` on the
+    continuous states between samples, python-control's interconnect for
+    the right-hand side (``_rhs``) and the outputs (``_out``), the samples
+    by :func:`~.sampling.python_sample`. Returns ``(X, Y)`` on ``T``."""
+    import scipy.integrate
+    x = np.array(x, dtype=float)
+    u0 = np.zeros(closed.ninputs)
+    X = np.zeros((closed.nstates, T.size))
+    Y = np.zeros((closed.noutputs, T.size))
+    steps = [0]
+
+    def full(z):
+        xx = x.copy()
+        xx[cidx] = z
+        return xx
+
+    def fun(t, z):
+        return np.asarray(closed._rhs(t, full(z), u0))[cidx]
+
+    def diverged(t, z):
+        steps[0] += 1
+        return DIVERGENCE_LIMIT - np.max(np.abs(z), initial=0.0)
+    diverged.terminal = True
+
+    def record(rows, times, Z):
+        for r, t, z in zip(rows, times, Z.T):
+            xx = full(z)
+            X[:, r] = xx
+            Y[:, r] = np.asarray(closed._out(t, xx, u0)).reshape(-1)
+
+    hard = np.nonzero((stop_tick >= 0) | (stop_reset == 1))[0]
+    bounds = sorted({0, stop_t.size - 1, *hard.tolist()})
+    for k0, k1 in zip(bounds[:-1], bounds[1:]):
+        a, b = float(stop_t[k0]), float(stop_t[k1])
+        if stop_tick[k0] >= 0:
+            x = sample(a, x, int(stop_tick[k0]))
+            if not np.all(np.abs(x) <= DIVERGENCE_LIMIT):
+                raise SimulationError(f"simulation diverged at t = {a:.6g} "
+                                      "s (a sampled state left finite "
+                                      "values)", a)
+        last = k1 == stop_t.size - 1
+        sel = np.arange(k0, k1 + 1 if last else k1)
+        sel = sel[stop_row[sel] >= 0]
+        if cidx.size == 0:
+            record(stop_row[sel], stop_t[sel], np.zeros((0, sel.size)))
+            continue
+        sol = scipy.integrate.solve_ivp(
+            fun, (a, b), x[cidx], method=method, rtol=rtol, atol=atol,
+            t_eval=np.unique(np.concatenate((stop_t[sel], [b]))),
+            events=[diverged])
+        if sol.status != 0 or sol.t[-1] < b:
+            when = float(sol.t[-1]) if sol.t.size else a
+            raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
+                                  f"{sol.message or 'a state diverged'}",
+                                  when)
+        if max_steps is not None and steps[0] > max_steps:
+            raise _solver_failure(-52, f"more than {max_steps} steps", b)
+        keep = np.isin(sol.t, stop_t[sel])
+        record(stop_row[sel], sol.t[keep], sol.y[:, keep])
+        x[cidx] = sol.y[:, -1]
+    bad = _first_bad_row(np.ascontiguousarray(np.vstack([X, Y]).T),
+                         DIVERGENCE_LIMIT)
+    if bad >= 0:
+        raise SimulationError(f"simulation diverged at t = {T[bad]:.6g} s "
+                              "(a signal left finite values)", T[bad])
+    return X, Y
+
+
 def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,
                       max_steps):
     if flat.nstates == 0:
@@ -419,35 +489,34 @@ class _Runner:
         closed = self.closed
         if isinstance(closed, FlatSystem):
             p = closed.pack({**closed.params, **params})
+            cidx = closed.cidx
 
             def sample(t, x, tick):
                 due = (tick % plan.periods == 0).astype(np.int64)
                 x = np.array(x, dtype=float)
                 closed.module.sample_into(float(t), x, p, due)
                 return x
+
+            def set_params():
+                closed._update_params(params)
         else:
-            # every block's defaults, as python-control merges them
-            full = {**closed.params, **params}
+            held = {i for a in plan.leaves for i in range(
+                self.structure.x_off[a], self.structure.x_off[a + 1])}
+            cidx = np.array([i for i in range(closed.nstates)
+                             if i not in held], dtype=np.int64)
 
             def sample(t, x, tick):
-                return python_sample(self.structure, plan, t, x, full, tick)
-        hard = np.nonzero((stop_tick >= 0) | (stop_reset == 1))[0]
-        bounds = sorted({0, stop_t.size - 1, *hard.tolist()})
-        X = np.zeros((closed.nstates, T.size))
-        Y = np.zeros((closed.noutputs, T.size))
+                return python_sample(self.structure, plan, t, x, tick)
+
+            def set_params():
+                closed._update_params(params)
         with self.lock:
-            for k0, k1 in zip(bounds[:-1], bounds[1:]):
-                if stop_tick[k0] >= 0:
-                    x = sample(stop_t[k0], x, int(stop_tick[k0]))
-                last = k1 == stop_t.size - 1
-                sel = np.arange(k0, k1 + 1 if last else k1)
-                sel = sel[stop_row[sel] >= 0]
-                Xk, Yk, x = _python_segment(
-                    closed, stop_t[k0], stop_t[k1], stop_t[sel], x, params,
-                    method, rtol, atol, max_steps)
-                X[:, stop_row[sel]] = Xk
-                Y[:, stop_row[sel]] = Yk
-        return X, Y
+            # as input_output_response does: the params set once per run,
+            # then python-control's own right-hand side and outputs
+            set_params()
+            return _python_sampled(closed, cidx, sample, x, T, stop_t,
+                                   stop_tick, stop_row, stop_reset, method,
+                                   rtol, atol, max_steps)
 
 
 def closed_loop(loop, scenario):

@@ -1,0 +1,73 @@
+"""Sampled-data benchmark: the sampled SMC loop against the continuous one.
+
+Run:  python benchmarks/sampled.py [--repeat 5] [--python-horizon 0.5]
+
+Side by side in one process, on ks22 (5 s, rtol 1e-6, atol 1e-8), for the
+paper and the tuned SMC:
+
+1. the continuous loop on the compiled engine (CyRK's Radau), the
+   reference of every ratio;
+2. the loop sampled at Ts = 1e-4 s (50,000 samples) and 1e-3 s, on the
+   compiled engine (the whole run in compiled code), with Radau and RK45;
+3. the same sampled loops on the python engine (scipy between samples,
+   python-control's interconnect), over ``--python-horizon`` seconds only
+   (it costs milliseconds per sample), reported per sample and as the
+   5 s equivalent.
+
+Each figure is the best of ``--repeat`` runs after a warm-up run (so no
+compilation is timed). The issue's budget: the compiled sampled run at
+Ts = 1e-4 within 5x the continuous run of the same loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import twomass_ctrl as tm
+
+
+def best(loop, scenario, repeat, **kw):
+    tm.simulate(loop, scenario, **kw)
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        tm.simulate(loop, scenario, **kw)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--python-horizon", type=float, default=0.5)
+    args = ap.parse_args(argv)
+    sc = tm.scenario("ks22")
+    short = dataclasses.replace(sc, t_final=args.python_horizon)
+    print(f"ks22, 5 s, best of {args.repeat}; ratios to the continuous "
+          "compiled run of the same gains")
+    print(f"{'gains':7} {'run':34} {'time':>10} {'ratio':>7}")
+    for gains in ("paper", "tuned"):
+        cont = best(tm.smc_loop(gains), sc, args.repeat, engine="compiled")
+        print(f"{gains:7} {'continuous, compiled (CyRK Radau)':34} "
+              f"{cont * 1e3:8.1f} ms {1.0:7.2f}")
+        for Ts in (1e-4, 1e-3):
+            loop = tm.smc_loop(gains, Ts=Ts)
+            for method in ("Radau", "RK45"):
+                t = best(loop, sc, args.repeat, engine="compiled",
+                         method=method)
+                label = f"Ts={Ts:g}, compiled, {method}"
+                print(f"{gains:7} {label:34} {t * 1e3:8.1f} ms "
+                      f"{t / cont:7.2f}")
+            t = best(loop, short, 1, engine="python")
+            n = round(args.python_horizon / Ts)
+            per = t / n
+            label = f"Ts={Ts:g}, python ({args.python_horizon:g} s)"
+            print(f"{gains:7} {label:34} {t:8.2f} s  "
+                  f"{per * 5 / Ts / cont:7.0f}  ({per * 1e3:.2f} ms/sample,"
+                  f" 5 s ~ {per * 5 / Ts:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
