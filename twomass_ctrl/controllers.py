@@ -24,7 +24,8 @@ CONTROLLERS = {
 }
 
 
-def build_loop(controller, gains=None, feedforward=None, drive=None):
+def build_loop(controller, gains=None, feedforward=None, drive=None,
+               plant_block=None):
     """The closed loop of a controller name (see :data:`CONTROLLERS`).
 
     Parameters
@@ -42,6 +43,9 @@ def build_loop(controller, gains=None, feedforward=None, drive=None):
         to the controllers that can use it: the PID's anti-windup and the
         SMC's own saturation (the smaller of its preset's and the drive's);
         the RRC's LTI blocks have no use for it.
+    plant_block : IO system, optional
+        Replacement plant (e.g. :func:`twomass_ctrl.plant` with friction
+        and backlash), the same for every controller.
 
     Returns
     -------
@@ -66,8 +70,9 @@ def build_loop(controller, gains=None, feedforward=None, drive=None):
         g = smc_gains("tuned" if controller == "smc-tuned" else
                       "paper" if gains is None else gains)
         g["T_max"] = min(g["T_max"], limit)
-        return smc_loop(g, drive=drive)
+        return smc_loop(g, drive=drive, plant_block=plant_block)
     ff = True if feedforward is None else bool(feedforward)
     if controller == "pid":
-        return pid_loop(feedforward=ff, T_max=limit, drive=drive)
-    return rrc_loop(feedforward=ff, drive=drive)
+        return pid_loop(feedforward=ff, T_max=limit, drive=drive,
+                        plant_block=plant_block)
+    return rrc_loop(feedforward=ff, drive=drive, plant_block=plant_block)

@@ -1,0 +1,47 @@
+"""
+Implementation effects: which controller survives the drive?
+============================================================
+
+Every controller (the SMC with the paper's and the tuned gains, PID, RRC)
+runs on the same drive for a grid of sample periods, alone and with
+encoder quantisation, a computation delay, friction and backlash. The
+figure shows the steady tracking error and the torque's total variation
+against the sample period; the printed lines say where each controller
+loses its tracking, computed from the runs.
+
+::
+
+    python examples/implementation_study.py [--full] [figure.png]
+
+The default grid is small (it runs in the test suite and the gallery);
+``--full`` is the study of the README: 20 us to 2 ms, every effect.
+"""
+
+import sys
+
+import matplotlib.pyplot as plt
+
+from twomass_ctrl import study
+
+
+def main(*argv):
+    full = "--full" in argv
+    files = [a for a in argv if not a.startswith("--")]
+    if full:
+        res = study.implementation_study()
+    else:
+        res = study.implementation_study(
+            Ts_values=(1e-4, 1e-3),
+            effects={k: study.EFFECTS[k] for k in ("sampling", "all")})
+    for line in res.headline():
+        print(line)
+    fig = study.plot_study(res)
+    if files:
+        fig.savefig(files[0], dpi=110)
+    else:
+        plt.show()
+    return res
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])

@@ -1,0 +1,261 @@
+"""Implementation-effects study: every controller against the sample period.
+
+Which controller keeps its tracking on a real drive? :func:`implementation_study`
+runs each controller (SMC with the paper's and the tuned gains, PID, RRC)
+on the same drive (:class:`~twomass_ctrl.DriveSpec`) for a grid of sample
+periods and a set of *effects* (sampling alone, encoder quantisation, a
+computation delay, friction and backlash, all together), and records the
+tracking error and the torque's chattering. :meth:`StudyResult.lost_at`
+gives the sample period beyond which each controller loses its tracking,
+by a stated rule. The numbers come from the runs; nothing here is canned.
+
+The tracking error is the true ``theta_l - theta_ref`` (with sensors the
+controller's own ``e_l`` is what it measures). The output grid is the
+sample period itself (or 1 ms if longer), so the held torque's every jump
+is seen by the chattering measures (total variation, share of power above
+50 Hz, :mod:`twomass_ctrl.metrics`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .controllers import CONTROLLERS, build_loop
+from .drive import DriveSpec
+from .engine import SimulationError
+from .metrics import high_frequency_fraction, max_abs_after, rms, \
+    total_variation
+from .plant import plant
+from .scenarios import scenario as get_scenario
+from .simulation import simulate
+
+__all__ = ["DEFAULT_TS", "EFFECTS", "FRICTION", "BACKLASH", "LOSS_FACTOR",
+           "LOSS_FLOOR", "StudyResult", "implementation_study",
+           "plot_study"]
+
+#: Sample periods of the study (s): 20 us to 2 ms.
+DEFAULT_TS = (2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3)
+
+#: Friction of the study's plant (N m, rad/s): Coulomb 0.05 N m and a 0.08
+#: N m breakaway on each mass, against the 0.35 N m load torque.
+FRICTION = {"F_c_m": 0.05, "F_s_m": 0.08, "w_s_m": 0.1,
+            "F_c_l": 0.05, "F_s_l": 0.08, "w_s_l": 0.1}
+#: Backlash half-width of the study's shaft (rad).
+BACKLASH = 1e-3
+
+#: The effects on top of sampling: drive settings and whether the plant has
+#: friction and backlash.
+EFFECTS = {
+    "sampling": ({}, False),
+    "encoders 4096": ({"encoder_counts": 4096}, False),
+    "encoders 2^20": ({"encoder_counts": 2 ** 20}, False),
+    "1-sample delay": ({"delay": 1}, False),
+    "friction+backlash": ({}, True),
+    "all": ({"encoder_counts": 4096, "delay": 1}, True),
+}
+
+#: A controller has lost its tracking at a sample period where its steady
+#: error exceeds LOSS_FACTOR times its ideal (continuous, exact) steady error
+#: plus LOSS_FLOOR rad, or the run fails.
+LOSS_FACTOR = 2.0
+LOSS_FLOOR = 1e-3
+
+
+@dataclass
+class StudyResult:
+    """Rows of one study (one per controller, effect and sample period).
+
+    Each row: ``controller``, ``effect``, ``Ts`` (None: the ideal loop),
+    ``status`` (``'ok'`` or the failure), ``max|e| steady`` and ``RMS e``
+    (rad, after ``t_steady``), ``TV T_m`` (N m/s), ``HF T_m``.
+    """
+
+    rows: list
+    t_steady: float
+    scenario: str
+    loss_factor: float = LOSS_FACTOR
+    loss_floor: float = LOSS_FLOOR
+    effects: dict = field(default_factory=dict)
+
+    def ideal(self, controller):
+        """The ideal (continuous, exact) row of a controller."""
+        return next(r for r in self.rows if r["controller"] == controller
+                    and r["Ts"] is None)
+
+    def lost(self, row) -> bool:
+        """Whether a row has lost its tracking (the module's rule)."""
+        if row["status"] != "ok":
+            return True
+        ref = self.ideal(row["controller"])["max|e| steady"]
+        return row["max|e| steady"] > self.loss_factor * ref + \
+            self.loss_floor
+
+    def lost_at(self, controller, effect):
+        """The shortest sample period at which ``controller`` has lost its
+        tracking under ``effect``, None if it keeps it on the whole grid."""
+        rows = sorted((r for r in self.rows if r["controller"] == controller
+                       and r["effect"] == effect), key=lambda r: r["Ts"])
+        return next((r["Ts"] for r in rows if self.lost(r)), None)
+
+    def table(self, value="max|e| steady"):
+        """``{(controller, effect): [(Ts, value), ...]}``, Ts ascending."""
+        out = {}
+        for r in self.rows:
+            if r["Ts"] is None:
+                continue
+            out.setdefault((r["controller"], r["effect"]), []).append(
+                (r["Ts"], r[value] if r["status"] == "ok" else math.nan))
+        return {k: sorted(v) for k, v in out.items()}
+
+    def headline(self) -> list:
+        """One line per controller: where it loses its tracking, per
+        effect, computed from the rows."""
+        lines = []
+        controllers = list(dict.fromkeys(r["controller"] for r in self.rows))
+        effects = list(dict.fromkeys(r["effect"] for r in self.rows
+                                     if r["Ts"] is not None))
+        for c in controllers:
+            parts = []
+            for e in effects:
+                ts = self.lost_at(c, e)
+                top = max(r["Ts"] for r in self.rows if r["Ts"] is not None)
+                parts.append(f"{e}: " + (f"keeps it to {top * 1e3:g} ms"
+                                         if ts is None else
+                                         f"lost at Ts = {ts * 1e3:g} ms"))
+            ideal = self.ideal(c)["max|e| steady"]
+            lines.append(f"{c} (ideal steady error {ideal:.2g} rad): "
+                         + "; ".join(parts))
+        return lines
+
+
+def _row(resp, t_steady):
+    o = dict(zip(resp.output_labels, resp.outputs))
+    t = resp.time
+    e = o["theta_l"] - o["theta_ref"]
+    sel = t >= t_steady
+    return {"status": "ok",
+            "max|e| steady": max_abs_after(t, e, t_steady),
+            "RMS e": rms(t[sel], e[sel]),
+            "TV T_m": total_variation(t[sel], o["T_m"][sel]),
+            "HF T_m": high_frequency_fraction(t[sel], o["T_m"][sel])}
+
+
+def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
+                         Ts_values=DEFAULT_TS, effects=None, *,
+                         scenario="ks22", t_final=2.0, t_steady=1.0,
+                         workers=None, engine="compiled") -> StudyResult:
+    """Run every controller on the same drive over sample periods and
+    effects.
+
+    Parameters
+    ----------
+    controllers : sequence of str
+        Keys of :data:`twomass_ctrl.CONTROLLERS`.
+    Ts_values : sequence of float
+        Sample periods (s).
+    effects : dict, optional
+        Name -> ``(DriveSpec keyword arguments, friction and backlash on)``;
+        default :data:`EFFECTS`.
+    scenario : str, optional
+        The scenario (default ks22: the paper's sine and load torque).
+    t_final, t_steady : float, optional
+        Horizon, and the time after which the error counts as steady (s).
+    workers : int, optional
+        Threads (the compiled engine runs in parallel).
+    engine : str, optional
+        ``'compiled'`` (default) or ``'python'``.
+
+    Returns
+    -------
+    StudyResult
+    """
+    effects = dict(EFFECTS if effects is None else effects)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f"unknown controller {c!r}; known: "
+                             f"{', '.join(CONTROLLERS)}")
+    Ts_values = [float(v) for v in Ts_values]
+    for v in Ts_values:
+        DriveSpec(Ts=v)                         # the range check
+    if not (0 <= t_steady < t_final):
+        raise ValueError(f"t_steady = {t_steady!r} must lie in [0, t_final "
+                         f"= {t_final!r})")
+    base = get_scenario(scenario, t_final=t_final)
+    jobs = [(c, "ideal", None, {}, False) for c in controllers]
+    jobs += [(c, name, Ts, kw, fb) for c in controllers
+             for name, (kw, fb) in effects.items() for Ts in Ts_values]
+
+    def one(job):
+        c, name, Ts, kw, fb = job
+        row = {"controller": c, "effect": name, "Ts": Ts}
+        try:
+            drive = DriveSpec(Ts=Ts, **kw) if Ts is not None else None
+            loop = build_loop(c, drive=drive, plant_block=plant(
+                friction=FRICTION, backlash=BACKLASH) if fb else None)
+            sc = dataclasses.replace(base, dt=min(base.dt, Ts or base.dt))
+            resp = simulate(loop, sc, engine=engine)
+            row.update(_row(resp, t_steady))
+        except SimulationError as err:
+            row.update({"status": f"failed at t = {err.time:.3g} s",
+                        "max|e| steady": math.nan, "RMS e": math.nan,
+                        "TV T_m": math.nan, "HF T_m": math.nan})
+        return row
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(one, jobs))
+    return StudyResult(rows, t_steady, scenario, effects=effects)
+
+
+def plot_study(result: StudyResult, effects=None, fig=None):
+    """Steady tracking error and torque total variation against ``Ts``.
+
+    One column per effect, one line per controller; the dotted line of a
+    controller's colour is its ideal (continuous) error, a cross marks
+    where it has lost its tracking (:meth:`StudyResult.lost`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+    table_e, table_tv = result.table(), result.table("TV T_m")
+    controllers = list(dict.fromkeys(r["controller"] for r in result.rows))
+    effects = effects or list(dict.fromkeys(
+        r["effect"] for r in result.rows if r["Ts"] is not None))
+    if fig is None:
+        fig = plt.figure(figsize=(3.2 * len(effects), 5.6),
+                         layout="constrained")
+    axes = fig.subplots(2, len(effects), sharex=True, sharey="row",
+                        squeeze=False)
+    colours = dict(zip(controllers, plt.rcParams["axes.prop_cycle"]
+                       .by_key()["color"]))
+    for j, eff in enumerate(effects):
+        ax_e, ax_tv = axes[0, j], axes[1, j]
+        for c in controllers:
+            if (c, eff) not in table_e:
+                continue
+            ts, e = np.array(table_e[(c, eff)]).T
+            _, tv = np.array(table_tv[(c, eff)]).T
+            ax_e.loglog(ts * 1e3, e, "o-", color=colours[c], label=c, ms=3)
+            ax_e.axhline(result.ideal(c)["max|e| steady"], color=colours[c],
+                         ls=":", lw=0.8)
+            lost = result.lost_at(c, eff)
+            if lost is not None:
+                k = int(np.argmin(np.abs(ts - lost)))
+                ax_e.plot(ts[k] * 1e3, e[k] if np.isfinite(e[k]) else
+                          ax_e.get_ylim()[1], "x", color=colours[c], ms=9,
+                          mew=2)
+            ax_tv.loglog(ts * 1e3, tv, "o-", color=colours[c], ms=3)
+        ax_e.set_title(eff, fontsize=10)
+        ax_tv.set_xlabel("Ts (ms)")
+    axes[0, 0].set_ylabel(f"max |theta_l - theta_ref|, t >= "
+                          f"{result.t_steady:g} s (rad)")
+    axes[1, 0].set_ylabel("total variation of T_m (N m/s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{result.scenario}: every controller on the same drive "
+                 "(x: tracking lost)", fontsize=11)
+    return fig
