@@ -13,6 +13,7 @@ _ARGV = {
     "export_csv.py": ["piecewise-smooth", str(_SCRATCH / "run.csv")],
     "simulate_and_plot.py": ["ks22", str(_SCRATCH / "simulate.png")],
     "sweep_stiffness.py": ["10"],
+    "implementation_study.py": [str(_SCRATCH / "study.png")],
     "sweep_robustness.py": ["60", str(_SCRATCH / "sweep_store"),
                             str(_SCRATCH / "sweep_robustness.png")],
 }

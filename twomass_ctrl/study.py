@@ -252,9 +252,8 @@ def plot_study(result: StudyResult, effects=None, fig=None):
             ax_tv.loglog(ts * 1e3, tv, "o-", color=colours[c], ms=3)
         ax_e.set_title(eff, fontsize=10)
         ax_tv.set_xlabel("Ts (ms)")
-    axes[0, 0].set_ylabel(f"max |theta_l - theta_ref|, t >= "
-                          f"{result.t_steady:g} s (rad)")
-    axes[1, 0].set_ylabel("total variation of T_m (N m/s)")
+    axes[0, 0].set_ylabel(f"steady max|e| (rad), t >= {result.t_steady:g} s")
+    axes[1, 0].set_ylabel("total variation T_m (N m/s)")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{result.scenario}: every controller on the same drive "
                  "(x: tracking lost)", fontsize=11)
