@@ -19,6 +19,7 @@ from . import (
 from ._blocks import BlockSystem, Kernel, ParamSpec, jit
 from .baselines import pid_loop, rrc_loop
 from .controllers import CONTROLLERS, build_loop
+from .drive import DriveSpec, actuator, encoder, speed_estimator
 from .engine import (
                      CacheWarning,
                      EngineError,
@@ -28,7 +29,6 @@ from .engine import (
                      close_loop,
                      flatten,
 )
-from .drive import DriveSpec, actuator, encoder, speed_estimator
 from .estimators import ESTIMATOR_GAINS, smd, smpe
 from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
 from .plant import (
@@ -40,9 +40,9 @@ from .plant import (
                      resonance_frequencies,
 )
 from .report import compare
+from .sampling import SampledSystem, sampled
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
-from .sampling import SampledSystem, sampled
 from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
 from .sweeps import SweepResult, sweep

@@ -75,6 +75,7 @@ from ._blocks import (
     positive,
     stack_empty,
 )
+from .drive import DriveSpec, implement, resolve_drive
 from .loops import output_specs
 from .paper import k_s_grid
 from .plant import (
@@ -85,7 +86,6 @@ from .plant import (
     plant,
     resonance_frequencies,
 )
-from .drive import DriveSpec, implement, resolve_drive
 from .sampling import lowpass_step
 from .signals import REFERENCE_OUTPUTS
 

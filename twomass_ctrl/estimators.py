@@ -19,8 +19,7 @@ from collections.abc import Mapping
 
 from numba import carray
 
-from ._blocks import BlockSystem, Kernel, check_params, jit, positive, \
-    stack_empty
+from ._blocks import BlockSystem, Kernel, check_params, jit, positive, stack_empty
 from .paper import TABLE3
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
 from .sampling import lowpass_step

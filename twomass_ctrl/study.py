@@ -28,8 +28,7 @@ import numpy as np
 from .controllers import CONTROLLERS, build_loop
 from .drive import DriveSpec
 from .engine import SimulationError
-from .metrics import high_frequency_fraction, max_abs_after, rms, \
-    total_variation
+from .metrics import high_frequency_fraction, max_abs_after, rms, total_variation
 from .plant import plant
 from .scenarios import scenario as get_scenario
 from .simulation import simulate

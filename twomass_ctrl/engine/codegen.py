@@ -356,8 +356,8 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
             f"{max([1] + [leaves[a].n_discrete for a in sampled])}",
             nu_alloc=max(1, s.MU.shape[1]),
             sample_body="\n".join(_sample_body(
-                s, kernels, sampled, direct, assign_inputs, call, y_slot,
-                held, p_off[-1])))
+                s, sampled, direct, assign_inputs, call, y_slot, held,
+                p_off[-1])))
     sizes = (f"{s.x_off[-1]}, {s.u_off[-1]}, {s.y_off[-1]}, "
              f"{s.MU.shape[1]}, {p_off[-1] + len(sampled)}, "
              f"{s.NY.shape[0]}")
@@ -373,8 +373,8 @@ def _indent(lines):
     return ["    " + line for line in lines]
 
 
-def _sample_body(s, kernels, sampled, direct, assign_inputs, call, y_slot,
-                 held, ts_base):
+def _sample_body(s, sampled, direct, assign_inputs, call, y_slot, held,
+                 ts_base):
     """Lines of ``sample_into``: the two phases of
     :mod:`twomass_ctrl.engine.sampling`, for every sampled leaf ``a``
     (number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
@@ -406,7 +406,7 @@ def _sample_body(s, kernels, sampled, direct, assign_inputs, call, y_slot,
     lines.append("    # phase 2: each due block reads all its inputs and "
                  "steps")
     for j, a in enumerate(sampled):
-        leaf, k = leaves[a], kernels[a]
+        leaf = leaves[a]
         nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
         x0 = s.x_off[a]
         xd = f"x[{x0}:{x0 + nd}]"

@@ -107,7 +107,8 @@ def sample_plan(structure):
     for a, T in zip(leaves, Ts):
         m = round(T / base)
         if abs(T / base - m) > RATE_TOLERANCE * m:
-            names = ", ".join(f"{structure.leaves[b].name} ({structure.leaves[b].Ts:g} s)"
+            names = ", ".join(f"{structure.leaves[b].name} "
+                              f"({structure.leaves[b].Ts:g} s)"
                               for b in leaves)
             raise ValueError(
                 f"sample periods are not whole multiples of the shortest "
