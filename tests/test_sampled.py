@@ -259,3 +259,56 @@ def test_bad_sampling_names_the_argument():
     with pytest.raises(ValueError, match="method='BDF' is not available"):
         tm.simulate(_discrete_lti_loop(), short(t_final=0.01),
                     engine="compiled", method="BDF")
+
+
+def test_seeded_noise_is_the_same_on_both_engines():
+    enc = tm.encoder("theta_ref", 4096, noise_std=1e-3, seed=5, Ts=TS)
+    hold = tm.sampled(ct.ss([], [], [], [[1.0]], inputs="theta_ref_meas",
+                            outputs="y", name="read"), TS)
+    loop = ct.interconnect([enc, hold], inplist=["theta_ref"],
+                           inputs=["theta_ref"], outlist=["y"],
+                           outputs=["y"], name="noisy")
+    sc = short(t_final=0.05)
+    a = tm.simulate(loop, sc, engine="compiled")
+    b = tm.simulate(loop, sc, engine="python")
+    np.testing.assert_array_equal(out(a, "y"), out(b, "y"))
+    other = tm.encoder("theta_ref", 4096, noise_std=1e-3, seed=6, Ts=TS)
+    c = tm.simulate(ct.interconnect(
+        [other, hold], inplist=["theta_ref"], inputs=["theta_ref"],
+        outlist=["y"], outputs=["y"]), sc, engine="compiled")
+    assert not np.array_equal(out(a, "y"), out(c, "y"))
+    # the reading is the truth plus sample k's noise, within half a count
+    # (the last output time takes no sample: it holds the one before)
+    t = a.time[:-1]
+    noise = 1e-3 * np.array([gaussian_noise(5, 0, k) for k in range(t.size)])
+    err = out(a, "y")[:-1] - np.sin(2 * np.pi * t) - noise
+    assert np.abs(err).max() <= np.pi / 4096 * (1 + 1e-9)
+
+
+def test_a_flattened_sampled_loop_runs_on_the_python_engine():
+    sc = short(t_final=0.05)
+    loop = tm.smc_loop("tuned", Ts=5e-4, delay=1)
+    flat = tm.flatten(tm.engine.closed_loop(loop, sc))
+    a = tm.simulate(loop, sc, engine="compiled")
+    b = tm.simulate(flat, sc, engine="python", rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(out(a, "theta_l"), out(b, "theta_l"),
+                               atol=1e-6)
+
+
+def test_the_cli_refuses_a_bad_drive_in_one_line(tmp_path, capsys):
+    from twomass_ctrl.cli import main
+    csv = str(tmp_path / "run.csv")
+    # argparse's own check (usage, then the error line) exits with 2 too
+    with pytest.raises(SystemExit) as stop:
+        main(["simulate", "--Ts", "-1", "--csv", csv])
+    assert stop.value.code == 2
+    assert "--Ts: -1 must be a finite" in \
+        capsys.readouterr().err.strip().splitlines()[-1]
+    for argv, words in ((["--delay", "1"], "delay = 1 needs a sample"),
+                        (["--Ts", "1e-3", "--encoder-counts", "0"],
+                         "--encoder-counts must be > 0"),
+                        (["--slew-rate", "5"], "acts through the torque")):
+        assert main(["simulate", *argv, "--csv", csv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err
+    assert not (tmp_path / "run.csv").exists()

@@ -411,7 +411,7 @@ class BlockSystem(ct.NonlinearIOSystem):
         System name.
     discrete : callable, optional
         ``discrete(Ts) -> (Kernel, description)``: the block's own discrete
-        update for :func:`twomass_ctrl.sampling` (a kernel whose ``update``
+        update for :func:`twomass_ctrl.sampling.sampled` (a kernel whose ``update``
         is the step map ``x_{k+1}``); without it a sampled block is stepped
         by explicit Euler.
     """

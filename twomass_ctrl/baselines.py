@@ -521,7 +521,7 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
     plant_block : IO system, optional
         Replacement plant (same signal names).
     Ts, delay, drive : optional
-        The implementation, as for :func:`twomass_ctrl.smc_loop` (the PID
+        The implementation, as for :func:`twomass_ctrl.loops.smc_loop` (the PID
         sampled with its own discrete update: forward-Euler integral,
         exact derivative filter; the feedforward and error junctions at
         the samples). Default: continuous time.
@@ -559,7 +559,7 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
     plant_block : IO system, optional
         Replacement plant.
     Ts, delay, drive : optional
-        The implementation, as for :func:`twomass_ctrl.smc_loop` (every
+        The implementation, as for :func:`twomass_ctrl.loops.smc_loop` (every
         RRC block is LTI: exact zero-order-hold discretisation). Default:
         continuous time.
     name : str, optional

@@ -81,7 +81,7 @@ def _nonneg_float(text):
 
 
 def _add_drive_options(p):
-    """The drive the controller runs on (:class:`twomass_ctrl.DriveSpec`);
+    """The drive the controller runs on (:class:`twomass_ctrl.drive.DriveSpec`);
     without any, the ideal continuous loop of the paper."""
     g = p.add_argument_group(
         "drive", "the implementation every controller runs on (default: "
@@ -110,7 +110,7 @@ def _add_drive_options(p):
 
 
 def drive_of(args):
-    """The :class:`~twomass_ctrl.DriveSpec` of parsed drive options (None
+    """The :class:`~twomass_ctrl.drive.DriveSpec` of parsed drive options (None
     for the ideal loop)."""
     import math
 

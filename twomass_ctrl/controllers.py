@@ -38,7 +38,7 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         The baselines' flatness feedforward (``'pid'``, ``'rrc'`` only;
         default on).
     drive : DriveSpec, optional
-        The implementation (:class:`twomass_ctrl.DriveSpec`), the same for
+        The implementation (:class:`twomass_ctrl.drive.DriveSpec`), the same for
         every controller. A finite actuator limit ``T_max`` is also given
         to the controllers that can use it: the PID's anti-windup and the
         SMC's own saturation (the smaller of its preset's and the drive's);

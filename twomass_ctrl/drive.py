@@ -5,11 +5,11 @@ period and computation delay, the two position encoders (counts per
 revolution, seeded measurement noise), how speeds are estimated from them,
 and the torque actuator (limit, slew rate, torque-loop lag). Each effect is
 a block of its own (:func:`encoder`, :func:`speed_estimator`,
-:func:`actuator`, and :func:`twomass_ctrl.sampled` for the controller), and
+:func:`actuator`, and :func:`twomass_ctrl.sampling.sampled` for the controller), and
 :func:`implement` wires them around any controller's blocks, so the SMC
 and the baselines run on the same drive. The loop factories
-(:func:`twomass_ctrl.smc_loop`, :func:`twomass_ctrl.pid_loop`,
-:func:`twomass_ctrl.rrc_loop`) take ``Ts=``, ``delay=`` and ``drive=``.
+(:func:`twomass_ctrl.loops.smc_loop`, :func:`twomass_ctrl.baselines.pid_loop`,
+:func:`twomass_ctrl.baselines.rrc_loop`) take ``Ts=``, ``delay=`` and ``drive=``.
 
 The encoders are static blocks that the sampled controller reads at its
 samples only (so the solver never integrates across a quantisation step);

@@ -4,7 +4,7 @@ Both are first-order sliding-mode observers with a smooth injection
 ``eta = k atan(gamma s)`` whose equivalent value is recovered by a first-order
 low-pass filter of time constant ``tau`` (Eq. 29-31).
 
-Sampled (:func:`twomass_ctrl.sampled`), both step the injection by explicit
+Sampled (:func:`twomass_ctrl.sampling.sampled`), both step the injection by explicit
 Euler, which for the SMD is Levant's discrete differentiator (Levant 2003),
 and the filter exactly for a held injection
 (:func:`~twomass_ctrl.sampling.lowpass_step`): the tuned preset's filter
@@ -116,7 +116,7 @@ def _smd_sampled_output(t, x, u, y, k_o, gamma, tau, Ts):
     y[0] = x[1]
 
 
-#: How :func:`twomass_ctrl.sampled` discretises the SMPE and the SMDs.
+#: How :func:`twomass_ctrl.sampling.sampled` discretises the SMPE and the SMDs.
 OBSERVER_RULE = ("explicit Euler of the sliding-mode injection (for the SMD "
                  "Levant's discrete differentiator), exact zero-order-hold "
                  "step of the equivalent-injection filter")

@@ -129,7 +129,7 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
         ``u_l_dot_hat`` and ``u_l_ddot_hat`` from ``u_l``.
     Ts : float, optional
         Sample period (s) of the controller (every block but the plant and
-        the probe): each block is sampled with :func:`twomass_ctrl.sampled`
+        the probe): each block is sampled with :func:`twomass_ctrl.sampling.sampled`
         (the SMPE and SMDs by their own discrete update, the SMC laws at
         the samples). Default None: continuous time, the loop of the
         paper, unchanged.

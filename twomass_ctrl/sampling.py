@@ -6,7 +6,7 @@ interconnect (``interconnect`` refuses mixed time bases) and
 is therefore a *continuous-time* ``NonlinearIOSystem`` whose states are the
 discrete block's states and its held outputs, all with zero derivative: it
 wires into an ordinary ``control.interconnect`` with the plant. The engines
-(:func:`twomass_ctrl.simulate`) apply its discrete update at the sample
+(:func:`twomass_ctrl.simulation.simulate`) apply its discrete update at the sample
 instants ``t_k = k Ts``:
 
 1. its inputs ``u_k`` are read from the loop at ``t_k``;
@@ -22,7 +22,7 @@ periods work if every period is a whole multiple of the shortest.
 :func:`sampled` builds one from a discrete LTI system, from a continuous
 LTI system (exact zero-order-hold discretisation) or from a toolbox block
 (its own discrete update where it declares one, else explicit Euler).
-Outside :func:`twomass_ctrl.simulate` (plain
+Outside :func:`twomass_ctrl.simulation.simulate` (plain
 ``control.input_output_response``) the block only holds its initial output.
 """
 

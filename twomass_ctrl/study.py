@@ -2,7 +2,7 @@
 
 Which controller keeps its tracking on a real drive? :func:`implementation_study`
 runs each controller (SMC with the paper's and the tuned gains, PID, RRC)
-on the same drive (:class:`~twomass_ctrl.DriveSpec`) for a grid of sample
+on the same drive (:class:`~twomass_ctrl.drive.DriveSpec`) for a grid of sample
 periods and a set of *effects* (sampling alone, encoder quantisation, a
 computation delay, friction and backlash, all together), and records the
 tracking error and the torque's chattering. :meth:`StudyResult.lost_at`
@@ -154,7 +154,7 @@ def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
     Parameters
     ----------
     controllers : sequence of str
-        Keys of :data:`twomass_ctrl.CONTROLLERS`.
+        Keys of :data:`twomass_ctrl.controllers.CONTROLLERS`.
     Ts_values : sequence of float
         Sample periods (s).
     effects : dict, optional

@@ -64,7 +64,7 @@ def lti_kernel(ss, discrete: bool = False) -> Kernel:
     """
     if not discrete and not ss.isctime():
         raise EngineError(f"block {ss.name!r} is discrete-time; put it in a "
-                          "continuous loop with twomass_ctrl.sampling(sys, Ts)")
+                          "continuous loop with twomass_ctrl.sampled(sys, Ts)")
     A, B, C, D = (np.asarray(M, dtype=float) for M in (ss.A, ss.B, ss.C,
                                                          ss.D))
     return Kernel(output=_lti_output,
