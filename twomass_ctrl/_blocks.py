@@ -394,6 +394,36 @@ def _rebuild_kernel(output, update, param_names, derive, constants,
                   breakpoints=breakpoints)
 
 
+def kernel_arguments(kernel):
+    """``args_of(params)``: the kernel's argument tuple for a params dict,
+    computed once per dict. python-control passes the same dict to every
+    call of one run; the (dict, arguments) pair is replaced as a whole, so
+    another thread reads it atomically."""
+    cache = [(None, ())]
+
+    def args_of(params):
+        last = cache[0]
+        if last[0] is params:
+            return last[1]
+        args = kernel.call_args(params)
+        cache[0] = (params, args)
+        return args
+    return args_of
+
+
+def python_call(fn, size, args_of):
+    """A kernel function as python-control calls a block's functions,
+    ``f(t, x, u, params) -> array`` of ``size``. Contiguous copies: scipy
+    may pass strided views, which numba would compile as a second
+    specialisation of every kernel."""
+    def call(t, x, u, params):
+        out = np.empty(size)
+        fn(float(t), np.ascontiguousarray(x, dtype=float),
+           np.ascontiguousarray(u, dtype=float), out, *args_of(params))
+        return out
+    return call
+
+
 class BlockSystem(ct.NonlinearIOSystem):
     """A ``NonlinearIOSystem`` backed by a :class:`twomass_ctrl.Kernel`.
 
@@ -428,38 +458,10 @@ class BlockSystem(ct.NonlinearIOSystem):
         self.discrete = discrete
         self.param_specs = dict(param_specs)
         params = check_params(params, self.param_specs, where=name or "")
-        out_k, upd_k = kernel.output, kernel.update
-        n_out, n_states = len(outputs), len(states)
-        # one (params dict, arguments) pair, replaced as a whole: python-
-        # control passes the same dict to every call of one run, and a
-        # tuple is read atomically by another thread
-        cache = [(None, ())]
-
-        def args_of(params):
-            last = cache[0]
-            if last[0] is params:
-                return last[1]
-            args = kernel.call_args(params)
-            cache[0] = (params, args)
-            return args
-
-        # contiguous copies: scipy may pass strided views, which numba would
-        # compile as a second specialisation of every kernel
-        def outfcn(t, x, u, params):
-            y = np.empty(n_out)
-            out_k(float(t), np.ascontiguousarray(x, dtype=float),
-                  np.ascontiguousarray(u, dtype=float), y, *args_of(params))
-            return y
-
-        if upd_k is None:
-            updfcn = None
-        else:
-            def updfcn(t, x, u, params):
-                dx = np.empty(n_states)
-                upd_k(float(t), np.ascontiguousarray(x, dtype=float),
-                      np.ascontiguousarray(u, dtype=float), dx,
-                      *args_of(params))
-                return dx
+        args_of = kernel_arguments(kernel)
+        outfcn = python_call(kernel.output, len(outputs), args_of)
+        updfcn = None if kernel.update is None else \
+            python_call(kernel.update, len(states), args_of)
 
         kwargs = {"states": list(states)} if states else {}
         super().__init__(updfcn, outfcn, params=params, inputs=list(inputs),

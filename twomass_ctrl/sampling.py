@@ -33,7 +33,15 @@ import math
 import control as ct
 import numpy as np
 
-from ._blocks import BlockSystem, Kernel, check_params, is_number, jit
+from ._blocks import (
+    BlockSystem,
+    Kernel,
+    check_params,
+    is_number,
+    jit,
+    kernel_arguments,
+    python_call,
+)
 
 __all__ = ["SampledSystem", "sampled", "check_period", "check_delay",
            "lowpass_step", "RULES"]
@@ -122,6 +130,9 @@ class SampledSystem(ct.NonlinearIOSystem):
                              "twomass_ctrl.Kernel or None")
         if kernel is None and python is None:
             raise ValueError("give a kernel, or python=(update, output)")
+        if kernel is not None and states and kernel.update is None:
+            raise ValueError(f"sampled block {name!r} has states "
+                             f"{list(states)} but its kernel no update")
         self.kernel, self.rule, self.rule_doc = kernel, rule, rule_doc
         self.param_specs = dict(param_specs)
         # a plain python-control block's params have no declared ranges
@@ -135,29 +146,9 @@ class SampledSystem(ct.NonlinearIOSystem):
             f"{y}_buf{i}" for i in range(1, self.delay + 1) for y in outputs]
         nd, ny = self.n_discrete, self.n_held
         if kernel is not None:
-            cache = [(None, ())]
-
-            def args_of(p):
-                last = cache[0]
-                if last[0] is p:
-                    return last[1]
-                args = kernel.call_args(p)
-                cache[0] = (p, args)
-                return args
-
-            def out_py(t, xd, u, p):
-                y = np.empty(ny)
-                kernel.output(float(t), np.ascontiguousarray(xd, float),
-                              np.ascontiguousarray(u, float), y, *args_of(p))
-                return y
-
-            def upd_py(t, xd, u, p):
-                xn = np.empty(nd)
-                if nd:
-                    kernel.update(float(t), np.ascontiguousarray(xd, float),
-                                  np.ascontiguousarray(u, float), xn,
-                                  *args_of(p))
-                return xn
+            args_of = kernel_arguments(kernel)
+            out_py = python_call(kernel.output, ny, args_of)
+            upd_py = python_call(kernel.update, nd, args_of) if nd else None
         else:
             upd_py, out_py = python
         Tsv = self.Ts

@@ -496,24 +496,19 @@ class _Runner:
                 x = np.array(x, dtype=float)
                 closed.module.sample_into(float(t), x, p, due)
                 return x
-
-            def set_params():
-                closed._update_params(params)
         else:
-            held = {i for a in plan.leaves for i in range(
-                self.structure.x_off[a], self.structure.x_off[a + 1])}
+            s = self.structure
+            held = {i for a in plan.leaves
+                    for i in range(s.x_off[a], s.x_off[a + 1])}
             cidx = np.array([i for i in range(closed.nstates)
                              if i not in held], dtype=np.int64)
 
             def sample(t, x, tick):
-                return python_sample(self.structure, plan, t, x, tick)
-
-            def set_params():
-                closed._update_params(params)
+                return python_sample(s, plan, t, x, tick)
         with self.lock:
             # as input_output_response does: the params set once per run,
             # then python-control's own right-hand side and outputs
-            set_params()
+            closed._update_params(params)
             return _python_sampled(closed, cidx, sample, x, T, stop_t,
                                    stop_tick, stop_row, stop_reset, method,
                                    rtol, atol, max_steps)

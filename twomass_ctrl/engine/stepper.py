@@ -309,14 +309,15 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                rtol, atol, max_steps, counts, tinfo, F, Z, W, ynew, err,
                scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c):
     """A whole run on Radau IIA (5): at each stop :func:`_begin`, then
-    scipy's ``Radau._step_impl`` in a loop to the next stop (one call per
-    run: a call per interval, passing two dozen arrays, cost more in
-    reference counts than the step). ``sc`` holds the solver's scalars: step,
-    previous step, previous error norm (nan: none), whether ``J`` is
-    current, whether the LUs are valid, the step they were factored for,
-    whether the last step's collocation polynomial (``ws[16:19]``, from
-    ``ws[19]`` at ``sc[7]`` over ``sc[8]``) may seed Newton. Returns a
-    status code.
+    scipy's ``Radau._step_impl`` in a loop to the next stop. The stop loop
+    is written out here and in :func:`_rk45_run` rather than shared: a call
+    per interval with three dozen array arguments made the paper loop at
+    Ts = 1e-4 10 % slower (measured with ``benchmarks/sampled.py``).
+    ``sc`` holds the solver's scalars: step, previous step, previous error
+    norm (nan: none), whether ``J`` is current, whether the LUs are valid,
+    the step they were factored for, whether the last step's collocation
+    polynomial (``Q``, from ``yold`` at ``sc[7]`` over ``sc[8]``) may seed
+    Newton. Returns a status code.
 
     Two departures from scipy, both for the sampled regime where every
     step ends on a sample instant: the LUs are refactored when the step
