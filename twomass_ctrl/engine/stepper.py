@@ -319,12 +319,16 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
     polynomial (``Q``, from ``yold`` at ``sc[7]`` over ``sc[8]``) may seed
     Newton. Returns a status code.
 
-    Two departures from scipy, both for the sampled regime where every
+    Three departures from scipy, all for the sampled regime where every
     step ends on a sample instant: the LUs are refactored when the step
     actually taken changes (scipy also refactors whenever the predicted
     step grows by 20 %, and keeps a stale one when a step is clipped to
-    the interval's end), and the polynomial of the step before seeds
-    Newton across a sample as within an interval."""
+    the interval's end); the polynomial of the step before seeds Newton
+    across a sample as within an interval; and, as in Hairer's RADAU5
+    (``FACCON``, ``sc[9]``), the first Newton iteration may already count
+    as converged by the previous solve's contraction rate, where scipy
+    always takes a second (on the plant, which is linear between samples
+    without friction, one iteration is exact)."""
     n = z.size
     newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
     for k in range(stop_t.size):
@@ -394,6 +398,9 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                                        * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
                     dw_old = np.nan
                     rate = np.nan
+                    # Hairer's RADAU5: the previous solve's rate seeds the
+                    # convergence test of the first iteration
+                    faccon = max(sc[9], EPS) ** 0.8
                     converged = False
                     k_it = 0
                     for k_it in range(NEWTON_MAXITER):
@@ -439,12 +446,14 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                                 Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
                                            RADAU_T[s, 1] * W[1, i] +
                                            RADAU_T[s, 2] * W[2, i])
-                        if dw == 0 or (not math.isnan(rate) and
-                                       rate / (1 - rate) * dw < newton_tol):
+                        if not math.isnan(rate):
+                            faccon = rate / (1 - rate)
+                        if dw == 0 or faccon * dw < newton_tol:
                             converged = True
                             break
                         dw_old = dw
                     n_iter = k_it + 1
+                    sc[9] = faccon
                     if not converged:
                         if sc[3] == 1.0:
                             break
@@ -685,7 +694,8 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
     LUr = np.zeros((n, n))
     piv_r = np.zeros(n, np.int64)
     piv_c = np.zeros(n, np.int64)
-    sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+                   1.0])
     counts = np.zeros(2, np.int64)
     tinfo = np.zeros(1)
     tinfo[0] = stop_t[0]
