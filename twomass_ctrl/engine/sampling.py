@@ -161,15 +161,12 @@ def stops(plan, T, breakpoints):
     times, tick_id, row, reset = (a[order] for a in (times, tick_id, row,
                                                       reset))
     new = np.concatenate(([True], np.diff(times) > tol))
-    group = np.cumsum(new) - 1
-    n = int(group[-1]) + 1
-    stop_t = times[new]
-    stop_tick = np.full(n, -1, dtype=np.int64)
-    stop_row = np.full(n, -1, dtype=np.int64)
-    stop_reset = np.zeros(n, dtype=np.int64)
-    np.maximum.at(stop_tick, group, tick_id)
-    np.maximum.at(stop_row, group, row)
-    np.maximum.at(stop_reset, group, reset)
+    starts = np.flatnonzero(new)
+    stop_t = times[starts]
+    # equal times are adjacent after the sort: one reduction per run
+    stop_tick = np.maximum.reduceat(tick_id, starts)
+    stop_row = np.maximum.reduceat(row, starts)
+    stop_reset = np.maximum.reduceat(reset, starts)
     return stop_t, stop_tick, stop_row, stop_reset
 
 

@@ -378,6 +378,7 @@ class _Runner:
         # anyway); compiled runs share nothing and run in parallel
         self.lock = threading.Lock()
         self.structure = None
+        self._stops = (None, None)
         if engine == "compiled":
             self.flat = closed if isinstance(closed, FlatSystem) else \
                 flatten(closed)
@@ -453,7 +454,13 @@ class _Runner:
     def _sampled(self, T, x, params, method, rtol, atol, max_steps):
         """States and outputs on ``T`` of a loop with sampled blocks."""
         plan = self.plan
-        stop_t, stop_tick, stop_row, stop_reset = stops(plan, T, self.breaks)
+        # the same grid every run of a scenario: its stops once (read only)
+        # (one tuple read once: another thread may replace it meanwhile)
+        key, cached = hash(T.tobytes()), self._stops
+        if cached[0] != key:
+            cached = (key, stops(plan, T, self.breaks))
+            self._stops = cached
+        stop_t, stop_tick, stop_row, stop_reset = cached[1]
         if self.engine == "compiled":
             if method not in SAMPLED_METHODS:
                 raise ValueError(
