@@ -284,7 +284,43 @@ def _parser():
     p.add_argument("--K-s", dest="K_s", default="21,30,39", metavar="LIST",
                    help="comma-separated true stiffnesses (default "
                    "21,30,39)")
+    p = sub.add_parser(
+        "export-c", help="export the sampled controller as portable C99",
+        description="Write PREFIX.h and PREFIX.c in --out: one sample of "
+        "the discrete controller (state and parameter structs, init, "
+        "step), translated from the kernels the toolbox simulates.")
+    p.add_argument("--controller", choices=list(CONTROLLERS), default="smc")
+    p.add_argument("--gains", default=None, metavar="PRESET",
+                   help="gain preset of --controller smc")
+    p.add_argument("--Ts", type=_positive_float, required=True,
+                   metavar="SECONDS", help="sample period")
+    p.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
+                   help="computation delay in samples")
+    p.add_argument("--out", default=".", metavar="DIR",
+                   help="output folder (default .)")
+    p.add_argument("--prefix", default="twomass_smc",
+                   help="file and C name prefix (a C identifier)")
+    p.add_argument("--real", choices=["double", "float"], default="double")
+    p.add_argument("--compile", action="store_true",
+                   help="also compile it with cc (-std=c99 -Wall -Wextra "
+                   "-Werror -pedantic) into PREFIX.so")
     return parser
+
+
+def _export_c(args):
+    from .controllers import build_loop
+    from .drive import DriveSpec
+    from .export import build_shared, export_c
+    loop = build_loop(args.controller, gains=args.gains,
+                      drive=DriveSpec(Ts=args.Ts, delay=args.delay))
+    ex = export_c(loop, args.Ts, args.out, prefix=args.prefix,
+                  real=args.real)
+    print(f"{args.controller} at Ts = {args.Ts:g} s -> {ex.header}, "
+          f"{ex.source} ({len(ex.states)} states, {len(ex.inputs)} inputs, "
+          f"{len(ex.outputs)} outputs)")
+    if args.compile:
+        print(f"compiled -> {build_shared(ex)}")
+    return 0
 
 
 def _float_list(text, option):
@@ -450,7 +486,8 @@ def main(argv=None):
     try:
         return {"simulate": _simulate, "report": _report,
                 "reproduce": _reproduce, "tune": _tune, "sweep": _sweep,
-                "reaching": _reaching}[args.command](args)
+                "reaching": _reaching, "export-c": _export_c}[args.command](
+                    args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
         return 2

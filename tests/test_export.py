@@ -1,0 +1,165 @@
+"""The exported C controller: compiles clean, equals the toolbox's sampled
+controller at every sample, follows a change of a kernel's equation, runs
+in the loop."""
+
+import dataclasses
+import importlib
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.engine.structure import LoopStructure
+from twomass_ctrl.export import CController, build_shared, export_c, sil_loop
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None,
+    reason="no C compiler on PATH (the export is tested by compiling it)")
+
+TS = 1e-3
+
+
+def _replay(loop, scenario, real="double", tmp=None):
+    """The C controller fed, sample by sample, the inputs the simulated
+    loop read; returns (C states, the loop's states) at every sample."""
+    sc = dataclasses.replace(scenario, dt=TS)
+    resp = tm.simulate(loop, sc, engine="compiled")
+    ex = export_c(loop, out_dir=tmp, prefix=f"ctl_{real}", real=real)
+    c = CController(ex, build_shared(ex))
+    s = LoopStructure.of(loop)
+    idx = [i for a, leaf in enumerate(s.leaves)
+           if isinstance(leaf, tm.SampledSystem)
+           for i in range(s.x_off[a], s.x_off[a + 1])]
+    outs = dict(zip(resp.output_labels, resp.outputs))
+    sources = sc.sources()
+
+    def source(label, t):
+        for b in sources:
+            if label in b.output_labels:
+                return b.output(t, np.zeros(b.nstates), np.zeros(0))[
+                    b.output_labels.index(label)]
+        raise KeyError(label)
+    C, X = [], resp.states[idx]
+    for k, t in enumerate(resp.time[:-1]):      # no sample at the end
+        c.step([outs[n][k] if n in outs else source(n, t)
+                for n, _ in ex.inputs])
+        C.append(c.x.astype(float).copy())
+    return np.array(C).T, X[:, :-1], ex
+
+
+@pytest.mark.parametrize("name", ["ks22", "ks26", "ks36", "piecewise"])
+def test_the_c_smc_equals_the_sampled_smc_at_every_sample(name, tmp_path):
+    C, X, _ = _replay(tm.smc_loop("paper", Ts=TS), tm.scenario(name),
+                      tmp=tmp_path)
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
+    assert np.abs(C - X).max() <= 1e-12 * scale.max()
+    assert np.all(np.abs(C - X) <= 1e-12 * scale)
+
+
+@pytest.mark.parametrize("controller", ["smc-tuned", "pid", "rrc"])
+def test_every_controller_exports_exactly(controller, tmp_path):
+    loop = tm.build_loop(controller, drive=tm.DriveSpec(Ts=TS, delay=1))
+    C, X, ex = _replay(loop, tm.scenario("ks22"), tmp=tmp_path)
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
+    assert np.all(np.abs(C - X) <= 1e-12 * scale)
+    assert "#include <stdlib.h>" not in ex.source.read_text()
+
+
+# float: the bound. Rounding is eps_f = 2^-24 ~ 6e-8 relative per
+# operation; a linear controller (PID, RRC) adds errors of that size a
+# few times per sample and its filters contract them, so its states stay
+# within about 1e3 eps_f of their range (measured: 1e-5 and 3e-6). The
+# tuned SMC's torque inherits the rounding of s_m through the switching
+# slope k_m q_m (2/pi) / b2n, ~1e4 here: about 1e4 eps_f (measured 5e-4).
+FLOAT_BOUND = {"pid": 1e3 * 6e-8, "rrc": 1e3 * 6e-8, "smc-tuned": 1e4 * 6e-8}
+
+
+@pytest.mark.parametrize("controller", sorted(FLOAT_BOUND))
+def test_float_stays_within_its_bound(controller, tmp_path):
+    loop = tm.build_loop(controller, drive=tm.DriveSpec(Ts=TS))
+    C, X, _ = _replay(loop, tm.scenario("ks22"), real="float",
+                      tmp=tmp_path)
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-12)
+    assert np.max(np.abs(C - X) / scale) <= FLOAT_BOUND[controller]
+
+
+def test_a_changed_equation_changes_the_c(tmp_path, monkeypatch):
+    src = tmp_path / "mykernels.py"
+    body = '''
+import twomass_ctrl as tm
+
+@tm.jit
+def law(e, k):
+    return -k * e
+
+@tm.jit
+def my_output(t, x, u, y, k):
+    y[0] = law(u[0], k)
+'''
+    src.write_text(body)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import control as ct
+
+    def export(folder):
+        mod = importlib.import_module("mykernels")
+        mod = importlib.reload(mod)
+        blk = tm.BlockSystem(tm.Kernel(output=mod.my_output,
+                                       param_names=("k",)),
+                             params={"k": 2.0},
+                             param_specs={"k": tm.ParamSpec(
+                                 0, 1e9, True, True, "", "gain k")},
+                             inputs=["e"], outputs=["y"], name="p")
+        loop = ct.interconnect([tm.sampled(blk, TS)], inplist=["e"],
+                               inputs=["e"], outlist=["y"], outputs=["y"])
+        ex = export_c(loop, out_dir=tmp_path / folder, prefix="mine")
+        build_shared(ex)
+        return ex.source.read_text()
+    before = export("a")
+    assert "(-k) * e" in before
+    src.write_text(body.replace("return -k * e", "return -k * e * e"))
+    sys.modules.pop("mykernels", None)
+    after = export("b")
+    assert before != after and "((-k) * e) * e" in after
+
+
+def test_the_c_controller_runs_in_the_loop(tmp_path):
+    loop = tm.pid_loop(Ts=TS, delay=1)
+    sc = dataclasses.replace(tm.scenario("ks22"), t_final=0.3)
+    ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-9, atol=1e-11)
+    sil = sil_loop(loop)
+    res = tm.simulate(sil, sc, engine="python", rtol=1e-9, atol=1e-11)
+    for name in ("theta_l", "T_m"):
+        a = ref.outputs[ref.output_labels.index(name)]
+        b = res.outputs[res.output_labels.index(name)]
+        np.testing.assert_allclose(a, b, atol=1e-6 * max(1, np.abs(a).max()))
+
+
+def test_bad_exports_name_the_culprit(tmp_path):
+    with pytest.raises(ValueError, match="no sampled controller block"):
+        export_c(tm.smc_loop(), out_dir=tmp_path)
+    with pytest.raises(ValueError, match="Ts is required"):
+        export_c("smc", out_dir=tmp_path)
+    with pytest.raises(ValueError, match="prefix = '1abc' is not a C"):
+        export_c("pid", 1e-3, tmp_path, prefix="1abc")
+    with pytest.raises(ValueError, match="real = 'half'"):
+        export_c("pid", 1e-3, tmp_path, real="half")
+    with pytest.raises(ValueError, match="is not the loop's sample period"):
+        export_c(tm.pid_loop(Ts=1e-3), 2e-3, tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ValueError, match="out_dir"):
+        export_c("pid", 1e-3, blocker / "sub")
+
+
+def test_the_cli_exports_and_refuses(tmp_path, capsys):
+    from twomass_ctrl.cli import main
+    assert main(["export-c", "--controller", "smc-tuned", "--Ts", "1e-4",
+                 "--out", str(tmp_path), "--prefix", "drive"]) == 0
+    assert (tmp_path / "drive.h").exists() and (tmp_path / "drive.c").exists()
+    capsys.readouterr()
+    assert main(["export-c", "--Ts", "1e-4", "--out", str(tmp_path),
+                 "--prefix", "bad-name"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a C identifier" in err[0]

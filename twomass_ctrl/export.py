@@ -1,0 +1,586 @@
+"""Export a sampled controller as portable C99, and run it in the loop.
+
+:func:`export_c` writes ``<prefix>.h`` and ``<prefix>.c``: the sampled
+blocks of a loop (the SMC's upper and lower laws, the SMPE, both SMDs; or
+a PID's, an RRC's, a user's) as one discrete controller with a state
+struct, a parameter struct initialised from the loop's values, and
+
+* ``<prefix>_params_default(params *)``, ``<prefix>_init(state *, const
+  params *)``;
+* ``<prefix>_step(state *, const params *, const inputs *, outputs *)``:
+  one sample, the two phases of one interrupt
+  (:mod:`twomass_ctrl.engine.sampling`), no heap, no globals, no libc
+  beyond ``<math.h>``, re-entrant.
+
+The equations are not written again: every kernel function is translated
+from its Python source (:mod:`twomass_ctrl.ctranslate`), the same source
+numba compiles for both engines, and the discretisation rule and delay of
+each block come from its :class:`~twomass_ctrl.sampling.SampledSystem`.
+:func:`build_shared` compiles the pair with the system's ``cc`` and
+:class:`CController` calls it through ctypes; :func:`sil_loop` puts the
+compiled C controller back into the loop, in place of the sampled blocks
+(software in the loop, on the python engine).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import control as ct
+import numpy as np
+
+from .ctranslate import TranslationError, Translator
+from .engine.sampling import direct_inputs
+from .engine.structure import EngineError, LoopStructure
+from .files import atomic_write
+from .sampling import SampledSystem
+
+__all__ = ["CExport", "CController", "export_c", "build_shared",
+           "sil_loop", "C_FLAGS"]
+
+#: Flags of :func:`build_shared` (and of the test that the sources compile
+#: without a warning).
+C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
+
+_HEAD = ("x", "u")
+
+
+@dataclass
+class CExport:
+    """What :func:`export_c` wrote and how to call it.
+
+    Attributes
+    ----------
+    header, source : Path
+        The files.
+    prefix, real : str
+        C prefix and real type.
+    Ts : float
+        The sample period the code was generated for.
+    states, params, inputs, outputs : list of (name, size)
+        The struct members in order (all reals; ``size`` None for a
+        scalar, else an array's length).
+    param_values : ndarray
+        The defaults of ``<prefix>_params_default``, in member order.
+    blocks : list of str
+        The sampled blocks, in state order.
+    """
+
+    header: Path
+    source: Path
+    prefix: str
+    real: str
+    Ts: float
+    states: list
+    params: list
+    inputs: list
+    outputs: list
+    param_values: np.ndarray
+    blocks: list
+
+
+def _sampled_set(loop):
+    """Structure, sampled leaves and their period, or ``ValueError``."""
+    if not isinstance(loop, ct.InputOutputSystem):
+        raise ValueError(f"controller = {loop!r} must be a loop or a "
+                         "controller name")
+    s = LoopStructure.of(loop)
+    sampled = [a for a, leaf in enumerate(s.leaves)
+               if isinstance(leaf, SampledSystem)]
+    if not sampled:
+        raise ValueError(f"{loop.name!r} has no sampled controller block: "
+                         "build it with Ts= (or tm.sampled) before "
+                         "exporting")
+    periods = {s.leaves[a].Ts for a in sampled}
+    if len(periods) > 1:
+        raise ValueError(f"{loop.name!r} has sampled blocks at several "
+                         f"periods {sorted(periods)}; export_c writes one "
+                         "interrupt at one period")
+    for a in sampled:
+        if s.leaves[a].kernel is None:
+            raise ValueError(f"sampled block {s.leaves[a].name!r} wraps a "
+                             "plain python-control system: no kernel to "
+                             "translate")
+    return s, sampled, periods.pop()
+
+
+def _c_name(text):
+    name = re.sub(r"\W", "_", str(text), flags=re.ASCII).strip("_")
+    return name if name and not name[0].isdigit() else "s_" + name
+
+
+def export_c(controller, Ts=None, out_dir=".", prefix="twomass_smc",
+             real="double", gains=None):
+    """Write the sampled controller of a loop as a C99 ``.h``/``.c`` pair.
+
+    Parameters
+    ----------
+    controller : str or IO system
+        A controller name (:data:`twomass_ctrl.controllers.CONTROLLERS`),
+        built sampled at ``Ts``, or a loop whose sampled blocks
+        (:func:`twomass_ctrl.sampling.sampled`) are the controller.
+    Ts : float, optional
+        Sample period (s); required with a name, checked against a loop's.
+    out_dir : path, optional
+        Folder of the two files (created if missing).
+    prefix : str, optional
+        Prefix of the files and of every C name (a C identifier).
+    real : {'double', 'float'}, optional
+        The C type of every real.
+    gains : str or dict, optional
+        The SMC's gain preset, with a name.
+
+    Returns
+    -------
+    CExport
+
+    Raises
+    ------
+    ValueError
+        For a continuous controller, a loop without sampled blocks, a
+        prefix that is not a C identifier, an unwritable ``out_dir``, or a
+        kernel outside the translatable subset.
+    """
+    if not (isinstance(prefix, str) and re.fullmatch(r"[A-Za-z_]\w*",
+                                                       prefix, re.ASCII)):
+        raise ValueError(f"prefix = {prefix!r} is not a C identifier "
+                         "(letters, digits and _, not starting with a digit)")
+    if real not in ("double", "float"):
+        raise ValueError(f"real = {real!r}; choose 'double' or 'float'")
+    if isinstance(controller, str):
+        from .controllers import build_loop
+        from .drive import DriveSpec
+        if Ts is None:
+            raise ValueError("Ts is required to export a controller by name "
+                             "(the C is one sample of the discrete "
+                             "controller)")
+        controller = build_loop(controller, gains=gains,
+                                drive=DriveSpec(Ts=Ts))
+    s, sampled, period = _sampled_set(controller)
+    if Ts is not None and not np.isclose(Ts, period, rtol=1e-9, atol=0):
+        raise ValueError(f"Ts = {Ts!r} is not the loop's sample period "
+                         f"{period:g} s")
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"out_dir = {str(out)!r} cannot be created: "
+                         f"{err.strerror}") from None
+    if not out.is_dir():
+        raise ValueError(f"out_dir = {str(out)!r} is not a folder")
+    try:
+        code = _generate(controller, s, sampled, period, prefix, real)
+    except TranslationError as err:
+        raise ValueError(f"cannot export {controller.name!r}: {err}") \
+            from None
+    header, source, meta = code
+    h, c = out / f"{prefix}.h", out / f"{prefix}.c"
+    atomic_write(h, lambda fh: fh.write(header), "out_dir")
+    atomic_write(c, lambda fh: fh.write(source), "out_dir")
+    return CExport(header=h, source=c, prefix=prefix, real=real, Ts=period,
+                   **meta)
+
+
+def _generate(loop, s, sampled, period, prefix, real):
+    from . import __version__
+    leaves = s.leaves
+    S = set(sampled)
+    tr = Translator(prefix, real)
+    R = f"{prefix}_real"
+    lit = tr.literal
+    # ---- external inputs: every term of a sampled block's input that
+    # comes from outside the sampled set
+    inputs, in_index = [], {}
+
+    def source_name(kind, j):
+        if kind == "u":
+            return _c_name(s.system.input_labels[j])
+        k, i = s.locate("output", j)
+        return _c_name(leaves[k].output_labels[i])
+    for a in sampled:
+        for r in range(s.u_off[a], s.u_off[a + 1]):
+            for kind, j, _ in s.input_terms(r):
+                if kind == "Y" and s.locate("output", j)[0] in S:
+                    continue
+                key = (kind, j)
+                if key not in in_index:
+                    name = source_name(kind, j)
+                    while name in {n for n, _ in inputs}:
+                        name += "_"
+                    in_index[key] = len(inputs)
+                    inputs.append((name, None))
+    # ---- states, params, outputs
+    states, params, values, outputs = [], [], [], []
+    x_off, p_off, calls = {}, {}, {}
+    for a in sampled:
+        leaf = leaves[a]
+        bname = _c_name(leaf.name)
+        x_off[a] = len(states)
+        for label in leaf.state_labels:
+            states.append((f"{bname}_{_c_name(label)}", None))
+        k = leaf.kernel
+        args = k.arguments(leaf.params)
+        p_off[a] = []
+        for name, size in k.layout():
+            member = f"{bname}_{_c_name(name)}"
+            v = np.atleast_1d(np.asarray(args[name], dtype=float))
+            # arrays keep one slot at least (ISO C has no empty arrays);
+            # the call passes their true length
+            params.append((member, None if size is None else
+                           max(v.size, 1)))
+            values.extend(v.tolist() if v.size else [0.0])
+            p_off[a].append((name, member, size))
+        for label in leaf.output_labels:
+            outputs.append((f"{bname}_{_c_name(label)}", None))
+        arrays = _HEAD + tuple(n for n, sz in k.layout() if sz is not None)
+        calls[a] = (tr.function(k.output, arrays + ("y",)),
+                    tr.function(k.update, arrays + ("dx", "xn"))
+                    if k.update is not None and leaf.n_discrete else None)
+    direct = [leaves[a].direct_inputs if a in S else direct_inputs(leaves[a])
+              for a in range(len(leaves))]
+    order = [a for a in s.evaluation_order(direct) if a in S]
+
+    def arg_list(a):
+        out = []
+        for name, member, size in p_off[a]:
+            if size is None:
+                out.append(f"p->{member}")
+            else:
+                out += [f"p->{member}", str(size)]
+        return ", ".join(out)
+
+    def y_of(a):                      # held outputs of block a in the state
+        leaf = leaves[a]
+        return x_off[a] + leaf.n_discrete
+
+    def u_expr(a, i):
+        r = s.u_off[a] + i
+        terms = []
+        for kind, j, g in s.input_terms(r):
+            if kind == "Y" and s.locate("output", j)[0] in S:
+                b, m = s.locate("output", j)
+                src = f"Y_{_c_name(leaves[b].name)}[{m}]"
+            else:
+                src = f"in->{inputs[in_index[(kind, j)]][0]}"
+            terms.append(src if g == 1.0 else f"{lit(g)} * {src}")
+        return " + ".join(terms) or lit(0.0)
+
+    body = []
+    for a in sampled:
+        leaf = leaves[a]
+        body.append(f"    {R} Y_{_c_name(leaf.name)}[{max(leaf.n_held, 1)}]"
+                    f" = {{0}};  /* {leaf.name}'s outputs at this sample */")
+        body.append(f"    {R} U_{_c_name(leaf.name)}[{max(leaf.ninputs, 1)}]"
+                    " = {0};")
+        body.append(f"    (void)Y_{_c_name(leaf.name)};  /* read only if "
+                    "another block reads it */")
+    nmax = max([1] + [leaves[a].n_discrete for a in sampled])
+    ymax = max([1] + [leaves[a].n_held for a in sampled])
+    body.append(f"    {R} XN[{nmax}] = {{0}};  /* a block's next state */")
+    body.append(f"    {R} YK[{ymax}] = {{0}};  /* a block's output y_k */")
+    body.append("    (void)XN;  /* unused where no block has a state */")
+    body.append("    int i;")
+    body.append("    /* phase 1: the outputs this sample applies, in signal "
+                "order */")
+    for a in order:
+        leaf, b = leaves[a], _c_name(leaves[a].name)
+        out_fn, _ = calls[a]
+        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
+        x0 = x_off[a]
+        if d:
+            lo = x0 + nd + d * ny
+            body.append(f"    for (i = 0; i < {ny}; i++) Y_{b}[i] = "
+                        f"s->x[{lo} + i];  /* {leaf.name}: y[k-{d}] */")
+        else:
+            for i in leaf.direct_inputs:
+                body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
+                            f"{leaf.name}.{leaf.input_labels[i]} */")
+            body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
+                        f"{leaf.ninputs}, Y_{b}, {ny}"
+                        f"{', ' + arg_list(a) if p_off[a] else ''});")
+    body.append("    /* phase 2: each block reads all its inputs and steps */")
+    for a in sampled:
+        leaf, b = leaves[a], _c_name(leaves[a].name)
+        out_fn, upd_fn = calls[a]
+        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
+        x0 = x_off[a]
+        body.append(f"    /* {leaf.name}: {leaf.rule_doc or leaf.rule} */")
+        for i in range(leaf.ninputs):
+            body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
+                        f"{leaf.name}.{leaf.input_labels[i]} */")
+        extra = f", {arg_list(a)}" if p_off[a] else ""
+        body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
+                    f"{leaf.ninputs}, YK, {ny}{extra});")
+        if upd_fn is not None:
+            body.append(f"    {upd_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
+                        f"{leaf.ninputs}, XN, {nd}{extra});")
+            if leaf.rule == "euler":
+                body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
+                            f"+= {lit(leaf.Ts)} * XN[i];  /* explicit Euler"
+                            " */")
+            else:
+                body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
+                            "= XN[i];  /* the step map */")
+        held = x0 + nd
+        if d == 0:
+            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
+                        "YK[i];  /* held output */")
+        else:
+            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
+                        f"s->x[{held + d * ny} + i];  /* y[k-{d}] applied */")
+            for k in range(d, 1, -1):
+                body.append(f"    for (i = 0; i < {ny}; i++) "
+                            f"s->x[{held + k * ny} + i] = "
+                            f"s->x[{held + (k - 1) * ny} + i];")
+            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held + ny} + "
+                        "i] = YK[i];  /* y[k] stored */")
+    body.append("    /* the applied outputs */")
+    for a in sampled:
+        leaf, b = leaves[a], _c_name(leaves[a].name)
+        held = x_off[a] + leaf.n_discrete
+        for i, label in enumerate(leaf.output_labels):
+            body.append(f"    out->{b}_{_c_name(label)} = s->x[{held + i}];")
+    body.append("    s->k += 1;")
+
+    nx = len(states)
+    guard = f"{prefix.upper()}_H"
+    equations = sorted({f.name for f in tr.order})
+
+    def members(items, what):
+        out = []
+        for name, size in items:
+            dim = "" if size is None else f"[{size}]"
+            out.append(f"    {R} {name}{dim};  /* {what} */")
+        return out or [f"    {R} unused_;  /* none */"]
+    state_doc = [f"/*   x[{i}]: {name} */" for i, (name, _) in
+                 enumerate(states)]
+    header = "\n".join([
+        f"/* {prefix}.h: a sampled controller exported by twomass_ctrl "
+        f"{__version__} */",
+        f"/* loop {loop.name!r}, sample period Ts = {period!r} s, reals: "
+        f"{real} */",
+        "/* blocks: " + ", ".join(leaves[a].name for a in sampled) + " */",
+        "/* equations (translated from the kernels' Python): "
+        + ", ".join(equations) + " */",
+        f"#ifndef {guard}", f"#define {guard}", "",
+        f"typedef {real} {R};", "",
+        f"#define {prefix.upper()}_TS {lit(period)}",
+        f"#define {prefix.upper()}_NX {nx}", "",
+        "/* the controller's state: every block's discrete states, held",
+        "   outputs and delayed outputs, as the toolbox simulates them */",
+        *state_doc,
+        "typedef struct {",
+        f"    {R} x[{max(nx, 1)}];",
+        "    long k;  /* samples taken */",
+        f"}} {prefix}_state;", "",
+        "/* parameters: each block's kernel arguments (derived from the",
+        "   loop's params, e.g. a1n = -K_s_n/J_l_n) */",
+        "typedef struct {", *members(params, "kernel argument"),
+        f"}} {prefix}_params;", "",
+        "typedef struct {", *members(inputs, "read at the sample"),
+        f"}} {prefix}_inputs;", "",
+        "typedef struct {", *members(outputs, "applied until the next "
+                                     "sample"),
+        f"}} {prefix}_outputs;", "",
+        f"void {prefix}_params_default({prefix}_params *p);",
+        f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p);",
+        f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
+        f"const {prefix}_inputs *in, {prefix}_outputs *out);", "",
+        f"#endif  /* {guard} */", ""])
+    defaults = []
+    k = 0
+    for name, size in params:
+        if size is None:
+            defaults.append(f"    p->{name} = {lit(values[k])};")
+            k += 1
+        else:
+            for i in range(size):
+                defaults.append(f"    p->{name}[{i}] = {lit(values[k])};")
+                k += 1
+    source = "\n".join([
+        f"/* {prefix}.c: generated by twomass_ctrl {__version__}; do not "
+        "edit. Ts = " + repr(period) + " s. */",
+        f'#include "{prefix}.h"', "#include <math.h>", "",
+        tr.source(),
+        f"void {prefix}_params_default({prefix}_params *p)", "{",
+        *(defaults or ["    (void)p;"]), "}", "",
+        f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p)",
+        "{", "    int i;", "    (void)p;",
+        f"    for (i = 0; i < {max(nx, 1)}; i++) s->x[i] = {lit(0.0)};",
+        "    s->k = 0;", "}", "",
+        f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
+        f"const {prefix}_inputs *in, {prefix}_outputs *out)", "{",
+        f"    const {R} t = ({R})s->k * {prefix.upper()}_TS;",
+        *body, "}", ""])
+    meta = {"states": states, "params": params, "inputs": inputs,
+            "outputs": outputs, "param_values": np.array(values),
+            "blocks": [leaves[a].name for a in sampled]}
+    return header, source, meta
+
+
+def build_shared(export: CExport, out=None) -> Path:
+    """Compile an export into a shared library with the system's ``cc``
+    (:data:`C_FLAGS`, ``-shared -fPIC``, ``-lm``).
+
+    Raises
+    ------
+    EngineError
+        If no C compiler is found, or it refuses the sources (its message).
+    """
+    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    if cc is None:
+        raise EngineError("no C compiler (cc, gcc or clang) on PATH")
+    out = Path(out) if out is not None else export.source.with_suffix(".so")
+    res = subprocess.run([cc, *C_FLAGS, "-shared", "-fPIC",
+                          str(export.source), "-o", str(out), "-lm"],
+                         capture_output=True, text=True)
+    if res.returncode:
+        raise EngineError(f"{cc} refused {export.source.name}:\n"
+                          f"{res.stderr[-2000:]}")
+    return out
+
+
+class CController:
+    """A compiled export, called through ctypes.
+
+    Every struct of the export holds reals only, so each is a flat array
+    of ``real`` (no padding between members of one type): the state,
+    parameter, input and output structs are numpy arrays passed by
+    pointer.
+
+    Parameters
+    ----------
+    export : CExport
+    library : path, optional
+        The shared library (default: :func:`build_shared` of the export,
+        into a temporary folder).
+    """
+
+    def __init__(self, export: CExport, library=None):
+        import tempfile
+        self.export = export
+        if library is None:
+            tmp = Path(tempfile.mkdtemp(prefix="twomass_ctrl-c-"))
+            digest = hashlib.sha256(export.source.read_bytes()).hexdigest()
+            library = build_shared(export, tmp / f"lib{digest[:12]}.so")
+        self.lib = ctypes.CDLL(str(library))
+        self.dtype = np.float64 if export.real == "double" else np.float32
+        size = {"states": len(export.states),
+                "params": sum(1 if n is None else n
+                              for _, n in export.params),
+                "inputs": len(export.inputs),
+                "outputs": len(export.outputs)}
+        self.sizes = size
+        pre = export.prefix
+        self._init = getattr(self.lib, f"{pre}_init")
+        self._step = getattr(self.lib, f"{pre}_step")
+        self._defaults = getattr(self.lib, f"{pre}_params_default")
+        for fn in (self._init, self._step, self._defaults):
+            fn.restype = None
+        # the state struct: x[NX] then a long counter (aligned after reals)
+        nbytes = max(size["states"], 1) * np.dtype(self.dtype).itemsize
+        nbytes = -(-nbytes // 8) * 8 + 8
+        self.state = np.zeros(nbytes, dtype=np.uint8)
+        self.params = np.zeros(max(size["params"], 1), dtype=self.dtype)
+        self.inputs = np.zeros(max(size["inputs"], 1), dtype=self.dtype)
+        self.outputs = np.zeros(max(size["outputs"], 1), dtype=self.dtype)
+        self._defaults(self._ptr(self.params))
+        self.reset()
+
+    @staticmethod
+    def _ptr(a):
+        return a.ctypes.data_as(ctypes.c_void_p)
+
+    def reset(self):
+        """``<prefix>_init``: every state zero, no sample taken."""
+        self._init(self._ptr(self.state), self._ptr(self.params))
+
+    def step(self, inputs) -> np.ndarray:
+        """One ``<prefix>_step`` on ``inputs`` (in the export's input
+        order); returns the outputs (a copy, in output order)."""
+        self.inputs[:len(self.export.inputs)] = inputs
+        self._step(self._ptr(self.state), self._ptr(self.params),
+                   self._ptr(self.inputs), self._ptr(self.outputs))
+        return self.outputs[:len(self.export.outputs)].copy()
+
+    @property
+    def x(self) -> np.ndarray:
+        """The controller's state (a view of the state struct)."""
+        n = self.sizes["states"]
+        return self.state[:n * np.dtype(self.dtype).itemsize].view(
+            self.dtype)
+
+
+def sil_loop(loop, export: CExport = None, controller: CController = None,
+             name=None):
+    """The loop with its sampled controller replaced by the compiled C.
+
+    Software in the loop: one :class:`~twomass_ctrl.sampling.SampledSystem`
+    calls ``<prefix>_step`` through ctypes at every sample, against the
+    loop's plant and every other block; the python engine runs it (the C
+    is called from Python once per sample).
+
+    Parameters
+    ----------
+    loop : IO system
+        A loop with sampled blocks (as :func:`export_c` takes).
+    export : CExport, optional
+        Its export (default: :func:`export_c` of the loop into a temporary
+        folder).
+    controller : CController, optional
+        The compiled export (default: built from ``export``).
+    name : str, optional
+        Name of the new loop (default ``'<loop>_sil'``).
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Same inputs and outputs as ``loop``.
+    """
+    import tempfile
+
+    from .loops import output_specs
+    s, sampled, period = _sampled_set(loop)
+    if export is None:
+        export = export_c(loop, out_dir=tempfile.mkdtemp(
+            prefix="twomass_ctrl-sil-"), prefix="sil")
+    c = controller if controller is not None else CController(export)
+    S = set(sampled)
+    # the controller's outputs under their signal names (the plant's T_m)
+    labels = [lab for a in sampled for lab in s.leaves[a].output_labels]
+    outs = [lab if labels.count(lab) == 1 else member
+            for lab, (member, _) in zip(labels, export.outputs)]
+    nx = c.sizes["states"]
+
+    def run(xd, u):
+        c.x[:] = xd
+        y = c.step(np.asarray(u, dtype=float))
+        return c.x.astype(float).copy(), y.astype(float)
+
+    def update(t, xd, u, params):
+        return run(xd, u)[0]
+
+    def output(t, xd, u, params):
+        return run(xd, u)[1]
+    block = SampledSystem(None, period, python=(update, output),
+                          inputs=[n for n, _ in export.inputs],
+                          outputs=outs,
+                          states=[f"c{i}" for i in range(nx)],
+                          params={}, param_specs={}, name="c_controller",
+                          rule="discrete",
+                          rule_doc=f"the exported C ({export.source.name}) "
+                          "through ctypes")
+    # the exported inputs name plant signals and loop inputs as they are
+    blocks = [leaf for a, leaf in enumerate(s.leaves) if a not in S] + \
+        [block]
+    return ct.interconnect(blocks, inplist=loop.input_labels,
+                           inputs=loop.input_labels,
+                           outlist=output_specs(blocks, loop.output_labels),
+                           outputs=loop.output_labels, check_unused=False,
+                           name=name or f"{loop.name}_sil")
