@@ -30,6 +30,7 @@ from .engine import (
                      flatten,
 )
 from .estimators import ESTIMATOR_GAINS, smd, smpe
+from .export import export_c, sil_loop
 from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
 from .plant import (
                      NOMINAL_PARAMS,
@@ -63,5 +64,6 @@ __all__ = [
     "tuning",
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
     "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
-    "actuator", "encoder", "speed_estimator", "drive",
+    "actuator", "encoder", "speed_estimator", "drive", "export_c",
+    "sil_loop",
 ]
