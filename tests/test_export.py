@@ -125,15 +125,32 @@ def my_output(t, x, u, y, k):
 
 
 def test_the_c_controller_runs_in_the_loop(tmp_path):
+    # compiled: the generated loop calls the C step by its address, and the
+    # run is the sampled loop's, to the bit
+    loop = tm.smc_loop("tuned", Ts=1e-4)
+    sc = dataclasses.replace(tm.scenario("ks22"), t_final=1.0)
+    ref = tm.simulate(loop, sc, engine="compiled")
+    res = tm.simulate(sil_loop(loop), sc, engine="compiled")
+    np.testing.assert_array_equal(ref.outputs, res.outputs)
+    # float, through ctypes on the python engine
     loop = tm.pid_loop(Ts=TS, delay=1)
     sc = dataclasses.replace(tm.scenario("ks22"), t_final=0.3)
     ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-9, atol=1e-11)
-    sil = sil_loop(loop)
-    res = tm.simulate(sil, sc, engine="python", rtol=1e-9, atol=1e-11)
+    ex = export_c(loop, out_dir=tmp_path, prefix="pidf", real="float")
+    res = tm.simulate(sil_loop(loop, ex), sc, engine="python", rtol=1e-9,
+                      atol=1e-11)
     for name in ("theta_l", "T_m"):
         a = ref.outputs[ref.output_labels.index(name)]
         b = res.outputs[res.output_labels.index(name)]
-        np.testing.assert_allclose(a, b, atol=1e-6 * max(1, np.abs(a).max()))
+        np.testing.assert_allclose(a, b, atol=1e-4 * max(1, np.abs(a).max()))
+
+
+def test_a_c_block_refuses_to_travel_to_another_process():
+    import pickle
+    block = next(b for b in sil_loop(tm.pid_loop(Ts=TS)).syslist
+                 if b.name == "c_controller")
+    with pytest.raises(TypeError, match="loaded in this process"):
+        pickle.dumps(block)
 
 
 def test_bad_exports_name_the_culprit(tmp_path):
@@ -163,3 +180,13 @@ def test_the_cli_exports_and_refuses(tmp_path, capsys):
                  "--prefix", "bad-name"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not a C identifier" in err[0]
+
+
+def test_the_report_takes_the_exported_c_as_one_more_controller():
+    from twomass_ctrl.metrics import summary
+    res = tm.compare(["smc-tuned-c"], ["ks22"], robust_K_s=[], t_final=2.0,
+                     progress=False, sweep_n=0)
+    sc = tm.scenario("ks22", t_final=2.0)
+    ref = summary(tm.simulate(tm.build_loop(
+        "smc-tuned", drive=tm.DriveSpec(Ts=1e-4)), sc))
+    assert res.metrics[("smc-tuned-c", "ks22")] == ref

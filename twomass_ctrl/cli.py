@@ -150,7 +150,7 @@ def _add_run_options(p):
 
 def _parser():
     from . import __version__
-    from .controllers import CONTROLLERS
+    from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
     from .report import DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
     from .scenarios import scenario_names
     parser = argparse.ArgumentParser(
@@ -190,9 +190,10 @@ def _parser():
     p.add_argument("--out", default="report", metavar="DIR",
                    help="output folder (default ./report; created if "
                    "missing, existing files replaced whole)")
-    p.add_argument("--controllers", default=",".join(CONTROLLERS),
+    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
                    metavar="LIST", help="comma-separated, from "
-                   f"{', '.join(CONTROLLERS)} (default all)")
+                   f"{', '.join(CONTROLLERS)} (default "
+                   f"{','.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
                    metavar="LIST", help="comma-separated scenario names "
                    f"(default {','.join(DEFAULT_SCENARIOS)})")
@@ -289,7 +290,8 @@ def _parser():
         description="Write PREFIX.h and PREFIX.c in --out: one sample of "
         "the discrete controller (state and parameter structs, init, "
         "step), translated from the kernels the toolbox simulates.")
-    p.add_argument("--controller", choices=list(CONTROLLERS), default="smc")
+    p.add_argument("--controller", choices=list(DEFAULT_CONTROLLERS),
+                   default="smc")
     p.add_argument("--gains", default=None, metavar="PRESET",
                    help="gain preset of --controller smc")
     p.add_argument("--Ts", type=_positive_float, required=True,

@@ -13,7 +13,10 @@ import math
 from .baselines import pid_loop, rrc_loop
 from .loops import smc_gains, smc_loop
 
-__all__ = ["CONTROLLERS", "build_loop"]
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "SIL_TS", "build_loop"]
+
+#: Sample period of ``'smc-tuned-c'`` when the drive gives none (s).
+SIL_TS = 1e-4
 
 #: Controllers known by name, with a one-line description.
 CONTROLLERS = {
@@ -21,7 +24,14 @@ CONTROLLERS = {
     "smc-tuned": "back-stepping SMC, tuned preset (worst-case search)",
     "pid": "PID, collocated derivative, flatness feedforward",
     "rrc": "resonance-ratio control (Hori 1999), flatness feedforward",
+    "smc-tuned-c": "the tuned SMC exported as C (double) and run in the "
+                   "loop at the drive's Ts, default 1e-4 s (software in the "
+                   "loop; needs a C compiler)",
 }
+
+#: The controllers of a comparison unless told otherwise (the exported C
+#: is opt-in: it needs a C compiler and compares the export with itself).
+DEFAULT_CONTROLLERS = ("smc", "smc-tuned", "pid", "rrc")
 
 
 def build_loop(controller, gains=None, feedforward=None, drive=None,
@@ -66,6 +76,18 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         raise ValueError(f"feedforward applies to the baselines 'pid' and "
                          f"'rrc' only, not {controller!r}")
     limit = math.inf if drive is None else drive.T_max
+    if controller == "smc-tuned-c":
+        import dataclasses
+
+        from .drive import DriveSpec
+        from .export import sil_loop
+        spec = drive if drive is not None else DriveSpec()
+        if spec.Ts is None:
+            spec = dataclasses.replace(spec, Ts=SIL_TS)
+        g = smc_gains("tuned")
+        g["T_max"] = min(g["T_max"], limit)
+        return sil_loop(smc_loop(g, drive=spec, plant_block=plant_block),
+                        name="smc_tuned_c")
     if controller in ("smc", "smc-tuned"):
         g = smc_gains("tuned" if controller == "smc-tuned" else
                       "paper" if gains is None else gains)

@@ -34,7 +34,12 @@ from pathlib import Path
 
 import control as ct
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
+from ._blocks import Kernel, jit
 from .ctranslate import TranslationError, Translator
 from .engine.sampling import direct_inputs
 from .engine.structure import EngineError, LoopStructure
@@ -517,6 +522,60 @@ class CController:
             self.dtype)
 
 
+class _CBlock(SampledSystem):
+    """The C controller as a sampled block. It holds a library loaded in
+    this process (and, compiled, its step's address): it cannot travel to
+    another process, so pickling it is refused rather than crashing
+    there; run such loops on threads."""
+
+    def __reduce__(self):
+        raise TypeError("a software-in-the-loop block holds a C library "
+                        "loaded in this process; run it here (threads), "
+                        "not in worker processes")
+
+
+@intrinsic
+def _call_step(typingctx, address, state, params, inputs, outputs):
+    """Call an exported ``prefix_step(state*, params*, inputs*, outputs*)``
+    at ``address`` on four float64 arrays (a double export)."""
+    sig = types.void(types.intp, state, params, inputs, outputs)
+
+    def codegen(context, builder, signature, llargs):
+        ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr, ptr, ptr])
+        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
+        data = [cgutils.create_struct_proxy(signature.args[i])(
+            context, builder, value=llargs[i]).data for i in range(1, 5)]
+        builder.call(fn, data)
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@jit
+def _c_sample(x, u, address, params, y):
+    # the state struct is x[NX] then the long sample counter: one slot
+    # more, zero (the exported controllers do not read the time)
+    s = np.empty(x.size + 1)
+    for i in range(x.size):
+        s[i] = x[i]
+    s[x.size] = 0.0
+    _call_step(int(address), s, params, u, y)
+    return s
+
+
+@jit
+def _c_output(t, x, u, y, address, params, n_out):
+    _c_sample(x, u, address, params, y)
+
+
+@jit
+def _c_update(t, x, u, xn, address, params, n_out):
+    y = np.empty(int(n_out))
+    s = _c_sample(x, u, address, params, y)
+    for i in range(x.size):
+        xn[i] = s[i]
+
+
 def sil_loop(loop, export: CExport = None, controller: CController = None,
              name=None):
     """The loop with its sampled controller replaced by the compiled C.
@@ -568,14 +627,24 @@ def sil_loop(loop, export: CExport = None, controller: CController = None,
 
     def output(t, xd, u, params):
         return run(xd, u)[1]
-    block = SampledSystem(None, period, python=(update, output),
-                          inputs=[n for n, _ in export.inputs],
-                          outputs=outs,
-                          states=[f"c{i}" for i in range(nx)],
-                          params={}, param_specs={}, name="c_controller",
-                          rule="discrete",
-                          rule_doc=f"the exported C ({export.source.name}) "
-                          "through ctypes")
+    doc = f"the exported C ({export.source.name}) at every sample"
+    common = dict(inputs=[n for n, _ in export.inputs], outputs=outs,
+                  states=[f"c{i}" for i in range(nx)], params={},
+                  param_specs={}, name="c_controller", rule="discrete")
+    if export.real == "double":
+        # compiled: the generated loop calls prefix_step by its address
+        address = ctypes.cast(c._step, ctypes.c_void_p).value
+        kernel = Kernel(output=_c_output, update=_c_update, constants={
+            "address": float(address), "params": c.params.astype(float),
+            "n_out": float(len(export.outputs))}, feedthrough=True)
+        if float(address) != address:
+            raise EngineError("the C step's address does not fit a float64")
+        block = _CBlock(kernel, period, rule_doc=doc + " (compiled)",
+                        **common)
+    else:
+        block = _CBlock(None, period, python=(update, output),
+                        rule_doc=doc + " (ctypes, python engine)", **common)
+    block.c_controller = c            # keeps the library loaded
     # the exported inputs name plant signals and loop inputs as they are
     blocks = [leaf for a, leaf in enumerate(s.leaves) if a not in S] + \
         [block]

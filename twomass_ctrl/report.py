@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .controllers import CONTROLLERS, build_loop
+from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder
 from .metrics import METRICS, max_abs_after
@@ -423,7 +423,7 @@ def _versions():
             "python": platform.python_version()}
 
 
-def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
+def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
             progress=True, sweep_n=DEFAULT_SWEEP_N) -> Comparison:
     """Run every controller on every scenario and over a K_s grid.
@@ -431,7 +431,9 @@ def compare(controllers=tuple(CONTROLLERS), scenarios=DEFAULT_SCENARIOS,
     Parameters
     ----------
     controllers : sequence of str, optional
-        Names from :data:`twomass_ctrl.controllers.CONTROLLERS`.
+        Names from :data:`twomass_ctrl.controllers.CONTROLLERS` (default
+        :data:`~twomass_ctrl.controllers.DEFAULT_CONTROLLERS`; add
+        ``'smc-tuned-c'`` for the exported C in the loop).
     scenarios : sequence of str, optional
         Scenario names (default the paper's four).
     robust_K_s : sequence of float, optional

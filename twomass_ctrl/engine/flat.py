@@ -34,9 +34,8 @@ def kernel_of(leaf) -> Kernel:
     """
     if isinstance(leaf, SampledSystem) and leaf.kernel is None:
         raise EngineError(
-            f"sampled block {leaf.name!r} wraps a plain python-control "
-            "system, which has no compiled kernel; simulate with "
-            "engine='python'")
+            f"sampled block {leaf.name!r} has no compiled kernel (its "
+            "samples run Python code); simulate with engine='python'")
     if isinstance(leaf, (BlockSystem, SampledSystem)):
         for fn in (leaf.kernel.output, leaf.kernel.update):
             if fn is not None:
