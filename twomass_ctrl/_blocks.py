@@ -218,6 +218,12 @@ class Kernel:
         a static block.
     param_names : tuple of str
         Keys of python-control's params dict that the block reads.
+    derive_jit : jit function, optional
+        The same arithmetic as ``derive``, compiled: ``derive_jit(*values)``
+        with the params in ``param_names`` order, returning the non-constant
+        kernel arguments in their order (a tuple). Given alone, it defines
+        ``derive``; :func:`twomass_ctrl.export.export_c` translates it to C,
+        so the exported parameters are the toolbox's param keys.
     derive : callable, optional
         ``derive(values) -> dict``: the kernel arguments computed from the
         params (``values`` maps each of ``param_names`` to its value).
@@ -241,6 +247,7 @@ class Kernel:
     param_names: tuple = ()
     derive: Callable | None = None
     constants: Mapping = field(default_factory=dict)
+    derive_jit: Callable | None = None
     feedthrough: bool | tuple = True
     breakpoints: tuple = ()
 
@@ -248,7 +255,7 @@ class Kernel:
         if not callable(self.output):
             raise ValueError(f"Kernel(output={self.output!r}): give the "
                              "compiled output function")
-        for fn in (self.output, self.update):
+        for fn in (self.output, self.update, self.derive_jit):
             if fn is not None and not hasattr(fn, "py_func"):
                 raise ValueError(
                     f"kernel function {getattr(fn, '__qualname__', fn)!r} is "
@@ -264,7 +271,7 @@ class Kernel:
         object.__setattr__(self, "_args", args)
         # numba's disk cache of these functions, made safe to load before
         # their first call (stale helpers, a damaged index)
-        refresh_kernel_caches((self.output, self.update))
+        refresh_kernel_caches((self.output, self.update, self.derive_jit))
         consts = {}
         for key, value in dict(self.constants).items():
             v = np.asarray(value, dtype=float)
@@ -274,6 +281,10 @@ class Kernel:
             consts[key] = float(v) if v.ndim == 0 else \
                 np.ascontiguousarray(v)
         object.__setattr__(self, "constants", consts)
+        if self.derive_jit is not None and self.derive is None:
+            object.__setattr__(self, "derive", _JitDerive(
+                self.derive_jit, self.param_names,
+                tuple(a for a in args if a not in consts)))
         unknown = sorted(set(consts) - set(args))
         if unknown:
             raise ValueError(f"kernel constants {unknown} are not arguments "
@@ -292,10 +303,13 @@ class Kernel:
         # kernel functions travel by reference where they can be imported
         # (to worker processes, dask workers): the generated code imports
         # them by name, and a copy would be another object
+        derive = None if isinstance(self.derive, _JitDerive) else \
+            self.derive
         return (_rebuild_kernel, (_reference(self.output),
                                   _reference(self.update), self.param_names,
-                                  self.derive, dict(self.constants),
-                                  self.feedthrough, self.breakpoints))
+                                  derive, dict(self.constants),
+                                  self.feedthrough, self.breakpoints,
+                                  _reference(self.derive_jit)))
 
     @property
     def arg_names(self) -> tuple:
@@ -386,10 +400,25 @@ def _resolve(ref):
     return ref
 
 
+class _JitDerive:
+    """``derive`` of a kernel given by its ``derive_jit``."""
+
+    def __init__(self, fn, param_names, arg_names):
+        self.fn, self.param_names, self.arg_names = fn, param_names, \
+            arg_names
+
+    def __call__(self, values):
+        out = self.fn(*(float(values[k]) for k in self.param_names))
+        if not isinstance(out, tuple):
+            out = (out,)
+        return dict(zip(self.arg_names, out))
+
+
 def _rebuild_kernel(output, update, param_names, derive, constants,
-                    feedthrough, breakpoints):
+                    feedthrough, breakpoints, derive_jit=None):
     return Kernel(output=_resolve(output), update=_resolve(update),
                   param_names=param_names, derive=derive,
+                  derive_jit=_resolve(derive_jit),
                   constants=constants, feedthrough=feedthrough,
                   breakpoints=breakpoints)
 

@@ -197,15 +197,16 @@ def _pid_discrete(Ts):
     """The sampled PID: forward-Euler integral (with back-calculation),
     the derivative filter stepped exactly, so D stays stable for any Ts."""
     return Kernel(output=_pid_sampled_output, update=_pid_step,
-                  param_names=tuple(PID_SPECS), derive=_pid_arguments,
+                  param_names=tuple(PID_SPECS), derive_jit=_pid_arguments,
                   constants={"Ts": Ts}, feedthrough=True), (
         "forward-Euler integral with back-calculation, exact "
         "zero-order-hold step of the derivative filter")
 
 
-def _pid_arguments(p):
-    return {"Kp": p["Kp_pid"], "Ki": p["Ki_pid"], "Kd": p["Kd_pid"],
-            "Tf": p["Tf_pid"], "Tt": p["Tt_pid"], "T_max": p["T_max"]}
+@jit
+def _pid_arguments(Kp_pid, Ki_pid, Kd_pid, Tf_pid, Tt_pid, T_max):
+    """The PID law's arguments: its params, by position."""
+    return Kp_pid, Ki_pid, Kd_pid, Tf_pid, Tt_pid, T_max
 
 
 def pid_block(params, name="pid"):
@@ -226,7 +227,7 @@ def pid_block(params, name="pid"):
     """
     values = check_params(params, PID_SPECS, where=name)
     kernel = Kernel(output=_pid_output, update=_pid_update,
-                    param_names=tuple(PID_SPECS), derive=_pid_arguments,
+                    param_names=tuple(PID_SPECS), derive_jit=_pid_arguments,
                     feedthrough=True)
     return BlockSystem(kernel, params=values, param_specs=PID_SPECS,
                        inputs=["e_l", "e_m", "T_ff"], outputs=["T_m"],

@@ -21,7 +21,7 @@ from numba import carray
 
 from ._blocks import BlockSystem, Kernel, check_params, jit, positive, stack_empty
 from .paper import TABLE3
-from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 from .sampling import lowpass_step
 
 __all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
@@ -122,31 +122,28 @@ OBSERVER_RULE = ("explicit Euler of the sliding-mode injection (for the SMD "
                  "step of the equivalent-injection filter")
 
 
-def _discrete(output, step, param_names, derive):
+def _discrete(output, step, param_names, derive_jit):
     """``discrete(Ts)`` of an observer block: its step-map kernel."""
     def discrete(Ts):
         return Kernel(output=output, update=step, param_names=param_names,
-                      derive=derive, constants={"Ts": Ts},
+                      derive_jit=derive_jit, constants={"Ts": Ts},
                       feedthrough=False), OBSERVER_RULE
     return discrete
 
 
-def _observer_gains(p, i):
-    """The generic gain names of observer ``i``'s kernel, from its keys."""
-    return {"k_o": p[f"k_o{i}"], "gamma": p[f"gamma_{i}"],
-            "tau": p[f"tau_{i}"]}
+@jit
+def _smpe_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, k_o1, gamma_1, tau_1):
+    """The SMPE's arguments: Eq. (5)'s nominal coefficients and its gains
+    (once per run, and in the exported C)."""
+    a1n, a2n, b1n, _, _, _, _ = model_coefficients(K_s_n, J_m_n, J_l_n,
+                                                   B_m_n, B_l_n)
+    return a1n, a2n, b1n, k_o1, gamma_1, tau_1
 
 
-def _smpe_arguments(p):
-    c = nominal_coefficients(p)
-    return {"a1n": c["a1n"], "a2n": c["a2n"], "b1n": c["b1n"],
-            **_observer_gains(p, 1)}
-
-
-def _smd_arguments(index):
-    def derive(p):
-        return _observer_gains(p, index)
-    return derive
+@jit
+def _smd_arguments(k_o, gamma, tau):
+    """An SMD's arguments: its three gains (``k_o<i>`` ... by position)."""
+    return k_o, gamma, tau
 
 
 def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
@@ -184,7 +181,7 @@ def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
               **{k: ESTIMATOR_GAINS[k] for k in _specs(1)}}
     values.update(check_params(params or {}, specs, where=name))
     kernel = Kernel(output=_smpe_output, update=_smpe_update,
-                    param_names=keys, derive=_smpe_arguments,
+                    param_names=keys, derive_jit=_smpe_arguments,
                     feedthrough=False)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=["theta_l", "omega_l", "theta_m"],
@@ -234,10 +231,10 @@ def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
     name = name or f"smd{index}"
     values.update(check_params(params or {}, specs, where=name))
     kernel = Kernel(output=_smd_output, update=_smd_update,
-                    param_names=tuple(specs), derive=_smd_arguments(index),
+                    param_names=tuple(specs), derive_jit=_smd_arguments,
                     feedthrough=False)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=[input], outputs=[output], states=["eta", "v"],
                        name=name, discrete=_discrete(
                            _smd_sampled_output, _smd_step, tuple(specs),
-                           _smd_arguments(index)))
+                           _smd_arguments))

@@ -221,8 +221,25 @@ def _generate(loop, s, sampled, period, prefix, real):
                     in_index[key] = len(inputs)
                     inputs.append((name, None))
     # ---- states, params, outputs
-    states, params, values, outputs = [], [], [], []
-    x_off, p_off, calls = {}, {}, {}
+    states, params, values, outputs, notes = [], [], [], [], []
+    seen = {}
+    x_off, srcs, calls, derives = {}, {}, {}, {}
+    run_params = {**{k: v for a in sampled
+                     for k, v in leaves[a].params.items()},
+                  **dict(loop.params)}
+
+    def member(name, value, size, note):
+        """One params member (shared by name), its default and comment."""
+        if name in seen:
+            return
+        v = np.atleast_1d(np.asarray(value, dtype=float))
+        seen[name] = len(params)
+        # arrays keep one slot at least (ISO C has no empty arrays); the
+        # call passes their true length
+        params.append((name, None if size is None else max(v.size, 1)))
+        values.extend(v.tolist() if v.size else [0.0])
+        notes.append(note)
+
     for a in sampled:
         leaf = leaves[a]
         bname = _c_name(leaf.name)
@@ -230,17 +247,45 @@ def _generate(loop, s, sampled, period, prefix, real):
         for label in leaf.state_labels:
             states.append((f"{bname}_{_c_name(label)}", None))
         k = leaf.kernel
-        args = k.arguments(leaf.params)
-        p_off[a] = []
-        for name, size in k.layout():
-            member = f"{bname}_{_c_name(name)}"
-            v = np.atleast_1d(np.asarray(args[name], dtype=float))
-            # arrays keep one slot at least (ISO C has no empty arrays);
-            # the call passes their true length
-            params.append((member, None if size is None else
-                           max(v.size, 1)))
-            values.extend(v.tolist() if v.size else [0.0])
-            p_off[a].append((name, member, size))
+        args = k.arguments(run_params)
+        specs = getattr(leaf, "param_specs", {})
+        derived = [n for n in k.arg_names if n not in k.constants]
+        src = {}
+        if k.derive is not None and k.derive_jit is not None:
+            # the params are the toolbox's keys; the arguments are derived
+            # in C by the translated derive_jit
+            for key in k.param_names:
+                spec = specs.get(key)
+                member(_c_name(key), run_params[key], None,
+                       f"{spec.doc} ({spec.unit})" if spec and spec.unit
+                       else spec.doc if spec else key)
+            fn = tr.function(k.derive_jit)
+            derives[a] = (fn, [_c_name(key) for key in k.param_names],
+                          len(derived))
+            for i, n in enumerate(derived):
+                src[n] = f"D_{bname}[{i}]"
+        elif k.derive is None:
+            for n in derived:
+                spec = specs.get(n)
+                member(_c_name(n), run_params[n], None,
+                       f"{spec.doc} ({spec.unit})" if spec and spec.unit
+                       else spec.doc if spec else n)
+                src[n] = f"p->{_c_name(n)}"
+        else:
+            # a derive in Python only: its results, computed here
+            for n in derived:
+                name = f"{bname}_{_c_name(n)}"
+                member(name, args[n], None, f"{leaf.name}'s argument {n}, "
+                       f"derived from {', '.join(k.param_names)} in Python")
+                src[n] = f"p->{name}"
+        sizes = dict(k.layout())
+        for n in k.constants:
+            name = f"{bname}_{_c_name(n)}"
+            member(name, k.constants[n], sizes[n],
+                   f"{leaf.name}: fixed by the design ({n})")
+            src[n] = f"p->{name}" if sizes[n] is None else \
+                f"p->{name}, {sizes[n]}"
+        srcs[a] = [src[n] for n in k.arg_names]
         for label in leaf.output_labels:
             outputs.append((f"{bname}_{_c_name(label)}", None))
         arrays = _HEAD + tuple(n for n, sz in k.layout() if sz is not None)
@@ -252,13 +297,7 @@ def _generate(loop, s, sampled, period, prefix, real):
     order = [a for a in s.evaluation_order(direct) if a in S]
 
     def arg_list(a):
-        out = []
-        for name, member, size in p_off[a]:
-            if size is None:
-                out.append(f"p->{member}")
-            else:
-                out += [f"p->{member}", str(size)]
-        return ", ".join(out)
+        return ", ".join(srcs[a])
 
     def y_of(a):                      # held outputs of block a in the state
         leaf = leaves[a]
@@ -291,6 +330,15 @@ def _generate(loop, s, sampled, period, prefix, real):
     body.append(f"    {R} YK[{ymax}] = {{0}};  /* a block's output y_k */")
     body.append("    (void)XN;  /* unused where no block has a state */")
     body.append("    int i;")
+    for a, (fn, keys, n) in derives.items():
+        b = _c_name(leaves[a].name)
+        body.append(f"    {R} D_{b}[{n}];  /* {leaves[a].name}'s arguments, "
+                    f"from its params ({fn.name}) */")
+    for a, (fn, keys, n) in derives.items():
+        b = _c_name(leaves[a].name)
+        outs = ", ".join(f"&D_{b}[{i}]" for i in range(n))
+        body.append(f"    {fn.c_name}({', '.join('p->' + k for k in keys)}, "
+                    f"{outs});")
     body.append("    /* phase 1: the outputs this sample applies, in signal "
                 "order */")
     for a in order:
@@ -308,7 +356,7 @@ def _generate(loop, s, sampled, period, prefix, real):
                             f"{leaf.name}.{leaf.input_labels[i]} */")
             body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
                         f"{leaf.ninputs}, Y_{b}, {ny}"
-                        f"{', ' + arg_list(a) if p_off[a] else ''});")
+                        f"{', ' + arg_list(a) if srcs[a] else ''});")
     body.append("    /* phase 2: each block reads all its inputs and steps */")
     for a in sampled:
         leaf, b = leaves[a], _c_name(leaves[a].name)
@@ -319,7 +367,7 @@ def _generate(loop, s, sampled, period, prefix, real):
         for i in range(leaf.ninputs):
             body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
                         f"{leaf.name}.{leaf.input_labels[i]} */")
-        extra = f", {arg_list(a)}" if p_off[a] else ""
+        extra = f", {arg_list(a)}" if srcs[a] else ""
         body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
                     f"{leaf.ninputs}, YK, {ny}{extra});")
         if upd_fn is not None:
@@ -384,9 +432,14 @@ def _generate(loop, s, sampled, period, prefix, real):
         f"    {R} x[{max(nx, 1)}];",
         "    long k;  /* samples taken */",
         f"}} {prefix}_state;", "",
-        "/* parameters: each block's kernel arguments (derived from the",
-        "   loop's params, e.g. a1n = -K_s_n/J_l_n) */",
-        "typedef struct {", *members(params, "kernel argument"),
+        "/* parameters: the toolbox's param keys (units in the comments),",
+        "   shared by the blocks that read them, and each block's fixed",
+        "   design constants; prefix_step derives the kernels' arguments",
+        "   from them (e.g. a1n = -K_s_n/J_l_n) as the toolbox does */",
+        "typedef struct {", *[line.replace("kernel argument", note)
+                              for line, note in zip(
+                                  members(params, "kernel argument"),
+                                  notes)],
         f"}} {prefix}_params;", "",
         "typedef struct {", *members(inputs, "read at the sample"),
         f"}} {prefix}_inputs;", "",

@@ -24,7 +24,7 @@ from ._blocks import (
     positive,
 )
 from .paper import K_M_COEFFICIENT, TABLE3
-from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
+from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 
 __all__ = ["SMC_GAINS", "SMC_SPECS", "SMOOTHING", "switching",
            "switching_gain", "upper_law", "lower_law", "upper_smc",
@@ -133,15 +133,32 @@ def _lower_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1,
                                  k_m1, k_m3, int(kind), T_max)
 
 
-def _block(kernel_fn, gain_keys, params, constants, name, inputs, outputs):
+@jit
+def _upper_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, k_l, lambda_l):
+    """The upper law's arguments from its params: Eq. (5)'s nominal
+    coefficients and the gains (once per run, and in the exported C)."""
+    a1n, a2n, b1n, _, _, _, _ = model_coefficients(K_s_n, J_m_n, J_l_n,
+                                                   B_m_n, B_l_n)
+    return a1n, a2n, b1n, k_l, lambda_l
+
+
+@jit
+def _lower_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, lambda_m, q_m, k_m0,
+                     k_m1, k_m3, T_max):
+    """The lower law's arguments: Eq. (9)'s nominal coefficients and the
+    gains."""
+    _, _, _, c1n, c2n, c3n, b2n = model_coefficients(K_s_n, J_m_n, J_l_n,
+                                                     B_m_n, B_l_n)
+    return c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, T_max
+
+
+def _block(kernel_fn, derive_jit, gain_keys, params, constants, name, inputs,
+           outputs):
     specs = {**NOMINAL_SPECS, **{k: SMC_SPECS[k] for k in gain_keys}}
     values = {**NOMINAL_PARAMS, **{k: SMC_GAINS[k] for k in gain_keys}}
     values.update(check_params(params or {}, specs, where=name))
-
-    def derive(p):
-        return {**nominal_coefficients(p), **{k: p[k] for k in gain_keys}}
     kernel = Kernel(output=kernel_fn, param_names=tuple(NOMINAL_PARAMS)
-                    + gain_keys, derive=derive, constants=constants)
+                    + gain_keys, derive_jit=derive_jit, constants=constants)
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=inputs, outputs=outputs, name=name)
 
@@ -177,7 +194,8 @@ def upper_smc(params: Mapping | None = None,
     With a perfect estimate, ``s_l' = -k_l s_l`` (Eq. 19): ``s_l`` decays
     with time constant ``1/k_l``.
     """
-    return _block(_upper_output, ("k_l", "lambda_l"), params, {}, name,
+    return _block(_upper_output, _upper_arguments, ("k_l", "lambda_l"),
+                  params, {}, name,
                   ["theta_ref", "theta_ref_dot", "theta_ref_ddot", "theta_l",
                    "omega_l", "delta_l_hat"],
                   ["u_l", "s_l", "e_l", "e_l_dot"])
@@ -220,7 +238,7 @@ def lower_smc(params: Mapping | None = None, smoothing: str = "atan",
     if smoothing not in SMOOTHING:
         raise ValueError(f"smoothing={smoothing!r} is not known; choose one "
                          f"of {', '.join(SMOOTHING)}")
-    return _block(_lower_output,
+    return _block(_lower_output, _lower_arguments,
                   ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3", "T_max"), params,
                   {"kind": SMOOTHING[smoothing]}, name,
                   ["theta_l", "theta_m", "omega_m", "u_l", "u_l_dot_hat",
