@@ -3,7 +3,7 @@
 The C that :func:`twomass_ctrl.export.export_c` writes is not a second copy
 of the equations: it is this module's translation of the very functions the
 numba kernels run (``upper_law``, ``smd_rates``, ``lowpass_step`` ...), read
-with :func:`inspect.getsource`. A change to an equation changes the C.
+with ``inspect.getsource``. A change to an equation changes the C.
 
 The kernels are written in a small subset of Python, and the translator
 accepts exactly that subset (anything else is an error naming the function
