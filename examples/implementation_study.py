@@ -13,7 +13,9 @@ loses its tracking, computed from the runs.
 
     python examples/implementation_study.py [--full] [figure.png]
 
-The default grid is small (it runs in the test suite and the gallery);
+The default grid is small (the tuned SMC and the PID at 0.1 and 1 ms,
+sampling alone and every effect: it runs in the test suite and the
+gallery);
 ``--full`` is the study of the README: 20 us to 2 ms, every effect.
 """
 
@@ -31,7 +33,7 @@ def main(*argv):
         res = study.implementation_study()
     else:
         res = study.implementation_study(
-            Ts_values=(1e-4, 1e-3),
+            ("smc-tuned", "pid"), Ts_values=(1e-4, 1e-3),
             effects={k: study.EFFECTS[k] for k in ("sampling", "all")})
     for line in res.headline():
         print(line)
