@@ -77,7 +77,8 @@ class Translator:
     def function(self, fn, arrays=()):
         """Translate ``fn`` (a numba dispatcher or a function); ``arrays``
         names its parameters that are arrays (found from use otherwise).
-        Returns its :class:`_Func`."""
+        Returns its translated function (name, C name, parameters,
+        arrays, results)."""
         py = getattr(fn, "py_func", fn)
         if py in self.funcs:
             return self.funcs[py]

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -323,7 +323,6 @@ class DriveSpec:
     T_max: float = math.inf
     slew_rate: float = math.inf
     tau_torque: float = 0.0
-    notes: tuple = field(default=(), compare=False, repr=False)
 
     def __post_init__(self):
         if self.Ts is not None:
