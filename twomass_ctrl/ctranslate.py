@@ -117,6 +117,8 @@ class Translator:
                             written.add(arg.id)
         f = _Func(py.__qualname__, params, [p for p in params if p in used],
                   n_ret, value, written)
+        f.doc = " ".join((inspect.getdoc(py) or "").split("\n\n")[0]
+                         .split())
         f.c_name = f"{self.prefix}_{_ident(py.__module__)}_{py.__name__}"
         self.funcs[py] = f
         _Body(self, f, tree, env, py.__qualname__).emit()
@@ -141,7 +143,9 @@ class Translator:
         out = [self.signature(f) + ";" for f in self.order]
         out.append("")
         for f in self.order:
-            out.append(f"/* {f.name} (translated from the kernel's Python) */")
+            doc = f": {f.doc}" if f.doc else ""
+            out.append(f"/* {f.name}{doc.replace('*/', '* /')} */")
+            out.append("/* (translated from the kernel's Python) */")
             out.append(self.signature(f))
             out.append("{")
             out += f.lines

@@ -403,7 +403,8 @@ def _generate(loop, s, sampled, period, prefix, real):
 
     nx = len(states)
     guard = f"{prefix.upper()}_H"
-    equations = sorted({f.name for f in tr.order})
+    equations = [f"/*   {f.name}: {f.doc}".replace("*/", "* /")[:200] + " */"
+                 for f in tr.order if f.doc]
 
     def members(items, what):
         out = []
@@ -419,8 +420,9 @@ def _generate(loop, s, sampled, period, prefix, real):
         f"/* loop {loop.name!r}, sample period Ts = {period!r} s, reals: "
         f"{real} */",
         "/* blocks: " + ", ".join(leaves[a].name for a in sampled) + " */",
-        "/* equations (translated from the kernels' Python): "
-        + ", ".join(equations) + " */",
+        "/* the equations, translated from the kernels' Python (each C",
+        "   function is its Python function's translation): */",
+        *equations,
         f"#ifndef {guard}", f"#define {guard}", "",
         f"typedef {real} {R};", "",
         f"#define {prefix.upper()}_TS {lit(period)}",
