@@ -312,3 +312,25 @@ def test_the_cli_refuses_a_bad_drive_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and words in err[0], err
     assert not (tmp_path / "run.csv").exists()
+
+
+def test_the_study_rule_finds_where_tracking_is_lost():
+    from twomass_ctrl.study import StudyResult
+
+    def row(c, e, Ts, err, status="ok"):
+        return {"controller": c, "effect": e, "Ts": Ts, "status": status,
+                "max|e| steady": err, "RMS e": err, "TV T_m": 1.0,
+                "HF T_m": 0.0}
+    rows = [row("a", "ideal", None, 0.01), row("b", "ideal", None, 1e-5),
+            row("a", "s", 1e-4, 0.015), row("a", "s", 1e-3, 0.03),
+            row("b", "s", 1e-4, 5e-4), row("b", "s", 1e-3, math.nan,
+                                               "failed at t = 0.2 s")]
+    res = StudyResult(rows, 1.0, "ks22")
+    # a: 2 x 0.01 + 1e-3 = 0.021 is crossed at 1 ms; b: fails at 1 ms
+    assert res.lost_at("a", "s") == 1e-3
+    assert res.lost_at("b", "s") == 1e-3
+    assert res.table()[("b", "s")][1][1] != res.table()[("b", "s")][1][1]
+    assert "a (ideal steady error 0.01 rad): s: lost at Ts = 1 ms" in \
+        res.headline()[0]
+    rows[3]["max|e| steady"] = 0.02
+    assert res.lost_at("a", "s") is None
