@@ -52,13 +52,14 @@ def test_files_are_written_and_html_is_self_contained(small):
 def test_every_number_in_the_html_is_in_metrics_json(small):
     out, res = small
     data = json.loads((out / "metrics.json").read_text())
-    values = {float("inf") if r["value"] == "inf" else r["value"]
-              for r in data["records"] if r["value"] is not None}
+    # strict JSON: an infinite value (never settled) is null there
+    values = {r["value"] for r in data["records"] if r["value"] is not None}
+    nulls = any(r["value"] is None for r in data["records"])
     p = _Collect()
     p.feed((out / "report.html").read_text())
     assert p.values
     for v in p.values:
-        assert float(v) in values
+        assert float(v) in values or (float(v) == float("inf") and nulls)
     # and the CSV holds the same records
     import csv
     with open(out / "metrics.csv") as fh:
@@ -172,3 +173,14 @@ def test_sweep_can_be_skipped(tmp_path):
     assert res.sweep is None
     with pytest.raises(ValueError, match="sweep_n = -1 must be"):
         report.compare(["rrc"], [], progress=False, sweep_n=-1)
+
+
+def test_the_json_files_are_strict(small):
+    # no bare Infinity or NaN: a strict parser reads them (null instead)
+    out, _ = small
+
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+    data = json.loads((out / "metrics.json").read_text(),
+                      parse_constant=refuse)
+    assert "null" in data

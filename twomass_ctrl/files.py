@@ -24,6 +24,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import json
+import math
 import os
 import shutil
 import stat
@@ -31,6 +33,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["check_file_target", "atomic_write", "check_output_folder",
+           "strict_json",
            "output_folder", "remove_leftovers"]
 
 _PREFIX = ".twomass_ctrl-"
@@ -237,3 +240,28 @@ def output_folder(out, own, what="output folder"):
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+
+
+def _finite(obj):
+    """``obj`` with every non-finite float replaced by None (JSON null)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    return obj
+
+
+def _plain(v):
+    """A numpy scalar as a Python number; anything else as its text."""
+    item = getattr(v, "item", None)
+    return item() if callable(item) else str(v)
+
+
+def strict_json(obj) -> str:
+    """JSON that strict parsers accept: every ``inf`` and ``nan`` (which
+    Python writes as bare ``Infinity``/``NaN``) becomes ``null``; numpy
+    scalars become numbers."""
+    return json.dumps(_finite(json.loads(json.dumps(obj, default=_plain))),
+                      indent=2, allow_nan=False)

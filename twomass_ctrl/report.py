@@ -23,7 +23,7 @@ import numpy as np
 
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
-from .files import output_folder
+from .files import output_folder, strict_json
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import scenario, scenario_names
@@ -273,9 +273,10 @@ class Comparison:
         records = self.records()
         with output_folder(out, lambda n: n in REPORT_FILES,
                            "report folder") as tmp:
-            (tmp / "metrics.json").write_text(json.dumps(
-                {"settings": self.settings, "records": records}, indent=2,
-                default=_json_default))
+            (tmp / "metrics.json").write_text(strict_json(
+                {"settings": self.settings, "records": records,
+                 "null": "an infinite or undefined number (no torque "
+                         "limit, never reached)"}))
             import csv
             with open(tmp / "metrics.csv", "w", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=list(records[0]))

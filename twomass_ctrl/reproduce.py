@@ -8,7 +8,6 @@ in: every number comes from the runs made here.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -16,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import output_folder
+from .files import output_folder, strict_json
 from .loops import GAIN_PRESETS, smc_loop
 from .metrics import (
     SETTLE_DWELL,
@@ -402,8 +401,7 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
     with output_folder(out, _own_file, "reproduction folder") as stage:
         _draw_all(rep, stage, formats, plt)
         (stage / "claims.md").write_text(claims_markdown(rep.claims))
-        (stage / "claims.json").write_text(json.dumps(
-            rep.claims, indent=2, default=lambda v: None if v != v else v))
+        (stage / "claims.json").write_text(strict_json(rep.claims))
     for number, (paths, data) in rep.figures.items():
         rep.figures[number] = ([out / p.name for p in paths], data)
     return rep
