@@ -184,3 +184,33 @@ def test_the_json_files_are_strict(small):
     data = json.loads((out / "metrics.json").read_text(),
                       parse_constant=refuse)
     assert "null" in data
+
+
+def test_compare_takes_the_users_loops_and_scenarios(tmp_path):
+    import twomass_ctrl as tm
+    from twomass_ctrl.metrics import summary
+    mine = tm.smc_loop("tuned", Ts=1e-4)
+    stiff = tm.scenario("ks22", K_s=24)
+    res = tm.compare({"mine": mine, "PID": "pid"}, ["ks22", stiff],
+                     robust_K_s=[], t_final=2.0, progress=False, sweep_n=0)
+    assert res.controllers == ["mine", "PID"]
+    assert res.scenarios == ["ks22", "ks22 (K_s=24)"]
+    ref = summary(tm.simulate(mine, tm.scenario("ks22", K_s=24,
+                                                t_final=2.0)))
+    assert res.metrics[("mine", "ks22 (K_s=24)")] == ref
+    assert "K_s = 24" in res.settings["scenarios"]["ks22 (K_s=24)"]
+    res.write(tmp_path / "rep")
+    assert res.plot("ks22 (K_s=24)") is not None
+
+
+@pytest.mark.parametrize("controllers, scenarios, match", [
+    ({"x": 3}, ["ks22"], "neither a controller name nor"),
+    (["nope"], ["ks22"], "unknown controller 'nope'"),
+    (["pid"], [22], "neither a name nor a twomass_ctrl.Scenario"),
+    (["pid"], ["ks99"], "unknown scenario 'ks99'"),
+])
+def test_compare_refuses_what_it_cannot_run(controllers, scenarios, match):
+    import twomass_ctrl as tm
+    with pytest.raises(ValueError, match=match):
+        tm.compare(controllers, scenarios, robust_K_s=[], progress=False,
+                   sweep_n=0)

@@ -10,15 +10,18 @@ embedded PNGs, no external URL), ``metrics.csv`` and ``metrics.json``.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import json
 import math
 import platform
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import control as ct
 import numpy as np
 
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
@@ -26,7 +29,7 @@ from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
-from .scenarios import scenario, scenario_names
+from .scenarios import Scenario, scenario, scenario_names
 from .simulation import simulate, simulate_batch
 from .sweeps import default_space
 from .sweeps import sweep as run_sweep
@@ -82,6 +85,7 @@ class Comparison:
     wall_time: float = 0.0
     sweep: object = None
     _figures: dict = field(default_factory=dict, repr=False)
+    scenario_objects: dict = field(default_factory=dict, repr=False)
 
     # ---------------------------------------------------------------- tables
     def summary(self):
@@ -232,7 +236,8 @@ class Comparison:
         axes[0].legend(loc="upper right", fontsize=8, ncol=3)
         axes[2].legend(loc="upper right", fontsize=8, ncol=2)
         axes[-1].set_xlabel("time (s)")
-        sc = scenario(scenario_name)
+        sc = self.scenario_objects.get(scenario_name) or \
+            scenario(scenario_name)
         axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=10)
         _clip_torque_axis(axes[2], [self.runs[(c, scenario_name)].outputs[
                                            "T_m"]
@@ -431,12 +436,17 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
 
     Parameters
     ----------
-    controllers : sequence of str, optional
+    controllers : sequence of str, or dict, optional
         Names from :data:`twomass_ctrl.controllers.CONTROLLERS` (default
         :data:`~twomass_ctrl.controllers.DEFAULT_CONTROLLERS`; add
-        ``'smc-tuned-c'`` for the exported C in the loop).
-    scenarios : sequence of str, optional
-        Scenario names (default the paper's four).
+        ``'smc-tuned-c'`` for the exported C in the loop), or a dict
+        ``{label: loop or name}``: a user's own loop (same inputs and
+        signal names as the toolbox's loops) beside the built-in ones.
+    scenarios : sequence of str or Scenario, optional
+        Scenario names (default the paper's four) or
+        :class:`~twomass_ctrl.scenarios.Scenario` objects
+        (``tm.scenario("ks22", K_s=24)``); one that differs from the
+        registry's scenario of its name is labelled with the difference.
     robust_K_s : sequence of float, optional
         True stiffnesses of the robustness pass (``ks22``'s sine reference
         and load torque); empty to skip.
@@ -456,17 +466,12 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
     Comparison
     """
     from tqdm.auto import tqdm
-    controllers, scenarios = list(controllers), list(scenarios)
+    loops, descriptions = _controller_loops(controllers)
+    controllers = list(loops)
     if not controllers:
         raise ValueError("give at least one controller")
-    for c in controllers:
-        if c not in CONTROLLERS:
-            raise ValueError(f"unknown controller {c!r}; known: "
-                             f"{', '.join(CONTROLLERS)}")
-    for s in scenarios:
-        if s not in scenario_names():
-            raise ValueError(f"unknown scenario {s!r}; known scenarios: "
-                             f"{', '.join(scenario_names())}")
+    scenario_objects = _scenario_objects(scenarios)
+    scenarios = list(scenario_objects)
     ks = [float(k) for k in robust_K_s]
     for k in ks:
         if not (math.isfinite(k) and k > 0):
@@ -480,14 +485,18 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
             sweep_n < 0:
         raise ValueError(f"sweep_n = {sweep_n!r} must be an integer >= 0")
     start = time.perf_counter()
-    loops = {c: build_loop(c) for c in controllers}
+    loops = {c: build_loop(spec) if isinstance(spec, str) else spec
+             for c, spec in loops.items()}
+    if t_final is not None:
+        scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
+                            for k, v in scenario_objects.items()}
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
                desc="runs", disable=not progress, unit="run")
     runs, metrics = {}, {}
     for c in controllers:
         for s in scenarios:
             bar.set_postfix_str(f"{c} on {s}")
-            r = simulate(loops[c], scenario(s, **over), engine=engine)
+            r = simulate(loops[c], scenario_objects[s], engine=engine)
             runs[(c, s)] = r
             metrics[(c, s)] = {m: fn(r) for m, (fn, _, _) in METRICS.items()}
             bar.update()
@@ -515,8 +524,11 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                           "metrics": list(SWEEP_METRICS)}
     from .loops import GAIN_PRESETS
     settings = {
-        "controllers": {c: CONTROLLERS[c] for c in controllers},
-        "scenarios": {s: scenario(s, **over).description for s in scenarios},
+        "controllers": descriptions,
+        "scenarios": {s: sc.description
+                      + "".join(f"; {k} = {v:g}" for k, v in
+                                _overrides(sc).items())
+                      for s, sc in scenario_objects.items()},
         "t_final": t_final, "robust_K_s": ks, "engine": engine,
         "solver": {"method": DEFAULT_METHOD, "rtol": DEFAULT_RTOL,
                    "atol": DEFAULT_ATOL},
@@ -526,6 +538,65 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         "versions": _versions(),
     }
     return Comparison(controllers, scenarios, runs, metrics, robustness,
-                      settings, time.perf_counter() - start, sweep_res)
+                      settings, time.perf_counter() - start, sweep_res,
+                      scenario_objects=scenario_objects)
+
+
+def _controller_loops(controllers):
+    """``({label: name or loop}, {label: description})`` of what
+    :func:`compare` was given, checked."""
+    items = list(controllers.items()) if isinstance(controllers, Mapping) \
+        else [(c, c) for c in controllers]
+    out, desc = {}, {}
+    for label, spec in items:
+        if not isinstance(label, str) or not label:
+            raise ValueError(f"controller label {label!r} must be a "
+                             "non-empty string")
+        if isinstance(spec, str):
+            if spec not in CONTROLLERS:
+                raise ValueError(f"unknown controller {spec!r}; known: "
+                                 f"{', '.join(CONTROLLERS)}")
+            desc[label] = CONTROLLERS[spec]
+        elif isinstance(spec, ct.InputOutputSystem):
+            desc[label] = f"a user's loop ({spec.name})"
+        else:
+            raise ValueError(f"controller {label!r}: {spec!r} is neither a "
+                             "controller name nor a python-control loop")
+        out[label] = spec
+    return out, desc
+
+
+def _overrides(sc):
+    """The params of a Scenario that differ from its registry namesake."""
+    if sc.name not in scenario_names():
+        return dict(sc.params)
+    base = scenario(sc.name)
+    return {k: v for k, v in sc.params.items() if base.params.get(k) != v}
+
+
+def _scenario_objects(scenarios):
+    """``{label: Scenario}`` of names and Scenario objects, labels unique
+    (a modified scenario is labelled with what differs)."""
+    out = {}
+    for s in scenarios:
+        if isinstance(s, Scenario):
+            sc = s
+            diff = _overrides(sc)
+            label = sc.name + (" (" + ", ".join(
+                f"{k}={v:g}" for k, v in diff.items()) + ")" if diff else "")
+        elif isinstance(s, str):
+            if s not in scenario_names():
+                raise ValueError(f"unknown scenario {s!r}; known scenarios: "
+                                 f"{', '.join(scenario_names())}")
+            sc, label = scenario(s), s
+        else:
+            raise ValueError(f"scenario {s!r} is neither a name nor a "
+                             "twomass_ctrl.Scenario")
+        base, k = label, 2
+        while label in out:
+            label = f"{base} #{k}"
+            k += 1
+        out[label] = sc
+    return out
 
 
