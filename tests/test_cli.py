@@ -84,3 +84,22 @@ def test_entry_point_help():
     res = subprocess.run([sys.executable, "-m", "twomass_ctrl"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "simulate" in res.stdout
+
+
+def test_report_takes_modified_scenarios(tmp_path, capsys):
+    import json
+
+    from twomass_ctrl.cli import main
+    out = tmp_path / "rep"
+    assert main(["report", "--out", str(out), "--controllers", "pid",
+                 "--scenarios", "ks22:K_s=24:t_final=2", "--K-s", "none",
+                 "--sweep-n", "0"]) == 0
+    data = json.loads((out / "metrics.json").read_text())
+    assert {r["scenario"] for r in data["records"]
+            if r["table"] == "scenario"} == {"ks22 (K_s=24)"}
+    capsys.readouterr()
+    assert main(["report", "--out", str(tmp_path / "r2"), "--controllers",
+                 "pid", "--scenarios", "ks22:K_s", "--K-s", "none",
+                 "--sweep-n", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not KEY=NUMBER" in err[0]

@@ -195,8 +195,9 @@ def _parser():
                    f"{', '.join(CONTROLLERS)} (default "
                    f"{','.join(DEFAULT_CONTROLLERS)})")
     p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
-                   metavar="LIST", help="comma-separated scenario names "
-                   f"(default {','.join(DEFAULT_SCENARIOS)})")
+                   metavar="LIST", help="comma-separated scenario names, "
+                   "each optionally modified as name:KEY=VALUE (e.g. "
+                   f"ks22:K_s=24) (default {','.join(DEFAULT_SCENARIOS)})")
     p.add_argument("--K-s", dest="K_s", default=",".join(
         f"{k:g}" for k in DEFAULT_ROBUST_K_S), metavar="LIST",
         help="true stiffnesses of the robustness pass (default 10 values "
@@ -337,6 +338,28 @@ def _float_list(text, option):
     return values
 
 
+def _scenario_arg(text):
+    """A ``--scenarios`` entry: a name, or ``name:KEY=VALUE[:KEY=VALUE]``
+    for a modified scenario (true-plant keys such as ``K_s``, ``t_final``,
+    ``dt``)."""
+    from .scenarios import scenario
+    name, *pairs = text.split(":")
+    if not pairs:
+        return name
+    over = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        try:
+            over[key.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--scenarios: {pair!r} in {text!r} is not "
+                             "KEY=NUMBER (e.g. ks22:K_s=24)") from None
+        if not sep:
+            raise UsageError(f"--scenarios: {pair!r} in {text!r} is not "
+                             "KEY=NUMBER (e.g. ks22:K_s=24)")
+    return scenario(name, **over)
+
+
 def _report(args):
     from .report import REPORT_FILES, compare
     out = Path(args.out)
@@ -349,7 +372,8 @@ def _report(args):
         _float_list(args.K_s, "--K-s")
     start = time.perf_counter()
     sweep_n = {} if args.sweep_n is None else {"sweep_n": args.sweep_n}
-    res = compare(names(args.controllers), names(args.scenarios),
+    res = compare(names(args.controllers),
+                  [_scenario_arg(v) for v in names(args.scenarios)],
                   robust_K_s=ks, t_final=args.t_final, engine=args.engine,
                   **sweep_n)
     path = res.write(out)
