@@ -22,14 +22,23 @@ class UsageError(Exception):
     """A mistake in the command line, reported without a traceback."""
 
 
-def _positive_float(text):
+def _finite_float(text, zero_ok):
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not np.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number > 0")
+    if not np.isfinite(v) or v < 0 or (v == 0 and not zero_ok):
+        raise argparse.ArgumentTypeError(
+            f"{text} must be a finite number {'>=' if zero_ok else '>'} 0")
     return v
+
+
+def _positive_float(text):
+    return _finite_float(text, zero_ok=False)
+
+
+def _nonneg_float(text):
+    return _finite_float(text, zero_ok=True)
 
 
 def write_csv(path, resp):
@@ -66,17 +75,6 @@ def _nonneg_int(text):
             from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"{text} must be >= 0")
-    return v
-
-
-def _nonneg_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not np.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number "
-                                         ">= 0")
     return v
 
 

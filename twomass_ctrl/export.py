@@ -41,6 +41,7 @@ from numba.extending import intrinsic
 
 from ._blocks import Kernel, jit
 from .ctranslate import TranslationError, Translator
+from .engine.codegen import identifier as _c_name
 from .engine.sampling import direct_inputs
 from .engine.structure import EngineError, LoopStructure
 from .files import atomic_write
@@ -113,11 +114,6 @@ def _sampled_set(loop):
                              "plain python-control system: no kernel to "
                              "translate")
     return s, sampled, periods.pop()
-
-
-def _c_name(text):
-    name = re.sub(r"\W", "_", str(text), flags=re.ASCII).strip("_")
-    return name if name and not name[0].isdigit() else "s_" + name
 
 
 def export_c(controller, Ts=None, out_dir=".", prefix="twomass_smc",

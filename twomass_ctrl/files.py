@@ -33,7 +33,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["check_file_target", "atomic_write", "check_output_folder",
-           "strict_json",
+           "strict_json", "json_default",
            "output_folder", "remove_leftovers"]
 
 _PREFIX = ".twomass_ctrl-"
@@ -253,8 +253,9 @@ def _finite(obj):
     return obj
 
 
-def _plain(v):
-    """A numpy scalar as a Python number; anything else as its text."""
+def json_default(v):
+    """``json.dumps``'s ``default``: a numpy scalar as a Python number,
+    anything else as its text."""
     item = getattr(v, "item", None)
     return item() if callable(item) else str(v)
 
@@ -263,5 +264,5 @@ def strict_json(obj) -> str:
     """JSON that strict parsers accept: every ``inf`` and ``nan`` (which
     Python writes as bare ``Infinity``/``NaN``) becomes ``null``; numpy
     scalars become numbers."""
-    return json.dumps(_finite(json.loads(json.dumps(obj, default=_plain))),
+    return json.dumps(_finite(json.loads(json.dumps(obj, default=json_default))),
                       indent=2, allow_nan=False)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
-from .files import output_folder, strict_json
+from .files import json_default, output_folder, strict_json
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import Scenario, scenario, scenario_names
@@ -336,7 +336,7 @@ class Comparison:
         parts.append(_img(cplt.figure, "Bode plot of the plant"))
         plt.close(cplt.figure)
         parts.append("<h2>Settings</h2><pre>" + html.escape(json.dumps(
-            self.settings, indent=2, default=_json_default)) + "</pre>")
+            self.settings, indent=2, default=json_default)) + "</pre>")
         style = ("body{font-family:sans-serif;max-width:1000px;margin:auto;"
                  "padding:1em}table{border-collapse:collapse;margin:1em 0}"
                  "td,th{border:1px solid #bbb;padding:3px 7px;"
@@ -394,14 +394,6 @@ def _fmt(v):
 
 def _num(v):
     return "inf" if isinstance(v, float) and math.isinf(v) else f"{v:.17g}"
-
-
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, float) and math.isinf(v):
-        return "inf"
-    return str(v)
 
 
 def _img(fig, alt):

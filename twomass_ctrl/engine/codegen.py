@@ -24,7 +24,7 @@ from ..sampling import SampledSystem
 from .structure import EngineError, LoopStructure
 
 __all__ = ["TEMPLATE", "SAMPLE_TEMPLATE", "KernelRef", "check_identifier",
-           "generate"]
+           "identifier", "generate"]
 
 #: The fixed part of every generated module; ``$names`` are filled in.
 TEMPLATE = string.Template('''\
@@ -156,8 +156,9 @@ def _comment(text: str) -> str:
         "ascii").replace("\n", "\\n").replace("\r", "\\r")
 
 
-def _local(text: str) -> str:
-    """A readable identifier made from a block or argument name."""
+def identifier(text: str) -> str:
+    """A readable identifier made from a block or signal name (Python's and
+    C's rules agree here: letters, digits and ``_``, no leading digit)."""
     name = re.sub(r"\W", "_", str(text), flags=re.ASCII).strip("_") or "b"
     return name if not name[0].isdigit() else "b" + name
 
@@ -241,7 +242,7 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
     # one alias per imported function, named after its block
     locals_ = {}
     for a in range(n):
-        base = _local(leaves[a].name)
+        base = identifier(leaves[a].name)
         while base in locals_.values() or keyword.iskeyword(base):
             base += f"_{a}"
         locals_[a] = base
