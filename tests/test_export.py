@@ -188,5 +188,5 @@ def test_the_report_takes_the_exported_c_as_one_more_controller():
                      progress=False, sweep_n=0)
     sc = tm.scenario("ks22", t_final=2.0)
     ref = summary(tm.simulate(tm.build_loop(
-        "smc-tuned", drive=tm.DriveSpec(Ts=1e-4)), sc))
+        "smc-tuned", drive=tm.DriveSpec(Ts=1e-4, T_max=100.0)), sc))
     assert res.metrics[("smc-tuned-c", "ks22")] == ref

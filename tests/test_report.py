@@ -45,7 +45,8 @@ def test_files_are_written_and_html_is_self_contained(small):
     p.feed(text)
     assert p.tags.count("img") >= 3
     # every image is embedded; no external resource anywhere
-    assert all(u.startswith("data:image/png;base64,") for u in p.urls)
+    assert all(u.startswith(("data:image/png;base64,", "#")) for u in p.urls)
+    assert any(u == "#conclusion" for u in p.urls)     # table of contents
     assert not re.search(r"https?://", text)
 
 
@@ -67,16 +68,16 @@ def test_every_number_in_the_html_is_in_metrics_json(small):
     assert len(rows) == len(data["records"])
 
 
-def test_summary_is_the_worst_case_and_best_is_marked(small):
+def test_summary_is_per_scenario_and_best_is_strict(small):
     _, res = small
     summ = res.summary()
-    for c in res.controllers:
-        assert summ[c]["IAE"] == max(res.metrics[(c, s)]["IAE"]
-                                     for s in res.scenarios)
-    best = res.best()["peak|T_m|"]
-    assert best == [min(res.controllers, key=lambda c: summ[c]["peak|T_m|"])]
-    html = res._repr_html_()
-    assert html.count("&#9733;") >= len(report.SUMMARY_METRICS)
+    for s in res.scenarios:
+        for c in res.controllers:
+            assert summ[s][c]["RMS e_l"] == res.metrics[(c, s)]["RMS e_l"]
+    stars = res.best()
+    assert stars[("ks22", "peak|T_m|")] == min(
+        res.controllers, key=lambda c: summ["ks22"][c]["peak|T_m|"])
+    assert res._repr_html_().count("&#9733;") == len(stars)
 
 
 def test_robustness_covers_every_K_s(small):
@@ -147,8 +148,12 @@ def test_cli_report_short(tmp_path, capsys):
     assert main(["report", "--out", str(out), "--controllers", "smc,rrc",
                  "--scenarios", "ks26", "--K-s", "none", "--t-final",
                  "2"]) == 0
-    assert (out / "report.html").exists()
-    assert "wall time" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    # one wall time: the number printed is the one in the HTML
+    m = re.search(r"runs (\d+\.\d) s \(as in the report\)", text)
+    assert m and f"robustness runs in {m.group(1)} s" in \
+        (out / "report.html").read_text()
+    assert "T_max = 100 N m" in (out / "report.html").read_text()
 
 
 def test_robustness_sweep_section(small):
@@ -157,7 +162,8 @@ def test_robustness_sweep_section(small):
     assert sw.controllers == ["smc", "pid", "rrc"]
     assert len({r["run"] for r in sw.rows}) == 6
     text = (out / "report.html").read_text()
-    assert "<h2>Robustness sweep</h2>" in text and "sweep CDF" in text
+    assert "<h2 id='sweep'>Robustness sweep</h2>" in text
+    assert "sweep CDF" in text
     # the table's percentiles are the sweep's
     import numpy as np
     ok = [r["peak|T_m|"] for r in sw.rows if r["controller"] == "pid"
@@ -189,10 +195,13 @@ def test_the_json_files_are_strict(small):
 def test_compare_takes_the_users_loops_and_scenarios(tmp_path):
     import twomass_ctrl as tm
     from twomass_ctrl.metrics import summary
-    mine = tm.smc_loop("tuned", Ts=1e-4)
+    drive = tm.DriveSpec(Ts=1e-4, T_max=100.0)
+    mine = tm.smc_loop("tuned", drive=drive)
     stiff = tm.scenario("ks22", K_s=24)
     res = tm.compare({"mine": mine, "PID": "pid"}, ["ks22", stiff],
-                     robust_K_s=[], t_final=2.0, progress=False, sweep_n=0)
+                     robust_K_s=[], t_final=2.0, progress=False, sweep_n=0,
+                     drive=drive)
+    assert res.drives["PID"] == drive
     assert res.controllers == ["mine", "PID"]
     assert res.scenarios == ["ks22", "ks22 (K_s=24)"]
     ref = summary(tm.simulate(mine, tm.scenario("ks22", K_s=24,
@@ -214,3 +223,48 @@ def test_compare_refuses_what_it_cannot_run(controllers, scenarios, match):
     with pytest.raises(ValueError, match=match):
         tm.compare(controllers, scenarios, robust_K_s=[], progress=False,
                    sweep_n=0)
+
+
+def _chromium():
+    import shutil
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def test_report_renders_in_a_browser_without_overflow(small, tmp_path):
+    # a real headless browser at 1280 px: nothing makes the page scroll
+    # sideways (wide tables scroll inside their own box), every image fits
+    import subprocess
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("no chromium on this machine (.ci/run installs it from "
+                    "the system's packages when it can)")
+    out, _ = small
+    page = (out / "report.html").read_text()
+    probe = ("<script>window.onload=function(){var d=document."
+             "documentElement,w=d.clientWidth,bad=[];"
+             "document.querySelectorAll('img').forEach(function(i){"
+             "if(i.getBoundingClientRect().right>w+1)bad.push('img');});"
+             "document.title='W'+d.scrollWidth+'/'+w+' bad'+bad.length;};"
+             "</script>")
+    test_page = tmp_path / "probe.html"
+    test_page.write_text(page.replace("</body>", probe + "</body>"))
+    args = [exe, "--headless", "--no-sandbox", "--disable-gpu",
+            "--window-size=1280,2000", "--virtual-time-budget=5000"]
+    shot = tmp_path / "report.png"
+    try:
+        dom = subprocess.run(args + ["--dump-dom", test_page.as_uri()],
+                             capture_output=True, text=True, timeout=120)
+        subprocess.run(args + [f"--screenshot={shot}", test_page.as_uri()],
+                       capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        pytest.skip(f"chromium did not run here: {err}")
+    m = re.search(r"<title>W(\d+)/(\d+) bad(\d+)</title>", dom.stdout)
+    if m is None:
+        pytest.skip("chromium ran but executed no script: "
+                    + dom.stderr.strip().splitlines()[-1:][0]
+                    if dom.stderr.strip() else "no output")
+    scroll, width, bad = map(int, m.groups())
+    assert width >= 1200 and scroll <= width and bad == 0
+    from PIL import Image
+    with Image.open(shot) as im:
+        assert im.size[0] == 1280

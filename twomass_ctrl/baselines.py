@@ -92,7 +92,9 @@ from .signals import REFERENCE_OUTPUTS
 __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
            "tune_pid", "tune_rrc", "feedforward_block", "pid_law",
            "pid_block", "pid_controller_ss", "pid_blocks", "rrc_blocks",
-           "pid_loop", "rrc_loop", "rrc_speed_poles", "stability_degree"]
+           "pid_loop", "rrc_loop", "rrc_speed_poles", "stability_degree",
+           "rrc_design", "PID_FAST", "RRC_FAST", "pid_fast_design",
+           "rrc_fast_design"]
 
 #: K_s grid over which the tuning rules require stability (N m/rad).
 ROBUST_K_S = k_s_grid(5)
@@ -290,9 +292,30 @@ def tune_pid(nominal: Mapping | None = None, K_s_grid=ROBUST_K_S
                      tuple(float(k) for k in K_s_grid))
 
 
+#: The rule's result on the nominal model and :data:`ROBUST_K_S`
+#: (``Kp, Ki, Kd, worst stability degree``): the rule takes 2.4 s of
+#: Nelder-Mead, so the default design is shipped as its numbers (a test
+#: runs the rule and checks them); any other model or grid runs it.
+ROBUST_PID = (7.039436106362624, 12.17919349438688, 1.598532881101746,
+              3.839420698535437)
+#: The same for the RRC: ``K_pos`` and the worst stability degree.
+ROBUST_RRC = (1.1035236941204578, 2.622586371337209)
+
+
 @functools.lru_cache(maxsize=32)
 def _tune_pid(nominal_items, K_s_grid):
+    if not nominal_items and K_s_grid == tuple(ROBUST_K_S):
+        return _pid_design(*ROBUST_PID, {})
     return _pid_rule(dict(nominal_items), K_s_grid)
+
+
+def _pid_design(Kp, Ki, Kd, degree, nominal):
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    Tf = 1.0 / (10.0 * w_r)
+    Tt = math.sqrt((Kp / Ki) * (Kd / Kp)) if Ki > 0 and Kp > 0 else Tf
+    poles = np.linalg.eigvals(_pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n))
+    return PIDDesign(Kp, Ki, Kd, Tf, Tt, degree, poles)
 
 
 def _pid_rule(nominal, K_s_grid):
@@ -313,10 +336,8 @@ def _pid_rule(nominal, K_s_grid):
                                                  "fatol": 1e-10,
                                                  "maxiter": 4000})
                 for x0 in starts), key=lambda r: r.fun)
-    Kp, Ki, Kd = np.exp(best.x)
-    Tt = math.sqrt((Kp / Ki) * (Kd / Kp)) if Ki > 0 and Kp > 0 else Tf
-    poles = np.linalg.eigvals(_pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n))
-    return PIDDesign(Kp, Ki, Kd, Tf, Tt, -best.fun, poles)
+    Kp, Ki, Kd = (float(v) for v in np.exp(best.x))
+    return _pid_design(Kp, Ki, Kd, -float(best.fun), nominal)
 
 
 @dataclass(frozen=True)
@@ -440,10 +461,13 @@ def tune_rrc(H: float = math.sqrt(5), g: float | None = None,
 
 @functools.lru_cache(maxsize=32)
 def _tune_rrc(H, g, nominal_items, K_s_grid):
-    return _rrc_rule(H, g, dict(nominal_items), K_s_grid)
+    shipped = (H == math.sqrt(5) and g is None and not nominal_items
+               and K_s_grid == tuple(ROBUST_K_S))
+    return _rrc_rule(H, g, dict(nominal_items), K_s_grid,
+                     ROBUST_RRC if shipped else None)
 
 
-def _rrc_rule(H, g, nominal, K_s_grid):
+def _rrc_rule(H, g, nominal, K_s_grid, known=None):
     n = _nominal(nominal)
     w_a, w_r = resonance_frequencies(n)
     g = 10.0 * w_r if g is None else float(g)
@@ -461,16 +485,93 @@ def _rrc_rule(H, g, nominal, K_s_grid):
     def worst(K_pos):
         return min(stability_degree(_rrc_closed_A(base, k, nominal, K_pos))
                    for k in K_s_grid)
-    res = scipy.optimize.minimize_scalar(lambda kp: -worst(kp),
-                                         bounds=(0.1, 2.0 * w_a),
-                                         method="bounded",
-                                         options={"xatol": 1e-8})
-    K_pos = float(res.x)
-    d = RRCDesign(H, K, K_P, K_I, K_pos, g, -float(res.fun),
+    if known is None:
+        res = scipy.optimize.minimize_scalar(lambda kp: -worst(kp),
+                                             bounds=(0.1, 2.0 * w_a),
+                                             method="bounded",
+                                             options={"xatol": 1e-8})
+        known = (float(res.x), -float(res.fun))
+    K_pos = known[0]
+    d = RRCDesign(H, K, K_P, K_I, K_pos, g, known[1],
                   base.speed_poles, np.zeros(0))
     poles = np.linalg.eigvals(_rrc_closed_A(d, n["K_s"], nominal))
     return RRCDesign(H, K, K_P, K_I, K_pos, g, d.worst_degree,
                      base.speed_poles, poles)
+
+
+def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
+               K_s_grid=ROBUST_K_S) -> RRCDesign:
+    """An RRC design from its values, by no rule (e.g. a search's result).
+
+    Parameters
+    ----------
+    H : float
+        Resonance ratio, > 1; ``K = (H^2 - 1)/R``.
+    K_P, K_I, K_pos : float
+        Speed loop (I-P) and position gains, > 0.
+    g : float, optional
+        Observer bandwidth (rad/s; default ``10 omega_r``).
+    nominal : dict, optional
+        Nominal model (``*_n`` keys).
+    K_s_grid : sequence of float, optional
+        Stiffnesses of the reported worst stability degree.
+
+    Returns
+    -------
+    RRCDesign
+    """
+    _check_H_g(H, g)
+    for k, v in (("K_P", K_P), ("K_I", K_I), ("K_pos", K_pos)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"RRC gain {k} = {v!r} must be a finite number "
+                             "> 0")
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    g = 10.0 * w_r if g is None else float(g)
+    K = (H**2 - 1) / (n["J_l"] / n["J_m"])
+    d = RRCDesign(float(H), K, float(K_P), float(K_I), float(K_pos), g, 0.0,
+                  rrc_speed_poles(H, K_P, K_I, nominal), np.zeros(0))
+    worst = min((stability_degree(_rrc_closed_A(d, k, nominal))
+                 for k in K_s_grid), default=math.nan)
+    import dataclasses
+    return dataclasses.replace(d, worst_degree=float(worst),
+                               nominal_poles=np.linalg.eigvals(
+                                   _rrc_closed_A(d, n["K_s"], nominal)))
+
+
+#: Gains of ``pid-fast``: the held-out design search of
+#: :mod:`twomass_ctrl.design` (``twomass-ctrl design --family pid``), the
+#: same budget and objective as the tuned SMC; ``T_f`` by the rule,
+#: ``T_t = sqrt(T_i T_d)``.
+PID_FAST = {"Kp_pid": 5.4237862795872385, "Ki_pid": 9.57689890011255,
+            "Kd_pid": 1.4950018485711505}
+#: Values of ``rrc-fast``: the same search (``--family rrc``); observer
+#: bandwidth by the rule (``10 omega_r``).
+RRC_FAST = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
+            "K_I": 5.965470177647472, "K_pos": 2.0483749508535145}
+
+
+def pid_fast_design(nominal=None) -> PIDDesign:
+    """The ``pid-fast`` design: :data:`PID_FAST` with the rule's ``T_f``."""
+    import dataclasses
+    Kp, Ki, Kd = (PID_FAST[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    Tf = 1.0 / (10.0 * w_r)
+    degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
+                 for k in ROBUST_K_S)
+    return dataclasses.replace(
+        _PID_TEMPLATE, Kp=Kp, Ki=Ki, Kd=Kd, Tf=Tf, Tt=math.sqrt(Kd / Ki),
+        worst_degree=degree, nominal_poles=np.linalg.eigvals(
+            _pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n)))
+
+
+_PID_TEMPLATE = PIDDesign(1.0, 1.0, 1.0, 1.0, 1.0, 0.0, np.zeros(0))
+
+
+def rrc_fast_design(nominal=None) -> RRCDesign:
+    """The ``rrc-fast`` design: :func:`rrc_design` of :data:`RRC_FAST`."""
+    return rrc_design(**RRC_FAST, nominal=nominal)
 
 
 # ----------------------------------------------------------------- loops

@@ -78,12 +78,14 @@ def _nonneg_int(text):
     return v
 
 
-def _add_drive_options(p):
+def _add_drive_options(p, T_max=None):
     """The drive the controller runs on (:class:`twomass_ctrl.drive.DriveSpec`);
-    without any, the ideal continuous loop of the paper."""
+    without any, the ideal continuous loop of the paper (the report: its
+    default torque limit ``T_max``)."""
     g = p.add_argument_group(
         "drive", "the implementation every controller runs on (default: "
-        "ideal, continuous time)")
+        + ("ideal, continuous time)" if T_max is None else
+           f"continuous time, exact states, T_max = {T_max:g} N m)"))
     g.add_argument("--Ts", type=_positive_float, metavar="SECONDS",
                    help="controller sample period (zero-order hold)")
     g.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
@@ -99,8 +101,12 @@ def _add_drive_options(p):
                    metavar="SECONDS", help="speed estimators' filter time "
                    "constant (default 5e-4)")
     g.add_argument("--T-max", dest="T_max", type=_positive_float,
-                   metavar="N_M", help="actuator torque limit (every "
-                   "controller is told it: anti-windup, SMC saturation)")
+                   default=T_max, metavar="N_M",
+                   help="actuator torque limit (every controller is told "
+                   "it: anti-windup, SMC saturation)" + (
+                       "" if T_max is None else
+                       f"; default {T_max:g} N m, see twomass_ctrl.drive."
+                       "DEFAULT_T_MAX for the reasoning"))
     g.add_argument("--slew-rate", type=_positive_float, metavar="N_M_PER_S",
                    help="actuator slew-rate limit (needs --tau-torque)")
     g.add_argument("--tau-torque", type=_nonneg_float, default=0.0,
@@ -208,6 +214,8 @@ def _parser():
     p.add_argument("--sweep-n", type=int, default=None, metavar="N",
                    help="parameter sets of the robustness sweep (default "
                    "24; 0 skips it)")
+    from .drive import DEFAULT_T_MAX
+    _add_drive_options(p, T_max=DEFAULT_T_MAX)
     p = sub.add_parser(
         "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
         description="Simulate the paper's scenarios with Table 3's gains, "
@@ -238,6 +246,24 @@ def _parser():
                    metavar="SECONDS", help="simulated time per candidate")
     p.add_argument("--json", metavar="FILE",
                    help="write the result (gains, evaluation, history)")
+    p = sub.add_parser(
+        "design", help="equal-effort design search on the held-out "
+        "objective", description="Search one controller family's design "
+        "with the seeded (1+1)-ES every shipped design came from, on the "
+        "held-out design scenarios (twomass_ctrl.design), under a torque "
+        "limit; prints the values (the shipped presets: --budget 150 "
+        "--seed 0).")
+    p.add_argument("--family", required=True,
+                   choices=["smc", "pid", "rrc", "statefb"])
+    p.add_argument("--budget", type=_nonneg_int, default=150,
+                   help="candidate evaluations (default 150)")
+    p.add_argument("--seed", type=_nonneg_int, default=0,
+                   help="random seed (default 0)")
+    p.add_argument("--T-max", dest="T_max", type=_positive_float,
+                   default=None, metavar="N_M",
+                   help="torque limit (default the report's, 100 N m)")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the result (values, scores, history)")
     p = sub.add_parser(
         "sweep", help="Monte Carlo / grid sweep: metrics only, resumable",
         description="Run controllers over sampled parameter sets, keep "
@@ -370,14 +396,17 @@ def _report(args):
         _float_list(args.K_s, "--K-s")
     start = time.perf_counter()
     sweep_n = {} if args.sweep_n is None else {"sweep_n": args.sweep_n}
+    from .drive import DriveSpec
     res = compare(names(args.controllers),
                   [_scenario_arg(v) for v in names(args.scenarios)],
                   robust_K_s=ks, t_final=args.t_final, engine=args.engine,
-                  **sweep_n)
+                  drive=drive_of(args) or DriveSpec(), **sweep_n)
     path = res.write(out)
     print(res)
-    print(f"report: {path} (+ metrics.csv, metrics.json); wall time "
-          f"{time.perf_counter() - start:.1f} s")
+    # one wall time: the report's (the runs), as in the HTML; writing apart
+    print(f"report: {path} (+ metrics.csv, metrics.json); runs "
+          f"{res.wall_time:.1f} s (as in the report), writing "
+          f"{time.perf_counter() - start - res.wall_time:.1f} s")
     return 0
 
 
@@ -414,6 +443,28 @@ def _tune(args):
         print(f"  {k:9s} = {v:.6g}")
     if args.json:
         atomic_write(args.json, res.to_json(), "--json")
+    return 0
+
+
+def _design(args):
+    import json
+
+    from .design import DESIGN_T_MAX, design_search
+    if args.json:
+        _check_writable_file(args.json, "--json")
+    T_max = DESIGN_T_MAX if args.T_max is None else args.T_max
+    start = time.perf_counter()
+    res = design_search(args.family, budget=args.budget, seed=args.seed,
+                        T_max=T_max, progress=lambda i, best: print(
+                            f"  {i:4d}/{args.budget}: objective {best:.4f}")
+                        if i % 10 == 0 or i == args.budget else None)
+    print(f"{args.family}: objective {res.worst:.4f} "
+          f"({time.perf_counter() - start:.0f} s, T_max = {T_max:g} N m)")
+    for k, v in res.values.items():
+        print(f"  {k:9s} = {v!r}")
+    if args.json:
+        atomic_write(args.json, json.dumps(res.to_dict(), indent=2),
+                     "--json")
     return 0
 
 
@@ -510,6 +561,7 @@ def main(argv=None):
     try:
         return {"simulate": _simulate, "report": _report,
                 "reproduce": _reproduce, "tune": _tune, "sweep": _sweep,
+                "design": _design,
                 "reaching": _reaching, "export-c": _export_c}[args.command](
                     args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:

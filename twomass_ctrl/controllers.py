@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import math
 
-from .baselines import pid_loop, rrc_loop
+from .baselines import pid_fast_design, pid_loop, rrc_fast_design, rrc_loop
 from .loops import smc_gains, smc_loop
+from .statefb import statefb_loop
 
 __all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "SIL_TS", "build_loop"]
 
@@ -21,9 +22,17 @@ SIL_TS = 1e-4
 #: Controllers known by name, with a one-line description.
 CONTROLLERS = {
     "smc": "back-stepping SMC, Table 3 gains (the paper)",
-    "smc-tuned": "back-stepping SMC, tuned preset (worst-case search)",
-    "pid": "PID, collocated derivative, flatness feedforward",
-    "rrc": "resonance-ratio control (Hori 1999), flatness feedforward",
+    "smc-tuned": "back-stepping SMC, tuned preset (held-out design search)",
+    "statefb": "LQR full-state feedback with load observer, flatness "
+               "feedforward (held-out design search)",
+    "pid": "PID, robust design (largest worst-case stability degree), "
+           "flatness feedforward",
+    "pid-fast": "PID, held-out design search (same budget as the SMC), "
+                "flatness feedforward",
+    "rrc": "resonance-ratio control (Hori 1999), robust design (largest "
+           "worst-case stability degree), flatness feedforward",
+    "rrc-fast": "resonance-ratio control, held-out design search (same "
+                "budget as the SMC), flatness feedforward",
     "smc-tuned-c": "the tuned SMC exported as C (double) and run in the "
                    "loop at the drive's Ts, default 1e-4 s (software in the "
                    "loop; needs a C compiler)",
@@ -31,7 +40,8 @@ CONTROLLERS = {
 
 #: The controllers of a comparison unless told otherwise (the exported C
 #: is opt-in: it needs a C compiler and compares the export with itself).
-DEFAULT_CONTROLLERS = ("smc", "smc-tuned", "pid", "rrc")
+DEFAULT_CONTROLLERS = ("smc", "smc-tuned", "statefb", "pid", "pid-fast",
+                       "rrc", "rrc-fast")
 
 
 def build_loop(controller, gains=None, feedforward=None, drive=None,
@@ -45,14 +55,15 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
     gains : str or dict, optional
         The SMC's gain preset or gains (``'smc'`` only; default the paper's).
     feedforward : bool, optional
-        The baselines' flatness feedforward (``'pid'``, ``'rrc'`` only;
+        The baselines' flatness feedforward (the PID and RRC designs only;
         default on).
     drive : DriveSpec, optional
         The implementation (:class:`twomass_ctrl.drive.DriveSpec`), the same for
         every controller. A finite actuator limit ``T_max`` is also given
-        to the controllers that can use it: the PID's anti-windup and the
-        SMC's own saturation (the smaller of its preset's and the drive's);
-        the RRC's LTI blocks have no use for it.
+        to the controllers that can use it: the PID's and the state
+        feedback's anti-windup and the SMC's own saturation (the smaller of
+        its preset's and the drive's); the RRC's LTI blocks have no use
+        for it.
     plant_block : IO system, optional
         Replacement plant (e.g. :func:`twomass_ctrl.plant` with friction
         and backlash), the same for every controller.
@@ -72,9 +83,10 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
     if gains is not None and controller != "smc":
         raise ValueError(f"gains apply to controller 'smc' only, not "
                          f"{controller!r} (whose gains are its design's)")
-    if feedforward is not None and controller not in ("pid", "rrc"):
-        raise ValueError(f"feedforward applies to the baselines 'pid' and "
-                         f"'rrc' only, not {controller!r}")
+    if feedforward is not None and controller not in _FF:
+        raise ValueError(f"feedforward applies to the baselines "
+                         f"{', '.join(_FF)} only, "
+                         f"not {controller!r}")
     limit = math.inf if drive is None else drive.T_max
     if controller == "smc-tuned-c":
         import dataclasses
@@ -93,8 +105,19 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
                       "paper" if gains is None else gains)
         g["T_max"] = min(g["T_max"], limit)
         return smc_loop(g, drive=drive, plant_block=plant_block)
+    if controller == "statefb":
+        return statefb_loop(T_max=limit, drive=drive, plant_block=plant_block)
     ff = True if feedforward is None else bool(feedforward)
-    if controller == "pid":
-        return pid_loop(feedforward=ff, T_max=limit, drive=drive,
-                        plant_block=plant_block)
-    return rrc_loop(feedforward=ff, drive=drive, plant_block=plant_block)
+    if controller in ("pid", "pid-fast"):
+        design = pid_fast_design() if controller == "pid-fast" else None
+        return pid_loop(design, feedforward=ff, T_max=limit, drive=drive,
+                        plant_block=plant_block,
+                        name="pid_fast_loop" if design else "pid_loop")
+    design = rrc_fast_design() if controller == "rrc-fast" else None
+    return rrc_loop(design, feedforward=ff, drive=drive,
+                    plant_block=plant_block,
+                    name="rrc_fast_loop" if design else "rrc_loop")
+
+
+#: The controllers with a flatness feedforward that can be switched off.
+_FF = ("pid", "pid-fast", "rrc", "rrc-fast")

@@ -28,9 +28,9 @@ from ._blocks import BlockSystem, Kernel, is_number, jit
 from .sampling import SampledSystem, check_delay, check_period, lowpass_step
 from .sampling import sampled as sample_block
 
-__all__ = ["DriveSpec", "encoder", "speed_estimator", "actuator",
-           "implement", "resolve_drive", "gaussian_noise", "quantise", "torque_rate",
-           "speed_estimate"]
+__all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "encoder",
+           "speed_estimator", "actuator", "implement", "resolve_drive",
+           "gaussian_noise", "quantise", "torque_rate", "speed_estimate"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -285,6 +285,24 @@ def actuator(T_max: float = math.inf, slew_rate: float = math.inf,
 
 
 # ------------------------------------------------------------ the drive
+#: Torque limit of the comparison's default drive (N m).
+#:
+#: Reasoning, for the paper's motor inertia J_m = 0.02 kg m^2 (Table 2):
+#: industrial permanent-magnet servo motors are sized by their peak torque
+#: over rotor inertia, the bare rotor's peak acceleration, which for
+#: motors of this inertia class (flange about 100-140 mm) lies between
+#: about 5e3 and 2e4 rad/s^2, and their peak torque is about three times
+#: the stall torque. 100 N m is the low end: 5,000 rad/s^2 on J_m, i.e. a
+#: motor with about 33 N m stall torque. No motor datasheet was reachable
+#: when this was written (the figures are those of the motor sizing guides
+#: of the servo makers, as remembered by the author), so the number is an
+#: assumption stated, not a citation: change it with ``--T-max`` or
+#: ``DriveSpec(T_max=...)``. It is also the limit the first tuned SMC
+#: preset was searched under, and the one every shipped design was searched
+#: under (:data:`twomass_ctrl.design.DESIGN_T_MAX`).
+DEFAULT_T_MAX = 100.0
+
+
 @dataclass(frozen=True)
 class DriveSpec:
     """How a controller is implemented on the drive.
@@ -362,9 +380,10 @@ class DriveSpec:
         """One line naming every effect that is on."""
         if self.ideal:
             return "ideal: continuous time, exact states, unlimited torque"
-        parts = []
-        if self.Ts is not None:
-            parts.append(f"Ts = {self.Ts:g} s")
+        parts = ["continuous time" if self.Ts is None else
+                 f"Ts = {self.Ts:g} s"]
+        if self.encoder_counts is None and not self.noise_std:
+            parts.append("exact states")
         if self.delay:
             parts.append(f"{self.delay}-sample delay")
         if self.encoder_counts is not None:
@@ -487,3 +506,9 @@ def resolve_drive(Ts=None, delay=0, drive=None) -> DriveSpec | None:
     return dataclasses.replace(
         base, Ts=base.Ts if Ts is None else Ts,
         delay=delay if delay != 0 else base.delay)
+
+
+#: The drive of :func:`twomass_ctrl.report.compare` and ``twomass-ctrl
+#: report`` unless told otherwise: continuous time, exact sensors, the
+#: torque limit :data:`DEFAULT_T_MAX`, the same for every controller.
+REPORT_DRIVE = DriveSpec(T_max=DEFAULT_T_MAX)

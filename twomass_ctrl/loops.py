@@ -28,15 +28,25 @@ __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
 #:
 #: ``'paper'``: Table 3 with Section V's ``k_m = 450|x1| + 450|x3|``.
 #:
-#: ``'tuned'``: found by the worst-case search of :mod:`twomass_ctrl.tuning`
-#: with a 100 N m motor torque limit, reproduced by
-#: ``twomass-ctrl tune --budget 150 --seed 2 --T-max 100`` (seeds 1 and 3
-#: stall at 0.310 s and ~0.31 s). Worst settling time of ``|e_l| <= 2e-4`` rad
-#: over K_s = 21, 24, ..., 39 on the paper's sine and load torque: 0.267 s
-#: (2 s horizon; the same on 5 s). It keeps the limit: an SMC tuned this
-#: hard without one needs kN m at start-up. Tuned for the sine: on the
-#: ideal-step staircase (``piecewise``) it saturates into a +-100 N m limit
-#: cycle; on ``piecewise-smooth`` it tracks to 4e-6 rad.
+#: ``'tuned'``: the first tuned preset (a settling-time search on the sine
+#: alone, ``twomass-ctrl tune --budget 150 --seed 2 --T-max 100``) with the
+#: two remedies of its limit cycle on ``piecewise``: SMD headroom (``k_o2 =
+#: k_o3 = 2000``, output bound ``k_o pi/2 = 3142``) and a switching-gain
+#: floor (``k_m0 = 2000 rad/s^2``; with 0 the motor stalls short of a
+#: step, since ``u_mn`` has no term in ``e_m``). No limit cycle and no
+#: stall on any shipped scenario (``tests/test_fair.py``); it keeps the
+#: 100 N m limit. It is :data:`twomass_ctrl.design.SMC_START`, the start of
+#: the equal-effort search.
+#:
+#: ``'searched'``: that search's result (:mod:`twomass_ctrl.design`,
+#: ``twomass-ctrl design --family smc --budget 150 --seed 0``; the same
+#: budget and held-out objective as ``statefb``, ``pid-fast`` and
+#: ``rrc-fast``). Better on the design objective (-6.19 against -5.31) and
+#: also safe on every shipped scenario, but 50 to 200 times costlier to
+#: simulate (2.2 s on ks22 and 8 s on piecewise against 0.04 s and 1.2 s:
+#: ``k_m0 = 6000`` and ``k_o = 4233`` make the loop stiff), so the report's
+#: ``smc-tuned`` is ``'tuned'``: the SMC's shipped design had *less* search
+#: than the linear ones, never more.
 GAIN_PRESETS = {
     "paper": {**SMC_GAINS, **ESTIMATOR_GAINS},
     "tuned": {
@@ -44,19 +54,38 @@ GAIN_PRESETS = {
         "lambda_l": 49.32745009096111,
         "lambda_m": 116.46405840135154,
         "q_m": 10.84443878729421,
-        "k_m0": 0.0,
+        "k_m0": 2000.0,
         "k_m1": 3246.8743655402777,
         "k_m3": 3246.8743655402777,
         "T_max": 100.0,
         "k_o1": 116.90763053090151,
         "gamma_1": 13.65417107746785,
         "tau_1": 4.330785275734035e-05,
-        "k_o2": 154.56867511216626,
+        "k_o2": 2000.0,
         "gamma_2": 26.97680224137605,
         "tau_2": 6.206841014240396e-05,
-        "k_o3": 154.56867511216626,
+        "k_o3": 2000.0,
         "gamma_3": 26.97680224137605,
         "tau_3": 6.206841014240396e-05,
+    },
+    "searched": {
+        "k_l": 78.68139721931819,
+        "lambda_l": 65.77165566117924,
+        "lambda_m": 122.33126562752652,
+        "q_m": 13.181661917746077,
+        "k_m0": 5999.999999999995,
+        "k_m1": 2959.1257509051225,
+        "k_m3": 2959.1257509051225,
+        "T_max": 100.0,
+        "k_o1": 657.9907059893087,
+        "gamma_1": 126.11963372784665,
+        "tau_1": 2.7810440829759913e-05,
+        "k_o2": 4233.127166334961,
+        "gamma_2": 27.10187886557151,
+        "tau_2": 5.5059766563950875e-05,
+        "k_o3": 4233.127166334961,
+        "gamma_3": 27.10187886557151,
+        "tau_3": 5.5059766563950875e-05,
     },
 }
 

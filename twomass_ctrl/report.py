@@ -13,7 +13,6 @@ import base64
 import dataclasses
 import html
 import io
-import json
 import math
 import platform
 import time
@@ -25,8 +24,9 @@ import control as ct
 import numpy as np
 
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
+from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
-from .files import json_default, output_folder, strict_json
+from .files import output_folder, strict_json
 from .metrics import METRICS, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import Scenario, scenario, scenario_names
@@ -42,10 +42,11 @@ DEFAULT_ROBUST_K_S = k_s_grid(10)
 #: The files a report folder holds (anything else there is refused).
 REPORT_FILES = ("report.html", "metrics.csv", "metrics.json")
 
-#: Metrics in the summary table (worst case over the scenarios) and whether
-#: a smaller value is better (all are).
-SUMMARY_METRICS = ["IAE", "RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
-                   "peak|T_m|", "RMS T_m", "TV T_m", "RMS T_sp"]
+#: Metrics of the per-scenario summary tables (smaller is better for all).
+SUMMARY_METRICS = ["RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
+                   "peak|T_m|", "RMS T_m", "TV T_m", "HF T_m", "peak|T_sp|"]
+#: Stiffnesses of the frequency-domain band (N m/rad).
+FREQUENCY_K_S = (21.0, 30.0, 39.0)
 #: Robustness measure per K_s.
 ROBUST_METRIC = "max|e_l| t>=2s"
 #: Parameter sets of the default robustness sweep (``--sweep-n``), and
@@ -74,6 +75,12 @@ class Comparison:
         Everything needed to reproduce the runs.
     wall_time : float
         Seconds the comparison took.
+    drive : DriveSpec or None
+        The drive every controller ran on (None: each as built).
+    drives : dict
+        ``controller -> DriveSpec`` read back from each loop.
+    frequency : dict
+        ``controller -> LoopFrequency`` (:mod:`twomass_ctrl.frequency`).
     """
 
     controllers: list
@@ -86,57 +93,84 @@ class Comparison:
     sweep: object = None
     _figures: dict = field(default_factory=dict, repr=False)
     scenario_objects: dict = field(default_factory=dict, repr=False)
+    drives: dict = field(default_factory=dict, repr=False)
+    drive: DriveSpec | None = None
+    frequency: dict = field(default_factory=dict, repr=False)
+    frequency_notes: dict = field(default_factory=dict, repr=False)
+    _assessment: dict | None = field(default=None, repr=False)
 
     # ---------------------------------------------------------------- tables
     def summary(self):
-        """Worst case over the scenarios, per controller and metric."""
-        out = {}
-        for c in self.controllers:
-            out[c] = {m: max(self.metrics[(c, s)][m] for s in self.scenarios)
-                      for m in SUMMARY_METRICS}
-        return out
+        """Per scenario, per controller, the :data:`SUMMARY_METRICS`:
+        ``{scenario: {controller: {metric: value}}}`` (no worst case over
+        unlike scenarios)."""
+        return {s: {c: {m: self.metrics[(c, s)][m] for m in SUMMARY_METRICS}
+                    for c in self.controllers} for s in self.scenarios}
 
     def best(self):
-        """Per summary metric, the controllers with the best value."""
-        summ = self.summary()
+        """``{(scenario, metric): controller}`` where one controller is
+        *strictly* best (a tie, e.g. nobody settling, marks nobody)."""
         res = {}
-        for m in SUMMARY_METRICS:
-            vals = [summ[c][m] for c in self.controllers]
-            lo = min(vals)
-            res[m] = [c for c, v in zip(self.controllers, vals) if v == lo]
+        for s, table in self.summary().items():
+            for m in SUMMARY_METRICS:
+                vals = sorted((table[c][m], c) for c in self.controllers)
+                if len(vals) == 1 or vals[0][0] < vals[1][0]:
+                    res[(s, m)] = vals[0][1]
         return res
+
+    def T_max(self, controller):
+        """The torque limit (N m) the controller's runs had (its loop's
+        drive; inf without one)."""
+        d = self.drives.get(controller)
+        return math.inf if d is None else d.T_max
+
+    def requirements(self):
+        """:func:`twomass_ctrl.requirements.assess` of every run."""
+        if self._assessment is None:
+            from .requirements import assess
+            self._assessment = assess(self)
+        return self._assessment
+
+    def conclusion(self):
+        """The conclusion, computed from the requirements and metrics
+        (:func:`twomass_ctrl.requirements.conclusion`)."""
+        from .requirements import conclusion
+        return conclusion(self, self.requirements())
 
     def records(self):
         """Every number of the report as flat records (CSV/JSON rows)."""
         rows = []
+
+        def row(table, c, scen, metric, value, K_s=None, diverged_at=None,
+                limit=None, passed=None):
+            rows.append({"table": table, "controller": c, "scenario": scen,
+                         "K_s": K_s, "metric": metric, "value": value,
+                         "diverged_at": diverged_at, "limit": limit,
+                         "passed": passed})
         for (c, s), ms in self.metrics.items():
             for m, v in ms.items():
-                rows.append({"table": "scenario", "controller": c,
-                             "scenario": s, "K_s": None, "metric": m,
-                             "value": v, "diverged_at": None})
-        for c, ms in self.summary().items():
-            for m, v in ms.items():
-                rows.append({"table": "summary", "controller": c,
-                             "scenario": "worst of " + "+".join(
-                                 self.scenarios), "K_s": None, "metric": m,
-                             "value": v, "diverged_at": None})
+                row("scenario", c, s, m, v)
+        for (c, s), res in self.requirements().items():
+            for key, (v, lim, ok) in res.items():
+                row("requirement", c, s, key, None if v != v else v,
+                    limit=lim, passed=ok)
         for c, pts in self.robustness.items():
             for k, v, d in pts:
-                rows.append({"table": "robustness", "controller": c,
-                             "scenario": "ks22 reference, K_s swept",
-                             "K_s": k, "metric": ROBUST_METRIC, "value": v,
-                             "diverged_at": d})
+                row("robustness", c, "ks22 reference, K_s swept",
+                    ROBUST_METRIC, v, K_s=k, diverged_at=d)
+        for c, fr in self.frequency.items():
+            for i, k in enumerate(fr.K_s):
+                for m, v in _frequency_values(fr, i).items():
+                    row("frequency", c, "linearised at rest", m, v,
+                        K_s=float(k))
         if self.sweep is not None:
             for m in self.sweep.metrics:
                 for c, qs in self.sweep.percentiles(m, SWEEP_QUANTILES
                                                     ).items():
                     for q, v in qs.items():
-                        rows.append({"table": "sweep", "controller": c,
-                                     "scenario": f"ks22, p{q} over "
-                                     f"{self.sweep_runs(c)} runs",
-                                     "K_s": None, "metric": m,
-                                     "value": None if v != v else v,
-                                     "diverged_at": None})
+                        row("sweep", c, f"ks22, p{q} over "
+                            f"{self.sweep_runs(c)} runs", m,
+                            None if v != v else v)
         return rows
 
     def sweep_runs(self, controller):
@@ -167,8 +201,9 @@ class Comparison:
                 f" over {space}, on the ks22 reference and load shape, "
                 "every controller on every set. Percentiles over the "
                 "successful runs; failed runs counted apart.</p>"
-                f"<table class='sweep'><tr><th>controller</th>{head}"
-                f"<th>failed runs</th></tr>{''.join(rows)}</table>")
+                f"<div class='wide'><table class='sweep'><tr><th>controller"
+                f"</th>{head}<th>failed runs</th></tr>{''.join(rows)}"
+                "</table></div>")
 
     def to_pandas(self):
         """The per-scenario metrics as a DataFrame (needs pandas)."""
@@ -177,45 +212,120 @@ class Comparison:
                            for (c, s), ms in self.metrics.items()])
         return df.set_index(["controller", "scenario"])
 
-    def _summary_html(self):
-        summ, best = self.summary(), self.best()
-        head = "".join(f"<th>{html.escape(m)}<br><small>"
-                       f"{html.escape(METRICS[m][1])}</small></th>"
+    def _summary_html(self, scenarios=None):
+        best = self.best()
+        head = "".join(f"<th>{html.escape(m)}{_unit(METRICS[m][1])}</th>"
                        for m in SUMMARY_METRICS)
-        body = []
+        out = []
+        for s in scenarios or self.scenarios:
+            body = []
+            for c in self.controllers:
+                cells = []
+                for m in SUMMARY_METRICS:
+                    v = self.metrics[(c, s)][m]
+                    if best.get((s, m)) == c:
+                        cells.append(f'<td class="best" data-value='
+                                     f'"{_num(v)}"><b>{_fmt(v)}</b> '
+                                     "&#9733;</td>")
+                    else:
+                        cells.append(f'<td data-value="{_num(v)}">'
+                                     f"{_fmt(v)}</td>")
+                body.append(f"<tr><th>{html.escape(c)}</th>"
+                            f"{''.join(cells)}</tr>")
+            out.append(f"<h3 id='summary-{_anchor(s)}'>{html.escape(s)}"
+                       "</h3><div class='wide'><table class='summary'>"
+                       f"<tr><th>controller</th>{head}</tr>{''.join(body)}"
+                       "</table></div>")
+        return "".join(out)
+
+    def _requirements_html(self):
+        from .requirements import REQUIREMENTS
+        a = self.requirements()
+        defs = "".join(f"<li><b>{html.escape(q.key)}</b>: {html.escape(q.text)}"
+                       f" ({html.escape(q.source)})</li>"
+                       for q in REQUIREMENTS)
+        head = "".join(f"<th>{html.escape(s)}</th>" for s in self.scenarios)
+        rows = []
         for c in self.controllers:
             cells = []
-            for m in SUMMARY_METRICS:
-                v = summ[c][m]
-                txt = _fmt(v)
-                if c in best[m]:
-                    cells.append(f'<td class="best" data-value="{_num(v)}">'
-                                 f'<b>{txt}</b> &#9733;</td>')
-                else:
-                    cells.append(f'<td data-value="{_num(v)}">{txt}</td>')
-            body.append(f"<tr><th>{html.escape(c)}</th>{''.join(cells)}"
+            for s in self.scenarios:
+                res = a[(c, s)]
+                ok = all(p for _, _, p in res.values())
+                lines = "<br>".join(
+                    f"{html.escape(k)} <span data-value='{_num(v)}'>"
+                    f"{_fmt(v)}</span> {'&#10003;' if p else '&#10007;'}"
+                    for k, (v, _, p) in res.items() if v == v)
+                cls = "pass" if ok else "fail"
+                cells.append(f"<td class='{cls}'><b>{'pass' if ok else 'fail'}"
+                             f"</b><br><small>{lines}</small></td>")
+            rows.append(f"<tr><th>{html.escape(c)}</th>{''.join(cells)}"
                         "</tr>")
-        return (f'<table class="summary"><tr><th>controller</th>{head}</tr>'
-                f"{''.join(body)}</table>")
+        return (f"<ul>{defs}</ul><div class='wide'><table class='req'><tr>"
+                f"<th>controller</th>{head}</tr>{''.join(rows)}</table>"
+                "</div>")
+
+    def _frequency_html(self):
+        rows = []
+        for c, fr in self.frequency.items():
+            vals = [_frequency_values(fr, i) for i in range(len(fr.K_s))]
+
+            def rng(m):
+                xs = [v[m] for v in vals]
+                fin = [x for x in xs if x is not None]
+                if not fin:
+                    return "<td>none</td>"
+                lo, hi = min(fin), max(fin)
+                return (f"<td><span data-value='{_num(lo)}'>{_fmt(lo)}</span>"
+                        f" to <span data-value='{_num(hi)}'>{_fmt(hi)}"
+                        "</span></td>")
+            bad = [f"{k:g}" for k, ok in zip(fr.K_s, fr.stable) if not ok]
+            stable = "yes" if not bad else \
+                f"no (unstable at K_s = {', '.join(bad)})"
+            rows.append(f"<tr><th>{html.escape(c)}</th><td>{stable}</td>"
+                        + "".join(rng(m) for m in FREQUENCY_COLUMNS)
+                        + "</tr>")
+        head = "".join(f"<th>{html.escape(m)}</th>"
+                       for m in FREQUENCY_COLUMNS)
+        notes = "".join(f"<li>{html.escape(c)}: {html.escape(n)}</li>"
+                        for c, n in self.frequency_notes.items())
+        ks = ", ".join(f"{k:g}" for k in FREQUENCY_K_S)
+        return (f"<p>Every loop linearised at rest (control.linearize, the "
+                f"loop cut at the motor torque), the plant exact at true K_s"
+                f" = {ks} N m/rad; ranges over those stiffnesses. A gain "
+                "margin below 0 dB is a gain-reduction margin (the loop "
+                "is stable and loses stability if its gain falls by that "
+                "much); with unstable controller poles the classical "
+                "margins do not decide stability, the closed-loop poles "
+                "do. For the SMC this is its small-signal behaviour at "
+                "rest only.</p>"
+                f"<div class='wide'><table class='freq'><tr><th>controller"
+                f"</th><th>stable over the band</th>{head}</tr>"
+                f"{''.join(rows)}</table></div>"
+                + (f"<ul>{notes}</ul>" if notes else ""))
 
     def _repr_html_(self):
         return self._summary_html()
 
     def __repr__(self):
-        summ = self.summary()
         width = max(len(c) for c in self.controllers) + 2
-        lines = [" " * width + "  ".join(f"{m:>15s}" for m in
-                                         SUMMARY_METRICS)]
-        for c in self.controllers:
-            lines.append(f"{c:<{width}}" + "  ".join(
-                f"{_fmt(summ[c][m]):>15s}" for m in SUMMARY_METRICS))
+        lines = []
+        for s in self.scenarios:
+            lines.append(f"{s}:")
+            lines.append(" " * width + "  ".join(f"{m:>15s}" for m in
+                                                 SUMMARY_METRICS))
+            for c in self.controllers:
+                lines.append(f"{c:<{width}}" + "  ".join(
+                    f"{_fmt(self.metrics[(c, s)][m]):>15s}"
+                    for m in SUMMARY_METRICS))
+        lines += ["", *self.conclusion()]
         return "\n".join(lines)
 
     # ---------------------------------------------------------------- plots
     def plot(self, scenario_name):
-        """Overlay of every controller on one scenario (4 panels)."""
+        """Overlay of every controller on one scenario (4 panels), one
+        legend beside the axes."""
         import matplotlib.pyplot as plt
-        fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True,
+        fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True,
                                  layout="constrained")
         for i, c in enumerate(self.controllers):
             r = self.runs[(c, scenario_name)]
@@ -225,29 +335,71 @@ class Comparison:
                              label="theta_ref")
             axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c)
             axes[1].semilogy(t, np.maximum(np.abs(r.outputs["e_l"]), 1e-9),
-                             lw=1.0, label=c)
-            axes[2].plot(t, r.outputs["T_m"], lw=1.0, label=c)
-            axes[3].plot(t, r.outputs["T_sp"], lw=1.0, label=c)
+                             lw=1.0)
+            axes[2].plot(t, r.outputs["T_m"], lw=1.0)
+            axes[3].plot(t, r.outputs["T_sp"], lw=1.0)
         for ax, lab in zip(axes, ("theta_l (rad)", "|e_l| (rad)",
                                   "T_m (N m)", "T_sp (N m)")):
             ax.set_ylabel(lab)
             ax.grid(True, alpha=0.3)
-        axes[1].axhline(TRACKING_BAND, color="k", ls=":", lw=0.8)
-        axes[0].legend(loc="upper right", fontsize=8, ncol=3)
-        axes[2].legend(loc="upper right", fontsize=8, ncol=2)
+        axes[1].axhline(TRACKING_BAND, color="k", ls=":", lw=0.8,
+                        label=f"{TRACKING_BAND:g} rad band")
+        lo = min(TRACKING_BAND / 10, axes[1].get_ylim()[0])
+        axes[1].set_ylim(max(lo, 1e-9), None)
         axes[-1].set_xlabel("time (s)")
+        h0, l0 = axes[0].get_legend_handles_labels()
+        h1, l1 = axes[1].get_legend_handles_labels()
+        fig.legend(h0 + h1, l0 + l1, loc="outside right upper", fontsize=8)
         sc = self.scenario_objects.get(scenario_name) or \
             scenario(scenario_name)
-        axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=10)
+        fig.suptitle(f"{scenario_name}: {sc.description}", fontsize=10)
         _clip_torque_axis(axes[2], [self.runs[(c, scenario_name)].outputs[
                                            "T_m"]
                                     for c in self.controllers])
         return fig
 
+    def plot_frequency(self):
+        """|e_l/T_L| and |S| in dB over the K_s band (shaded), nominal
+        line, and the closed-loop poles."""
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4.5),
+                                 layout="constrained")
+        for i, (c, fr) in enumerate(self.frequency.items()):
+            col = f"C{i}"
+            mid = int(np.argmin(np.abs(fr.K_s - 30.0)))
+            for ax, data in ((axes[0], fr.dist), (axes[1], fr.sens)):
+                db = 20 * np.log10(np.maximum(data, 1e-300))
+                ax.fill_between(fr.omega, db.min(0), db.max(0), color=col,
+                                alpha=0.2, lw=0)
+                ax.semilogx(fr.omega, db[mid], color=col, lw=1.0, label=c)
+            for k, p in zip(fr.K_s, fr.poles):
+                axes[2].plot(p.real, p.imag, ".", color=col, ms=4,
+                             label=c if k == fr.K_s[0] else None)
+        axes[0].set_ylabel("|e_l / T_L| (dB re 1 rad/(N m))")
+        axes[1].set_ylabel("|S| at the plant input (dB)")
+        for ax in axes[:2]:
+            ax.set_xlabel("frequency (rad/s)")
+            ax.grid(True, which="both", alpha=0.3)
+        axes[1].axhline(6.0, color="k", ls=":", lw=0.8,
+                        label="6 dB (|S| peak rule)")
+        axes[2].set_xscale("symlog", linthresh=1.0)
+        axes[2].set_xlabel("Re (1/s, symlog)")
+        axes[2].set_ylabel("Im (rad/s)")
+        axes[2].grid(True, alpha=0.3)
+        axes[2].set_title("closed-loop poles, K_s = "
+                          + ", ".join(f"{k:g}" for k in FREQUENCY_K_S),
+                          fontsize=9)
+        axes[0].set_title("load-torque rejection (band: K_s range, line: "
+                          "30)", fontsize=9)
+        axes[1].set_title("input sensitivity", fontsize=9)
+        h, lab = axes[1].get_legend_handles_labels()
+        fig.legend(h, lab, loc="outside right upper", fontsize=8)
+        return fig
+
     def plot_robustness(self):
         """``max |e_l|`` over t >= 2 s against the true K_s."""
         import matplotlib.pyplot as plt
-        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+        fig, ax = plt.subplots(figsize=(9, 4.5), layout="constrained")
         for c, pts in self.robustness.items():
             ks = [k for k, v, _ in pts if v is not None]
             ax.semilogy(ks, [v for _, v, _ in pts if v is not None], "o-",
@@ -262,7 +414,7 @@ class Comparison:
         ax.set_title("Robustness over the stiffness range (sine reference, "
                      "T_L = 0.35 sin 2 pi t)", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        fig.legend(loc="outside right upper", fontsize=8)
         return fig
 
     # ---------------------------------------------------------------- files
@@ -297,67 +449,120 @@ class Comparison:
         import matplotlib.pyplot as plt
 
         from .analysis import plant_bode
-        parts = [f"<h1>twomass_ctrl: baseline vs SMC</h1>"
-                 f"<p>{len(self.runs)} runs and "
-                 f"{sum(len(v) for v in self.robustness.values())} "
-                 f"robustness runs in {self.wall_time:.1f} s.</p>",
-                 "<h2>Summary</h2><p>Worst case over the scenarios "
-                 f"({', '.join(self.scenarios)}); smaller is better; "
-                 "&#9733; marks the best per column.</p>",
-                 self._summary_html(), "<h3>Metrics</h3><ul>"]
-        parts += [f"<li><b>{html.escape(m)}</b> ({html.escape(u)}): "
-                  f"{html.escape(d)}</li>"
-                  for m, (_, u, d) in METRICS.items()]
-        parts.append("</ul><h2>Per scenario</h2>")
+        sections = []
+
+        def section(key, title, body):
+            sections.append((key, title, body))
+        drive = (self.drive.describe() if self.drive is not None else
+                 "each loop as built (not checked equal)")
+        section("conclusion", "Conclusion", "<ul>" + "".join(
+            f"<li>{html.escape(line)}</li>" for line in self.conclusion())
+            + "</ul>")
+        section("requirements", "Requirements",
+                "<p>Pass/fail per controller and scenario (values measured "
+                "from the runs; units: tracking rad, smooth and off limit "
+                "fractions, shaft N m).</p>" + self._requirements_html())
+        section("summary", "Summary per scenario",
+                "<p>Smaller is better; &#9733; marks a value that is "
+                "strictly the best in its column (ties mark nothing).</p>"
+                + self._summary_html())
+        parts = []
         for s in self.scenarios:
-            parts.append(f"<h3>{html.escape(s)}</h3>")
-            parts.append(self._scenario_table(s))
             fig = self.plot(s)
-            parts.append(_img(fig, f"{s}: theta_l, |e_l|, T_m, T_sp"))
+            parts.append(f"<h3 id='run-{_anchor(s)}'>{html.escape(s)}</h3>"
+                         + self._scenario_table(s)
+                         + _img(fig, f"{s}: theta_l, |e_l|, T_m, T_sp"))
+            plt.close(fig)
+        section("scenarios", "Per scenario", "".join(parts))
+        if self.frequency:
+            fig = self.plot_frequency()
+            section("frequency", "Frequency domain", self._frequency_html()
+                    + _img(fig, "disturbance rejection, sensitivity, poles"))
             plt.close(fig)
         if self.robustness:
-            parts.append("<h2>Robustness</h2>")
-            parts.append(self._robust_table())
             fig = self.plot_robustness()
-            parts.append(_img(fig, "robustness"))
+            section("robustness", "Robustness", self._robust_table()
+                    + _img(fig, "robustness"))
             plt.close(fig)
         if self.sweep is not None:
-            parts.append("<h2>Robustness sweep</h2>")
-            parts.append(self._sweep_html())
             fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
             self.sweep.plot_cdf(self.sweep.metrics[0], ax=ax)
             ax.set_title(f"{self.sweep.metrics[0]} over the sweep "
                          "(empirical CDF)", fontsize=10)
-            parts.append(_img(fig, "sweep CDF"))
+            section("sweep", "Robustness sweep", self._sweep_html()
+                    + _img(fig, "sweep CDF"))
             plt.close(fig)
-        parts.append("<h2>Plant</h2>")
         cplt = plant_bode()
         cplt.figure.set_size_inches(8, 6)
-        parts.append(_img(cplt.figure, "Bode plot of the plant"))
+        section("plant", "Plant", _img(cplt.figure, "Bode plot of the plant"))
         plt.close(cplt.figure)
-        parts.append("<h2>Settings</h2><pre>" + html.escape(json.dumps(
-            self.settings, indent=2, default=json_default)) + "</pre>")
-        style = ("body{font-family:sans-serif;max-width:1000px;margin:auto;"
-                 "padding:1em}table{border-collapse:collapse;margin:1em 0}"
-                 "td,th{border:1px solid #bbb;padding:3px 7px;"
-                 "text-align:right}td.best{background:#e3f4e3}"
+        section("metrics", "Metrics", "<ul>" + "".join(
+            f"<li><b>{html.escape(m)}</b>{_unit(u)}: {html.escape(d)}</li>"
+            for m, (_, u, d) in METRICS.items()) + "</ul>")
+        section("settings", "Settings", self._settings_html())
+        toc = "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>"
+                      for k, t, _ in sections)
+        head = (f"<h1>twomass_ctrl: which controller for this drive?</h1>"
+                f"<p><b>Drive</b> (every controller alike): "
+                f"{html.escape(drive)}.</p>"
+                f"<p>{len(self.runs)} runs and "
+                f"{sum(len(v) for v in self.robustness.values())} "
+                f"robustness runs in {self.wall_time:.1f} s.</p>"
+                f"<nav><b>Contents</b><ol>{toc}</ol></nav>")
+        body = "\n".join(f"<h2 id='{k}'>{html.escape(t)}</h2>{b}"
+                         for k, t, b in sections)
+        style = ("body{font-family:sans-serif;max-width:1200px;margin:auto;"
+                 "padding:1em}table{border-collapse:collapse;margin:0.5em 0}"
+                 "td,th{border:1px solid #bbb;padding:3px 6px;"
+                 "text-align:right;white-space:nowrap;font-size:13px}"
+                 "td.best{background:#e3f4e3}td.pass{background:#e3f4e3}"
+                 "td.fail{background:#fbe4e4}td.pass,td.fail{text-align:left}"
+                 "div.wide{max-width:100%;overflow-x:auto}"
                  "img{max-width:100%}pre{background:#f6f6f6;padding:1em;"
                  "overflow-x:auto}")
         return ("<!DOCTYPE html><html><head><meta charset='utf-8'>"
+                "<meta name='viewport' content='width=device-width'>"
                 "<title>twomass_ctrl comparison report</title>"
                 f"<style>{style}</style></head><body>"
-                + "\n".join(parts) + "</body></html>\n")
+                + head + body + "</body></html>\n")
+
+    def _settings_html(self):
+        st = self.settings
+        rows = []
+        for c in self.controllers:
+            gains = st["gains"].get(c, {})
+            text = ", ".join(f"{k} = {_fmt(v)}" for k, v in gains.items())
+            rows.append(f"<tr><th>{html.escape(c)}</th><td style='text-align:"
+                        f"left;white-space:normal'>"
+                        f"{html.escape(st['controllers'][c])}<br><small>"
+                        f"{html.escape(text)}</small></td></tr>")
+        scen = "".join(f"<li><b>{html.escape(k)}</b>: {html.escape(v)}</li>"
+                       for k, v in st["scenarios"].items())
+        nominal = ", ".join(f"{k} = {v:g}" for k, v in st["nominal"].items())
+        solver = st["solver"]
+        versions = ", ".join(f"{k} {v}" for k, v in st["versions"].items())
+        return (f"<p>Controllers and their own parameters (the plant's "
+                f"true parameters are each scenario's):</p><div class='wide'>"
+                f"<table>{''.join(rows)}</table></div>"
+                f"<p>Nominal model of every controller: {nominal}.</p>"
+                f"<p>Scenarios:</p><ul>{scen}</ul>"
+                f"<p>Solver: {solver['method']}, rtol {solver['rtol']:g}, "
+                f"atol {solver['atol']:g}; engine {st['engine']}.</p>"
+                f"<p>Versions: {html.escape(versions)}.</p><p>Everything, "
+                "with the gain presets, is in metrics.json under "
+                "'settings'.</p>")
 
     def _scenario_table(self, s):
         names = list(METRICS)
-        head = "".join(f"<th>{html.escape(m)}</th>" for m in names)
+        head = "".join(f"<th>{html.escape(m)}{_unit(METRICS[m][1])}</th>"
+                       for m in names)
         rows = "".join(
             f"<tr><th>{html.escape(c)}</th>" + "".join(
                 f'<td data-value="{_num(self.metrics[(c, s)][m])}">'
                 f"{_fmt(self.metrics[(c, s)][m])}</td>" for m in names)
             + "</tr>" for c in self.controllers)
-        return (f'<table class="scenario"><tr><th>controller</th>{head}'
-                f"</tr>{rows}</table>")
+        return (f"<div class='wide'><table class='scenario'><tr><th>"
+                f"controller</th>{head}</tr>{rows}</table></div>")
 
     def _robust_table(self):
         ks = [k for k, _, _ in next(iter(self.robustness.values()))]
@@ -370,8 +575,9 @@ class Comparison:
                 for _, v, d in pts)
             rows.append(f"<tr><th>{html.escape(c)}</th>{cells}</tr>")
         return (f"<p>{ROBUST_METRIC} (rad) against the true K_s "
-                "(N m/rad):</p><table class='robustness'><tr><th>"
-                f"controller</th>{head}</tr>{''.join(rows)}</table>")
+                "(N m/rad):</p><div class='wide'><table class='robustness'>"
+                f"<tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
+                "</div>")
 
 
 def _clip_torque_axis(ax, series):
@@ -387,13 +593,42 @@ def _clip_torque_axis(ax, series):
 def _fmt(v):
     if v is None:
         return ""
-    if isinstance(v, float) and math.isinf(v):
-        return "not reached"
+    v = float(v)                 # np.float64 prints as its value, not repr
+    if math.isinf(v):
+        return "not reached" if v > 0 else "-inf"
     return f"{v:.4g}"
 
 
 def _num(v):
-    return "inf" if isinstance(v, float) and math.isinf(v) else f"{v:.17g}"
+    return "inf" if isinstance(v, float) and math.isinf(v) else \
+        f"{float(v):.17g}"
+
+
+def _unit(u):
+    return f" ({html.escape(u)})" if u else ""
+
+
+def _anchor(s):
+    return "".join(ch if ch.isalnum() else "-" for ch in s)
+
+
+#: Columns of the frequency-domain table (and its records).
+FREQUENCY_COLUMNS = ("gain margin (dB)", "phase margin (deg)",
+                     "crossover (rad/s)", "stability degree (1/s)",
+                     "peak |S| (dB)", "peak |e_l/T_L| (dB)")
+
+
+def _frequency_values(fr, i):
+    def fin(v):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    gm = fr.gain_margin[i]
+    return {"gain margin (dB)": fin(20 * math.log10(gm)) if gm > 0 else None,
+            "phase margin (deg)": fin(fr.phase_margin[i]),
+            "crossover (rad/s)": fin(fr.crossover[i]),
+            "stability degree (1/s)": fin(-np.max(fr.poles[i].real)),
+            "peak |S| (dB)": fin(20 * np.log10(fr.sens[i].max())),
+            "peak |e_l/T_L| (dB)": fin(20 * np.log10(fr.dist[i].max()))}
 
 
 def _img(fig, alt):
@@ -423,7 +658,8 @@ def _versions():
 
 def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
-            progress=True, sweep_n=DEFAULT_SWEEP_N) -> Comparison:
+            progress=True, sweep_n=DEFAULT_SWEEP_N, drive=REPORT_DRIVE,
+            frequency=True) -> Comparison:
     """Run every controller on every scenario and over a K_s grid.
 
     Parameters
@@ -452,6 +688,17 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         Parameter sets of the robustness sweep (Latin hypercube over
         :func:`~twomass_ctrl.sweeps.default_space`: K_s, J_l, B_m, B_l,
         load amplitude; every controller on each); 0 skips it.
+    drive : DriveSpec or None, optional
+        The drive every controller runs on, the same for all (default
+        :data:`twomass_ctrl.drive.REPORT_DRIVE`: continuous time, the
+        torque limit :data:`~twomass_ctrl.drive.DEFAULT_T_MAX`). A named
+        controller is built on it; a user's loop must have been built on
+        it (its ``drive`` attribute equal), else ``ValueError``: a
+        comparison on unequal terms is refused. None: every loop as built,
+        unchecked (said in the report).
+    frequency : bool, optional
+        Add the frequency-domain analysis (:mod:`twomass_ctrl.frequency`)
+        of every loop over K_s = 21, 30, 39.
 
     Returns
     -------
@@ -476,9 +723,30 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
     if isinstance(sweep_n, bool) or not isinstance(sweep_n, int) or \
             sweep_n < 0:
         raise ValueError(f"sweep_n = {sweep_n!r} must be an integer >= 0")
+    if drive is not None and not isinstance(drive, DriveSpec):
+        raise ValueError(f"drive = {drive!r} must be a twomass_ctrl.DriveSpec "
+                         "or None")
+    for c, spec in loops.items():
+        if drive is not None and not isinstance(spec, str) and \
+                getattr(spec, "drive", None) != drive:
+            raise ValueError(
+                f"controller {c!r}: the loop was built for drive "
+                f"{_describe(getattr(spec, 'drive', None))}, the comparison "
+                f"runs every controller on {drive.describe()}; build it "
+                "with drive=<the comparison's DriveSpec>, or pass drive=None "
+                "to compare loops as built")
     start = time.perf_counter()
-    loops = {c: build_loop(spec) if isinstance(spec, str) else spec
-             for c, spec in loops.items()}
+    bar = tqdm(total=len(controllers), desc="designs", disable=not progress,
+               unit="loop")
+    built = {}
+    for c, spec in loops.items():
+        bar.set_postfix_str(c)
+        built[c] = build_loop(spec, drive=drive) if isinstance(spec, str) \
+            else spec
+        bar.update()
+    bar.close()
+    names = loops
+    loops = built
     if t_final is not None:
         scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
                             for k, v in scenario_objects.items()}
@@ -505,6 +773,27 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                 for k, r in zip(ks, res)]
             bar.update()
     bar.close()
+    freq, freq_notes = {}, {}
+    if frequency:
+        from .frequency import loop_frequency
+        for c in tqdm(controllers, desc="frequency", disable=not progress,
+                      unit="loop"):
+            loop = loops[c]
+            if getattr(loop, "drive", None) is not None and \
+                    loop.drive.Ts is not None:
+                if not isinstance(names[c], str):
+                    freq_notes[c] = "a sampled user loop: not analysed"
+                    continue
+                loop = build_loop(names[c])    # its continuous design
+                if getattr(loop, "drive", None) is not None and \
+                        loop.drive.Ts is not None:
+                    freq_notes[c] = "sampled by construction: not analysed"
+                    continue
+                freq_notes[c] = "analysed as its continuous design"
+            try:
+                freq[c] = loop_frequency(loop, FREQUENCY_K_S)
+            except ValueError as err:
+                freq_notes[c] = f"not analysed: {err}"
     sweep_res, sweep_settings = None, None
     if sweep_n:
         space = default_space()
@@ -515,7 +804,10 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                           "space": {k: d.spec() for k, d in space.items()},
                           "metrics": list(SWEEP_METRICS)}
     from .loops import GAIN_PRESETS
+    from .plant import NOMINAL_PARAMS, PLANT_PARAMS
     settings = {
+        "drive": None if drive is None else {
+            "description": drive.describe(), **dataclasses.asdict(drive)},
         "controllers": descriptions,
         "scenarios": {s: sc.description
                       + "".join(f"; {k} = {v:g}" for k, v in
@@ -524,14 +816,25 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         "t_final": t_final, "robust_K_s": ks, "engine": engine,
         "solver": {"method": DEFAULT_METHOD, "rtol": DEFAULT_RTOL,
                    "atol": DEFAULT_ATOL},
-        "gains": {c: dict(loops[c].params) for c in controllers},
+        "gains": {c: {k: v for k, v in dict(loops[c].params).items()
+                      if k not in PLANT_PARAMS and k not in NOMINAL_PARAMS
+                      and not k.startswith(("ref_", "T_L_"))}
+                  for c in controllers},
+        "nominal": dict(NOMINAL_PARAMS),
         "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
         "sweep": sweep_settings,
         "versions": _versions(),
     }
     return Comparison(controllers, scenarios, runs, metrics, robustness,
                       settings, time.perf_counter() - start, sweep_res,
-                      scenario_objects=scenario_objects)
+                      scenario_objects=scenario_objects,
+                      drives={c: getattr(loops[c], "drive", None)
+                              for c in controllers},
+                      drive=drive, frequency=freq, frequency_notes=freq_notes)
+
+
+def _describe(d):
+    return "none (the ideal loop)" if d is None else d.describe()
 
 
 def _controller_loops(controllers):

@@ -35,7 +35,7 @@ from .simulation import simulate_batch
 from .smc import switching_gain
 
 __all__ = ["SEARCH_SPACE", "ROBUST_GRID", "Evaluation", "SearchResult",
-           "evaluate", "search", "ReachingReport", "reaching_check"]
+           "evaluate", "search", "es_minimise", "ReachingReport", "reaching_check"]
 
 #: Searched gains: (low, high), log-uniform; tied keys follow their leader.
 SEARCH_SPACE = {
@@ -171,36 +171,77 @@ def search(budget=100, seed=0, start="paper", K_s_values=ROBUST_GRID,
     -------
     SearchResult
     """
-    if not (isinstance(budget, int) and budget >= 0):
-        raise ValueError(f"budget = {budget!r} must be an integer >= 0")
-    rng = np.random.default_rng(seed)
     keys = list(SEARCH_SPACE)
-    lo = np.log([SEARCH_SPACE[k][0] for k in keys])
-    hi = np.log([SEARCH_SPACE[k][1] for k in keys])
     base = _full(smc_gains(start) if isinstance(start, str) else start)
-    x = np.clip(np.log([base[k] for k in keys]), lo, hi)
 
     def gains_of(v):
         return _full({**base, **dict(zip(keys, np.exp(v).tolist()))})
 
     def run(v):
-        return evaluate(gains_of(v), K_s_values, horizon, band, T_max)
-    best = run(x)
-    history = [best.worst]
-    for i in range(budget):
-        cand = np.clip(x + sigma * rng.standard_normal(len(keys)), lo, hi)
-        ev = run(cand)
-        if ev.worst < best.worst:
-            x, best = cand, ev
-            sigma *= 1.5
-        else:
-            sigma *= 1.5 ** -0.25          # 1/5 success rule
-        history.append(best.worst)
-        if progress:
-            progress(i + 1, best.worst)
+        ev = evaluate(gains_of(v), K_s_values, horizon, band, T_max)
+        return ev.worst, ev
+    x, best, history = es_minimise(
+        run, [base[k] for k in keys], [SEARCH_SPACE[k] for k in keys],
+        budget, seed, sigma, progress)
     gains = {k: float(v) for k, v in gains_of(x).items()}
     gains["T_max"] = T_max
     return SearchResult(gains, best, seed, budget, history)
+
+
+def es_minimise(objective, start, bounds, budget, seed=0, sigma=0.5,
+                progress=None):
+    """Seeded (1+1) evolution strategy on log-parameters, 1/5 success rule.
+
+    The one search of the toolbox: :func:`search` and the equal-effort
+    designs of :mod:`twomass_ctrl.design` both run it, so a budget means
+    the same thing for every controller.
+
+    Parameters
+    ----------
+    objective : callable
+        ``objective(log_values) -> (value, record)``; smaller is better.
+    start : sequence of float
+        Starting values (> 0), clipped into ``bounds``.
+    bounds : sequence of (low, high)
+        Log-uniform bounds (> 0) of each value.
+    budget : int
+        Candidate evaluations after the start point.
+    seed : int, optional
+        Seed of ``numpy.random.default_rng``; same seed, same result.
+    sigma : float, optional
+        Initial step of the log-values.
+    progress : callable, optional
+        Called with ``(i, best_value)`` after each evaluation.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        Best log-values.
+    record
+        The objective's record of the best point.
+    history : list of float
+        Best value after the start and after each evaluation.
+    """
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 0:
+        raise ValueError(f"budget = {budget!r} must be an integer >= 0")
+    rng = np.random.default_rng(seed)
+    lo = np.log([b[0] for b in bounds])
+    hi = np.log([b[1] for b in bounds])
+    x = np.clip(np.log(np.asarray(start, dtype=float)), lo, hi)
+    best, rec = objective(x)
+    history = [best]
+    for i in range(budget):
+        cand = np.clip(x + sigma * rng.standard_normal(len(lo)), lo, hi)
+        val, r = objective(cand)
+        if val < best:
+            x, best, rec = cand, val, r
+            sigma *= 1.5
+        else:
+            sigma *= 1.5 ** -0.25          # 1/5 success rule
+        history.append(best)
+        if progress:
+            progress(i + 1, best)
+    return x, rec, history
 
 
 @dataclass
@@ -248,6 +289,6 @@ def reaching_check(gains="paper", K_s_values=(K_S_RANGE[0], 30.0,
         margin = k_m - d_m
         nz = d_m > 1e-12
         ratio = float(np.min(k_m[nz] / d_m[nz])) if np.any(nz) else math.inf
-        out.append(ReachingReport(float(k), bool(np.all(margin >= 0)),
+        out.append(ReachingReport(float(k), bool(np.all(margin > 0)),
                                   float(margin.min()), ratio))
     return out

@@ -1,0 +1,284 @@
+"""Equal terms: the state feedback, the equal-effort designs, the drive
+every controller shares, the requirements and the computed conclusion."""
+
+import dataclasses
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl import baselines as bl
+from twomass_ctrl import design as ds
+from twomass_ctrl import report
+from twomass_ctrl import requirements as rq
+from twomass_ctrl import statefb as sf
+from twomass_ctrl.drive import REPORT_DRIVE
+from twomass_ctrl.frequency import controller_lti, loop_frequency
+from twomass_ctrl.plant import flatness_matrix
+
+J_M, J_L, B_M, B_L, K_S = 0.02, 0.165, 0.002, 0.007, 30.0
+
+
+def _sorted(p):
+    return np.sort_complex(np.round(np.asarray(p), 8))
+
+
+def test_nominal_values_are_table_2():
+    assert tm.PLANT_PARAMS == {"K_s": K_S, "J_m": J_M, "J_l": J_L,
+                               "B_m": B_M, "B_l": B_L}
+
+
+# ------------------------------------------------------------- statefb
+def test_statefb_rule_is_lqr_on_the_augmented_model():
+    # the design model written out from Eq. (1)-(2), not from the toolbox
+    A = np.array([
+        [0, 1, 0, 0, 0],
+        [0, 0, 1, 0, 0],
+        [0, -K_S / J_L, -B_L / J_L, K_S / J_L, 0],
+        [0, 0, 0, 0, 1],
+        [0, K_S / J_M, 0, -K_S / J_M, -B_M / J_M]])
+    B = np.array([[0], [0], [0], [0], [1 / J_M]])
+    w = sf.STATEFB_WEIGHTS
+    Q = np.diag([w["q_I"], w["q_theta"], w["q_omega_l"], w["q_theta_m"],
+                 w["q_omega_m"]])
+    K, _, _ = ct.lqr(A, B, Q, np.eye(1))
+    d = sf.statefb_design()
+    np.testing.assert_allclose(d.K, np.ravel(K), rtol=1e-9)
+    assert d.Tt == pytest.approx(d.K[1] / d.K[0])
+    np.testing.assert_allclose(_sorted(d.poles),
+                               _sorted(np.linalg.eigvals(A - B @ K)),
+                               rtol=1e-6)
+
+
+def test_statefb_block_linearises_to_its_design_model():
+    d = sf.statefb_design()
+    blk = sf.statefb_block(d.params())
+    lin = ct.linearize(blk, np.zeros(2), np.zeros(9), params=blk.params)
+    ss = sf.statefb_controller_ss(d)
+    np.testing.assert_allclose(lin.A, ss.A, atol=1e-6)
+    np.testing.assert_allclose(lin.B[:, :4], ss.B, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(lin.C[:1], ss.C, rtol=1e-6)
+    np.testing.assert_allclose(lin.D[:1, :4], ss.D, rtol=1e-6, atol=1e-6)
+
+
+def test_statefb_observer_converges_at_its_designed_pole():
+    # separation on the nominal plant: the loop's poles are the LQR's and
+    # the observer's -g, nothing else
+    d = sf.statefb_design()
+    loop = tm.build_loop("statefb")
+    fr = loop_frequency(loop, [K_S])
+    expected = np.concatenate([d.poles, [-d.g]])
+    np.testing.assert_allclose(_sorted(fr.poles[0]), _sorted(expected),
+                               rtol=1e-6)
+
+
+def test_statefb_tracks_the_nominal_plant_to_solver_tolerance():
+    # start on the nominal trajectory, K_s = K_s_n, no load: the flatness
+    # feedforward leaves the feedback nothing to correct
+    w = 2 * np.pi
+    ref0 = np.array([0, w, 0, -w**3, 0])            # sin(2 pi t) at t = 0
+    th_m, om_m, _, _ = flatness_matrix(
+        K_S, J_M, J_L, B_M, B_L) @ ref0
+    d = sf.statefb_design()
+    x0 = {"plant_theta_l": 0.0, "plant_omega_l": w, "plant_theta_m": th_m,
+          "plant_omega_m": om_m,
+          # the observer at rest: T_L_hat(0) = z - g J_l omega_l = 0
+          "statefb_z": d.g * J_L * w}
+    sc = tm.scenario("ks22", K_s=K_S, x0=x0, params={"T_L_amplitude": 0.0})
+    r = tm.simulate(tm.build_loop("statefb"), sc, rtol=1e-8, atol=1e-10)
+    assert np.abs(r.outputs["e_l"]).max() < 1e-6
+    assert np.abs(r.outputs["T_L_hat"]).max() < 1e-5
+
+
+def test_statefb_rejects_the_load_torque_it_estimates():
+    # with the paper's load torque on the nominal plant the observer's
+    # estimate follows T_L (1 Hz, g >> 2 pi) and the error stays small
+    r = tm.simulate(tm.build_loop("statefb"), tm.scenario("ks22", K_s=K_S))
+    late = r.time >= 2.0
+    T_L, est = r.outputs["T_L"][late], r.outputs["T_L_hat"][late]
+    assert np.abs(est - T_L).max() < 0.05 * np.abs(T_L).max()
+
+
+def test_statefb_design_refuses_bad_weights():
+    with pytest.raises(ValueError, match="q_theta"):
+        sf.design_statefb(1.0, 0.0, 1.0, 1.0, 1.0, 100.0)
+    with pytest.raises(ValueError, match="observer bandwidth"):
+        sf.design_statefb(1.0, 1.0, 1.0, 1.0, 1.0, -1.0)
+
+
+# ------------------------------------------------------- shipped designs
+def test_robust_designs_are_the_rules_numbers():
+    # the defaults are shipped as numbers; the rules give them again
+    Kp, Ki, Kd, deg = bl.ROBUST_PID
+    d = bl._pid_rule({}, tuple(bl.ROBUST_K_S))
+    assert (d.Kp, d.Ki, d.Kd, d.worst_degree) == pytest.approx(
+        (Kp, Ki, Kd, deg), rel=1e-9)
+    r = bl._rrc_rule(math.sqrt(5), None, {}, tuple(bl.ROBUST_K_S))
+    assert (r.K_pos, r.worst_degree) == pytest.approx(bl.ROBUST_RRC,
+                                                      rel=1e-9)
+    assert isinstance(bl.tune_pid().Kp, float)      # prints as a number
+
+
+def test_statefb_weights_are_the_searchs_result():
+    # the whole shipped search (budget 150, seed 0): the same weights
+    res = ds.design_search("statefb", budget=ds.DEFAULT_BUDGET, seed=0)
+    assert res.values == pytest.approx(sf.STATEFB_WEIGHTS, rel=1e-9)
+
+
+@pytest.mark.parametrize("family, values", [
+    ("pid", bl.PID_FAST), ("rrc", bl.RRC_FAST),
+    ("smc", {k: tm.GAIN_PRESETS["searched"][k]
+             for k in ds.FAMILIES["smc"].space}),
+])
+def test_shipped_designs_score_what_the_search_recorded(family, values):
+    # every family was searched on the same objective; its shipped values
+    # beat the family's start (the rule-based design or the first preset)
+    fam = ds.FAMILIES[family]
+    loop, params = fam.build(values, ds.DESIGN_T_MAX)
+    shipped, _ = ds.objective(loop, ds.DESIGN_T_MAX, params=params)
+    loop0, params0 = fam.build(fam.start(), ds.DESIGN_T_MAX)
+    start, _ = ds.objective(loop0, ds.DESIGN_T_MAX, params=params0)
+    assert shipped < start
+
+
+def test_design_scenarios_are_held_out():
+    scored = {tm.scenario(s).params["K_s"] for s in report.DEFAULT_SCENARIOS}
+    assert not scored & set(ds.DESIGN_K_S)
+    assert not set(ds.DESIGN_SCENARIOS) & set(tm.scenarios.scenario_names())
+
+
+def test_design_search_refuses_bad_input():
+    with pytest.raises(ValueError, match="unknown design family"):
+        ds.design_search("lqg")
+    with pytest.raises(ValueError, match="budget"):
+        ds.design_search("pid", budget=-1)
+
+
+# ------------------------------------------------- the safe tuned preset
+@pytest.mark.parametrize("name", tm.scenarios.scenario_names())
+def test_tuned_preset_has_no_limit_cycle(name):
+    # after each transient the torque is off the limit and the error is
+    # back in the paper's band: no bang-bang cycle, no stall (the first
+    # preset cycled at +-100 N m on piecewise)
+    sc = tm.scenario(name)
+    r = tm.simulate(tm.build_loop("smc-tuned", drive=REPORT_DRIVE), sc)
+    steps = rq._steps(sc)
+    settled = rq.settled_mask(r.time, steps, after=0.5)
+    T = np.abs(r.outputs["T_m"][settled])
+    assert T.max() < 0.98 * REPORT_DRIVE.T_max
+    e = np.abs(r.outputs["e_l"])
+    assert e[r.time >= r.time[-1] - 0.3].max() < 2e-4
+    assert np.abs(r.outputs["T_sp"]).max() < REPORT_DRIVE.T_max
+
+
+# ------------------------------------------------------- equal terms
+@pytest.fixture(scope="module")
+def fair():
+    return report.compare(["smc", "smc-tuned", "statefb", "pid"],
+                          ["ks22", "piecewise"], robust_K_s=[], t_final=2.0,
+                          progress=False, sweep_n=0)
+
+
+def test_every_controller_runs_under_the_same_torque_limit(fair):
+    for c in fair.controllers:
+        assert fair.drives[c] == REPORT_DRIVE
+        assert fair.T_max(c) == REPORT_DRIVE.T_max
+        for s in fair.scenarios:
+            peak = np.abs(fair.runs[(c, s)].outputs["T_m"]).max()
+            assert peak <= REPORT_DRIVE.T_max * (1 + 1e-12)
+    assert fair.settings["drive"]["T_max"] == REPORT_DRIVE.T_max
+
+
+def test_a_loop_built_for_another_drive_is_refused():
+    with pytest.raises(ValueError, match="unequal|built for drive"):
+        report.compare({"mine": tm.smc_loop()}, ["ks22"], robust_K_s=[],
+                       progress=False, sweep_n=0, frequency=False)
+    res = report.compare({"mine": tm.smc_loop(drive=REPORT_DRIVE)},
+                         ["ks22"], robust_K_s=[], t_final=2.0,
+                         progress=False, sweep_n=0, frequency=False)
+    assert res.T_max("mine") == REPORT_DRIVE.T_max
+
+
+def test_conclusion_numbers_are_the_metrics(fair):
+    a = fair.requirements()
+    text = " ".join(fair.conclusion())
+    for s in fair.scenarios:
+        err = {c: a[(c, s)]["tracking"][0] for c in fair.controllers}
+        best = min(fair.controllers, key=lambda c: (err[c], c))
+        assert f"most accurate after the transients is {best}" in text
+        assert f"max |e_l| {err[best]:.2g} rad" in text
+        bs = min(("smc", "smc-tuned"), key=lambda c: (err[c], c))
+        bl_ = min(("statefb", "pid"), key=lambda c: (err[c], c))
+        ratio = err[bl_] / err[bs]
+        assert (f"{ratio:.2g}x more accurate than the best linear" in text
+                if ratio >= 1 else
+                f"{1 / ratio:.2g}x more accurate than the best SMC" in text)
+    # Table 3's gains miss the claim (0.068 rad on ks22 in the paper's
+    # 5 s run; the numbers here are this 2 s run's)
+    assert "Table 3's gains (smc) miss the paper's tracking claim" in text
+
+
+def test_a_changed_result_changes_the_conclusion(fair):
+    changed = dataclasses.replace(fair, runs=dict(fair.runs),
+                                  _assessment=None)
+    r = changed.runs[("pid", "ks22")]
+    out = {n: r.outputs[n] for n in r.output_labels}
+    out["e_l"] = out["e_l"] * 1e-6          # pid: suddenly perfect
+    changed.runs[("pid", "ks22")] = _Run(r.time, out)
+    assert changed.conclusion() != fair.conclusion()
+    assert "most accurate after the transients is pid" in \
+        changed.conclusion()[0]
+
+
+class _Run:
+    def __init__(self, time, outputs):
+        self.time, self.outputs = time, outputs
+
+
+def test_stars_only_where_strictly_best(fair):
+    best = fair.best()
+    for (s, m), c in best.items():
+        v = fair.metrics[(c, s)][m]
+        assert all(fair.metrics[(o, s)][m] > v for o in fair.controllers
+                   if o != c)
+    tied = dataclasses.replace(fair, metrics={
+        k: {**v, "t_settle 2e-4": math.inf} for k, v in fair.metrics.items()})
+    assert not any(m == "t_settle 2e-4" for _, m in tied.best())
+
+
+def test_settled_mask_leaves_out_the_transients():
+    t = np.linspace(0, 2, 2001)
+    m = rq.settled_mask(t, (0.5, 1.5), after=0.3)
+    assert not m[t < 0.3].any() and m[(t >= 0.3) & (t < 0.5)].all()
+    assert not m[(t >= 0.5) & (t < 0.8)].any()
+    assert m[(t >= 0.8) & (t < 1.5)].all() and not m[(t > 1.5) &
+                                                     (t < 1.8)].any()
+
+
+# ------------------------------------------------------ frequency domain
+def test_pid_frequency_analysis_is_the_design_algebra():
+    # the generic cut at T_m gives the PID's own design model and poles
+    d = bl.tune_pid()
+    loop = tm.build_loop("pid")
+    K = controller_lti(loop)
+    pid = bl.pid_controller_ss(d.Kp, d.Ki, d.Kd, d.Tf)
+    w = np.array([0.3, 3.0, 30.0, 300.0])
+    np.testing.assert_allclose(K[0, 0](1j * w), pid[0, 0](1j * w),
+                               rtol=1e-6)
+    np.testing.assert_allclose(K[0, 2](1j * w), pid[0, 1](1j * w),
+                               rtol=1e-6)
+    fr = loop_frequency(loop, [K_S])
+    np.testing.assert_allclose(_sorted(fr.poles[0]),
+                               _sorted(d.nominal_poles), rtol=1e-6)
+    assert fr.stable.all()
+    # |S| = 1/|1 + L| and the margins of L
+    L = -K * tm.linear_plant()[0:4, 0]
+    assert fr.sens[0][0] == pytest.approx(abs(1 / (1 + L(1j * fr.omega[0]))))
+
+
+def test_smc_linearised_at_rest_is_in_the_band():
+    fr = loop_frequency(tm.build_loop("smc-tuned"), (21.0, 30.0, 39.0))
+    assert fr.dist.shape == (3, len(fr.omega))
+    assert np.all(np.isfinite(fr.dist)) and np.all(np.isfinite(fr.sens))

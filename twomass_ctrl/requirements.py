@@ -1,0 +1,197 @@
+"""Requirements, pass/fail and a conclusion computed from the metrics.
+
+The paper claims (Section V) that the load angle settles within 0.3 s and
+then stays within 2e-4 rad of the reference, with a smooth torque. A drive
+adds its own limits. :data:`REQUIREMENTS` states each as a measured value
+and a limit; :func:`assess` measures every run of a comparison against
+them, and :func:`conclusion` writes the few sentences an engineer acts on
+*from those numbers* (nothing in it is fixed text that a changed result
+would leave standing).
+
+The windows: a requirement "after the transient" is measured outside the
+first :data:`~twomass_ctrl.paper.TRACKING_CLAIM_TIME` = 0.3 s of the run
+and of the 0.3 s after each reference step (the reference block's
+breakpoints), so a staircase is judged step by step as the sine is judged
+from its start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .paper import TRACKING_BAND, TRACKING_CLAIM_TIME
+
+__all__ = ["Requirement", "REQUIREMENTS", "SMOOTH_HF_LIMIT",
+           "LIMIT_SHARE", "settled_mask", "assess", "conclusion"]
+
+#: Largest share of the torque's power above 50 Hz that counts as smooth.
+#: Why 1 %: a sampled or switched torque whose power above 50 Hz is a
+#: percent of the total is what a drive engineer hears and sees on a
+#: scope; the linear designs of the toolbox sit below 1e-3 and the SMCs'
+#: chattering candidates above 1e-1.
+SMOOTH_HF_LIMIT = 0.01
+#: Largest share of the settled time spent at the torque limit (a limit
+#: cycle or a design that leans on the saturation).
+LIMIT_SHARE = 0.01
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """One requirement: ``measure(run, steps, T_max) <= limit`` passes.
+
+    ``source`` says where the limit comes from (the paper's claim or the
+    drive).
+    """
+
+    key: str
+    text: str
+    unit: str
+    source: str
+    measure: Callable
+    limit: Callable            # T_max -> limit
+
+
+def settled_mask(t, steps, after=TRACKING_CLAIM_TIME):
+    """True where ``t`` is at least ``after`` seconds past the start and
+    past every reference step in ``steps``."""
+    t = np.asarray(t)
+    mask = t >= t[0] + after
+    for s in steps:
+        mask &= ~((t >= s) & (t < s + after))
+    return mask
+
+
+def _tracking(r, steps, T_max):
+    m = settled_mask(r.time, steps)
+    return float(np.abs(r.outputs["e_l"][m]).max()) if m.any() else math.nan
+
+
+def _at_limit(r, steps, T_max):
+    if not math.isfinite(T_max):
+        return 0.0
+    m = settled_mask(r.time, steps)
+    return float(np.mean(np.abs(r.outputs["T_m"][m]) >= 0.98 * T_max))
+
+
+def _smooth(r, steps, T_max):
+    from .metrics import high_frequency_fraction
+    return float(high_frequency_fraction(r.time, r.outputs["T_m"]))
+
+
+def _shaft(r, steps, T_max):
+    return float(np.abs(r.outputs["T_sp"]).max())
+
+
+#: The requirements of the report, in its order.
+REQUIREMENTS = (
+    Requirement("tracking", f"|e_l| <= {TRACKING_BAND:g} rad from "
+                f"{TRACKING_CLAIM_TIME:g} s after the start and after each "
+                "step", "rad", "the paper's claim (Section V)", _tracking,
+                lambda T_max: TRACKING_BAND),
+    Requirement("smooth", f"share of T_m power above 50 Hz <= "
+                f"{SMOOTH_HF_LIMIT:g}", "fraction",
+                "the paper's claim of a smooth torque", _smooth,
+                lambda T_max: SMOOTH_HF_LIMIT),
+    Requirement("off limit", f"time at the torque limit after the "
+                f"transients <= {LIMIT_SHARE:.0%}", "fraction",
+                "the drive (no limit cycle)", _at_limit,
+                lambda T_max: LIMIT_SHARE),
+    Requirement("shaft", "peak |T_sp| <= T_max (the shaft is rated for "
+                "the motor)", "N m", "the drive", _shaft,
+                lambda T_max: T_max),
+)
+
+
+def _steps(sc):
+    return tuple(getattr(getattr(sc.reference(), "kernel", None),
+                         "breakpoints", ()) or ())
+
+
+def assess(comparison):
+    """Every run of a comparison against :data:`REQUIREMENTS`.
+
+    Returns
+    -------
+    dict
+        ``(controller, scenario) -> {key: (value, limit, passed)}``; a
+        value that cannot be measured (nan) fails.
+    """
+    out = {}
+    for s in comparison.scenarios:
+        steps = _steps(comparison.scenario_objects[s])
+        for c in comparison.controllers:
+            r = comparison.runs[(c, s)]
+            T_max = comparison.T_max(c)
+            res = {}
+            for q in REQUIREMENTS:
+                v, lim = q.measure(r, steps, T_max), q.limit(T_max)
+                res[q.key] = (v, lim, bool(v <= lim))
+            out[(c, s)] = res
+    return out
+
+
+def _fmt(v):
+    return f"{v:.2g}"
+
+
+def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
+               linear=("statefb", "pid", "pid-fast", "rrc", "rrc-fast")):
+    """Sentences computed from the assessment (a list of str).
+
+    Per scenario: who meets every requirement; the most accurate
+    controller after the transients and its RMS torque; the size of the
+    best sliding-mode controller's advantage over the best linear one
+    (ratio of their settled errors); and whether Table 3's gains meet the
+    paper's tracking claim.
+    """
+    a = assessment if assessment is not None else assess(comparison)
+    cs, lines = comparison.controllers, []
+    for s in comparison.scenarios:
+        passed = [c for c in cs if all(p for _, _, p in a[(c, s)].values())]
+        err = {c: a[(c, s)]["tracking"][0] for c in cs}
+        best = min(cs, key=lambda c: (err[c], c))
+        rms_tm = comparison.metrics[(best, s)]["RMS T_m"]
+        verb = "meets" if len(passed) == 1 else "meet"
+        text = (f"{s}: " + (f"{', '.join(passed)} {verb} every requirement"
+                            if passed else "no controller meets every "
+                            "requirement")
+                + f"; the most accurate after the transients is {best} "
+                f"(max |e_l| {_fmt(err[best])} rad, RMS T_m "
+                f"{_fmt(rms_tm)} N m)")
+        sm = [c for c in cs if c in smc]
+        ln = [c for c in cs if c in linear]
+        if sm and ln:
+            bs = min(sm, key=lambda c: (err[c], c))
+            bl = min(ln, key=lambda c: (err[c], c))
+            ratio = err[bl] / err[bs] if err[bs] > 0 else math.inf
+            if ratio >= 1:
+                text += (f"; the best SMC ({bs}) is {_fmt(ratio)}x more "
+                         f"accurate than the best linear design ({bl})")
+            else:
+                text += (f"; the best linear design ({bl}) is "
+                         f"{_fmt(1 / ratio)}x more accurate than the best "
+                         f"SMC ({bs})")
+        fails = [q.key for q in REQUIREMENTS if not a[(best, s)][q.key][2]]
+        if fails:
+            text += f" (it fails: {', '.join(fails)})"
+        lines.append(text + ".")
+    if "smc" in cs:
+        miss = [(s, a[("smc", s)]["tracking"][0])
+                for s in comparison.scenarios
+                if not a[("smc", s)]["tracking"][2]]
+        if miss:
+            worst = max(miss, key=lambda m: m[1])
+            lines.append(
+                f"Table 3's gains (smc) miss the paper's tracking claim "
+                f"(|e_l| <= {TRACKING_BAND:g} rad after "
+                f"{TRACKING_CLAIM_TIME:g} s) on {len(miss)} of "
+                f"{len(comparison.scenarios)} scenarios; worst "
+                f"{worst[0]}: {_fmt(worst[1])} rad.")
+        else:
+            lines.append("Table 3's gains (smc) meet the paper's tracking "
+                         "claim on every scenario.")
+    return lines
