@@ -55,6 +55,7 @@ RRC (``rrc_loop``), after Hori, Iseki and Sugiura (IEEE TIE 46(2), 1999)
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Mapping
@@ -491,12 +492,9 @@ def _rrc_rule(H, g, nominal, K_s_grid, known=None):
                                              method="bounded",
                                              options={"xatol": 1e-8})
         known = (float(res.x), -float(res.fun))
-    K_pos = known[0]
-    d = RRCDesign(H, K, K_P, K_I, K_pos, g, known[1],
-                  base.speed_poles, np.zeros(0))
-    poles = np.linalg.eigvals(_rrc_closed_A(d, n["K_s"], nominal))
-    return RRCDesign(H, K, K_P, K_I, K_pos, g, d.worst_degree,
-                     base.speed_poles, poles)
+    return dataclasses.replace(
+        rrc_design(H, K_P, K_I, known[0], g, nominal, K_s_grid=()),
+        worst_degree=known[1])
 
 
 def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
@@ -533,7 +531,6 @@ def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
                   rrc_speed_poles(H, K_P, K_I, nominal), np.zeros(0))
     worst = min((stability_degree(_rrc_closed_A(d, k, nominal))
                  for k in K_s_grid), default=math.nan)
-    import dataclasses
     return dataclasses.replace(d, worst_degree=float(worst),
                                nominal_poles=np.linalg.eigvals(
                                    _rrc_closed_A(d, n["K_s"], nominal)))
@@ -553,20 +550,13 @@ RRC_FAST = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
 
 def pid_fast_design(nominal=None) -> PIDDesign:
     """The ``pid-fast`` design: :data:`PID_FAST` with the rule's ``T_f``."""
-    import dataclasses
     Kp, Ki, Kd = (PID_FAST[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
     n = _nominal(nominal)
     _, w_r = resonance_frequencies(n)
     Tf = 1.0 / (10.0 * w_r)
     degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
                  for k in ROBUST_K_S)
-    return dataclasses.replace(
-        _PID_TEMPLATE, Kp=Kp, Ki=Ki, Kd=Kd, Tf=Tf, Tt=math.sqrt(Kd / Ki),
-        worst_degree=degree, nominal_poles=np.linalg.eigvals(
-            _pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n)))
-
-
-_PID_TEMPLATE = PIDDesign(1.0, 1.0, 1.0, 1.0, 1.0, 0.0, np.zeros(0))
+    return _pid_design(Kp, Ki, Kd, degree, nominal)
 
 
 def rrc_fast_design(nominal=None) -> RRCDesign:

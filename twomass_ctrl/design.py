@@ -218,11 +218,8 @@ STATEFB_START = {"q_I": 1.0e7, "q_theta": 1.0e6, "q_omega_l": 1.0e3,
 
 def _smc_build(values, T_max):
     from .loops import smc_loop
-    from .tuning import TIES
-    g = dict(values)
-    for tied, leader in TIES.items():
-        if leader in g:
-            g[tied] = g[leader]
+    from .tuning import _full
+    g = _full(values)                 # Remark 4's ties, gains checked
     g["T_max"] = T_max
     return _cached_loop(("smc", T_max), lambda: smc_loop(
         {**SMC_START, "T_max": T_max})), g

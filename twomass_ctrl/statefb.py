@@ -54,6 +54,7 @@ from ._blocks import (
     positive,
     stack_empty,
 )
+from .baselines import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
 from .drive import DriveSpec, resolve_drive
 from .paper import k_s_grid
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
@@ -328,7 +329,6 @@ def statefb_design(nominal=None):
 
 def statefb_blocks(design, *, nominal=None, T_max=math.inf):
     """The state feedback loop's blocks, all but the plant."""
-    from .baselines import feedforward_block
     return [feedforward_block(nominal, True),
             ct.summing_junction(["theta_l", "-theta_ref"], "e_l",
                                 name="err_l"),
@@ -363,7 +363,6 @@ def statefb_loop(design: StateFBDesign | None = None, *,
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
         :data:`twomass_ctrl.baselines.BASELINE_OUTPUTS` and ``T_L_hat``.
     """
-    from .baselines import BASELINE_OUTPUTS, _baseline_loop
     d = design if design is not None else statefb_design(nominal)
     return _baseline_loop(plant_block, statefb_blocks(
         d, nominal=nominal, T_max=T_max), BASELINE_OUTPUTS + ["T_L_hat"],
