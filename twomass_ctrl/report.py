@@ -352,7 +352,8 @@ class Comparison:
         fig.legend(h0 + h1, l0 + l1, loc="outside right upper", fontsize=8)
         sc = self.scenario_objects.get(scenario_name) or \
             scenario(scenario_name)
-        fig.suptitle(f"{scenario_name}: {sc.description}", fontsize=10)
+        # on the axes, not the figure: a suptitle runs under the legend
+        axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=9)
         _clip_torque_axis(axes[2], [self.runs[(c, scenario_name)].outputs[
                                            "T_m"]
                                     for c in self.controllers])
