@@ -360,8 +360,8 @@ class Comparison:
         return fig
 
     def plot_frequency(self):
-        """|e_l/T_L| and |S| in dB over the K_s band (shaded), nominal
-        line, and the closed-loop poles."""
+        """``|e_l/T_L|`` and ``|S|`` in dB over the K_s band (shaded), the
+        nominal line, and the closed-loop poles."""
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(1, 3, figsize=(13, 4.5),
                                  layout="constrained")

@@ -62,7 +62,9 @@ from .sampling import lowpass_step
 
 __all__ = ["STATEFB_SPECS", "StateFBDesign", "design_statefb",
            "statefb_law", "statefb_block", "statefb_controller_ss",
-           "statefb_blocks", "statefb_loop", "STATEFB_WEIGHTS"]
+           "statefb_blocks", "statefb_loop", "STATEFB_WEIGHTS",
+           "STATEFB_INPUTS", "statefb_design", "augmented_model",
+           "load_torque_estimate"]
 
 #: LQR weights and observer bandwidth of the shipped ``statefb`` design:
 #: the held-out design search of :mod:`twomass_ctrl.design` with the same
@@ -74,6 +76,8 @@ STATEFB_WEIGHTS = {"q_I": 516363.0683352306,
                    "q_omega_m": 2.580791719368493,
                    "g": 234.91531927816547}
 
+#: Params of :func:`statefb_block`: the gains, the observer, the limit
+#: and the nominal model it reads, with ranges and units.
 STATEFB_SPECS = {
     "K_I_sfb": nonnegative("N m/(rad s)", "state feedback integral gain "
                            "K_I_sfb"),
