@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from twomass_ctrl import reproduce as rp
-from twomass_ctrl.metrics import max_abs_after, settling_time
+from twomass_ctrl.metrics import (
+    first_entry_time,
+    max_abs_after,
+    settling_time,
+    total_variation,
+)
 
 
 @pytest.fixture(scope="module")
@@ -61,11 +66,108 @@ def test_claims_are_recomputed_from_the_runs(reproduction, paper_runs):
 
 def test_smoothing_reduces_chattering(reproduction):
     _, rep = reproduction
-    rows = [r for r in rep.claims if "total variation" in r["definition"]]
-    atan = rows[0]["measured"]["paper"]["ks22"]
-    sign = rows[1]["measured"]["paper"]["ks22"]
+    rows = {r["claim"]: r for r in rep.claims}
+    atan = rows["control torque is smooth (Fig. 11)"]["measured"]["paper"]
+    sign = rows["  the same with bare sgn(s_m)"]["measured"]["paper"]
     # the bare sign switches the torque every solver step it crosses zero
-    assert sign > 3 * atan
+    assert sign["ks22"] > 3 * atan["ks22"]
+
+
+def test_start_up_and_steady_torque_are_given_apart(reproduction,
+                                                     paper_runs):
+    _, rep = reproduction
+    rows = {r["claim"].strip(): r["measured"]["paper"]["ks22"]
+            for r in rep.claims if "ks22" in r["measured"]["paper"]}
+    r = paper_runs["ks22"]
+    t, T_m = r.time, r.outputs["T_m"]
+    early, late = t <= 0.5, t >= 0.5
+    assert rows["T_m total variation, start-up, t < 0.5 s"] == \
+        total_variation(t[early], T_m[early])
+    assert rows["T_m total variation, after 0.5 s"] == \
+        total_variation(t[late], T_m[late])
+    # the start-up transient is what makes the torque "rough"
+    assert rows["T_m total variation, start-up, t < 0.5 s"] > \
+        3 * rows["T_m total variation, after 0.5 s"]
+
+
+def test_sm_bands_both_named_and_staircase_counted_from_its_step(
+        reproduction, paper_runs):
+    _, rep = reproduction
+    rows = {r["claim"]: r["measured"]["paper"] for r in rep.claims}
+    rel = rows["s_m reaches zero (Fig. 4), band 1 % of max"]
+    ab = rows["s_m reaches zero (Fig. 4), band 1e-2 rad/s"]
+    for name in ("ks22", "ks26", "ks36"):
+        s_m, t = paper_runs[name].outputs["s_m"], paper_runs[name].time
+        band = 0.01 * np.abs(s_m).max()          # 1.6 rad/s, not 1e-2
+        assert band > 1.0
+        assert rel[name] == first_entry_time(t, s_m, band)
+        assert ab[name] == first_entry_time(t, s_m, rp.S_M_BAND)
+    # at rest before the first step s_m only answers the load torque, well
+    # inside the 1 % band: a time from t = 0 would read 0. Counted from the
+    # step (0.5 s) it is the time s_m takes to come back after the step.
+    r = paper_runs["piecewise"]
+    t, s_m = r.time, r.outputs["s_m"]
+    band = 0.01 * np.abs(s_m).max()
+    assert np.abs(s_m[t < 0.5]).max() < band
+    after = t >= 0.5
+    k = np.nonzero(np.abs(s_m[after]) > band)[0][0]
+    t0 = t[t < 0.5][-1]                     # the last sample at rest
+    assert rel["piecewise"] == pytest.approx(
+        first_entry_time(t[after][k:], s_m[after][k:], band) - t0)
+    assert 0 < rel["piecewise"] < 0.1 and 0 < ab["piecewise"]
+
+
+def test_eq19_bound_fails_at_start_up_and_the_floor(reproduction,
+                                                    paper_runs):
+    _, rep = reproduction
+    rows = {r["claim"]: r["measured"]["paper"] for r in rep.claims}
+    s_l = paper_runs["ks22"].outputs["s_l"]
+    # NOTES.md: s_l first grows from -2 pi (rest) before it decays
+    assert s_l[0] == pytest.approx(-2 * np.pi)
+    assert s_l.min() < 1.5 * s_l[0]
+    assert rows["Eq. (19): |s_l| <= |s_l(0)| e^(-k_l t)"]["ks22"] > 1.5
+    # the long run's floor: out of the 2e-4 band whatever the horizon
+    long = rep.long_runs["paper"]
+    assert long.time[-1] == rp.FLOOR_RUN
+    floor = rows["steady-state floor of |e_l| (long run)"]["ks22"]
+    assert floor == max_abs_after(long.time, long.outputs["e_l"],
+                                  long.time[-1] - 1)
+    e = np.abs(long.outputs["e_l"])
+    second_last = e[(long.time >= long.time[-1] - 2)
+                    & (long.time < long.time[-1] - 1)].max()
+    assert floor == pytest.approx(second_last, rel=1e-3)   # stopped decaying
+    assert floor > 5 * 2e-4
+
+
+def test_figures_show_what_their_legends_name(reproduction):
+    _, rep = reproduction
+    runs = {**rep.runs["paper"], rp.LONG_HOLD_RUN: rep.long_hold}
+    import matplotlib.pyplot as plt
+    for number in (10, 12, 14, 16):
+        fig, _ = rp.draw_figure(number, runs)
+        for ax in fig.axes:
+            if ax.get_yscale() == "log":               # the |e_l| panels
+                lo, hi = ax.get_ylim()
+                assert lo < 2e-4 < hi, number
+        plt.close(fig)
+    fig, data = rp.draw_figure(7, runs)             # sliding line in the zoom
+    zoom = fig.axes[1]
+    (x0, x1), (y0, y1) = zoom.get_xlim(), zoom.get_ylim()
+    lam = rep.runs["paper"]["ks22"].params["lambda_l"]
+    assert y0 <= -lam * x1 and -lam * x0 <= y1
+    plt.close(fig)
+    fig, _ = rp.draw_figure(5, runs)
+    assert "sic: x3 is the motor angle" in fig.axes[0].get_title()
+    plt.close(fig)
+    # Fig. 16 for the shipped and for long holds, the verdict computed
+    fig, data = rp.draw_figure(16, runs)
+    assert len(fig.axes) == 4 and "long: |e_l|" in data
+    short = rp.hold_end_errors(rep.runs["paper"]["piecewise"])
+    lng = rp.hold_end_errors(rep.long_hold)
+    assert short.size == lng.size == 4
+    assert short.min() > 0.1 and lng.max() < 1e-3
+    assert f"{lng.max():.2g}" in fig.texts[0].get_text()
+    plt.close(fig)
 
 
 def test_unknown_figure_and_preset():

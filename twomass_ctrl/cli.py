@@ -425,6 +425,7 @@ def _reproduce(args):
 
 
 def _tune(args):
+    from .metrics import format_time
     from .tuning import search
     if args.budget < 0:
         raise UsageError(f"--budget {args.budget}: must be >= 0")
@@ -434,9 +435,10 @@ def _tune(args):
     res = search(budget=args.budget, seed=args.seed, start=args.start,
                  T_max=args.T_max, horizon=args.horizon,
                  progress=lambda i, best: print(
-                     f"  {i:4d}/{args.budget}: worst settling {best:.4f} s"))
+                     f"  {i:4d}/{args.budget}: worst settling "
+                     f"{format_time(best, '.4f')}"))
     ev = res.evaluation
-    print(f"worst-case settling time {ev.worst:.4f} s "
+    print(f"worst-case settling time {format_time(ev.worst, '.4f')} "
           f"(peak |T_m| {ev.peak_torque:.1f} N m, "
           f"{time.perf_counter() - start:.0f} s)")
     for k, v in sorted(res.gains.items()):

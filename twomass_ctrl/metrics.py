@@ -20,7 +20,13 @@ from .paper import TRACKING_BAND
 
 __all__ = ["iae", "ise", "itae", "rms", "max_abs_after", "settling_time",
            "first_entry_time", "peak", "energy", "total_variation",
-           "high_frequency_fraction", "METRICS", "summary"]
+           "high_frequency_fraction", "METRICS", "summary", "NOT_REACHED",
+           "format_time"]
+
+#: How every printed table, report and CLI line writes an infinite time
+#: (:func:`settling_time`, :func:`first_entry_time`: never reached); the
+#: JSON files write ``null``.
+NOT_REACHED = "not reached"
 
 
 def _scalar(name, v, positive=True):
@@ -101,6 +107,18 @@ def settling_time(t, x, band, min_dwell=0.0) -> float:
         return math.inf
     t_s = float(t[outside[-1] + 1])
     return t_s if t[-1] - t_s >= min_dwell else math.inf
+
+
+def format_time(v, fmt=".4g", unit=" s") -> str:
+    """A time for people: ``fmt`` and ``unit``, :data:`NOT_REACHED` if inf.
+
+    One spelling everywhere (the CLI's searches, the report, the claims
+    table), so "inf s" and "not reached" never mean the same in two places.
+    """
+    v = float(v)
+    if math.isinf(v) and v > 0:
+        return NOT_REACHED
+    return f"{v:{fmt}}{unit}"
 
 
 def first_entry_time(t, x, band) -> float:

@@ -27,7 +27,7 @@ from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
-from .metrics import METRICS, max_abs_after
+from .metrics import METRICS, format_time, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .scenarios import Scenario, scenario, scenario_names
 from .simulation import simulate, simulate_batch
@@ -596,7 +596,7 @@ def _fmt(v):
         return ""
     v = float(v)                 # np.float64 prints as its value, not repr
     if math.isinf(v):
-        return "not reached" if v > 0 else "-inf"
+        return format_time(v, unit="") if v > 0 else "-inf"
     return f"{v:.4g}"
 
 
