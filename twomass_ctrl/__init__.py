@@ -12,6 +12,7 @@ from . import (
                      drive,
                      metrics,
                      paper,
+                     plotting,
                      report,
                      reproduce,
                      tuning,
@@ -40,6 +41,7 @@ from .plant import (
                      plant,
                      resonance_frequencies,
 )
+from .plotting import plot_response
 from .report import compare
 from .sampling import SampledSystem, sampled
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
@@ -65,5 +67,5 @@ __all__ = [
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
     "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
     "actuator", "encoder", "speed_estimator", "drive", "export_c",
-    "sil_loop",
+    "sil_loop", "plotting", "plot_response",
 ]

@@ -29,6 +29,7 @@ from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
 from .metrics import METRICS, format_time, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
+from .plotting import clip_start_up
 from .scenarios import Scenario, scenario, scenario_names
 from .simulation import simulate, simulate_batch
 from .sweeps import default_space
@@ -354,7 +355,7 @@ class Comparison:
             scenario(scenario_name)
         # on the axes, not the figure: a suptitle runs under the legend
         axes[0].set_title(f"{scenario_name}: {sc.description}", fontsize=9)
-        _clip_torque_axis(axes[2], [self.runs[(c, scenario_name)].outputs[
+        clip_start_up(axes[2], [self.runs[(c, scenario_name)].outputs[
                                            "T_m"]
                                     for c in self.controllers])
         return fig
@@ -579,16 +580,6 @@ class Comparison:
                 "(N m/rad):</p><div class='wide'><table class='robustness'>"
                 f"<tr><th>controller</th>{head}</tr>{''.join(rows)}</table>"
                 "</div>")
-
-
-def _clip_torque_axis(ax, series):
-    # a start-up spike of one controller must not flatten the others
-    tails = [np.abs(s[len(s) // 10:]).max() for s in series]
-    lim = 1.5 * max(tails)
-    if max(np.abs(s).max() for s in series) > 3 * lim:
-        ax.set_ylim(-lim, lim)
-        ax.set_title("clipped: start-up spikes exceed the axis", fontsize=8,
-                     loc="right")
 
 
 def _fmt(v):

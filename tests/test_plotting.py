@@ -1,0 +1,55 @@
+"""plot_response: the signals that matter, readable, for every loop."""
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+
+
+@pytest.fixture(scope="module")
+def runs():
+    sc = tm.scenario("ks22", t_final=0.6)
+    return {"smc": tm.simulate(tm.smc_loop("tuned"), sc),
+            "pid": tm.simulate(tm.build_loop("pid"), sc)}
+
+
+def _lines(ax):
+    return {ln.get_label(): ln for ln in ax.get_lines()}
+
+
+def test_smc_run_gets_four_readable_panels(runs):
+    r = runs["smc"]
+    assert len(r.output_labels) == 18        # resp.plot() would draw 18
+    fig = tm.plot_response(r, label="smc-tuned")
+    axes = fig.axes
+    assert [ax.get_ylabel() for ax in axes] == [
+        "angle (rad)", "|e_l| (rad)", "torque (N m)",
+        "sliding variable (rad/s)"]
+    np.testing.assert_array_equal(_lines(axes[0])["theta_l"].get_ydata(),
+                                  r.outputs["theta_l"])
+    err = axes[1]
+    assert err.get_yscale() == "log"
+    lo, hi = err.get_ylim()
+    assert lo < 2e-4 < hi                     # the band it names is visible
+    np.testing.assert_allclose(_lines(err)["|e_l|"].get_ydata(),
+                               np.maximum(np.abs(r.outputs["e_l"]), 1e-12))
+    # the tuned preset's 100 N m limit, drawn where it is inside the axis
+    torque = _lines(axes[2])
+    if "T_max = 100 N m" in torque:
+        assert axes[2].get_ylim()[1] >= 100
+    assert {"T_m", "T_sp"} <= set(torque)
+    plt.close(fig)
+
+
+def test_baseline_run_has_no_sliding_panel_and_custom_panels(runs):
+    fig = tm.plot_response(runs["pid"])
+    assert len(fig.axes) == 3
+    plt.close(fig)
+    fig = tm.plot_response(runs["pid"], [("speed (rad/s)",
+                                          ("omega_l", "omega_m"))])
+    assert len(fig.axes) == 1 and set(_lines(fig.axes[0])) == {"omega_l",
+                                                               "omega_m"}
+    plt.close(fig)
+    with pytest.raises(ValueError, match="s_m.*not in the response"):
+        tm.plot_response(runs["pid"], [("s", ("s_m",))])

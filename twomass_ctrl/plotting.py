@@ -1,0 +1,152 @@
+"""A readable plot of one run: the signals that matter, grouped, with units.
+
+``resp.plot()`` is python-control's plot of *every* output, one panel each:
+18 panels for the SMC loop, too small to read. :func:`plot_response` draws
+what a drive engineer looks at first, on shared time axes:
+
+1. angles: ``theta_ref`` and ``theta_l`` (and ``theta_m``), rad;
+2. the tracking error ``|e_l|`` on a log scale with the paper's 2e-4 rad
+   band, where "settled" and "floor" can be read;
+3. torques: ``T_m`` and the shaft torque ``T_sp``, N m (with the torque
+   limit, when the loop has one);
+4. the sliding variables ``s_l`` and ``s_m`` (rad/s), on SMC loops only.
+
+A panel whose signals the response lacks is left out, so the same call
+serves the SMC, the PID, the RRC and the state feedback. ``signals=`` takes
+any other grouping of output names.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .paper import TRACKING_BAND
+
+__all__ = ["DEFAULT_PANELS", "plot_response", "clip_start_up"]
+
+#: The default panels: (title and unit, output names); a panel is drawn if
+#: the response has at least one of its outputs. ``'|e_l|'`` is the error's
+#: magnitude on a log scale.
+DEFAULT_PANELS = (
+    ("angle (rad)", ("theta_ref", "theta_l", "theta_m")),
+    ("|e_l| (rad)", ("|e_l|",)),
+    ("torque (N m)", ("T_m", "T_sp")),
+    ("sliding variable (rad/s)", ("s_l", "s_m")),
+)
+
+
+def clip_start_up(ax, series):
+    """Clip ``ax`` to 1.5 times the largest value after the first tenth of
+    the run if a start-up spike is over three times that (a spike of one
+    signal must not flatten the others); says so in a small title.
+
+    Returns True if it clipped."""
+    tails = [np.abs(s[len(s) // 10:]).max() for s in series]
+    lim = 1.5 * max(tails)
+    if lim > 0 and max(np.abs(s).max() for s in series) > 3 * lim:
+        ax.set_ylim(-lim, lim)
+        ax.set_title("clipped: start-up spikes exceed the axis", fontsize=8,
+                     loc="right")
+        return True
+    return False
+
+
+def _signal(resp, name):
+    if name == "|e_l|":
+        if "e_l" in resp.output_labels:
+            return np.abs(resp.outputs["e_l"])
+        if {"theta_l", "theta_ref"} <= set(resp.output_labels):
+            return np.abs(resp.outputs["theta_l"] - resp.outputs["theta_ref"])
+        return None
+    return resp.outputs[name] if name in resp.output_labels else None
+
+
+def plot_response(resp, signals=None, *, T_max=None, fig=None, label=None):
+    """Draw a run's main signals on shared time axes.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A run of :func:`~twomass_ctrl.simulation.simulate` (or any response
+        with named outputs).
+    signals : sequence of (str, sequence of str), optional
+        Panels as ``(y label, output names)``; ``'|e_l|'`` is the error's
+        magnitude on a log scale. Default :data:`DEFAULT_PANELS`.
+    T_max : float, optional
+        Torque limit (N m) drawn on the torque panel; default the run's own
+        ``T_max`` parameter if it is finite.
+    fig : matplotlib.figure.Figure, optional
+        Draw on this figure (its axes are replaced); default a new one.
+    label : str, optional
+        Title of the figure (e.g. the controller's name).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    ValueError
+        If none of the panels' signals is in the response, or a named
+        signal is not one of its outputs.
+    """
+    import matplotlib.pyplot as plt
+    panels = DEFAULT_PANELS if signals is None else tuple(signals)
+    default = signals is None
+    drawn = []
+    for ylabel, names in panels:
+        if isinstance(names, str):
+            names = (names,)
+        got = [(n, _signal(resp, n)) for n in names]
+        missing = [n for n, y in got if y is None]
+        if missing and not default:
+            raise ValueError(f"plot_response: signal(s) {', '.join(missing)} "
+                             "not in the response; its outputs: "
+                             f"{', '.join(resp.output_labels)}")
+        got = [(n, y) for n, y in got if y is not None]
+        if got:
+            drawn.append((ylabel, got))
+    if not drawn:
+        raise ValueError("plot_response: none of the panels' signals is in "
+                         f"the response (outputs: "
+                         f"{', '.join(resp.output_labels)})")
+    if fig is None:
+        fig = plt.figure(figsize=(9, 2.1 * len(drawn) + 0.6),
+                         layout="constrained")
+    else:
+        fig.clear()
+    axes = fig.subplots(len(drawn), 1, sharex=True, squeeze=False)[:, 0]
+    t = resp.time
+    if T_max is None:
+        T_max = (getattr(resp, "params", None) or {}).get("T_max", math.inf)
+    for ax, (ylabel, got) in zip(axes, drawn):
+        log = any(n == "|e_l|" for n, _ in got)
+        for n, y in got:
+            if log:
+                ax.semilogy(t, np.maximum(y, 1e-12), lw=1.0, color="C3",
+                            label=n)
+            else:
+                ax.plot(t, y, lw=1.1, label=n)
+        if log:
+            e = got[0][1]
+            late = e[t >= 0.05 * t[-1]] if t.size > 1 else e
+            bottom = min(TRACKING_BAND / 3, 0.3 * max(late.min(), 1e-12))
+            ax.set_ylim(max(bottom, 1e-9), 2 * max(e.max(), TRACKING_BAND))
+            ax.axhline(TRACKING_BAND, color="k", ls="--", lw=0.8,
+                       label="2e-4 rad (paper's bound)")
+        clipped = not log and clip_start_up(ax, [y for _, y in got])
+        if (ylabel.startswith("torque") and math.isfinite(T_max)
+                and not (clipped and T_max > ax.get_ylim()[1])):
+            for sgn in (1, -1):
+                ax.axhline(sgn * T_max, color="0.4", ls=":", lw=0.8,
+                           label=f"T_max = {T_max:g} N m" if sgn > 0
+                           else None)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    if label:
+        fig.suptitle(label, fontsize=11)
+    return fig
