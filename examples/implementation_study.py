@@ -2,8 +2,9 @@
 Implementation effects: which controller survives the drive?
 ============================================================
 
-Every controller (the SMC with the paper's and the tuned gains, PID, RRC)
-runs on the same drive for a grid of sample periods, alone and with
+Every controller (the SMC with the paper's and the tuned gains, the state
+feedback, PID, RRC) runs on the same drive (the report's 100 N m torque
+limit for all) for a grid of sample periods, alone and with
 encoder quantisation, a computation delay, friction and backlash. The
 figure shows the steady tracking error and the torque's total variation
 against the sample period; the printed lines say where each controller

@@ -121,6 +121,85 @@ def test_robust_designs_are_the_rules_numbers():
     assert isinstance(bl.tune_pid().Kp, float)      # prints as a number
 
 
+# ------------------------------------------- the bandwidth-maximising rules
+GRID = tuple(bl.ROBUST_K_S)
+
+
+def test_frequency_response_is_python_controls():
+    from twomass_ctrl.frequency import frequency_response
+    w = np.logspace(-1, 4, 37)
+    for c in ("rrc", "statefb"):
+        K = controller_lti(tm.build_loop(c))
+        np.testing.assert_allclose(frequency_response(K, w),
+                                   np.asarray(K(1j * w)).reshape(1, 4, -1),
+                                   rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["pid-fast", "rrc-fast"])
+def test_state_controllers_are_the_loops_linearised(name):
+    # the hand-solved controllers of the rules are the blocks' algebra
+    loop = tm.build_loop(name)
+    if name == "pid-fast":
+        d = bl.pid_fast_design()
+        K = bl.pid_state_controller(d.Kp, d.Ki, d.Kd, d.Tf)
+    else:
+        d = bl.rrc_fast_design()
+        K = bl.rrc_state_controller(d.H, d.K_P, d.K_I, d.K_pos, d.g)
+    from twomass_ctrl.frequency import frequency_response
+    w = np.logspace(-1, 4, 41)
+    np.testing.assert_allclose(frequency_response(K, w),
+                               frequency_response(controller_lti(loop), w),
+                               rtol=1e-9, atol=1e-12)
+
+
+def _measures(K):
+    from twomass_ctrl.frequency import loop_measures
+    return loop_measures(K, GRID, None, bl.BANDWIDTH_OMEGA)
+
+
+def test_bandwidth_rules_are_local_maxima_under_their_constraints():
+    from twomass_ctrl.frequency import MODULUS_MARGIN
+    d = bl.pid_fast_design()
+    pid = lambda x: bl.pid_state_controller(*x, d.Tf)
+    r = bl.rrc_fast_design()
+    rrc = lambda x: bl.rrc_state_controller(*x, r.g)
+    for build, x, w_B in ((pid, bl.PID_BANDWIDTH[:3], bl.PID_BANDWIDTH[3]),
+                          (rrc, bl.RRC_BANDWIDTH[:4], bl.RRC_BANDWIDTH[4])):
+        degree, peak, got = _measures(build(x))
+        assert got == pytest.approx(w_B, rel=1e-9)
+        assert peak <= MODULUS_MARGIN + 1e-6
+        assert degree >= bl.BANDWIDTH_MIN_DEGREE - 1e-6
+        # a constraint is active: the optimum sits on the boundary
+        assert (peak > MODULUS_MARGIN - 1e-3
+                or degree < bl.BANDWIDTH_MIN_DEGREE + 1e-3)
+        # no feasible 2 % step in any one value gains bandwidth
+        for i in range(len(x)):
+            for f in (0.98, 1.02):
+                y = list(x)
+                y[i] *= f
+                deg, pk, wb = _measures(build(y))
+                if pk <= MODULUS_MARGIN and deg >= bl.BANDWIDTH_MIN_DEGREE:
+                    assert wb <= w_B * (1 + 1e-3), (i, f)
+
+
+def test_pid_bandwidth_rule_gives_the_shipped_numbers():
+    got = bl._pid_bandwidth_rule({}, GRID)
+    assert got == pytest.approx(bl.PID_BANDWIDTH, rel=1e-6)
+
+
+def test_bandwidth_variants_are_faster_than_the_robust_designs():
+    # what the names say: every fast variant has the larger worst-case
+    # sensitivity bandwidth; the cascades stay near 10 rad/s, pinned by the
+    # non-collocated resonance, while the full-state design is ~10x faster
+    from twomass_ctrl.frequency import sensitivity_bandwidth
+    wb = {c: sensitivity_bandwidth(tm.build_loop(c), GRID)[2]
+          for c in ("pid", "pid-fast", "rrc", "rrc-fast", "statefb")}
+    assert wb["pid-fast"] > 1.5 * wb["pid"]
+    assert wb["rrc-fast"] > 1.5 * wb["rrc"]
+    assert max(wb["pid-fast"], wb["rrc-fast"]) < 15.0
+    assert wb["statefb"] > 5 * max(wb["pid-fast"], wb["rrc-fast"])
+
+
 def test_statefb_weights_are_the_searchs_result():
     # the whole shipped search (budget 150, seed 0): the same weights
     res = ds.design_search("statefb", budget=ds.DEFAULT_BUDGET, seed=0)
@@ -128,7 +207,7 @@ def test_statefb_weights_are_the_searchs_result():
 
 
 @pytest.mark.parametrize("family, values", [
-    ("pid", bl.PID_FAST), ("rrc", bl.RRC_FAST),
+    ("pid", bl.PID_SEARCHED), ("rrc", bl.RRC_SEARCHED),
     ("smc", {k: tm.GAIN_PRESETS["searched"][k]
              for k in ds.FAMILIES["smc"].space}),
 ])

@@ -82,6 +82,7 @@ from .paper import k_s_grid
 from .plant import (
     NOMINAL_PARAMS,
     NOMINAL_SPECS,
+    STATES,
     flatness_matrix,
     linear_plant,
     plant,
@@ -94,8 +95,11 @@ __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
            "tune_pid", "tune_rrc", "feedforward_block", "pid_law",
            "pid_block", "pid_controller_ss", "pid_blocks", "rrc_blocks",
            "pid_loop", "rrc_loop", "rrc_speed_poles", "stability_degree",
-           "rrc_design", "PID_FAST", "RRC_FAST", "pid_fast_design",
-           "rrc_fast_design"]
+           "rrc_design", "PID_SEARCHED", "RRC_SEARCHED",
+           "pid_searched_design", "rrc_searched_design", "pid_fast_design",
+           "rrc_fast_design", "PID_BANDWIDTH", "RRC_BANDWIDTH",
+           "BANDWIDTH_MIN_DEGREE", "BANDWIDTH_OMEGA", "pid_state_controller",
+           "rrc_state_controller"]
 
 #: K_s grid over which the tuning rules require stability (N m/rad).
 ROBUST_K_S = k_s_grid(5)
@@ -536,21 +540,22 @@ def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
                                    _rrc_closed_A(d, n["K_s"], nominal)))
 
 
-#: Gains of ``pid-fast``: the held-out design search of
+#: Gains of ``pid-searched``: the held-out design search of
 #: :mod:`twomass_ctrl.design` (``twomass-ctrl design --family pid``), the
 #: same budget and objective as the tuned SMC; ``T_f`` by the rule,
 #: ``T_t = sqrt(T_i T_d)``.
-PID_FAST = {"Kp_pid": 5.4237862795872385, "Ki_pid": 9.57689890011255,
-            "Kd_pid": 1.4950018485711505}
-#: Values of ``rrc-fast``: the same search (``--family rrc``); observer
+PID_SEARCHED = {"Kp_pid": 5.4237862795872385, "Ki_pid": 9.57689890011255,
+                "Kd_pid": 1.4950018485711505}
+#: Values of ``rrc-searched``: the same search (``--family rrc``); observer
 #: bandwidth by the rule (``10 omega_r``).
-RRC_FAST = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
-            "K_I": 5.965470177647472, "K_pos": 2.0483749508535145}
+RRC_SEARCHED = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
+                "K_I": 5.965470177647472, "K_pos": 2.0483749508535145}
 
 
-def pid_fast_design(nominal=None) -> PIDDesign:
-    """The ``pid-fast`` design: :data:`PID_FAST` with the rule's ``T_f``."""
-    Kp, Ki, Kd = (PID_FAST[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
+def pid_searched_design(nominal=None) -> PIDDesign:
+    """The ``pid-searched`` design: :data:`PID_SEARCHED`, the rule's
+    ``T_f``."""
+    Kp, Ki, Kd = (PID_SEARCHED[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
     n = _nominal(nominal)
     _, w_r = resonance_frequencies(n)
     Tf = 1.0 / (10.0 * w_r)
@@ -559,9 +564,155 @@ def pid_fast_design(nominal=None) -> PIDDesign:
     return _pid_design(Kp, Ki, Kd, degree, nominal)
 
 
-def rrc_fast_design(nominal=None) -> RRCDesign:
-    """The ``rrc-fast`` design: :func:`rrc_design` of :data:`RRC_FAST`."""
-    return rrc_design(**RRC_FAST, nominal=nominal)
+def rrc_searched_design(nominal=None) -> RRCDesign:
+    """The ``rrc-searched`` design: :func:`rrc_design` of
+    :data:`RRC_SEARCHED`."""
+    return rrc_design(**RRC_SEARCHED, nominal=nominal)
+
+
+# ------------------------------------------ the bandwidth-maximising rules
+#: Smallest stability degree the bandwidth rules accept (1/s): no
+#: closed-loop mode slower than a 1 s time constant on any K_s of the band
+#: (without it the integral action drifts to a barely damped slow mode).
+BANDWIDTH_MIN_DEGREE = 1.0
+#: Frequency grid of the bandwidth rules (rad/s; above 3e3 rad/s nothing
+#: of these loops changes).
+BANDWIDTH_OMEGA = np.logspace(-1, 3.5, 250)
+
+
+def pid_state_controller(Kp, Ki, Kd, Tf) -> ct.StateSpace:
+    """:func:`pid_controller_ss` read from the plant states at rest
+    (``e_l = theta_l``, ``e_m = theta_m``): ``T_m = K x``."""
+    K = pid_controller_ss(Kp, Ki, Kd, Tf)
+    M = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
+    return ct.ss(K.A, K.B @ M, K.C, K.D @ M, inputs=STATES, outputs=["T_m"])
+
+
+def rrc_state_controller(H, K_P, K_I, K_pos, g=None, nominal=None
+                         ) -> ct.StateSpace:
+    """The RRC's blocks (:func:`rrc_blocks`) solved for ``T_m`` at rest.
+
+    With ``K = (H^2 - 1)/R`` and the observer's own ``T_m`` input closed:
+    states ``(z, w_int)``, ``z' = -g K z + g K_I w + (K g^2 J_m - g K_P)
+    omega_m``, ``w' = -K_pos theta_l - omega_m``, ``T_m = (1 - K) z + K_I
+    w - (K_P + (1 - K) g J_m) omega_m``. The tests check it against
+    :func:`twomass_ctrl.frequency.controller_lti` of the RRC loop.
+    """
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    g = 10.0 * w_r if g is None else float(g)
+    J_m = n["J_m"]
+    K = (H**2 - 1) / (n["J_l"] / J_m)
+    return ct.ss([[-g * K, g * K_I], [0.0, 0.0]],
+                 [[0.0, 0.0, 0.0, K * g * g * J_m - g * K_P],
+                  [-K_pos, 0.0, 0.0, -1.0]],
+                 [[1.0 - K, K_I]], [[0.0, 0.0, 0.0, -K_P - (1 - K) * g * J_m]],
+                 inputs=STATES, outputs=["T_m"], states=["z", "w_int"])
+
+
+def _bandwidth_cost(K, K_s_grid, nominal):
+    from .frequency import MODULUS_MARGIN, loop_measures
+    degree, peak, w_B = loop_measures(K, K_s_grid, _nominal(nominal),
+                                      BANDWIDTH_OMEGA)
+    miss = max(0.0, peak - MODULUS_MARGIN) + max(0.0, BANDWIDTH_MIN_DEGREE
+                                                 - degree)
+    return -w_B if miss == 0 and math.isfinite(w_B) else 100.0 + miss
+
+
+def _maximise_bandwidth(cost, starts):
+    # deterministic multi-start Nelder-Mead, as the robust rules
+    best = min((scipy.optimize.minimize(cost, x0, method="Nelder-Mead",
+                                        options={"xatol": 1e-6,
+                                                 "fatol": 1e-8,
+                                                 "maxiter": 3000})
+                for x0 in starts), key=lambda r: r.fun)
+    if best.fun >= 0:                                  # pragma: no cover
+        raise ValueError("bandwidth rule: no start meets max |S| <= 2 and "
+                         f"the stability degree {BANDWIDTH_MIN_DEGREE:g} 1/s")
+    return best
+
+
+def _pid_bandwidth_rule(nominal, K_s_grid):
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    Tf = 1.0 / (10.0 * w_r)
+    start = _tune_pid(tuple(sorted(nominal.items())), K_s_grid)
+    x0 = np.log([start.Kp, start.Ki, start.Kd])
+    best = _maximise_bandwidth(
+        lambda x: _bandwidth_cost(pid_state_controller(*np.exp(x), Tf),
+                                  K_s_grid, nominal),
+        [x0, x0 + math.log(1.5)])
+    Kp, Ki, Kd = (float(v) for v in np.exp(best.x))
+    return Kp, Ki, Kd, -float(best.fun)
+
+
+def _rrc_bandwidth_rule(nominal, K_s_grid):
+    start = _tune_rrc(math.sqrt(5), None, tuple(sorted(nominal.items())),
+                      K_s_grid)
+    x0 = np.log([start.H - 1, start.K_P, start.K_I, start.K_pos])
+
+    def cost(x):
+        H = 1.0 + math.exp(x[0])
+        return _bandwidth_cost(rrc_state_controller(H, *np.exp(x[1:]),
+                                                    nominal=nominal),
+                               K_s_grid, nominal)
+    best = _maximise_bandwidth(cost, [x0, x0 + np.log([1, 2, 4, 2])])
+    H = 1.0 + math.exp(best.x[0])
+    K_P, K_I, K_pos = (float(v) for v in np.exp(best.x[1:]))
+    return float(H), K_P, K_I, K_pos, -float(best.fun)
+
+
+#: The PID bandwidth rule's result on the nominal model and
+#: :data:`ROBUST_K_S` (``Kp, Ki, Kd, worst sensitivity bandwidth omega_B in
+#: rad/s``), shipped as numbers (the rule takes 2.3 s; a test reruns
+#: it). ``pid-fast``.
+PID_BANDWIDTH = (10.330509786760992, 5.364425970707042, 5.332992366912959,
+                 8.675409532073592)
+#: The RRC bandwidth rule's result (``H, K_P, K_I, K_pos, omega_B``).
+#: ``rrc-fast``.
+RRC_BANDWIDTH = (1.3810920305683918, 1.1929801044997452, 2.378823950283352,
+                 0.5177910833750771, 10.022057400092237)
+
+
+def pid_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> PIDDesign:
+    """The ``pid-fast`` design: the bandwidth-maximising PID rule.
+
+    ``Kp, Ki, Kd`` maximise the worst-case sensitivity bandwidth
+    ``omega_B`` (first frequency where ``|S|`` reaches -3 dB at the plant
+    input) over ``K_s_grid``, subject to ``max |S| <= 2`` (6 dB,
+    :data:`~twomass_ctrl.frequency.MODULUS_MARGIN`) and a stability degree
+    of at least :data:`BANDWIDTH_MIN_DEGREE` on every K_s; ``T_f`` as the
+    robust rule's. Deterministic multi-start Nelder-Mead from the robust
+    design. Within the torque limit: the drive's saturation and the PID's
+    back-calculation anti-windup bound ``T_m``, as for every controller;
+    the rule bounds the small-signal gain through ``max |S|``.
+    """
+    grid = tuple(float(k) for k in K_s_grid)
+    if nominal is None and grid == tuple(ROBUST_K_S):
+        Kp, Ki, Kd, _ = PID_BANDWIDTH
+    else:
+        Kp, Ki, Kd, _ = _pid_bandwidth_rule(dict(nominal or {}), grid)
+    n = _nominal(nominal)
+    _, w_r = resonance_frequencies(n)
+    Tf = 1.0 / (10.0 * w_r)
+    degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
+                 for k in grid)
+    return _pid_design(Kp, Ki, Kd, degree, nominal)
+
+
+def rrc_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> RRCDesign:
+    """The ``rrc-fast`` design: the bandwidth-maximising RRC rule.
+
+    ``H, K_P, K_I, K_pos`` maximise the same worst-case ``omega_B`` under
+    the same ``max |S| <= 2`` and stability degree as :func:`pid_fast_design`
+    (observer bandwidth ``10 omega_r``), from the robust design.
+    """
+    grid = tuple(float(k) for k in K_s_grid)
+    if nominal is None and grid == tuple(ROBUST_K_S):
+        H, K_P, K_I, K_pos, _ = RRC_BANDWIDTH
+    else:
+        H, K_P, K_I, K_pos, _ = _rrc_bandwidth_rule(dict(nominal or {}), grid)
+    return rrc_design(H, K_P, K_I, K_pos, nominal=nominal, K_s_grid=grid)
 
 
 # ----------------------------------------------------------------- loops

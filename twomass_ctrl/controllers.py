@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import math
 
-from .baselines import pid_fast_design, pid_loop, rrc_fast_design, rrc_loop
+from .baselines import (
+    pid_fast_design,
+    pid_loop,
+    pid_searched_design,
+    rrc_fast_design,
+    rrc_loop,
+    rrc_searched_design,
+)
 from .loops import smc_gains, smc_loop
 from .statefb import statefb_loop
 
@@ -27,12 +34,17 @@ CONTROLLERS = {
                "feedforward (held-out design search)",
     "pid": "PID, robust design (largest worst-case stability degree), "
            "flatness feedforward",
-    "pid-fast": "PID, held-out design search (same budget as the SMC), "
-                "flatness feedforward",
+    "pid-fast": "PID, bandwidth-maximising rule (largest worst-case "
+                "sensitivity bandwidth with max |S| <= 2), flatness "
+                "feedforward",
+    "pid-searched": "PID, held-out design search (same budget as the SMC), "
+                    "flatness feedforward",
     "rrc": "resonance-ratio control (Hori 1999), robust design (largest "
            "worst-case stability degree), flatness feedforward",
-    "rrc-fast": "resonance-ratio control, held-out design search (same "
-                "budget as the SMC), flatness feedforward",
+    "rrc-fast": "resonance-ratio control, bandwidth-maximising rule (as "
+                "pid-fast), flatness feedforward",
+    "rrc-searched": "resonance-ratio control, held-out design search (same "
+                    "budget as the SMC), flatness feedforward",
     "smc-tuned-c": "the tuned SMC exported as C (double) and run in the "
                    "loop at the drive's Ts, default 1e-4 s (software in the "
                    "loop; needs a C compiler)",
@@ -41,7 +53,7 @@ CONTROLLERS = {
 #: The controllers of a comparison unless told otherwise (the exported C
 #: is opt-in: it needs a C compiler and compares the export with itself).
 DEFAULT_CONTROLLERS = ("smc", "smc-tuned", "statefb", "pid", "pid-fast",
-                       "rrc", "rrc-fast")
+                       "pid-searched", "rrc", "rrc-fast", "rrc-searched")
 
 
 def build_loop(controller, gains=None, feedforward=None, drive=None,
@@ -108,16 +120,18 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
     if controller == "statefb":
         return statefb_loop(T_max=limit, drive=drive, plant_block=plant_block)
     ff = True if feedforward is None else bool(feedforward)
-    if controller in ("pid", "pid-fast"):
-        design = pid_fast_design() if controller == "pid-fast" else None
+    name = controller.replace("-", "_") + "_loop"
+    if controller.startswith("pid"):
+        design = _DESIGNS[controller]()
         return pid_loop(design, feedforward=ff, T_max=limit, drive=drive,
-                        plant_block=plant_block,
-                        name="pid_fast_loop" if design else "pid_loop")
-    design = rrc_fast_design() if controller == "rrc-fast" else None
-    return rrc_loop(design, feedforward=ff, drive=drive,
-                    plant_block=plant_block,
-                    name="rrc_fast_loop" if design else "rrc_loop")
+                        plant_block=plant_block, name=name)
+    return rrc_loop(_DESIGNS[controller](), feedforward=ff, drive=drive,
+                    plant_block=plant_block, name=name)
 
 
+#: The baselines' designs by name (None: the robust rule's, the default).
+_DESIGNS = {"pid": lambda: None, "pid-fast": pid_fast_design,
+            "pid-searched": pid_searched_design, "rrc": lambda: None,
+            "rrc-fast": rrc_fast_design, "rrc-searched": rrc_searched_design}
 #: The controllers with a flatness feedforward that can be switched off.
-_FF = ("pid", "pid-fast", "rrc", "rrc-fast")
+_FF = tuple(_DESIGNS)

@@ -35,8 +35,8 @@ stalls short of a step (the sum of logarithms would otherwise let a sine
 that is 1e4 times better pay for a step that is never reached: the first
 search without it did exactly that).
 
-The shipped designs (``smc-tuned``, ``pid-fast``, ``rrc-fast``,
-``statefb``) are this search's results, reproduced by
+The shipped designs (``pid-searched``, ``rrc-searched``, ``statefb`` and
+the ``searched`` SMC preset) are this search's results, reproduced by
 ``twomass-ctrl design --family F --budget 150 --seed 0``; they are constants
 of the toolbox (no search at import or at report time).
 """

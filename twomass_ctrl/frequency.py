@@ -29,10 +29,100 @@ import numpy as np
 from .plant import PLANT_PARAMS, STATES, linear_plant
 
 __all__ = ["LoopFrequency", "loop_frequency", "controller_lti",
-           "DEFAULT_OMEGA"]
+           "DEFAULT_OMEGA", "frequency_response", "MODULUS_MARGIN",
+           "sensitivity_bandwidth", "loop_measures"]
 
 #: Frequency grid of the analysis (rad/s).
 DEFAULT_OMEGA = np.logspace(-1, 4, 400)
+
+
+#: The robustness bound of the bandwidth rules: ``max |S| <= 2`` (6 dB) at
+#: the plant input on every K_s of the band, the usual modulus margin
+#: (a disc of radius 1/2 around -1 kept free; Astrom and Hagglund).
+MODULUS_MARGIN = 2.0
+
+
+def frequency_response(sys, omega):
+    """``sys(j omega)`` for every frequency, shape ``(nout, nin, nomega)``.
+
+    One eigen-decomposition of ``A`` instead of one linear solve per
+    frequency (python-control's evaluation; used as the fall-back when
+    ``A`` is close to defective, eigenvector condition number > 1e10).
+    The tests check it against ``sys(1j * omega)``.
+    """
+    w = np.asarray(omega, dtype=float)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C,
+                                                        sys.D))
+    if A.size == 0:
+        return np.repeat(D[:, :, None], w.size, axis=2).astype(complex)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e10:                   # pragma: no cover
+        return np.asarray(sys(1j * w), dtype=complex).reshape(
+            D.shape[0], D.shape[1], w.size)
+    CV, VB = C @ V, np.linalg.solve(V, B)
+    res = 1.0 / (1j * w[None, :] - lam[:, None])     # (n, nomega)
+    return np.einsum("ik,kw,kj->ijw", CV, res, VB) + D[:, :, None]
+
+
+def loop_measures(K, K_s_values, nominal=None, omega=None):
+    """Stability, modulus margin and sensitivity bandwidth of a linear
+    controller over true stiffnesses (what the bandwidth rules need, fast).
+
+    Parameters
+    ----------
+    K : control.StateSpace
+        Controller from the four plant states to ``T_m`` (negative feedback
+        sign included: ``T_m = K x``), e.g. :func:`controller_lti`.
+    K_s_values : sequence of float
+        True stiffnesses (N m/rad).
+    nominal : dict, optional
+        Plant parameters besides ``K_s`` (default Table 2).
+    omega : array, optional
+        Frequencies (rad/s), default :data:`DEFAULT_OMEGA`.
+
+    Returns
+    -------
+    degree : float
+        Smallest stability degree over the band (1/s; <= 0: unstable).
+    peak_S : float
+        Largest ``|S|`` at the plant input over the band and frequencies.
+    omega_B : float
+        Smallest sensitivity bandwidth over the band: the first frequency
+        where ``|S|`` reaches ``1/sqrt 2`` from below (rad/s; Skogestad and
+        Postlethwaite's omega_B), where disturbance rejection ends.
+    """
+    w = DEFAULT_OMEGA if omega is None else np.asarray(omega, dtype=float)
+    Ak, Bk, Ck, Dk = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C,
+                                                            K.D))
+    Kw = frequency_response(K, w)[0]                 # (4, nomega)
+    degree, peak, wb = math.inf, 0.0, math.inf
+    for k in K_s_values:
+        P = linear_plant({**(nominal or {}), "K_s": float(k)})
+        Ap, bp = np.asarray(P.A), np.asarray(P.B)[:, :1]
+        nk = Ak.shape[0]
+        Acl = np.block([[Ap + bp @ Dk, bp @ Ck], [Bk, Ak]]) if nk else \
+            Ap + bp @ Dk
+        degree = min(degree, -float(np.max(np.linalg.eigvals(Acl).real)))
+        Pw = frequency_response(P[0:4, 0], w)[:, 0, :]    # (4, nomega)
+        S = np.abs(1.0 / (1.0 - np.sum(Kw * Pw, axis=0)))
+        peak = max(peak, float(S.max()))
+        up = np.nonzero(S >= 1 / math.sqrt(2))[0]
+        if up.size and up[0] > 0:
+            i = up[0]                   # interpolate on log omega
+            x0, x1 = np.log(w[i - 1]), np.log(w[i])
+            y0, y1 = S[i - 1], S[i]
+            f = (1 / math.sqrt(2) - y0) / (y1 - y0)
+            wb = min(wb, float(np.exp(x0 + f * (x1 - x0))))
+        else:
+            wb = min(wb, float(w[0]) if up.size else math.inf)
+    return degree, peak, wb
+
+
+def sensitivity_bandwidth(loop, K_s_values=(21.0, 30.0, 39.0), omega=None):
+    """:func:`loop_measures` of any toolbox loop (linearised at rest)."""
+    base = {k: v for k, v in dict(loop.params).items() if k in PLANT_PARAMS}
+    base.pop("K_s", None)
+    return loop_measures(controller_lti(loop), K_s_values, base, omega)
 
 
 def controller_lti(loop):
@@ -141,9 +231,9 @@ def loop_frequency(loop, K_s_values=(21.0, 30.0, 39.0), omega=None,
         P = linear_plant({**base, "K_s": float(k)})[0:4, :]
         cl = ct.feedback(P, Kfb, sign=1)
         poles.append(np.asarray(cl.poles()))
-        dist.append(np.abs(cl[0, 1](1j * w)).ravel())
+        dist.append(np.abs(frequency_response(cl, w)[0, 1]))
         L = -K * P[:, 0]
-        sens.append(np.abs(1.0 / (1.0 + L(1j * w))).ravel())
+        sens.append(np.abs(1.0 / (1.0 + frequency_response(L, w)[0, 0])))
         g, p, _, _, c, _ = ct.stability_margins(L, returnall=False)
         gm.append(g if g is not None else math.inf)
         pm.append(p if p is not None else math.nan)

@@ -40,8 +40,8 @@ __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
 #:
 #: ``'searched'``: that search's result (:mod:`twomass_ctrl.design`,
 #: ``twomass-ctrl design --family smc --budget 150 --seed 0``; the same
-#: budget and held-out objective as ``statefb``, ``pid-fast`` and
-#: ``rrc-fast``). Better on the design objective (-6.19 against -5.31) and
+#: budget and held-out objective as ``statefb``, ``pid-searched`` and
+#: ``rrc-searched``). Better on the design objective (-6.19 against -5.31) and
 #: also safe on every shipped scenario, but 50 to 200 times costlier to
 #: simulate (2.2 s on ks22 and 8 s on piecewise against 0.04 s and 1.2 s:
 #: ``k_m0 = 6000`` and ``k_o = 4233`` make the loop stiff), so the report's

@@ -317,7 +317,8 @@ class Reproduction:
 
 
 #: The absolute band of "s_m at zero" that the README and
-#: ``docs/reproduction.md`` use (rad/s), beside the relative 1 % of max |s_m|.
+#: ``docs/reproduction.md`` use (rad/s), beside the relative 1 % of
+#: ``max |s_m|``.
 S_M_BAND = 1e-2
 #: Length (s) of the long ``ks22`` run that gives the steady-state floor of
 #: ``|e_l|`` (the last second is measured; the floor is periodic by then).

@@ -139,7 +139,8 @@ def _fmt(v):
 
 
 def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
-               linear=("statefb", "pid", "pid-fast", "rrc", "rrc-fast")):
+               linear=("statefb", "pid", "pid-fast", "pid-searched", "rrc",
+                       "rrc-fast", "rrc-searched")):
     """Sentences computed from the assessment (a list of str).
 
     Per scenario: who meets every requirement; the most accurate

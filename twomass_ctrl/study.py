@@ -1,8 +1,10 @@
 """Implementation-effects study: every controller against the sample period.
 
 Which controller keeps its tracking on a real drive? :func:`implementation_study`
-runs each controller (SMC with the paper's and the tuned gains, PID, RRC)
-on the same drive (:class:`~twomass_ctrl.drive.DriveSpec`) for a grid of sample
+runs each controller (SMC with the paper's and the tuned gains, the state
+feedback, PID, RRC) on the same drive (:class:`~twomass_ctrl.drive.DriveSpec`,
+the report's 100 N m torque limit for all, the ideal rows included) for a
+grid of sample
 periods and a set of *effects* (sampling alone, encoder quantisation, a
 computation delay, friction and backlash, all together), and records the
 tracking error and the torque's chattering. :meth:`StudyResult.lost_at`
@@ -26,16 +28,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controllers import CONTROLLERS, build_loop
-from .drive import DriveSpec
+from .drive import DEFAULT_T_MAX, DriveSpec
 from .engine import SimulationError
 from .metrics import high_frequency_fraction, max_abs_after, rms, total_variation
 from .plant import plant
 from .scenarios import scenario as get_scenario
 from .simulation import simulate
 
-__all__ = ["DEFAULT_TS", "EFFECTS", "FRICTION", "BACKLASH", "LOSS_FACTOR",
+__all__ = ["STUDY_CONTROLLERS", "DEFAULT_TS", "EFFECTS", "FRICTION", "BACKLASH", "LOSS_FACTOR",
            "LOSS_FLOOR", "StudyResult", "implementation_study",
            "plot_study"]
+
+#: The study's controllers: both SMC presets, the strongest linear design
+#: (``statefb``) and the robust PID and RRC.
+STUDY_CONTROLLERS = ("smc", "smc-tuned", "statefb", "pid", "rrc")
 
 #: Sample periods of the study (s): 20 us to 2 ms.
 DEFAULT_TS = (2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3)
@@ -80,6 +86,8 @@ class StudyResult:
     loss_factor: float = LOSS_FACTOR
     loss_floor: float = LOSS_FLOOR
     effects: dict = field(default_factory=dict)
+    #: the drive's torque limit of every row (N m)
+    T_max: float = math.inf
 
     def ideal(self, controller):
         """The ideal (continuous, exact) row of a controller."""
@@ -144,10 +152,11 @@ def _row(resp, t_steady):
             "HF T_m": high_frequency_fraction(t[sel], o["T_m"][sel])}
 
 
-def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
+def implementation_study(controllers=STUDY_CONTROLLERS,
                          Ts_values=DEFAULT_TS, effects=None, *,
                          scenario="ks22", t_final=2.0, t_steady=1.0,
-                         workers=None, engine="compiled") -> StudyResult:
+                         T_max=DEFAULT_T_MAX, workers=None,
+                         engine="compiled") -> StudyResult:
     """Run every controller on the same drive over sample periods and
     effects.
 
@@ -164,6 +173,11 @@ def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
         The scenario (default ks22: the paper's sine and load torque).
     t_final, t_steady : float, optional
         Horizon, and the time after which the error counts as steady (s).
+    T_max : float, optional
+        The drive's torque limit (N m), the same for every controller and
+        every row, the ideal one included (default
+        :data:`~twomass_ctrl.drive.DEFAULT_T_MAX`, the report's; ``inf``:
+        none).
     workers : int, optional
         Threads (the compiled engine runs in parallel).
     engine : str, optional
@@ -180,7 +194,7 @@ def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
                              f"{', '.join(CONTROLLERS)}")
     Ts_values = [float(v) for v in Ts_values]
     for v in Ts_values:
-        DriveSpec(Ts=v)                         # the range check
+        DriveSpec(Ts=v, T_max=T_max)            # the range checks
     if not (0 <= t_steady < t_final):
         raise ValueError(f"t_steady = {t_steady!r} must lie in [0, t_final "
                          f"= {t_final!r})")
@@ -193,7 +207,7 @@ def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
         c, name, Ts, kw, fb = job
         row = {"controller": c, "effect": name, "Ts": Ts}
         try:
-            drive = DriveSpec(Ts=Ts, **kw) if Ts is not None else None
+            drive = DriveSpec(Ts=Ts, T_max=T_max, **kw)
             loop = build_loop(c, drive=drive, plant_block=plant(
                 friction=FRICTION, backlash=BACKLASH) if fb else None)
             sc = dataclasses.replace(base, dt=min(base.dt, Ts or base.dt))
@@ -206,7 +220,8 @@ def implementation_study(controllers=("smc", "smc-tuned", "pid", "rrc"),
         return row
     with ThreadPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(one, jobs))
-    return StudyResult(rows, t_steady, scenario, effects=effects)
+    return StudyResult(rows, t_steady, scenario, effects=effects,
+                       T_max=T_max)
 
 
 def plot_study(result: StudyResult, effects=None, fig=None):
