@@ -320,7 +320,8 @@ def _pid_design(Kp, Ki, Kd, degree, nominal):
     Tf = 1.0 / (10.0 * w_r)
     Tt = math.sqrt((Kp / Ki) * (Kd / Kp)) if Ki > 0 and Kp > 0 else Tf
     poles = np.linalg.eigvals(_pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n))
-    return PIDDesign(Kp, Ki, Kd, Tf, Tt, degree, poles)
+    return PIDDesign(float(Kp), float(Ki), float(Kd), Tf, Tt, float(degree),
+                     poles)
 
 
 def _pid_rule(nominal, K_s_grid):

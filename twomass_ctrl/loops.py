@@ -22,7 +22,7 @@ from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
 
 __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
-           "smc_loop", "output_specs"]
+           "smc_loop", "output_specs", "trajectory_limits"]
 
 #: Named gain sets of the SMC loop.
 #:
@@ -130,6 +130,61 @@ def smc_gains(gains: str | Mapping = "paper") -> dict:
 
 def _pick(values, keys):
     return {k: values[k] for k in keys if k in values}
+
+
+def trajectory_limits(gains="tuned", T_max=None, share=0.5,
+                      nominal=None) -> dict:
+    """Acceleration and snap limits of a reference that an SMC can follow.
+
+    Two bounds, each used at ``share`` of its value (the rest is headroom
+    for the load torque and the feedback terms):
+
+    - torque: the rigid inertia needs ``(J_m + J_l) theta_ref''`` of motor
+      torque, so ``a_max = share T_max / (J_m + J_l)``;
+    - differentiators: Eq. (15)'s ``u_l`` carries ``theta_ref''/b1n``, so
+      ``u_l''`` carries ``theta_ref''''/b1n``, and the second SMD cannot
+      report a derivative above its output bound ``k_o3 pi/2``:
+      ``s_max = share k_o3 (pi/2) b1n``.
+
+    With the tuned preset and 100 N m: 270 rad/s^2 and 2.9e5 rad/s^4 (the
+    ``piecewise-limited`` scenario). Measured on that staircase: within
+    these limits the tuned SMC tracks to 4.3e-6 rad 0.3 s after each blend;
+    with the acceleration limit alone (snap 1.0e6 rad/s^4, beyond the
+    SMDs' range) it loses the load (16 rad).
+
+    Parameters
+    ----------
+    gains : str or dict, optional
+        The SMC's gains (:func:`smc_gains`), for ``k_o3``.
+    T_max : float, optional
+        Torque limit (N m); default the gains' own ``T_max`` if finite, else
+        :data:`twomass_ctrl.drive.DEFAULT_T_MAX`.
+    share : float, optional
+        Fraction of each bound used, in (0, 1].
+    nominal : dict, optional
+        Nominal model (``*_n`` keys; default Table 2).
+
+    Returns
+    -------
+    dict
+        ``{'a_max': rad/s^2, 's_max': rad/s^4}``, the keywords of
+        :func:`twomass_ctrl.signals.trajectory_reference`.
+    """
+    import math
+
+    from .drive import DEFAULT_T_MAX
+    from .plant import nominal_coefficients
+    if not (isinstance(share, (int, float)) and 0 < share <= 1):
+        raise ValueError(f"share = {share!r} must lie in (0, 1]")
+    g = smc_gains(gains)
+    if T_max is None:
+        T_max = g["T_max"] if math.isfinite(g["T_max"]) else DEFAULT_T_MAX
+    if not (isinstance(T_max, (int, float)) and 0 < T_max < math.inf):
+        raise ValueError(f"T_max = {T_max!r} N m must be finite and > 0")
+    n = {**NOMINAL_PARAMS, **(nominal or {})}
+    b1n = nominal_coefficients(n)["b1n"]
+    return {"a_max": share * T_max / (n["J_m_n"] + n["J_l_n"]),
+            "s_max": share * g["k_o3"] * math.pi / 2 * b1n}
 
 
 def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,

@@ -8,6 +8,8 @@ name                   K_s     reference
 ``ks36``               36      ``sin(2 pi t)`` (Figs. 14-15)
 ``piecewise``          22      staircase, ideal steps (Fig. 16)
 ``piecewise-smooth``   22      the same staircase, C4-blended steps
+``piecewise-limited``  22      the same set points through a trajectory
+                               generator sized for the drive
 =====================  ======  =========================================
 
 All use ``T_L = 0.35 sin(2 pi t)`` N m, 5 s on a 1 ms output grid, and start
@@ -26,6 +28,14 @@ derivative peaks at 622 h/T^4 for a step h over T seconds; for the largest
 step (0.75 rad) that stays below the SMD's limit only for T > 0.36 s. With
 0.2 s the second SMD saturates and the tracking error after each step is
 larger than with ideal steps.
+
+``piecewise-limited`` is what a drive's profile generator makes of the
+same set points (:func:`~twomass_ctrl.signals.trajectory_reference`): each
+step its own C4 blend, the shortest within the limits of
+:func:`twomass_ctrl.loops.trajectory_limits` for the tuned SMC on the
+report's 100 N m drive (acceleration 270 rad/s^2, half the torque of the
+rigid inertia; snap 2.9e5 rad/s^4, half the second SMD's range), so the
+blends last 0.18 s (0.5 rad steps) to 0.20 s (0.75 rad).
 """
 
 from __future__ import annotations
@@ -38,7 +48,12 @@ import numpy as np
 
 from ._blocks import check_params, is_number
 from .plant import PLANT_SPECS
-from .signals import sine_load_torque, sine_reference, staircase_reference
+from .signals import (
+    sine_load_torque,
+    sine_reference,
+    staircase_reference,
+    trajectory_reference,
+)
 
 __all__ = ["Scenario", "SCENARIOS", "STAIRCASE", "SMOOTH_RISE_TIME",
            "scenario", "scenario_names", "as_scenario"]
@@ -143,6 +158,11 @@ def _staircase(rise):
     return lambda: staircase_reference(*STAIRCASE, rise_time=rise)
 
 
+def _limited_staircase():
+    from .loops import trajectory_limits
+    return trajectory_reference(*STAIRCASE, **trajectory_limits("tuned"))
+
+
 SCENARIOS = {
     "ks22": _sine_run("ks22", 22, "Figs. 4-11"),
     "ks26": _sine_run("ks26", 26, "Figs. 12-13"),
@@ -157,6 +177,12 @@ SCENARIOS = {
         f"staircase blended over {SMOOTH_RISE_TIME:g} s (C4), "
         "T_L = 0.35 sin(2 pi t)",
         reference=_staircase(SMOOTH_RISE_TIME), load_torque=sine_load_torque,
+        params={"K_s": 22.0}),
+    "piecewise-limited": Scenario(
+        name="piecewise-limited", description="K_s = 22 N m/rad, the "
+        "staircase's set points through a trajectory generator (acceleration "
+        "and snap limited for the 100 N m drive), T_L = 0.35 sin(2 pi t)",
+        reference=_limited_staircase, load_torque=sine_load_torque,
         params={"K_s": 22.0}),
 }
 

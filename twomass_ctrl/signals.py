@@ -25,7 +25,8 @@ from ._blocks import (
 from .paper import LOAD_TORQUE_AMPLITUDE, LOAD_TORQUE_FREQUENCY
 
 __all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",
-           "sine_load_torque", "smoothstep"]
+           "sine_load_torque", "smoothstep", "SMOOTHSTEP_PEAKS",
+           "trajectory_reference", "blend_duration"]
 
 #: Outputs of every reference block: the angle and its first four
 #: derivatives.
@@ -52,6 +53,76 @@ def smoothstep(tau, order):
             c *= k - j
         total += c * tau ** (k - order)
     return total
+
+
+def _smoothstep_peaks():
+    # max over [0, 1] of |S^(k)|, k = 1..4, from the polynomial's own
+    # critical points (roots of S^(k+1)) and the ends
+    poly = np.polynomial.Polynomial(_SMOOTHSTEP)
+    peaks = []
+    for k in range(1, 5):
+        d = poly.deriv(k)
+        crit = [r.real for r in d.deriv().roots()
+                if abs(r.imag) < 1e-12 and 0 <= r.real <= 1] + [0.0, 1.0]
+        peaks.append(float(max(abs(d(x)) for x in crit)))
+    return tuple(peaks)
+
+
+#: Peaks of the C4 smoothstep's derivatives 1 to 4 on [0, 1]: a step of
+#: height h blended over T seconds has peak speed ``c1 h/T``, acceleration
+#: ``c2 h/T^2``, jerk ``c3 h/T^3`` and snap ``c4 h/T^4``.
+SMOOTHSTEP_PEAKS = _smoothstep_peaks()
+
+
+def blend_duration(step, v_max=math.inf, a_max=math.inf, j_max=math.inf,
+                   s_max=math.inf) -> float:
+    """The shortest C4 blend of ``step`` rad within the given limits.
+
+    ``T = max_k (c_k |step| / limit_k)^(1/k)`` with ``c_k`` of
+    :data:`SMOOTHSTEP_PEAKS`: the binding limit is met with equality.
+
+    Parameters
+    ----------
+    step : float
+        Step height (rad).
+    v_max, a_max, j_max, s_max : float, optional
+        Limits on speed (rad/s), acceleration (rad/s^2), jerk (rad/s^3)
+        and snap (rad/s^4), each > 0 (inf: no limit); at least one finite.
+
+    Returns
+    -------
+    float
+        Seconds (0 for a zero step).
+    """
+    limits = {"v_max": v_max, "a_max": a_max, "j_max": j_max, "s_max": s_max}
+    for k, v in limits.items():
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                and v > 0 and not math.isnan(v)):
+            raise ValueError(f"trajectory limit {k} = {v!r} must be a number "
+                             "> 0 (inf: no limit)")
+    if all(math.isinf(v) for v in limits.values()):
+        raise ValueError("trajectory: give at least one finite limit of "
+                         "v_max, a_max, j_max, s_max")
+    h = abs(float(step))
+    return max((c * h / lim) ** (1.0 / k) for k, (c, lim) in enumerate(
+        zip(SMOOTHSTEP_PEAKS, limits.values()), start=1))
+
+
+@jit
+def _trajectory_output(t, x, u, y, times, levels, rises):
+    for k in range(5):
+        y[k] = 0.0
+    y[0] = levels[0]
+    for i in range(times.size):
+        step = levels[i + 1] - levels[i]
+        rise = rises[i]
+        if rise == 0.0:
+            if t >= times[i]:
+                y[0] += step
+        else:
+            tau = (t - times[i]) / rise
+            for k in range(5):
+                y[k] += step * smoothstep(tau, k) / rise ** k
 
 
 @jit
@@ -163,6 +234,70 @@ def staircase_reference(times, levels, rise_time: float = 0.0,
                     constants={"times": times, "levels": levels},
                     feedthrough=False, breakpoints=tuple(sorted(breaks)))
     return BlockSystem(kernel, params=values, param_specs=specs, inputs=[],
+                       outputs=REFERENCE_OUTPUTS, name=name)
+
+
+def trajectory_reference(times, levels, *, v_max=math.inf, a_max=math.inf,
+                         j_max=math.inf, s_max=math.inf,
+                         name: str = "reference") -> BlockSystem:
+    """A staircase of set points as a drive's trajectory generator makes it.
+
+    Each step ``levels[i-1] -> levels[i]`` starts at ``times[i-1]`` and is
+    the C4 smoothstep of its own duration :func:`blend_duration`: the
+    shortest one whose speed, acceleration, jerk and snap stay within the
+    limits (the binding one met with equality), so a large step takes
+    longer than a small one, as in a real drive's profile generator. The
+    output's four derivatives are exact and continuous, which is what the
+    SMC's differentiators (the second SMD follows ``u_l''``, which carries
+    the reference's fourth derivative) and the flatness feedforward need.
+
+    To stay within the drive's torque, size the acceleration from it: the
+    rigid inertia needs ``(J_m + J_l) a`` (0.185 kg m^2 here), e.g. ``a_max
+    = 0.5 T_max / (J_m + J_l)`` leaves half the torque for the load and the
+    feedback; bound the snap by the SMDs' range (``k_o pi/2``).
+
+    Parameters
+    ----------
+    times : sequence of float
+        Increasing start times of the steps (s).
+    levels : sequence of float
+        ``len(times) + 1`` set points (rad).
+    v_max, a_max, j_max, s_max : float, optional
+        Limits (rad/s, rad/s^2, rad/s^3, rad/s^4); at least one finite.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    BlockSystem
+        No inputs; outputs :data:`REFERENCE_OUTPUTS`; breakpoints at every
+        blend's start and end.
+
+    Raises
+    ------
+    ValueError
+        For a bad limit, or a step whose blend would run into the next one
+        (naming both times and the duration it needs).
+    """
+    times = np.asarray(times, dtype=float).ravel()
+    levels = np.asarray(levels, dtype=float).ravel()
+    staircase_reference(times, levels)               # the same checks
+    rises = np.array([blend_duration(b - a, v_max, a_max, j_max, s_max)
+                      for a, b in zip(levels[:-1], levels[1:])])
+    ends = times + rises
+    for i in range(times.size - 1):
+        if ends[i] > times[i + 1]:
+            raise ValueError(
+                f"trajectory: the step at t = {times[i]:g} s needs "
+                f"{rises[i]:.4g} s within the limits, but the next starts at "
+                f"{times[i + 1]:g} s; space the steps or raise the limits")
+    kernel = Kernel(output=_trajectory_output, param_names=(),
+                    constants={"times": times, "levels": levels,
+                               "rises": rises},
+                    feedthrough=False,
+                    breakpoints=tuple(sorted(set(times.tolist())
+                                             | set(ends.tolist()))))
+    return BlockSystem(kernel, params={}, param_specs={}, inputs=[],
                        outputs=REFERENCE_OUTPUTS, name=name)
 
 

@@ -35,9 +35,9 @@ from .plant import plant
 from .scenarios import scenario as get_scenario
 from .simulation import simulate
 
-__all__ = ["STUDY_CONTROLLERS", "DEFAULT_TS", "EFFECTS", "FRICTION", "BACKLASH", "LOSS_FACTOR",
-           "LOSS_FLOOR", "StudyResult", "implementation_study",
-           "plot_study"]
+__all__ = ["STUDY_CONTROLLERS", "DEFAULT_TS", "EFFECTS", "FRICTION",
+           "BACKLASH", "LOSS_FACTOR", "LOSS_FLOOR", "StudyResult",
+           "implementation_study", "plot_study"]
 
 #: The study's controllers: both SMC presets, the strongest linear design
 #: (``statefb``) and the robust PID and RRC.
@@ -268,7 +268,10 @@ def plot_study(result: StudyResult, effects=None, fig=None):
         ax_tv.set_xlabel("Ts (ms)")
     axes[0, 0].set_ylabel(f"steady max|e| (rad), t >= {result.t_steady:g} s")
     axes[1, 0].set_ylabel("total variation T_m (N m/s)")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(f"{result.scenario}: every controller on the same drive "
-                 "(x: tracking lost)", fontsize=11)
+    fig.legend(*axes[0, 0].get_legend_handles_labels(),
+               loc="outside right upper", fontsize=8)
+    limit = (f", T_max = {result.T_max:g} N m" if math.isfinite(result.T_max)
+             else "")
+    fig.suptitle(f"{result.scenario}: every controller on the same drive"
+                 f"{limit} (x: tracking lost)", fontsize=11)
     return fig
