@@ -13,9 +13,13 @@ def paper_loop():
 
 @pytest.fixture(scope="session")
 def paper_runs(paper_loop):
-    """Compiled-engine runs of every built-in scenario, by name."""
-    return {name: tm.simulate(paper_loop, name)
-            for name in tm.scenario_names()}
+    """Compiled-engine runs of the built-in scenarios, by name, each run on
+    first use (a scenario no test reads costs no compilation)."""
+    class Runs(dict):
+        def __missing__(self, name):
+            self[name] = tm.simulate(paper_loop, name)
+            return self[name]
+    return Runs()
 
 
 def assert_poles_equal(actual, desired, rtol, atol=1e-6):

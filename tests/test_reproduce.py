@@ -143,7 +143,7 @@ def test_figures_show_what_their_legends_name(reproduction):
     _, rep = reproduction
     runs = {**rep.runs["paper"], rp.LONG_HOLD_RUN: rep.long_hold}
     import matplotlib.pyplot as plt
-    for number in (10, 12, 14, 16):
+    for number in (10, 16):                 # 12 and 14 are drawn as 10
         fig, _ = rp.draw_figure(number, runs)
         for ax in fig.axes:
             if ax.get_yscale() == "log":               # the |e_l| panels

@@ -105,10 +105,10 @@ def _curve(resp, name):
 
 def _phase_plot(r, title, data):
     """Fig. 7: the whole (e_l, e_l') trajectory, and a zoom on its second
-    half, where it runs along the sliding line s_l = 0 (Eq. 12). On the
-    whole trajectory the line (slope -lambda_l = -25) leaves the axes a few
-    mrad from the origin, so it is drawn, clipped, on both panels and
-    is visible where it matters: in the zoom."""
+    half, where it approaches the sliding line s_l = 0 (Eq. 12). On the
+    whole trajectory the line (slope -lambda_l, -25 with Table 3) leaves the
+    axes a few mrad from the origin, so it is drawn, clipped, on both panels
+    and is visible where it matters: in the zoom."""
     import matplotlib.pyplot as plt
     t = r.time
     e, ed = r.outputs["e_l"], r.outputs["e_l_dot"]
