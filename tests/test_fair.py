@@ -16,6 +16,7 @@ from twomass_ctrl import requirements as rq
 from twomass_ctrl import statefb as sf
 from twomass_ctrl.drive import REPORT_DRIVE
 from twomass_ctrl.frequency import controller_lti, loop_frequency
+from twomass_ctrl.metrics import max_abs_after
 from twomass_ctrl.plant import flatness_matrix
 
 J_M, J_L, B_M, B_L, K_S = 0.02, 0.165, 0.002, 0.007, 30.0
@@ -250,6 +251,28 @@ def test_tuned_preset_has_no_limit_cycle(name):
     e = np.abs(r.outputs["e_l"])
     assert e[r.time >= r.time[-1] - 0.3].max() < 2e-4
     assert np.abs(r.outputs["T_sp"]).max() < REPORT_DRIVE.T_max
+
+
+def test_smd_headroom_trades_the_sampled_drive():
+    # what GAIN_PRESETS states: the shipped headroom (2000) loses the load
+    # on a drive sampled at 0.1 ms, a smaller one (500) keeps it; and too
+    # little (155) brings back the limit cycle on the ideal steps
+    from twomass_ctrl.drive import DriveSpec
+    sc = tm.scenario("ks22", t_final=2.0, dt=1e-4)
+
+    def steady(k_o):
+        g = {**tm.smc_gains("tuned"), "k_o2": k_o, "k_o3": k_o}
+        r = tm.simulate(tm.smc_loop(g, drive=DriveSpec(Ts=1e-4, T_max=100.0)),
+                        sc)
+        return max_abs_after(r.time, r.outputs["theta_l"]
+                             - r.outputs["theta_ref"], 1.0)
+    assert steady(2000.0) > 0.1
+    assert steady(500.0) < 1e-4
+    g = {**tm.smc_gains("tuned"), "k_o2": 155.0, "k_o3": 155.0}
+    pw = tm.scenario("piecewise")
+    r = tm.simulate(tm.smc_loop(g, drive=REPORT_DRIVE), pw)
+    settled = rq.settled_mask(r.time, rq._steps(pw), after=0.5)
+    assert np.abs(r.outputs["T_m"][settled]).max() >= 0.98 * 100.0
 
 
 # ------------------------------------------------------- equal terms

@@ -36,7 +36,17 @@ __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
 #: step, since ``u_mn`` has no term in ``e_m``). No limit cycle and no
 #: stall on any shipped scenario (``tests/test_fair.py``); it keeps the
 #: 100 N m limit. It is :data:`twomass_ctrl.design.SMC_START`, the start of
-#: the equal-effort search.
+#: the equal-effort search. The headroom sits above the largest reachable
+#: ``|u_l'|``, ``|u_l''|`` and costs the sampled drive (measured on ks22,
+#: 2 s, 100 N m, ``k_m0 = 2000``): with ``k_o2 = k_o3 = 2000`` the loop
+#: loses the load from Ts = 50 us on (a large SMD gain chatters between
+#: samples); 1000 keeps it at 50 us, 500 and 700 at 0.1 ms, 350 at 0.2 ms;
+#: but 155 cycles on ``piecewise`` and 350 on the design search's 1.5 rad
+#: steps, and below the reachable derivatives (700 and less) the SMDs
+#: saturate at start-up, which makes the float export's replay drift from
+#: the double one by half a state's range. No value does all; a preset for
+#: a sampled drive is left open (the trajectory generator,
+#: :func:`trajectory_limits`, is the way to need less headroom).
 #:
 #: ``'searched'``: that search's result (:mod:`twomass_ctrl.design`,
 #: ``twomass-ctrl design --family smc --budget 150 --seed 0``; the same
