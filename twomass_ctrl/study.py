@@ -269,9 +269,9 @@ def plot_study(result: StudyResult, effects=None, fig=None):
     axes[0, 0].set_ylabel(f"steady max|e| (rad), t >= {result.t_steady:g} s")
     axes[1, 0].set_ylabel("total variation T_m (N m/s)")
     fig.legend(*axes[0, 0].get_legend_handles_labels(),
-               loc="outside right upper", fontsize=8)
+               loc="outside right center", fontsize=8)
     limit = (f", T_max = {result.T_max:g} N m" if math.isfinite(result.T_max)
              else "")
     fig.suptitle(f"{result.scenario}: every controller on the same drive"
-                 f"{limit} (x: tracking lost)", fontsize=11)
+                 f"{limit}\n(x: tracking lost)", fontsize=11)
     return fig
