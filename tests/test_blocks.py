@@ -29,11 +29,29 @@ def test_upper_law_eq_12_16(r, rd, rdd, x1, x2, dh):
     u_ln = -A1N * x1 - A2N * x2 + rdd - lam * ed - dh
     expected = ((u_ln - k_l * s) / B1N, s, e, ed)
     np.testing.assert_allclose(
-        upper_law(r, rd, rdd, x1, x2, dh, A1N, A2N, B1N, k_l, lam), expected,
-        rtol=1e-13)
+        upper_law(r, rd, rdd, x1, x2, dh, A1N, A2N, B1N, k_l, lam,
+                  math.inf), expected, rtol=1e-13)
     blk = tm.upper_smc()
     np.testing.assert_allclose(blk.output(0.0, [], [r, rd, rdd, x1, x2, dh]),
                                expected, rtol=1e-13)
+
+
+@pytest.mark.parametrize("r, rd, rdd, x1, x2, dh", POINTS)
+def test_upper_law_twist_bound(r, rd, rdd, x1, x2, dh):
+    # the bound clips u_l to theta_l +- twist_max and leaves s_l, e_l alone
+    k_l, lam = 1.0, 25.0
+    free = upper_law(r, rd, rdd, x1, x2, dh, A1N, A2N, B1N, k_l, lam,
+                     math.inf)
+    for tw in (0.01, 0.1, 10.0):
+        got = upper_law(r, rd, rdd, x1, x2, dh, A1N, A2N, B1N, k_l, lam, tw)
+        assert got[0] == pytest.approx(x1 + np.clip(free[0] - x1, -tw, tw),
+                                       rel=1e-14)
+        assert got[1:] == free[1:]
+    blk = tm.upper_smc({"twist_max": 0.01})
+    y = blk.output(0.0, [], [r, rd, rdd, x1, x2, dh])
+    assert abs(y[0] - x1) <= 0.01 * (1 + 1e-12)
+    with pytest.raises(ValueError, match="twist_max"):
+        tm.upper_smc({"twist_max": 0.0})
 
 
 @pytest.mark.parametrize("kind, fn", [

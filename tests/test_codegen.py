@@ -41,7 +41,8 @@ def test_generated_source_of_a_small_loop_is_the_expected_text():
 def test_generated_lines_name_blocks_and_signals():
     source = inspect.getsource(tm.flatten(tm.smc_loop()).module)
     assert "U[11] = Y[5]  # lower_smc.u_l <- upper_smc.u_l" in source
-    assert "p[17],  # k_m1" in source and "p[18],  # k_m3" in source
+    assert "p[18],  # k_m1" in source and "p[19],  # k_m3" in source
+    assert "p[10])  # twist_max" in source
     # the perturbation probe feeds no derivative: rhs_into skips it
     rhs = source[source.index("def rhs_into"):source.index("def outputs_into")]
     assert "perturbation_output(" not in rhs

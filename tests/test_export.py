@@ -67,6 +67,16 @@ def test_every_controller_exports_exactly(controller, tmp_path):
     assert "#include <stdlib.h>" not in ex.source.read_text()
 
 
+def test_a_bounded_twist_exports_exactly(tmp_path):
+    # the optional bound of the upper law (twist_max) is in the C too
+    g = {**tm.smc_gains("tuned"), "twist_max": 1.0}
+    loop = tm.smc_loop(g, drive=tm.DriveSpec(Ts=TS, delay=1))
+    C, X, ex = _replay(loop, tm.scenario("piecewise"), tmp=tmp_path)
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
+    assert np.all(np.abs(C - X) <= 1e-12 * scale)
+    assert "twist_max" in ex.source.read_text()
+
+
 # float: the bound. Rounding is eps_f = 2^-24 ~ 6e-8 relative per
 # operation; a linear controller (PID, RRC) adds errors of that size a
 # few times per sample and its filters contract them, so its states stay

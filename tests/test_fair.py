@@ -275,6 +275,32 @@ def test_smd_headroom_trades_the_sampled_drive():
     assert np.abs(r.outputs["T_m"][settled]).max() >= 0.98 * 100.0
 
 
+def test_a_bounded_twist_holds_and_does_not_replace_the_headroom():
+    # the fourth remedy (smc.upper_law's twist_max), as measured: the bound
+    # holds along an ideal-step run, but with small SMDs (k_o = 350) a
+    # 1 rad bound leaves the design search's 1.5 rad steps on the torque
+    # limit to the end of the run, where the shipped headroom converges
+    from twomass_ctrl.drive import DriveSpec
+    g = {**tm.smc_gains("tuned"), "k_o2": 350.0, "k_o3": 350.0,
+         "twist_max": 1.0}
+    r = tm.simulate(tm.smc_loop(g, drive=REPORT_DRIVE), "piecewise")
+    assert np.abs(r.outputs["u_l"] - r.outputs["theta_l"]).max() <= \
+        1.0 + 1e-9
+    steps = ds.DESIGN_SCENARIOS["design-steps"]
+    drive = DriveSpec(T_max=100.0)
+
+    def tail(gains):
+        r = tm.simulate(tm.smc_loop(gains, drive=drive), steps,
+                        params={"K_s": 30.0})
+        late = r.time >= r.time[-1] - 0.3
+        return (np.abs(r.outputs["T_m"][late]).max(),
+                np.abs(r.outputs["e_l"][late]).max())
+    T, e = tail(g)
+    assert T >= 0.98 * 100.0 and e > 0.1
+    T, e = tail("tuned")
+    assert T < 0.5 * 100.0 and e < 0.05
+
+
 # ------------------------------------------------------- equal terms
 @pytest.fixture(scope="module")
 def fair():

@@ -267,7 +267,7 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
     blocks = [
         plant_block if plant_block is not None else plant(),
         upper if upper is not None else upper_smc(
-            {**nom, **_pick(g, ("k_l", "lambda_l"))}),
+            {**nom, **_pick(g, ("k_l", "lambda_l", "twist_max"))}),
         lower if lower is not None else lower_smc(
             {**nom, **_pick(g, ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3",
                                 "T_max"))},

@@ -36,7 +36,7 @@ __all__ = ["SMC_GAINS", "SMC_SPECS", "SMOOTHING", "switching",
 SMC_GAINS = {**{k: TABLE3[k] for k in ("k_l", "lambda_l", "lambda_m",
                                        "q_m")},
              "k_m0": 0.0, "k_m1": K_M_COEFFICIENT, "k_m3": K_M_COEFFICIENT,
-             "T_max": math.inf}
+             "T_max": math.inf, "twist_max": math.inf}
 
 SMC_SPECS = {
     "k_l": positive("1/s", "upper reaching gain k_l"),
@@ -50,6 +50,9 @@ SMC_SPECS = {
                         "k_m3"),
     "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
                        "motor torque limit T_max (inf: none)"),
+    "twist_max": ParamSpec(0.0, math.inf, True, False, "rad",
+                           "bound on the commanded twist u_l - theta_l "
+                           "(inf: none)"),
 }
 
 #: Approximations of sgn(s) selectable in the lower block.
@@ -86,10 +89,12 @@ def switching_gain(theta_l, theta_m, k_m0, k_m1, k_m3):
 
 @jit
 def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
-              delta_l_hat, a1n, a2n, b1n, k_l, lambda_l):
+              delta_l_hat, a1n, a2n, b1n, k_l, lambda_l, twist_max):
     """Upper-subsystem SMC, Eq. (12)-(16).
 
-    Returns ``(u_l, s_l, e_l, e_l_dot)``.
+    The virtual control is clipped to ``theta_l +- twist_max`` (a bound on
+    the shaft twist it commands, not in the paper; ``inf`` leaves Eq. (14)
+    exactly). Returns ``(u_l, s_l, e_l, e_l_dot)``.
     """
     e_l = theta_l - theta_ref                                 # Eq. (13)
     e_l_dot = omega_l - theta_ref_dot
@@ -97,7 +102,10 @@ def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
     u_ln = (-a1n * theta_l - a2n * omega_l + theta_ref_ddot
             - lambda_l * e_l_dot - delta_l_hat)               # Eq. (15)
     u_ls = -k_l * s_l                                         # Eq. (16)
-    return (u_ln + u_ls) / b1n, s_l, e_l, e_l_dot             # Eq. (14)
+    u_l = (u_ln + u_ls) / b1n                                 # Eq. (14)
+    # the commanded twist bounded (not in the paper; inf: Eq. 14 exactly)
+    u_l = min(theta_l + twist_max, max(theta_l - twist_max, u_l))
+    return u_l, s_l, e_l, e_l_dot
 
 
 @jit
@@ -120,9 +128,10 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
 
 
 @jit
-def _upper_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l):
+def _upper_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l, twist_max):
     y[0], y[1], y[2], y[3] = upper_law(u[0], u[1], u[2], u[3], u[4], u[5],
-                                       a1n, a2n, b1n, k_l, lambda_l)
+                                       a1n, a2n, b1n, k_l, lambda_l,
+                                       twist_max)
 
 
 @jit
@@ -134,12 +143,13 @@ def _lower_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1,
 
 
 @jit
-def _upper_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, k_l, lambda_l):
+def _upper_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, k_l, lambda_l,
+                     twist_max):
     """The upper law's arguments from its params: Eq. (5)'s nominal
     coefficients and the gains (once per run, and in the exported C)."""
     a1n, a2n, b1n, _, _, _, _ = model_coefficients(K_s_n, J_m_n, J_l_n,
                                                    B_m_n, B_l_n)
-    return a1n, a2n, b1n, k_l, lambda_l
+    return a1n, a2n, b1n, k_l, lambda_l, twist_max
 
 
 @jit
@@ -171,7 +181,7 @@ def upper_smc(params: Mapping | None = None,
     ----------
     params : dict, optional
         Overrides of the nominal model (``*_n`` keys) and of ``k_l``,
-        ``lambda_l``.
+        ``lambda_l``, ``twist_max``.
     name : str, optional
         System name.
 
@@ -193,8 +203,17 @@ def upper_smc(params: Mapping | None = None,
 
     With a perfect estimate, ``s_l' = -k_l s_l`` (Eq. 19): ``s_l`` decays
     with time constant ``1/k_l``.
+
+    ``twist_max`` (rad, default inf: the paper's law) bounds the virtual
+    control to ``theta_l +- twist_max``: a step makes Eq. (14) jump by
+    ``k_l lambda_l h / b1n`` (7.7 rad for a 0.5 rad step with the tuned
+    gains), a twist the shaft cannot carry within the torque limit
+    (``T_max / K_s_n`` = 3.3 rad at 100 N m) and a jump that saturates the
+    SMDs. The bound keeps ``u_l`` continuous, so the SMDs still
+    differentiate it; while it is active ``s_l`` no longer obeys Eq. (19).
     """
-    return _block(_upper_output, _upper_arguments, ("k_l", "lambda_l"),
+    return _block(_upper_output, _upper_arguments,
+                  ("k_l", "lambda_l", "twist_max"),
                   params, {}, name,
                   ["theta_ref", "theta_ref_dot", "theta_ref_ddot", "theta_l",
                    "omega_l", "delta_l_hat"],
