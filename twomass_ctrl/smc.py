@@ -209,8 +209,8 @@ def upper_smc(params: Mapping | None = None,
     ``k_l lambda_l h / b1n`` (7.7 rad for a 0.5 rad step with the tuned
     gains), a twist the shaft cannot carry within the torque limit
     (``T_max / K_s_n`` = 3.3 rad at 100 N m) and a jump that saturates the
-    SMDs. The bound keeps ``u_l`` continuous, so the SMDs still
-    differentiate it; while it is active ``s_l`` no longer obeys Eq. (19).
+    SMDs. The bound caps that jump (the SMDs see a smaller step, ``u_l``
+    still jumps); while it is active ``s_l`` no longer obeys Eq. (19).
     """
     return _block(_upper_output, _upper_arguments,
                   ("k_l", "lambda_l", "twist_max"),
