@@ -314,10 +314,15 @@ def _tune_pid(nominal_items, K_s_grid):
     return _pid_rule(dict(nominal_items), K_s_grid)
 
 
+def _pid_Tf(n):
+    """The PID's derivative filter rule, ``T_f = 1/(10 omega_r)``."""
+    _, w_r = resonance_frequencies(n)
+    return 1.0 / (10.0 * w_r)
+
+
 def _pid_design(Kp, Ki, Kd, degree, nominal):
     n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    Tf = 1.0 / (10.0 * w_r)
+    Tf = _pid_Tf(n)
     Tt = math.sqrt((Kp / Ki) * (Kd / Kp)) if Ki > 0 and Kp > 0 else Tf
     poles = np.linalg.eigvals(_pid_closed_A(Kp, Ki, Kd, Tf, n["K_s"], n))
     return PIDDesign(float(Kp), float(Ki), float(Kd), Tf, Tt, float(degree),
@@ -326,8 +331,7 @@ def _pid_design(Kp, Ki, Kd, degree, nominal):
 
 def _pid_rule(nominal, K_s_grid):
     n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    Tf = 1.0 / (10.0 * w_r)
+    Tf = _pid_Tf(n)
 
     def worst(x):
         Kp, Ki, Kd = np.exp(x)
@@ -557,11 +561,16 @@ def pid_searched_design(nominal=None) -> PIDDesign:
     """The ``pid-searched`` design: :data:`PID_SEARCHED`, the rule's
     ``T_f``."""
     Kp, Ki, Kd = (PID_SEARCHED[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
+    return _pid_from_gains(Kp, Ki, Kd, nominal, ROBUST_K_S)
+
+
+def _pid_from_gains(Kp, Ki, Kd, nominal, K_s_grid):
+    """A :class:`PIDDesign` of given gains, its worst stability degree
+    over ``K_s_grid`` and the rule's ``T_f``."""
     n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    Tf = 1.0 / (10.0 * w_r)
+    Tf = _pid_Tf(n)
     degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
-                 for k in ROBUST_K_S)
+                 for k in K_s_grid)
     return _pid_design(Kp, Ki, Kd, degree, nominal)
 
 
@@ -634,9 +643,7 @@ def _maximise_bandwidth(cost, starts):
 
 
 def _pid_bandwidth_rule(nominal, K_s_grid):
-    n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    Tf = 1.0 / (10.0 * w_r)
+    Tf = _pid_Tf(_nominal(nominal))
     start = _tune_pid(tuple(sorted(nominal.items())), K_s_grid)
     x0 = np.log([start.Kp, start.Ki, start.Kd])
     best = _maximise_bandwidth(
@@ -693,12 +700,7 @@ def pid_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> PIDDesign:
         Kp, Ki, Kd, _ = PID_BANDWIDTH
     else:
         Kp, Ki, Kd, _ = _pid_bandwidth_rule(dict(nominal or {}), grid)
-    n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    Tf = 1.0 / (10.0 * w_r)
-    degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
-                 for k in grid)
-    return _pid_design(Kp, Ki, Kd, degree, nominal)
+    return _pid_from_gains(Kp, Ki, Kd, nominal, grid)
 
 
 def rrc_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> RRCDesign:

@@ -109,20 +109,26 @@ def blend_duration(step, v_max=math.inf, a_max=math.inf, j_max=math.inf,
 
 
 @jit
+def _add_step(t, y, t0, step, rise):
+    """Add to ``y`` (angle and four derivatives) a step of ``step`` at
+    ``t0`` blended over ``rise`` seconds by :func:`smoothstep` (0: an ideal
+    step, whose derivatives are reported as 0)."""
+    if rise == 0.0:
+        if t >= t0:
+            y[0] += step
+    else:
+        tau = (t - t0) / rise
+        for k in range(5):
+            y[k] += step * smoothstep(tau, k) / rise ** k
+
+
+@jit
 def _trajectory_output(t, x, u, y, times, levels, rises):
     for k in range(5):
         y[k] = 0.0
     y[0] = levels[0]
     for i in range(times.size):
-        step = levels[i + 1] - levels[i]
-        rise = rises[i]
-        if rise == 0.0:
-            if t >= times[i]:
-                y[0] += step
-        else:
-            tau = (t - times[i]) / rise
-            for k in range(5):
-                y[k] += step * smoothstep(tau, k) / rise ** k
+        _add_step(t, y, times[i], levels[i + 1] - levels[i], rises[i])
 
 
 @jit
@@ -135,19 +141,11 @@ def _sine_reference_output(t, x, u, y, ref_amplitude, ref_frequency):
 
 @jit
 def _staircase_output(t, x, u, y, ref_rise_time, times, levels):
-    rise = ref_rise_time
     for k in range(5):
         y[k] = 0.0
     y[0] = levels[0]
     for i in range(times.size):
-        step = levels[i + 1] - levels[i]
-        if rise == 0.0:
-            if t >= times[i]:
-                y[0] += step
-        else:
-            tau = (t - times[i]) / rise
-            for k in range(5):
-                y[k] += step * smoothstep(tau, k) / rise ** k
+        _add_step(t, y, times[i], levels[i + 1] - levels[i], ref_rise_time)
 
 
 @jit
