@@ -340,9 +340,6 @@ def test_report_folder_is_switched_whole(tmp_path):
             raise RuntimeError("killed")
     assert (out / "report.html").read_text() == "old report"
     assert [p.name for p in tmp_path.iterdir()] == ["rep"]
-    # a leftover of a killed run (its process gone) is removed next time
-    dead = tmp_path / ".twomass_ctrl-rep-999999999-abc"
-    dead.mkdir()
     with output_folder(out, lambda n: n == "report.html") as stage:
         (stage / "report.html").write_text("new report")
     assert (out / "report.html").read_text() == "new report"
@@ -353,6 +350,60 @@ def test_report_folder_is_switched_whole(tmp_path):
         with output_folder(out, lambda n: n == "report.html"):
             pass
     assert (out / "notes.txt").read_text() == "mine"
+
+
+_KILLED = textwrap.dedent("""
+    import os, signal, sys
+    from twomass_ctrl.files import atomic_write, output_folder
+    folder, kind = sys.argv[1], sys.argv[2]
+
+    def die(fh=None):
+        if fh is not None:
+            fh.write("half a file")
+            fh.flush()
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    if kind == "file":
+        atomic_write(os.path.join(folder, "data.csv"), die)
+    else:
+        with output_folder(os.path.join(folder, "rep"),
+                           lambda n: n == "report.html") as stage:
+            open(os.path.join(stage, "report.html"), "w").write("half")
+            die()
+""")
+
+
+def test_leftovers_only_of_the_toolbox_are_removed(tmp_path):
+    """A user's look-alikes in an output's parent survive; what a killed
+    run of the toolbox left there (registered, its process gone) goes."""
+    import signal
+    import time
+    par = tmp_path / "par"
+    par.mkdir()
+    draft = par / ".draft.tmp"
+    draft.write_text("the user's draft")
+    old = time.time() - 7200
+    os.utime(draft, (old, old))
+    twin = par / ".twomass_ctrl-out-999999999-abc"
+    twin.mkdir()
+    (twin / "notes.txt").write_text("mine")
+    twin_tmp = par / ".data.csv.x1y2.tmp"
+    twin_tmp.write_text("mine too")
+    os.utime(twin_tmp, (old, old))
+    for kind in ("folder", "file"):
+        proc = subprocess.run([sys.executable, "-c", _KILLED, str(par),
+                               kind], capture_output=True, timeout=120)
+        assert proc.returncode == -signal.SIGKILL, proc.stderr
+    mine = {".draft.tmp", twin.name, twin_tmp.name}
+    left = {p.name for p in par.iterdir()} - mine
+    # the killed runs' temporary file and staging folder
+    assert len(left) == 2, left
+    with output_folder(par / "out", lambda n: n == "report.html") as stage:
+        (stage / "report.html").write_text("new report")
+    assert {p.name for p in par.iterdir()} == mine | {"out"}
+    assert draft.read_text() == "the user's draft"
+    assert (twin / "notes.txt").read_text() == "mine"
+    assert twin_tmp.read_text() == "mine too"
 
 
 def test_reproduce_on_a_full_disk_leaves_the_old_figures(tmp_path,

@@ -15,8 +15,15 @@ The rules:
   place would not be atomic);
 * an output folder (a report, the reproduction) is built as a hidden sibling
   and exchanged with the old one in one ``renameat2(RENAME_EXCHANGE)``
-  where Linux offers it (two renames elsewhere); leftovers of killed runs
-  are removed by the next run.
+  where Linux offers it (two renames elsewhere);
+* leftovers of killed runs are removed by the next run, and only those this
+  module can prove it made: each temporary file or staging folder is
+  registered, before any data goes into it, in a private folder of the
+  toolbox's cache (``<cache>/pending/``, one entry per path, holding the
+  path and the inode); an entry whose process is gone and whose path still
+  holds the same inode is a leftover. Nothing is removed because of its
+  name: a user's ``.draft.tmp`` or a look-alike ``.twomass_ctrl-*`` folder
+  in an output's parent is never touched.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import hashlib
 import json
 import math
 import os
@@ -31,6 +39,8 @@ import shutil
 import stat
 import tempfile
 from pathlib import Path
+
+from ._cachedir import cache_dir, private_dir, trusted, write_private
 
 __all__ = ["check_file_target", "atomic_write", "check_output_folder",
            "strict_json", "json_default",
@@ -94,6 +104,7 @@ def atomic_write(path, data, what="output file") -> Path:
     binary = isinstance(data, bytes)
     fd, tmp = tempfile.mkstemp(dir=real.parent, prefix=f".{real.name}.",
                                suffix=".tmp")
+    record = _register(Path(tmp))
     try:
         with os.fdopen(fd, "wb" if binary else "w", newline=None if binary
                        else "") as fh:
@@ -109,6 +120,8 @@ def atomic_write(path, data, what="output file") -> Path:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    finally:
+        _unregister(record)
     return real
 
 
@@ -122,33 +135,88 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _registry() -> Path | None:
+    """The private folder of pending temporaries, or None if the cache
+    cannot hold one (then nothing is registered, and nothing removed)."""
+    folder = cache_dir() / "pending"
+    try:
+        private_dir(folder)
+    except OSError:
+        return None
+    return None if trusted(folder) else folder
+
+
+def _register(path: Path) -> Path | None:
+    """Record that this process made ``path`` (a temporary file or a
+    staging folder); returns the record, to drop once ``path`` is gone or
+    renamed into place."""
+    reg = _registry()
+    if reg is None:
+        return None
+    path = Path(os.path.abspath(path))
+    try:
+        ino = path.lstat().st_ino
+        digest = hashlib.sha256(os.fsencode(path)).hexdigest()[:24]
+        record = reg / f"{os.getpid()}-{digest}"
+        write_private(record, json.dumps({"path": str(path), "ino": ino}))
+        return record
+    except OSError:
+        return None
+
+
+def _unregister(record: Path | None) -> None:
+    if record is not None:
+        with contextlib.suppress(OSError):
+            record.unlink()
+
+
 def remove_leftovers(folder) -> list:
-    """Remove what killed runs left in ``folder``: hidden staging folders
-    and ``*.tmp`` files of this module whose process is gone. Returns the
-    paths removed."""
-    folder = Path(folder)
+    """Remove what killed runs of this toolbox left in ``folder``.
+
+    Only the temporary files and staging folders registered by
+    :func:`atomic_write` and :func:`output_folder` (module notes) whose
+    process is gone and whose path still holds the registered inode are
+    removed; a file is never removed for its name alone. Returns the paths
+    removed.
+    """
+    folder = Path(os.path.abspath(folder))
     removed = []
-    if not folder.is_dir():
+    reg = _registry()
+    if reg is None or not folder.is_dir():
         return removed
-    for p in folder.iterdir():
-        name = p.name
-        if name.startswith(_PREFIX):
-            # "<prefix><out name>-<pid>-<random or 'old'>"
-            try:
-                pid = int(name[len(_PREFIX):].rsplit("-", 2)[1])
-            except (IndexError, ValueError):
-                continue
-            if not _alive(pid):
-                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else \
-                    p.unlink(missing_ok=True)
-                removed.append(p)
-        elif name.startswith(".") and name.endswith(".tmp") and p.is_file():
-            # atomic_write's temporaries: ".<name>.<random>.tmp"; none is
-            # in use for long, so one an hour old belongs to a killed run
-            import time
-            if time.time() - p.stat().st_mtime > 3600:
-                p.unlink(missing_ok=True)
-                removed.append(p)
+    for record in reg.iterdir():
+        try:
+            pid = int(record.name.split("-", 1)[0])
+        except ValueError:
+            continue
+        if _alive(pid):
+            continue
+        try:
+            entry = json.loads(record.read_text())
+            p = Path(entry["path"])
+            ino = int(entry["ino"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if p.parent != folder:
+            continue
+        try:
+            st = p.lstat()
+        except FileNotFoundError:
+            _unregister(record)          # renamed into place or removed
+            continue
+        except OSError:
+            continue
+        if st.st_ino != ino:
+            _unregister(record)          # the path now holds another file
+            continue
+        if stat.S_ISDIR(st.st_mode):
+            shutil.rmtree(p, ignore_errors=True)
+        elif stat.S_ISREG(st.st_mode):
+            p.unlink(missing_ok=True)
+        else:
+            continue
+        _unregister(record)
+        removed.append(p)
     return removed
 
 
@@ -225,13 +293,18 @@ def output_folder(out, own, what="output folder"):
     remove_leftovers(parent)
     stage = Path(tempfile.mkdtemp(dir=parent,
                                   prefix=f"{_PREFIX}{out.name}-{os.getpid()}-"))
+    records = [_register(stage)]
     try:
         os.chmod(stage, 0o777 & ~_umask())
         yield stage
         if out.exists():
-            if not _exchange(stage, out):
+            if _exchange(stage, out):
+                # ``stage`` now holds the old content: a new inode there
+                records.append(_register(stage))
+            else:
                 old = parent / f"{_PREFIX}{out.name}-{os.getpid()}-old"
                 os.replace(out, old)
+                records.append(_register(old))
                 os.replace(stage, out)
                 stage = old
             shutil.rmtree(stage, ignore_errors=True)
@@ -240,6 +313,9 @@ def output_folder(out, own, what="output folder"):
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
+    finally:
+        for record in records:
+            _unregister(record)
 
 
 def _finite(obj):
