@@ -263,3 +263,43 @@ def test_cli_sweep_runs_and_resumes(tmp_path, capsys):
     assert main([*argv, "--resume"]) == 0
     assert len(list((tmp_path / "s").glob("part-*.parquet"))) >= 2
     assert not [p for p in os.listdir(tmp_path / "s") if p.endswith(".tmp")]
+
+
+# ------------------------------------------- what a store and a cache key
+def test_labels_that_read_alike_keep_their_own_parts(tmp_path, paper_loop):
+    store = tmp_path / "s"
+    res = sw.sweep({"smc-x": paper_loop, "smc_x": paper_loop}, SHORT, SPACE,
+                   4, store=store, progress=False, metrics=["IAE"])
+    assert len(res.rows) == 8
+    stored = sw.read_store(store)
+    assert sorted((r["run"], r["controller"]) for r in stored) == sorted(
+        (r["run"], r["controller"]) for r in res.rows)
+    again = sw.sweep({"smc-x": paper_loop, "smc_x": paper_loop}, SHORT,
+                     SPACE, 4, store=store, resume=True, progress=False,
+                     metrics=["IAE"])
+    assert len(again.rows) == 8
+
+
+def test_a_loop_with_the_same_name_and_params_is_another_sweep(tmp_path):
+    """The sweep's in-process runners and its store are keyed on what the
+    loop computes (here the sample period, which neither the name nor the
+    params hold), not on its name and params."""
+    fast, slow = tm.pid_loop(Ts=1e-3), tm.pid_loop(Ts=4e-3)
+    assert fast.name == slow.name and fast.params == slow.params
+    space = {"K_s": sw.Grid((22.0, 36.0))}
+    kw = dict(sampler="grid", metrics=["IAE"], progress=False)
+    a = sw.sweep(fast, SHORT, space, **kw)
+    b = sw.sweep(slow, SHORT, space, **kw)
+    for loop, res in ((fast, a), (slow, b)):
+        iae = tm.metrics.METRICS["IAE"][0]
+        by_hand = [iae(tm.simulate(loop, SHORT, params={"K_s": k}))
+                   for k in (22.0, 36.0)]
+        np.testing.assert_array_equal([r["IAE"] for r in res.rows],
+                                      by_hand)
+    assert a.rows[0]["IAE"] != b.rows[0]["IAE"]
+    store = tmp_path / "s"
+    sw.sweep(fast, SHORT, space, store=store, **kw)
+    for other in (slow, tm.pid_loop()):
+        with pytest.raises(ValueError, match=r"belongs to a different sweep "
+                           r"\(differs in controllers\)"):
+            sw.sweep(other, SHORT, space, store=store, resume=True, **kw)

@@ -116,6 +116,16 @@ def atomic_write(path, data, what="output file") -> Path:
             os.fsync(fh.fileno())
         os.chmod(tmp, mode)
         os.replace(tmp, real)
+    except OSError as err:
+        # a full disk, a file-size limit: the error names the file (the
+        # temporary's write alone would say "[Errno 28]" and nothing else)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if err.filename is not None:
+            raise
+        raise OSError(err.errno, f"{what} {path} could not be written "
+                      f"({err.strerror or err}); it was left as it was") \
+            from err
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

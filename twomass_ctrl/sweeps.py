@@ -9,7 +9,7 @@ lacks. Execution is in-process threads (the compiled engine releases the
 GIL), worker processes, or a ``dask.distributed`` cluster; the same sweep
 gives the same table on each.
 
-The store is a folder of Parquet files (``part-<first run>.parquet``, one per
+The store is a folder of Parquet files (``part-<first run>-<label>.parquet``, one per
 finished chunk, each written whole and renamed into place) beside a
 ``sweep.json`` that records the sweep's definition. Parquet because the
 result is a table of typed columns, appended by files, read by pandas,
@@ -49,6 +49,7 @@ import numpy as np
 
 from ._blocks import is_number
 from .engine import SimulationError
+from .files import atomic_write, remove_leftovers
 from .metrics import METRICS
 
 __all__ = ["Uniform", "LogUniform", "Normal", "Choice", "Grid", "SAMPLERS",
@@ -365,13 +366,18 @@ def _run_chunk(payload, token, items, trace_signals=()):
 
 
 # -------------------------------------------------------------------- store
-def _definition(loops, scenario, space, n, sampler, seed, metrics, solver):
+def _definition(loops, fingerprints, scenario, space, n, sampler, seed,
+                metrics, solver):
     from . import __version__
     return {
         "twomass_ctrl": __version__,
+        # the fingerprint holds what the name and params do not (the
+        # sample period, a smoothing, a sensor, a block): a store or a
+        # worker's compiled runner is never reused for another loop
         "controllers": {c: {"name": loop.name,
                             "params": {k: repr(v) for k, v in
-                                       sorted(loop.params.items())}}
+                                       sorted(loop.params.items())},
+                            "fingerprint": fingerprints[c]}
                         for c, loop in loops.items()},
         "scenario": {"name": scenario.name, "t_final": scenario.t_final,
                      "dt": scenario.dt,
@@ -394,6 +400,7 @@ class _Store:
 
     def open(self, resume):
         meta = self.path / "sweep.json"
+        remove_leftovers(self.path)
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(f"store {self.path}: exists and is not a "
                              "folder")
@@ -422,7 +429,6 @@ class _Store:
                                  "files and no sweep.json; give an empty or "
                                  "new folder")
             self.path.mkdir(parents=True, exist_ok=True)
-            from .files import atomic_write
             atomic_write(meta, json.dumps(self.definition, indent=1),
                          "sweep store")
 
@@ -442,12 +448,18 @@ class _Store:
         clean = [{k: v for k, v in r.items() if k != "_trace"} for r in rows]
         table = pa.Table.from_pylist(clean)
         first = min(r["run"] for r in rows)
-        tag = "".join(ch if ch.isalnum() else "_" for ch in
-                      str(rows[0]["controller"]))
-        final = self.path / f"part-{first:09d}-{tag}.parquet"
-        tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, final)
+        label = str(rows[0]["controller"])
+        # readable, and injective in the label ('smc-x' and 'smc_x' would
+        # read alike): the label's hash decides
+        tag = "".join(ch if ch.isalnum() else "_" for ch in label)[:40]
+        digest = hashlib.sha256(label.encode()).hexdigest()[:12]
+        final = self.path / f"part-{first:09d}-{tag}-{digest}.parquet"
+        buf = pa.BufferOutputStream()
+        pq.write_table(table, buf)
+        # whole or not at all, registered while it is written: a killed
+        # or full-disk write leaves no part, and its temporary is removed
+        # by the next open
+        atomic_write(final, buf.getvalue().to_pybytes(), "sweep store part")
 
 
 def read_store(path) -> list:
@@ -701,8 +713,11 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
     sets = samples(space, n, sampler, seed)
     # every parameter must exist in every loop (closed with the scenario)
     from .engine.simulate import _runner
+    fingerprints = {}
     for c, lp in loops.items():
-        known = _runner(lp, scenario, "compiled").closed.params
+        runner = _runner(lp, scenario, "compiled")
+        fingerprints[c] = runner.flat.fingerprint()
+        known = runner.closed.params
         unknown = sorted(set(space) - set(known))
         if unknown:
             raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for "
@@ -713,8 +728,8 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
         if k_metric not in fns:
             raise ValueError(f"keep_worst metric {k_metric!r} is not among "
                              f"the sweep's metrics {list(fns)}")
-    definition = _definition(loops, scenario, space, len(sets), sampler,
-                             seed, metrics, solver)
+    definition = _definition(loops, fingerprints, scenario, space,
+                             len(sets), sampler, seed, metrics, solver)
     st = None
     done = {}
     if store is not None:

@@ -8,12 +8,14 @@ loop's structure (:mod:`.codegen`) and cached on disk (:mod:`.cache`).
 
 from __future__ import annotations
 
+import hashlib
 import sys
 
 import control as ct
 import numpy as np
 
 from .._blocks import BlockSystem, Kernel
+from .._cachedir import jit_closure, source_text
 from ..sampling import SampledSystem
 from .cache import kernel_sources, load_module
 from .codegen import KernelRef, generate
@@ -83,9 +85,10 @@ class FlatSystem(ct.NonlinearIOSystem):
     """
 
     def __init__(self, structure: LoopStructure, kernels, module, p_off,
-                 name):
+                 name, code_digest=""):
         loop = structure.system
         self.kernels, self.module = list(kernels), module
+        self._code_digest = code_digest
         self.plan = sample_plan(structure)
         sampled = [] if self.plan is None else list(self.plan.leaves)
         self._periods = [structure.leaves[a].Ts for a in sampled]
@@ -117,6 +120,23 @@ class FlatSystem(ct.NonlinearIOSystem):
         super().__init__(updfcn, outfcn, params=dict(loop.params),
                          inputs=loop.input_labels, outputs=loop.output_labels,
                          states=loop.state_labels, name=name)
+
+    def fingerprint(self, params=None) -> str:
+        """What this loop computes, as a hash: the generated code, the
+        sources of every kernel and jit helper it calls, the breakpoints
+        and the packed parameter vector (kernel constants, derived
+        arguments and sample periods included) for ``params`` (default:
+        the loop's own).
+
+        Two loops with one fingerprint give the same run for the same
+        params; caches and result stores keyed by it cannot confuse a
+        loop with another of the same name and params (another sample
+        period, smoothing, sensor or block).
+        """
+        h = hashlib.sha256(self._code_digest.encode())
+        h.update(repr(self.breakpoints).encode())
+        h.update(self.pack({**self.params, **(params or {})}).tobytes())
+        return h.hexdigest()[:24]
 
     def pack(self, params) -> np.ndarray:
         """The flat parameter vector of the generated code.
@@ -173,4 +193,11 @@ def flatten(loop, name=None) -> FlatSystem:
     source = generate(structure, kernels, p_off)
     fns = [f for k in kernels for f in (k.output, k.update) if f is not None]
     module = load_module(source, kernel_sources(fns))
-    return FlatSystem(structure, kernels, module, p_off, name or loop.name)
+    closure = {id(d.py_func): d.py_func for f in fns + [
+        k.derive_jit for k in kernels if k.derive_jit is not None]
+        for d in jit_closure(f)}
+    digest = hashlib.sha256("\0".join(
+        [source] + sorted(source_text(py) for py in closure.values()))
+        .encode()).hexdigest()
+    return FlatSystem(structure, kernels, module, p_off, name or loop.name,
+                      digest)
