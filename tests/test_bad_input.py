@@ -549,3 +549,96 @@ def test_batch_errors_name_the_entry(paper_loop):
     assert isinstance(res[0], ct.TimeResponseData)
     assert isinstance(res[1], ValueError) and "params_list[1]" in str(res[1])
     assert isinstance(res[2], ValueError) and "'K_S'" in str(res[2])
+
+
+# ------------------------------------------- true error, failed-run warnings
+def test_tracking_metrics_read_the_true_load_error_under_encoders():
+    """With encoders the loop's e_l is the quantised, held measurement;
+    every metric and requirement reads theta_l - theta_ref instead."""
+    from twomass_ctrl import requirements
+    loop = tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3, encoder_counts=256))
+    r = tm.simulate(loop, tm.scenario("ks22", t_final=2.5))
+    true = r.outputs["theta_l"] - r.outputs["theta_ref"]
+    measured = r.outputs["e_l"]
+    # 256 counts: a count is 2 pi / 256 = 0.025 rad, so the two differ
+    assert np.max(np.abs(true - measured)) > 1e-3
+    np.testing.assert_array_equal(metrics.load_error(r), true)
+    s = metrics.summary(r, ["RMS e_l", "max|e_l| t>=2s", "IAE"])
+    sel = r.time >= 2.0
+    assert s["max|e_l| t>=2s"] == np.max(np.abs(true[sel]))
+    assert s["RMS e_l"] == metrics.rms(r.time, true)
+    assert s["IAE"] != metrics.iae(r.time, measured)
+    req = next(q for q in requirements.REQUIREMENTS if q.key == "tracking")
+    m = requirements.settled_mask(r.time, ())
+    assert req.measure(r, (), np.inf) == np.max(np.abs(true[m]))
+
+
+def test_a_run_that_loses_the_load_says_so(tmp_path, capsys):
+    """A torque limit far below what the reference needs: the run finishes,
+    but the load is lost and the torque lives at its limit; the result,
+    a RunWarning and the CLI's exit status say so."""
+    from twomass_ctrl.simulation import RunWarning
+    sc = tm.scenario("ks22", t_final=1.0)
+    weak = tm.pid_loop(drive=tm.DriveSpec(T_max=0.3))
+    with pytest.warns(RunWarning, match="the load is lost"):
+        r = tm.simulate(weak, sc)
+    assert len(r.warnings) == 2 and "limit" in r.warnings[1]
+    healthy = tm.simulate(tm.pid_loop(drive=tm.DriveSpec(T_max=100.0)), sc)
+    assert healthy.warnings == []
+    argv = ["simulate", "--controller", "pid", "--T-max", "0.3",
+            "--t-final", "1", "--csv", str(tmp_path / "r.csv")]
+    assert _exit(argv) == 3
+    err = capsys.readouterr().err
+    assert "the load is lost" in err and "0.3 N m limit" in err
+    assert (tmp_path / "r.csv").exists()           # the run is kept
+    assert _exit([*argv, "--accept-warnings"]) == 0
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: metrics.iae("abc", "def"),
+     r"time must be a 1-D array of real numbers \(got str 'abc'\)"),
+    (lambda: metrics.iae([0.0, 1.0], ["a", "b"]),
+     r"signal must be a 1-D array of real numbers"),
+    (lambda: metrics.high_frequency_fraction(np.linspace(0, 1, 101),
+                                             np.ones(101), -5),
+     r"f_cut = -5 Hz must be in \[0, 50\) Hz"),
+    (lambda: metrics.high_frequency_fraction(np.linspace(0, 1, 101),
+                                             np.ones(101), 80.0),
+     r"f_cut = 80 Hz must be in \[0, 50\) Hz"),
+])
+def test_metric_arguments_are_named(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_an_unknown_summary_metric_is_named(short_run):
+    with pytest.raises(ValueError, match=r"unknown metric\(s\) 'IAE2'; "
+                       "known: IAE, ISE"):
+        metrics.summary(short_run, ["IAE2"])
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_an_undriven_controller_input_is_refused(engine):
+    """Without the SMPE nothing drives delta_l_hat: python-control would
+    read it as 0 and the loop would run as if the estimate were zero."""
+    blocks = [tm.plant(), tm.upper_smc(), tm.lower_smc(),
+              tm.smd(2), tm.smd(3)]
+    ins = ["theta_ref", "theta_ref_dot", "theta_ref_ddot", "T_L"]
+    loop = ct.interconnect(blocks, inplist=ins, inputs=ins,
+                           outlist=["plant.theta_l"], outputs=["theta_l"],
+                           check_unused=False, name="no_smpe")
+    with pytest.raises(ValueError, match=r"upper_smc\.delta_l_hat.* of "
+                       r"'no_smpe' are driven by nothing .*tm\.smpe\(\)"):
+        tm.simulate(loop, SHORT, engine=engine)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_a_collapsing_step_size_fails_cleanly_on_both_engines(paper_loop,
+                                                              engine):
+    """q_m = 1e15 makes the arctan a sign: at t = 0.072 s the step size
+    collapses. CyRK says so; scipy's Radau would creep on at 1e-10 s steps
+    for hours, so the python engine watches for the same thing."""
+    with pytest.raises(tm.SimulationError, match=r"t = 0\.072 s: step size "
+                       "collapsed"):
+        tm.simulate(paper_loop, tm.scenario("ks22", t_final=0.2),
+                    params={"q_m": 1e15}, engine=engine)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +187,10 @@ def _parser():
     _add_drive_options(p)
     p.add_argument("--csv", required=True, metavar="FILE",
                    help="output CSV file")
+    p.add_argument("--accept-warnings", action="store_true",
+                   help="exit 0 even when the run loses the load or lives "
+                   "at the torque limit (by default the CSV is written, "
+                   "the warning printed and the exit status is 3)")
     p = sub.add_parser(
         "report", help="baseline-vs-SMC comparison report (the main job)",
         description="Run every controller on every scenario and over a "
@@ -524,7 +529,7 @@ def _reaching(args):
 def _simulate(args):
     from .controllers import build_loop
     from .scenarios import scenario
-    from .simulation import simulate
+    from .simulation import RunWarning, simulate
     _check_writable_file(args.csv)
     overrides = {}
     if args.t_final is not None:
@@ -537,8 +542,11 @@ def _simulate(args):
                       feedforward=None if args.feedforward is None else
                       args.feedforward == "on", drive=drive)
     start = time.perf_counter()
-    resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
-                    atol=args.atol, method=args.method)
+    with warnings.catch_warnings():
+        # said below, once, in the CLI's words
+        warnings.simplefilter("ignore", RunWarning)
+        resp = simulate(loop, sc, engine=args.engine, rtol=args.rtol,
+                        atol=args.atol, method=args.method)
     wall = time.perf_counter() - start
     write_csv(args.csv, resp)
     print(f"{sc.name}: {resp.time.size} points x {len(resp.output_labels)} "
@@ -549,6 +557,13 @@ def _simulate(args):
             if not note.startswith(("theta", "omega")):
                 continue
             print(f"  reads {note}")
+    for text in resp.warnings:
+        print(f"twomass-ctrl simulate: warning: {args.controller} on "
+              f"{sc.name}: {text}", file=sys.stderr)
+    if resp.warnings and not args.accept_warnings:
+        print("twomass-ctrl simulate: the run failed in all but name (exit "
+              "3); --accept-warnings to exit 0 anyway", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from .drive import DEFAULT_T_MAX
 from .engine import SimulationError
-from .metrics import rms, total_variation
+from .metrics import load_error, rms, total_variation
 from .scenarios import Scenario
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import simulate_batch
@@ -116,7 +116,7 @@ def run_score(r, T_max, failed=None):
     exception of a failed run."""
     if failed is not None or r is None:
         return 10.0
-    t, e, T = r.time, r.outputs["e_l"], r.outputs["T_m"]
+    t, e, T = r.time, load_error(r), r.outputs["T_m"]
     if not (np.all(np.isfinite(e)) and np.all(np.isfinite(T))):
         return 10.0
     window = t >= T_SKIP

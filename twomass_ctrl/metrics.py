@@ -16,12 +16,14 @@ import math
 import numpy as np
 from scipy.integrate import trapezoid
 
-from .paper import TRACKING_BAND
+from .paper import TRACKING_BAND, TRACKING_CLAIM_TIME
 
 __all__ = ["iae", "ise", "itae", "rms", "max_abs_after", "settling_time",
            "first_entry_time", "peak", "energy", "total_variation",
            "high_frequency_fraction", "METRICS", "summary", "NOT_REACHED",
-           "format_time"]
+           "format_time", "load_error", "time_at_limit", "load_lost",
+           "run_warnings", "LIMIT_SHARE", "LOAD_LOST_FRACTION",
+           "AT_LIMIT_WARNING"]
 
 #: How every printed table, report and CLI line writes an infinite time
 #: (:func:`settling_time`, :func:`first_entry_time`: never reached); the
@@ -42,8 +44,18 @@ def _scalar(name, v, positive=True):
     return f
 
 
+def _array(name, v):
+    try:
+        if isinstance(v, (str, bytes)):
+            raise TypeError
+        return np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 1-D array of real numbers (got "
+                         f"{type(v).__name__} {str(v)[:40]!r})") from None
+
+
 def _check(t, x):
-    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    t, x = _array("time", t), _array("signal", x)
     if t.ndim != 1 or t.shape != x.shape or t.size < 2:
         raise ValueError("time and signal must be 1-D arrays of the same "
                          f"length >= 2 (got {t.shape} and {x.shape})")
@@ -157,7 +169,12 @@ def high_frequency_fraction(t, u, f_cut=50.0) -> float:
     output grid is).
     """
     t, u = _check(t, u)
+    f_cut = _scalar("f_cut", f_cut, positive=False)
     dt = np.diff(t)
+    nyquist = 0.5 / dt[0]
+    if not 0 <= f_cut < nyquist:
+        raise ValueError(f"f_cut = {f_cut:g} Hz must be in [0, {nyquist:g})"
+                         " Hz (the grid's Nyquist frequency)")
     if not np.allclose(dt, dt[0], rtol=1e-6):
         raise ValueError("high_frequency_fraction needs a uniform time grid")
     spec = np.abs(np.fft.rfft((u - np.mean(u)) * np.hanning(u.size)))**2
@@ -166,24 +183,125 @@ def high_frequency_fraction(t, u, f_cut=50.0) -> float:
     return float(spec[freq > f_cut].sum() / total) if total > 0 else 0.0
 
 
+def load_error(resp) -> np.ndarray:
+    """The true load error ``theta_l - theta_ref`` of a response (Eq. 15's
+    ``e_l``, from the plant's angle and the reference, not the controller's
+    measurement).
+
+    With encoders or a sample-and-hold, a controller's own ``e_l`` output
+    is what it measures (quantised, held); every tracking metric,
+    requirement and conclusion of the toolbox reads this one instead. The
+    measured one stays ``resp.outputs['e_l']``.
+
+    Raises
+    ------
+    ValueError
+        If the response has no ``theta_l`` or ``theta_ref`` output.
+    """
+    labels = getattr(resp, "output_labels", None)
+    missing = [s for s in ("theta_l", "theta_ref")
+               if labels is None or s not in labels]
+    if missing:
+        raise ValueError(f"the true load error theta_l - theta_ref needs "
+                         f"the output(s) {', '.join(missing)}; make them "
+                         "outputs of the loop")
+    return np.asarray(resp.outputs["theta_l"]) - np.asarray(
+        resp.outputs["theta_ref"])
+
+
+#: The torque counts as at its limit where ``|T_m| >= LIMIT_SHARE * T_max``
+#: (a held torque that a clip keeps a hair below the limit counts too).
+LIMIT_SHARE = 0.98
+
+
+def time_at_limit(t, T_m, T_max) -> float:
+    """Share of the samples at which ``|T_m|`` is at the limit ``T_max``
+    (:data:`LIMIT_SHARE`); 0 for an unlimited drive."""
+    t, T_m = _check(t, T_m)
+    if isinstance(T_max, (int, float)) and T_max == math.inf:
+        return 0.0
+    T_max = _scalar("T_max", T_max, positive=True)
+    return float(np.mean(np.abs(T_m) >= LIMIT_SHARE * T_max))
+
+
+#: A run has lost the load when, after :data:`LOAD_LOST_AFTER` seconds, the
+#: true load error exceeds LOAD_LOST_FRACTION of the reference's peak (or
+#: of LOAD_LOST_MIN_REF rad for a reference smaller than that). A poor but
+#: working loop stays well inside it (the PID's ~0.05-0.2 rad on the 1 rad
+#: sine); a load left behind (the tuned SMC's 1.6-2.2 rad on a sampled
+#: drive) is far outside.
+LOAD_LOST_FRACTION = 0.5
+LOAD_LOST_MIN_REF = 0.1
+LOAD_LOST_AFTER = TRACKING_CLAIM_TIME
+
+#: A run is reported as living at its torque limit when more than this
+#: share of its samples are there (:func:`time_at_limit`).
+AT_LIMIT_WARNING = 0.5
+
+
+def _load_loss(t, e, theta_ref):
+    """``(max |e| after LOAD_LOST_AFTER s, the limit of the rule)``; a run
+    that ends before gives ``(0, limit)``: too short to judge (its error is
+    the start-up's)."""
+    t, e = _check(t, e)
+    _, ref = _check(t, theta_ref)
+    sel = t >= t[0] + LOAD_LOST_AFTER
+    return (float(np.max(np.abs(e[sel]))) if np.any(sel) else 0.0,
+            LOAD_LOST_FRACTION * max(float(np.max(np.abs(ref))),
+                                     LOAD_LOST_MIN_REF))
+
+
+def load_lost(t, e, theta_ref) -> bool:
+    """Whether the true load error ``e`` says the load is lost (the rule of
+    :data:`LOAD_LOST_FRACTION`; False for a run that ends before
+    :data:`LOAD_LOST_AFTER`: too short to judge)."""
+    worst, limit = _load_loss(t, e, theta_ref)
+    return worst > limit
+
+
+def run_warnings(resp, T_max=math.inf) -> list:
+    """What makes a finished run a failure in all but name: the load lost
+    (:func:`load_lost`) or the torque at its limit most of the time
+    (:data:`AT_LIMIT_WARNING`). One sentence each, with the numbers; empty
+    for a healthy run or one without the signals to judge it."""
+    out = []
+    t = resp.time
+    labels = resp.output_labels
+    if {"theta_l", "theta_ref"} <= set(labels):
+        worst, limit = _load_loss(t, load_error(resp),
+                                  resp.outputs["theta_ref"])
+        if worst > limit:
+            out.append(
+                f"the load is lost: max |theta_l - theta_ref| = "
+                f"{worst:.3g} rad after {LOAD_LOST_AFTER:g} s, beyond "
+                f"{limit:.3g} rad ({LOAD_LOST_FRACTION:g} x the reference's "
+                "peak)")
+    if "T_m" in labels and math.isfinite(T_max):
+        share = time_at_limit(t, resp.outputs["T_m"], T_max)
+        if share > AT_LIMIT_WARNING:
+            out.append(f"the torque is at its {T_max:g} N m limit "
+                       f"{100 * share:.0f} % of the time")
+    return out
+
+
 #: Least time in the band at the end of a run for it to count as settled.
 SETTLE_DWELL = 0.5
 
 #: The summary metrics of a tracking run: name -> (function of a response,
 #: unit, description). Used by the report and the CLI.
 METRICS = {
-    "IAE": (lambda r: iae(r.time, r.outputs["e_l"]), "rad s",
-            "integral of |e_l|"),
-    "ISE": (lambda r: ise(r.time, r.outputs["e_l"]), "rad^2 s",
+    "IAE": (lambda r: iae(r.time, load_error(r)), "rad s",
+            "integral of |e_l| (true: theta_l - theta_ref)"),
+    "ISE": (lambda r: ise(r.time, load_error(r)), "rad^2 s",
             "integral of e_l^2"),
-    "ITAE": (lambda r: itae(r.time, r.outputs["e_l"]), "rad s^2",
+    "ITAE": (lambda r: itae(r.time, load_error(r)), "rad s^2",
              "integral of t |e_l|"),
-    "RMS e_l": (lambda r: rms(r.time, r.outputs["e_l"]), "rad",
+    "RMS e_l": (lambda r: rms(r.time, load_error(r)), "rad",
                 "RMS tracking error"),
-    "max|e_l| t>=2s": (lambda r: max_abs_after(r.time, r.outputs["e_l"],
+    "max|e_l| t>=2s": (lambda r: max_abs_after(r.time, load_error(r),
                                                2.0), "rad",
                        "largest error after 2 s"),
-    "t_settle 2e-4": (lambda r: settling_time(r.time, r.outputs["e_l"],
+    "t_settle 2e-4": (lambda r: settling_time(r.time, load_error(r),
                                               TRACKING_BAND, SETTLE_DWELL),
                       "s",
                       "time after which |e_l| <= 2e-4 rad (for good, and "
@@ -207,5 +325,11 @@ METRICS = {
 
 def summary(resp, names=None) -> dict:
     """Dict of :data:`METRICS` (or the named subset) for one response."""
-    names = list(METRICS) if names is None else names
+    if isinstance(names, str):
+        names = [names]
+    names = list(METRICS) if names is None else list(names)
+    unknown = [n for n in names if n not in METRICS]
+    if unknown:
+        raise ValueError(f"unknown metric(s) {', '.join(map(repr, unknown))}"
+                         f"; known: {', '.join(METRICS)}")
     return {n: METRICS[n][0](resp) for n in names}

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from .metrics import load_error
 from .paper import TRACKING_BAND
 
 __all__ = ["DEFAULT_PANELS", "plot_response", "clip_start_up"]
@@ -55,10 +56,11 @@ def clip_start_up(ax, series):
 
 def _signal(resp, name):
     if name == "|e_l|":
+        # the true load error (with sensors the loop's e_l is measured)
+        if {"theta_l", "theta_ref"} <= set(resp.output_labels):
+            return np.abs(load_error(resp))
         if "e_l" in resp.output_labels:
             return np.abs(resp.outputs["e_l"])
-        if {"theta_l", "theta_ref"} <= set(resp.output_labels):
-            return np.abs(resp.outputs["theta_l"] - resp.outputs["theta_ref"])
         return None
     return resp.outputs[name] if name in resp.output_labels else None
 

@@ -27,7 +27,7 @@ from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
-from .metrics import METRICS, format_time, max_abs_after
+from .metrics import METRICS, format_time, load_error, max_abs_after
 from .paper import TRACKING_BAND, k_s_grid
 from .plotting import clip_start_up
 from .scenarios import Scenario, scenario, scenario_names
@@ -335,7 +335,7 @@ class Comparison:
                 axes[0].plot(t, r.outputs["theta_ref"], "k--", lw=1.0,
                              label="theta_ref")
             axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c)
-            axes[1].semilogy(t, np.maximum(np.abs(r.outputs["e_l"]), 1e-9),
+            axes[1].semilogy(t, np.maximum(np.abs(load_error(r)), 1e-9),
                              lw=1.0)
             axes[2].plot(t, r.outputs["T_m"], lw=1.0)
             axes[3].plot(t, r.outputs["T_sp"], lw=1.0)
@@ -761,7 +761,7 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                                  errors="return")
             robustness[c] = [
                 (k, None, r.time) if isinstance(r, SimulationError) else
-                (k, max_abs_after(r.time, r.outputs["e_l"], 2.0), None)
+                (k, max_abs_after(r.time, load_error(r), 2.0), None)
                 for k, r in zip(ks, res)]
             bar.update()
     bar.close()

@@ -22,6 +22,7 @@ from .metrics import (
     first_entry_time,
     format_time,
     high_frequency_fraction,
+    load_error,
     max_abs_after,
     settling_time,
     total_variation,
@@ -151,7 +152,7 @@ def _phase_plot(r, title, data):
 def _error_panel(bx, r, label):
     """|e_l| on a log scale with the paper's 2e-4 band inside the axis."""
     t = r.time
-    e = np.abs(r.outputs["e_l"])
+    e = np.abs(load_error(r))
     bx.semilogy(t, np.maximum(e, 1e-12), color="C3", lw=1.0, label=label)
     bottom = min(TRACKING_BAND / 3, 0.3 * e[t >= 0.05].min())
     bx.set_ylim(max(1e-7, bottom), 2 * max(e.max(), TRACKING_BAND))
@@ -260,7 +261,7 @@ def hold_end_errors(r):
     ref = r.outputs["theta_ref"]
     steps = np.nonzero(np.diff(ref) != 0)[0]          # last index before
     ends = [k for k in steps[1:]] + [ref.size - 1]
-    return np.abs(r.outputs["e_l"][ends])
+    return np.abs(load_error(r)[ends])
 
 
 def _span(v):
@@ -417,11 +418,11 @@ def claims(runs, torque_runs=None, long_runs=None):
     row("x1 follows x1d (Fig. 10)", f"< {t_c:g}", "s",
         f"settling time of |e_l| <= {b} rad (in the band for good and "
         f"for at least {SETTLE_DWELL:g} s)",
-        lambda r: settling_time(r.time, r.outputs["e_l"], band,
+        lambda r: settling_time(r.time, load_error(r), band,
                                 SETTLE_DWELL))
     row(f"|e_l| < {b} after that", f"< {b}", "rad",
         f"max |e_l| over t >= {t_c:g} s",
-        lambda r: max_abs_after(r.time, r.outputs["e_l"], t_c))
+        lambda r: max_abs_after(r.time, load_error(r), t_c))
     row("estimate follows delta_l (Figs. 8, 13, 15)", "follows", "",
         "max |delta_l - delta_l_hat| / max |delta_l| over t >= 0.3 s",
         lambda r: max_abs_after(r.time, r.outputs["delta_l"]
@@ -432,7 +433,7 @@ def claims(runs, torque_runs=None, long_runs=None):
         row("steady-state floor of |e_l| (long run)", f"< {b}", "rad",
             f"max |e_l| over the last second of a {FLOOR_RUN:g} s ks22 run "
             "(periodic by then: where the error stops decaying)",
-            lambda r: max_abs_after(r.time, r.outputs["e_l"], r.time[-1] - 1),
+            lambda r: max_abs_after(r.time, load_error(r), r.time[-1] - 1),
             source={p: {"ks22": r} for p, r in long_runs.items()})
     for lo, hi, tag in ((0.0, 0.5, "start-up, t < 0.5 s"),
                         (0.5, math.inf, "after 0.5 s")):

@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from .metrics import high_frequency_fraction, load_error, time_at_limit
 from .paper import TRACKING_BAND, TRACKING_CLAIM_TIME
 
 __all__ = ["Requirement", "REQUIREMENTS", "SMOOTH_HF_LIMIT",
@@ -67,18 +68,19 @@ def settled_mask(t, steps, after=TRACKING_CLAIM_TIME):
 
 def _tracking(r, steps, T_max):
     m = settled_mask(r.time, steps)
-    return float(np.abs(r.outputs["e_l"][m]).max()) if m.any() else math.nan
+    return float(np.abs(load_error(r)[m]).max()) if m.any() else math.nan
 
 
 def _at_limit(r, steps, T_max):
     if not math.isfinite(T_max):
         return 0.0
     m = settled_mask(r.time, steps)
-    return float(np.mean(np.abs(r.outputs["T_m"][m]) >= 0.98 * T_max))
+    if m.sum() < 2:
+        return math.nan
+    return time_at_limit(r.time[m], r.outputs["T_m"][m], T_max)
 
 
 def _smooth(r, steps, T_max):
-    from .metrics import high_frequency_fraction
     return float(high_frequency_fraction(r.time, r.outputs["T_m"]))
 
 

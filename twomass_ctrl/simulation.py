@@ -3,12 +3,16 @@ object, on either engine (:mod:`twomass_ctrl.engine` does the work)."""
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import control as ct
 
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, run_batch
+from .metrics import run_warnings
 from .scenarios import Scenario, as_scenario
 
-__all__ = ["simulate", "simulate_batch"]
+__all__ = ["simulate", "simulate_batch", "RunWarning"]
 
 
 def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
@@ -52,7 +56,11 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
     -------
     control.TimeResponseData
         Outputs and states on the scenario's grid, with named signals
-        (``resp.outputs['theta_l']``).
+        (``resp.outputs['theta_l']``). ``resp.warnings`` lists what makes a
+        finished run a failure in all but name
+        (:func:`twomass_ctrl.metrics.run_warnings`: the load lost, the
+        torque at the drive's limit most of the time); each is also issued
+        as a :class:`RunWarning`.
 
     Raises
     ------
@@ -68,9 +76,14 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
     >>> r.outputs["theta_l"].shape
     (11,)
     """
-    return run(loop, as_scenario(scenario), engine=engine, params=params,
-               x0=x0, rtol=rtol, atol=atol, method=method,
-               max_steps=max_steps)
+    scenario = as_scenario(scenario)
+    resp = _judged(loop, run(loop, scenario, engine=engine, params=params,
+                             x0=x0, rtol=rtol, atol=atol, method=method,
+                             max_steps=max_steps))
+    for text in resp.warnings:
+        warnings.warn(f"{loop.name} on {scenario.name}: {text}", RunWarning,
+                      stacklevel=2)
+    return resp
 
 
 def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
@@ -101,8 +114,28 @@ def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
     Returns
     -------
     list of control.TimeResponseData (or exceptions)
-        One per parameter set, in input order.
+        One per parameter set, in input order; each response has
+        ``warnings`` as in :func:`simulate` (not issued as warnings: a
+        batch is read by its caller).
     """
-    return run_batch(loop, as_scenario(scenario), params_list,
-                     workers=workers, rtol=rtol, atol=atol, method=method,
-                     errors=errors, max_steps=max_steps)
+    return [r if isinstance(r, Exception) else _judged(loop, r)
+            for r in run_batch(loop, as_scenario(scenario), params_list,
+                               workers=workers, rtol=rtol, atol=atol,
+                               method=method, errors=errors,
+                               max_steps=max_steps)]
+
+
+class RunWarning(UserWarning):
+    """A run finished but failed in all but name (the load lost, the torque
+    at its limit most of the time): :func:`simulate` says so."""
+
+
+def _judged(loop, resp):
+    """``resp`` with ``resp.warnings``: :func:`~twomass_ctrl.metrics.
+    run_warnings` at the loop's drive's torque limit (none known: only the
+    load is judged)."""
+    drive = getattr(loop, "drive", None)
+    T_max = getattr(drive, "T_max", math.inf) if drive is not None else \
+        math.inf
+    resp.warnings = run_warnings(resp, T_max)
+    return resp

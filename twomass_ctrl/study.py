@@ -30,7 +30,14 @@ import numpy as np
 from .controllers import CONTROLLERS, build_loop
 from .drive import DEFAULT_T_MAX, DriveSpec
 from .engine import SimulationError
-from .metrics import high_frequency_fraction, max_abs_after, rms, total_variation
+from .metrics import (
+    high_frequency_fraction,
+    load_error,
+    load_lost,
+    max_abs_after,
+    rms,
+    total_variation,
+)
 from .plant import plant
 from .scenarios import scenario as get_scenario
 from .simulation import simulate
@@ -66,7 +73,9 @@ EFFECTS = {
 
 #: A controller has lost its tracking at a sample period where its steady
 #: error exceeds LOSS_FACTOR times its ideal (continuous, exact) steady error
-#: plus LOSS_FLOOR rad, or the run fails.
+#: plus LOSS_FLOOR rad, where it has lost the load
+#: (:func:`twomass_ctrl.metrics.load_lost`, the rule ``simulate`` warns by),
+#: or where the run fails.
 LOSS_FACTOR = 2.0
 LOSS_FLOOR = 1e-3
 
@@ -96,7 +105,7 @@ class StudyResult:
 
     def lost(self, row) -> bool:
         """Whether a row has lost its tracking (the module's rule)."""
-        if row["status"] != "ok":
+        if row["status"] != "ok" or row.get("load lost", False):
             return True
         ref = self.ideal(row["controller"])["max|e| steady"]
         return row["max|e| steady"] > self.loss_factor * ref + \
@@ -143,9 +152,10 @@ class StudyResult:
 def _row(resp, t_steady):
     o = dict(zip(resp.output_labels, resp.outputs))
     t = resp.time
-    e = o["theta_l"] - o["theta_ref"]
+    e = load_error(resp)
     sel = t >= t_steady
     return {"status": "ok",
+            "load lost": load_lost(t, e, o["theta_ref"]),
             "max|e| steady": max_abs_after(t, e, t_steady),
             "RMS e": rms(t[sel], e[sel]),
             "TV T_m": total_variation(t[sel], o["T_m"][sel]),

@@ -50,7 +50,7 @@ import numpy as np
 from ._blocks import is_number
 from .engine import SimulationError
 from .files import atomic_write, remove_leftovers
-from .metrics import METRICS
+from .metrics import METRICS, load_error
 
 __all__ = ["Uniform", "LogUniform", "Normal", "Choice", "Grid", "SAMPLERS",
            "samples", "sweep", "SweepResult", "parse_distribution",
@@ -358,9 +358,13 @@ def _run_chunk(payload, token, items, trace_signals=()):
                 row[name] = math.nan
         if resp is not None and trace_signals:
             step = max(1, resp.time.size // 200)
+            # e_l: the true load error, as every metric reads it
+            signals = {s: load_error(resp) if s == "e_l" else
+                       resp.outputs[s] for s in trace_signals
+                       if s in resp.output_labels}
             row["_trace"] = {"time": resp.time[::step].tolist(), **{
-                s: np.asarray(resp.outputs[s])[::step].tolist()
-                for s in trace_signals if s in resp.output_labels}}
+                s: np.asarray(v)[::step].tolist()
+                for s, v in signals.items()}}
         rows.append(row)
     return rows
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from .engine import SimulationError
 from .loops import smc_gains, smc_loop
-from .metrics import settling_time
+from .metrics import load_error, settling_time
 from .paper import K_M_COEFFICIENT, K_S_RANGE, TRACKING_BAND, k_s_grid
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS, motor_perturbation
 from .scenarios import scenario
@@ -117,7 +117,7 @@ def evaluate(gains, K_s_values=ROBUST_GRID, horizon=2.0, band=TRACKING_BAND,
             diverged[k] = r.time
             scores.append(2 * horizon + 10.0)
             continue
-        e = r.outputs["e_l"]
+        e = load_error(r)
         t_s = settling_time(r.time, e, band, min_dwell=0.1 * horizon)
         settle[k] = t_s
         peak = max(peak, float(np.max(np.abs(r.outputs["T_m"]))))

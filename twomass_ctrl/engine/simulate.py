@@ -200,39 +200,76 @@ def _solver_failure(status, message, when):
                            f" ({message})", when)
 
 
+#: The python engine's step-size collapse: it gives up when, at the mean
+#: step of its last COLLAPSE_STEPS accepted steps, the rest of the segment
+#: would take more than COLLAPSE_PROJECTED steps. Where a loop's switching
+#: becomes a true discontinuity (q_m = 1e15 on ks22), scipy's Radau creeps
+#: on at such steps, each costing a python-control Jacobian, for hours
+#: (measured: at t = 0.0724 s, mean accepted steps of 1e-10 s, 20 ms
+#: each, so 5e10 steps to go); CyRK's Radau stops there with "step size
+#: collapsed" (status -54) in seconds. A hard run takes far fewer (the
+#: tuned loop at rtol 1e-8: 7e5 steps in all).
+COLLAPSE_STEPS = 500
+COLLAPSE_PROJECTED = 1e8
+
+
+class _StepWatch:
+    """A terminal ``solve_ivp`` event, evaluated once per accepted step:
+    the step limit and the step-size collapse, made continuous in t (zero
+    half way into the first step past the limit), so scipy's root search
+    on it is well posed. ``reason`` says which stopped the run."""
+
+    terminal = True
+
+    def __init__(self, a, b, max_steps):
+        self.max_steps, self.b = max_steps, b
+        self.times, self.stop, self.reason = [a], None, None
+
+    def __call__(self, t, x):
+        if self.stop is None:
+            times = self.times
+            if t <= times[-1]:
+                return 1.0                 # the root search inside a step
+            if self.max_steps is not None and len(times) > self.max_steps:
+                self.reason = (-52, f"more than {self.max_steps} steps")
+            elif len(times) > COLLAPSE_STEPS and (self.b - t) * \
+                    COLLAPSE_STEPS > COLLAPSE_PROJECTED * (
+                        t - times[-COLLAPSE_STEPS]):
+                mean = (t - times[-COLLAPSE_STEPS]) / COLLAPSE_STEPS
+                self.reason = (-54, f"mean step {mean:.2g} s over the last "
+                               f"{COLLAPSE_STEPS}; the remaining "
+                               f"{self.b - t:.3g} s would take more than "
+                               f"{COLLAPSE_PROJECTED:.0e} steps")
+            else:
+                times.append(t)
+                if len(times) > 2 * COLLAPSE_STEPS and \
+                        self.max_steps is None:
+                    del times[:COLLAPSE_STEPS]
+                return 1.0
+            self.stop = 0.5 * (times[-1] + t)
+        return self.stop - t
+
+    def failure(self, when):
+        return _solver_failure(*self.reason, when)
+
+
 def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
                     max_steps):
     t_eval = np.unique(np.concatenate(([a], grid, [b])))
-    count = {"n": 0, "last": a, "stop": None}
 
-    # events are evaluated once per accepted step: they watch for
-    # divergence and count the steps; the step limit's event is made
-    # continuous in t (zero half way into the first step past the limit),
-    # so scipy's root search on it is well posed
     def diverged(t, x):
         return DIVERGENCE_LIMIT - np.max(np.abs(x), initial=0.0)
     diverged.terminal = True
-
-    def step_limit(t, x):
-        if count["stop"] is None:
-            if max_steps is not None and count["n"] >= max_steps and \
-                    t > count["last"]:
-                count["stop"] = 0.5 * (count["last"] + t)
-            else:
-                count["n"] += 1
-                count["last"] = t
-                return 1.0
-        return count["stop"] - t
-    step_limit.terminal = True
+    watch = _StepWatch(a, b, max_steps)
     resp = ct.input_output_response(
         system, t_eval, 0, x, params=params, solve_ivp_method=method,
         solve_ivp_kwargs={"rtol": rtol, "atol": atol,
-                          "events": [diverged, step_limit]},
+                          "events": [diverged, watch]},
         ignore_errors=True)
     if not resp.success or resp.time[-1] < b:
         when = resp.time[-1] if resp.time.size else a
-        if count["stop"] is not None:
-            raise _solver_failure(-52, f"more than {max_steps} steps", when)
+        if watch.reason is not None:
+            raise watch.failure(when)
         why = resp.message or "a state exceeded %g" % DIVERGENCE_LIMIT
         raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
                               f"{why}", when)
@@ -298,12 +335,15 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
         if cidx.size == 0:
             record(stop_row[sel], stop_t[sel], np.zeros((0, sel.size)))
             continue
+        watch = _StepWatch(a, b, None)
         sol = scipy.integrate.solve_ivp(
             fun, (a, b), x[cidx], method=method, rtol=rtol, atol=atol,
             t_eval=np.unique(np.concatenate((stop_t[sel], [b]))),
-            events=[diverged])
+            events=[diverged, watch])
         if sol.status != 0 or sol.t[-1] < b:
             when = float(sol.t[-1]) if sol.t.size else a
+            if watch.reason is not None:
+                raise watch.failure(when)
             raise SimulationError(f"simulation stopped at t = {when:.6g} s: "
                                   f"{sol.message or 'a state diverged'}",
                                   when)
@@ -524,9 +564,11 @@ class _Runner:
 def closed_loop(loop, scenario):
     """The loop closed with the scenario's sources.
 
-    Raises ``ValueError`` if an input of the loop is left undriven, or if a
+    Raises ``ValueError`` if an input of the loop is left undriven, if a
     block's input that the scenario provides (``T_L`` say) is connected to
-    nothing, so the scenario's signal would be silently dropped.
+    nothing, so the scenario's signal would be silently dropped, or if any
+    other block input is driven by nothing (python-control would read it
+    as zero: a missing estimator's estimate).
     """
     if not isinstance(loop, ct.InputOutputSystem):
         raise ValueError(f"loop must be a python-control input/output "
@@ -540,8 +582,8 @@ def closed_loop(loop, scenario):
             f"{', '.join(y for s in sources for y in s.output_labels)})")
     given = {y for s in sources for y in s.output_labels}
     if not isinstance(closed, FlatSystem):
-        dropped = [(b, i) for b, i in unconnected_inputs(
-            LoopStructure.of(closed)) if i in given]
+        undriven = unconnected_inputs(LoopStructure.of(closed))
+        dropped = [(b, i) for b, i in undriven if i in given]
         if dropped:
             names = ", ".join(f"{b}.{i}" for b, i in dropped)
             raise ValueError(
@@ -550,6 +592,16 @@ def closed_loop(loop, scenario):
                 f"{', '.join(sorted({i for _, i in dropped}))} would be "
                 "dropped; make them inputs of the loop (inplist/inputs of "
                 "control.interconnect)")
+        if undriven:
+            # python-control holds an undriven input at zero without a
+            # word: an estimate that is never computed reads as 0
+            names = ", ".join(f"{b}.{i}" for b, i in undriven)
+            raise ValueError(
+                f"input(s) {names} of {loop.name!r} are driven by nothing "
+                "(python-control would hold them at zero); connect the "
+                "block that gives each (e.g. tm.smpe() for delta_l_hat; "
+                "for a signal that is zero on purpose, a block whose "
+                "output is 0)")
     return closed
 
 
