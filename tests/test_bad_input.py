@@ -642,3 +642,127 @@ def test_a_collapsing_step_size_fails_cleanly_on_both_engines(paper_loop,
                        "collapsed"):
         tm.simulate(paper_loop, tm.scenario("ks22", t_final=0.2),
                     params={"q_m": 1e15}, engine=engine)
+
+
+# ------------------------------------------------------------ a full disk
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 64 KiB tmpfs (root and Linux only): a disk that fills."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k",
+                           "tmpfs", str(disk)], capture_output=True)
+    if proc.returncode != 0:
+        pytest.skip("a tmpfs cannot be mounted here (needs root on Linux): "
+                    f"{proc.stderr.decode().strip()}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def test_a_sweep_on_a_disk_that_fills_keeps_what_ran(small_disk, tmp_path):
+    """20 parts of ~2.3 kB (a 4 KiB page each) do not fit in 64 KiB: the
+    write that fails names the store's file, the parts before it are
+    whole, and a resume elsewhere gives the table of an uninterrupted
+    sweep."""
+    import shutil
+
+    from twomass_ctrl import sweeps as sw
+    loop, sc = tm.pid_loop(), tm.scenario("ks22", t_final=0.3)
+    space = {"K_s": sw.Uniform(21.0, 39.0)}
+    kw = dict(chunk_size=2, workers=1, progress=False, metrics=["IAE"])
+    with pytest.raises(OSError, match=r"sweep store part .*part-\d+-pid_loop"
+                       r".* could not be written \(No space left"):
+        sw.sweep(loop, sc, space, 40, store=small_disk / "s", **kw)
+    kept = sw.read_store(small_disk / "s")
+    assert 0 < len(kept) < 40
+    assert not [p for p in os.listdir(small_disk / "s")
+                if p.endswith(".tmp")]
+    shutil.copytree(small_disk / "s", tmp_path / "s")
+    resumed = sw.sweep(loop, sc, space, 40, store=tmp_path / "s",
+                       resume=True, **kw)
+    whole = sw.sweep(loop, sc, space, 40, **kw)
+    assert [(r["run"], r["IAE"]) for r in resumed.rows] == \
+        [(r["run"], r["IAE"]) for r in whole.rows]
+
+
+def test_a_csv_on_a_full_disk_names_the_file(small_disk, tmp_path, capsys):
+    (small_disk / "filler").write_bytes(b"x" * 60_000)
+    target = small_disk / "run.csv"
+    code = _exit(["simulate", "--controller", "pid", "--t-final", "0.5",
+                  "--csv", str(target)])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert f"--csv {target} could not be written (No space left" in err
+    assert not target.exists()
+    assert [p.name for p in small_disk.iterdir()] == ["filler"]
+
+
+# ----------------------------------------- arguments checked before a run
+@pytest.mark.parametrize("call, match", [
+    (lambda: tm.compare(["pid"], ["ks22"], robust_K_s=[], t_final="3",
+                        progress=False),
+     r"t_final = '3' must be a number of seconds >= 2"),
+    (lambda: tm.compare("smc", progress=False),
+     r"controllers = 'smc' must be a list of names \(e\.g\. \['smc'\]\)"),
+    (lambda: tm.compare(["pid"], "ks22", progress=False),
+     r"scenarios = 'ks22' must be a list of scenario names"),
+    (lambda: tm.compare(["pid"], robust_K_s=["abc"], progress=False),
+     r"robust_K_s\[0\] = 'abc' must be a finite number > 0 N m/rad"),
+    (lambda: tm.compare(["pid"], robust_K_s=30.0, progress=False),
+     r"robust_K_s = 30\.0 must be a sequence of stiffnesses"),
+    (lambda: tm.scenario("ks22", description=1.0),
+     r"scenario 'ks22': description = 1\.0 must be text"),
+])
+def test_comparison_arguments_are_named(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_a_short_run_leaves_a_windowed_metric_undefined(tmp_path):
+    """max |e_l| over t >= 2 s of a 1 s run is undefined: nan with the
+    reason, the rest of the comparison is there."""
+    res = tm.compare(["pid"], [tm.scenario("ks22", t_final=1.0)],
+                     robust_K_s=[], sweep_n=0, frequency=False,
+                     progress=False)
+    (s,) = res.scenarios
+    values = res.metrics[("pid", s)]
+    assert np.isnan(values["max|e_l| t>=2s"])
+    assert np.isfinite(values["IAE"])
+    assert res.settings["undefined metrics"] == {
+        f"max|e_l| t>=2s of pid on {s}": "no sample at or after t0 = 2 s"}
+    res.write(tmp_path / "rep")
+    assert "no sample at or after t0 = 2 s" in (
+        tmp_path / "rep" / "report.html").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["report", "--scenarios", "ks22:description=1", "--out", "{tmp}/r"],
+     "--scenarios 'ks22:description=1': scenario 'ks22': description = "
+     "1.0 must be text"),
+    (["reproduce", "--out", "{tmp}/a_file"],
+     "reproduction folder {tmp}/a_file: exists and is not a folder"),
+    (["sweep", "--workers", "-1", "--store", "{tmp}/s"],
+     "argument --workers: -1 must be >= 0"),
+    (["sweep", "--workers", "0", "--store", "{tmp}/s"],
+     "argument --workers: 0 must be > 0"),
+    (["sweep", "--seed", "-1", "--store", "{tmp}/s"],
+     "argument --seed: -1 must be >= 0"),
+])
+def test_cli_arguments_are_refused_before_any_run(argv, message, tmp_path,
+                                                  capsys, monkeypatch):
+    from twomass_ctrl import simulation
+    (tmp_path / "a_file").write_text("the user's")
+
+    def no_run(*a, **k):
+        raise AssertionError("a run started before the arguments were "
+                             "checked")
+    monkeypatch.setattr(simulation, "run", no_run)
+    monkeypatch.setattr(simulation, "run_batch", no_run)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert _exit(argv) == 2
+    err = capsys.readouterr().err
+    assert message.replace("{tmp}", str(tmp_path)) in err, err
+    assert "Traceback" not in err
+    assert (tmp_path / "a_file").read_text() == "the user's"

@@ -68,6 +68,13 @@ def _check_writable_file(path, option="--csv"):
         raise UsageError(str(err)) from None
 
 
+def _positive_int(text):
+    v = _nonneg_int(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return v
+
+
 def _nonneg_int(text):
     try:
         v = int(text)
@@ -291,7 +298,8 @@ def _parser():
                    "its size)")
     p.add_argument("--sampler", default="lhs",
                    choices=["lhs", "sobol", "random", "grid"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_nonneg_int, default=0,
+                   help="random seed (default 0)")
     p.add_argument("--metrics", default=None, metavar="LIST",
                    help="comma-separated metric names (default IAE, RMS "
                    "e_l, peak|T_m|, RMS T_sp)")
@@ -301,7 +309,8 @@ def _parser():
                    help="run only what the store lacks")
     p.add_argument("--executor", default="threads",
                    choices=["threads", "processes"])
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="threads or processes (default: the cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a dask "
                    "scheduler (tcp://host:port), or 'local' for a "
                    "LocalCluster of --workers processes")
@@ -386,7 +395,10 @@ def _scenario_arg(text):
         if not sep:
             raise UsageError(f"--scenarios: {pair!r} in {text!r} is not "
                              "KEY=NUMBER (e.g. ks22:K_s=24)")
-    return scenario(name, **over)
+    try:
+        return scenario(name, **over)
+    except ValueError as err:
+        raise UsageError(f"--scenarios {text!r}: {err}") from None
 
 
 def _report(args):

@@ -225,13 +225,15 @@ def time_at_limit(t, T_m, T_max) -> float:
 
 
 #: A run has lost the load when, after :data:`LOAD_LOST_AFTER` seconds, the
-#: true load error exceeds LOAD_LOST_FRACTION of the reference's peak (or
-#: of LOAD_LOST_MIN_REF rad for a reference smaller than that). A poor but
-#: working loop stays well inside it (the PID's ~0.05-0.2 rad on the 1 rad
-#: sine); a load left behind (the tuned SMC's 1.6-2.2 rad on a sampled
-#: drive) is far outside.
-LOAD_LOST_FRACTION = 0.5
-LOAD_LOST_MIN_REF = 0.1
+#: true load error exceeds LOAD_LOST_FRACTION of the reference's whole swing
+#: (max - min of theta_ref; at least LOAD_LOST_MIN_SWING rad): the load is
+#: further from the reference than the reference ever moves. A poor but
+#: working loop stays inside it (the PID's ~0.05-0.2 rad on the 1 rad sine,
+#: whose swing is 2 rad), and so does any transient after a step, whose
+#: error starts at the step's size; a load left behind (the tuned SMC's
+#: 4.5 rad on the README's sampled 30 N m drive) is outside.
+LOAD_LOST_FRACTION = 1.0
+LOAD_LOST_MIN_SWING = 0.1
 LOAD_LOST_AFTER = TRACKING_CLAIM_TIME
 
 #: A run is reported as living at its torque limit when more than this
@@ -247,8 +249,8 @@ def _load_loss(t, e, theta_ref):
     _, ref = _check(t, theta_ref)
     sel = t >= t[0] + LOAD_LOST_AFTER
     return (float(np.max(np.abs(e[sel]))) if np.any(sel) else 0.0,
-            LOAD_LOST_FRACTION * max(float(np.max(np.abs(ref))),
-                                     LOAD_LOST_MIN_REF))
+            LOAD_LOST_FRACTION * max(float(np.ptp(ref)),
+                                     LOAD_LOST_MIN_SWING))
 
 
 def load_lost(t, e, theta_ref) -> bool:
@@ -273,9 +275,8 @@ def run_warnings(resp, T_max=math.inf) -> list:
         if worst > limit:
             out.append(
                 f"the load is lost: max |theta_l - theta_ref| = "
-                f"{worst:.3g} rad after {LOAD_LOST_AFTER:g} s, beyond "
-                f"{limit:.3g} rad ({LOAD_LOST_FRACTION:g} x the reference's "
-                "peak)")
+                f"{worst:.3g} rad after {LOAD_LOST_AFTER:g} s, more than "
+                f"the reference's whole swing ({limit:.3g} rad)")
     if "T_m" in labels and math.isfinite(T_max):
         share = time_at_limit(t, resp.outputs["T_m"], T_max)
         if share > AT_LIMIT_WARNING:

@@ -23,11 +23,12 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
+from ._blocks import is_number
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
-from .metrics import METRICS, format_time, load_error, max_abs_after
+from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plotting import clip_start_up
 from .scenarios import Scenario, scenario, scenario_names
@@ -543,7 +544,13 @@ class Comparison:
         nominal = ", ".join(f"{k} = {v:g}" for k, v in st["nominal"].items())
         solver = st["solver"]
         versions = ", ".join(f"{k} {v}" for k, v in st["versions"].items())
-        return (f"<p>Controllers and their own parameters (the plant's "
+        undefined = st.get("undefined metrics") or {}
+        undefined = "" if not undefined else (
+            "<p>Undefined (nan in the tables, null in the JSON):</p><ul>"
+            + "".join(f"<li>{html.escape(k)}: {html.escape(v)}</li>"
+                      for k, v in undefined.items()) + "</ul>")
+        return (f"{undefined}"
+                f"<p>Controllers and their own parameters (the plant's "
                 f"true parameters are each scenario's):</p><div class='wide'>"
                 f"<table>{''.join(rows)}</table></div>"
                 f"<p>Nominal model of every controller: {nominal}.</p>"
@@ -703,11 +710,20 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         raise ValueError("give at least one controller")
     scenario_objects = _scenario_objects(scenarios)
     scenarios = list(scenario_objects)
-    ks = [float(k) for k in robust_K_s]
-    for k in ks:
-        if not (math.isfinite(k) and k > 0):
-            raise ValueError(f"K_s = {k:g} in the robustness grid must be a "
-                             "finite number > 0 N m/rad")
+    if isinstance(robust_K_s, (str, bytes)) or not hasattr(robust_K_s,
+                                                             "__iter__"):
+        raise ValueError(f"robust_K_s = {robust_K_s!r} must be a sequence of "
+                         "stiffnesses (N m/rad), e.g. [21, 30, 39], or []")
+    ks = list(robust_K_s)
+    for i, k in enumerate(ks):
+        if not (is_number(k) and math.isfinite(k) and k > 0):
+            raise ValueError(f"robust_K_s[{i}] = {k!r} must be a finite "
+                             "number > 0 N m/rad")
+    ks = [float(k) for k in ks]
+    if t_final is not None and not (is_number(t_final) and
+                                    math.isfinite(t_final)):
+        raise ValueError(f"t_final = {t_final!r} must be a number of "
+                         "seconds >= 2 (or None: each scenario's own)")
     over = {} if t_final is None else {"t_final": t_final}
     if t_final is not None and t_final < 2.0:
         raise ValueError(f"t_final = {t_final:g} s: the metrics (max |e_l| "
@@ -744,13 +760,15 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                             for k, v in scenario_objects.items()}
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
                desc="runs", disable=not progress, unit="run")
-    runs, metrics = {}, {}
+    runs, metrics, undefined = {}, {}, {}
     for c in controllers:
         for s in scenarios:
             bar.set_postfix_str(f"{c} on {s}")
             r = simulate(loops[c], scenario_objects[s], engine=engine)
             runs[(c, s)] = r
-            metrics[(c, s)] = {m: fn(r) for m, (fn, _, _) in METRICS.items()}
+            metrics[(c, s)], why = _metric_values(r)
+            undefined.update({f"{m} of {c} on {s}": w
+                              for m, w in why.items()})
             bar.update()
     robustness = {}
     if ks:
@@ -761,7 +779,8 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                                  errors="return")
             robustness[c] = [
                 (k, None, r.time) if isinstance(r, SimulationError) else
-                (k, max_abs_after(r.time, load_error(r), 2.0), None)
+                (k, _metric_values(r, ("max|e_l| t>=2s",))[0][
+                    "max|e_l| t>=2s"], None)
                 for k, r in zip(ks, res)]
             bar.update()
     bar.close()
@@ -815,6 +834,9 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         "nominal": dict(NOMINAL_PARAMS),
         "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
         "sweep": sweep_settings,
+        # a metric whose window lies past a short run: undefined (nan in
+        # the tables, null in the JSON), with the reason
+        "undefined metrics": undefined,
         "versions": _versions(),
     }
     return Comparison(controllers, scenarios, runs, metrics, robustness,
@@ -825,6 +847,19 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                       drive=drive, frequency=freq, frequency_notes=freq_notes)
 
 
+def _metric_values(r, names=None):
+    """``({metric: value}, {metric: why undefined})`` of one run: a metric
+    that cannot be measured on it (a window past the end of a short run)
+    is nan, with the reason, instead of aborting the comparison."""
+    values, why = {}, {}
+    for m in METRICS if names is None else names:
+        try:
+            values[m] = METRICS[m][0](r)
+        except ValueError as err:
+            values[m], why[m] = math.nan, str(err)
+    return values, why
+
+
 def _describe(d):
     return "none (the ideal loop)" if d is None else d.describe()
 
@@ -832,6 +867,10 @@ def _describe(d):
 def _controller_loops(controllers):
     """``({label: name or loop}, {label: description})`` of what
     :func:`compare` was given, checked."""
+    if isinstance(controllers, str) or not hasattr(controllers, "__iter__"):
+        raise ValueError(f"controllers = {controllers!r} must be a list of "
+                         f"names (e.g. [{controllers!r}]) or a dict "
+                         "{label: loop or name}")
     items = list(controllers.items()) if isinstance(controllers, Mapping) \
         else [(c, c) for c in controllers]
     out, desc = {}, {}
@@ -864,6 +903,11 @@ def _overrides(sc):
 def _scenario_objects(scenarios):
     """``{label: Scenario}`` of names and Scenario objects, labels unique
     (a modified scenario is labelled with what differs)."""
+    if isinstance(scenarios, (str, Scenario)) or not hasattr(scenarios,
+                                                            "__iter__"):
+        raise ValueError(f"scenarios = {scenarios!r} must be a list of "
+                         "scenario names or Scenario objects (e.g. "
+                         "['ks22'])")
     out = {}
     for s in scenarios:
         if isinstance(s, Scenario):

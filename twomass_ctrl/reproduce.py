@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import output_folder, strict_json
+from .files import check_output_folder, output_folder, strict_json
 from .loops import GAIN_PRESETS, smc_loop
 from .metrics import (
     SETTLE_DWELL,
@@ -577,6 +577,9 @@ def reproduce(out=None, presets=("paper", "tuned"), engine="compiled",
             raise ValueError(f"unknown gain preset {p!r}; known presets: "
                              f"{', '.join(GAIN_PRESETS)}")
     out = Path(out) if out is not None else None
+    if out is not None:
+        # refused before a minute of simulating, not after
+        check_output_folder(out, _own_file, "reproduction folder")
     runs, torque_runs = {}, None
     for p in presets:
         loop = smc_loop(p)

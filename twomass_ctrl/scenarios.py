@@ -108,6 +108,10 @@ class Scenario:
                 raise ValueError(f"scenario {self.name!r}: {key} = {v!r} "
                                  "must be a finite number > 0 s")
             object.__setattr__(self, key, float(v))
+        for key in ("name", "description"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"scenario {self.name!r}: {key} = "
+                                 f"{getattr(self, key)!r} must be text")
         if not isinstance(self.params, dict):
             raise ValueError(f"scenario {self.name!r}: params must be a "
                              f"dict (got {type(self.params).__name__})")

@@ -265,8 +265,9 @@ def samples(space, n=None, sampler="lhs", seed=0) -> list:
         return [dict(zip(keys, map(float, c))) for c in combos]
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
         raise ValueError(f"n = {n!r} must be an integer > 0")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed = {seed!r} must be an integer")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+            or seed < 0:
+        raise ValueError(f"seed = {seed!r} must be an integer >= 0")
     d = len(keys)
     from scipy.stats import qmc
     if sampler == "lhs":
@@ -710,6 +711,14 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
               "max_steps": max_steps}
     check_solver(solver["rtol"], solver["atol"], solver["method"],
                  solver["max_steps"])
+    for key, v in (("workers", workers), ("chunk_size", chunk_size)):
+        if v is not None and (isinstance(v, bool) or not isinstance(
+                v, (int, np.integer)) or v <= 0):
+            raise ValueError(f"{key} = {v!r} must be an integer > 0 (or "
+                             "None: the default)")
+    if executor not in ("threads", "processes", "dask"):
+        raise ValueError(f"executor = {executor!r}; choose 'threads', "
+                         "'processes' or 'dask'")
     metrics = list(metrics)
     if not metrics:
         raise ValueError("give at least one metric")

@@ -573,6 +573,11 @@ def closed_loop(loop, scenario):
     if not isinstance(loop, ct.InputOutputSystem):
         raise ValueError(f"loop must be a python-control input/output "
                          f"system (got {type(loop).__name__})")
+    if isinstance(loop, ct.TransferFunction):
+        # the engine simulates state-space systems (a TransferFunction has
+        # neither states nor params); its realisation keeps the names
+        loop = ct.tf2ss(loop, inputs=loop.input_labels,
+                        outputs=loop.output_labels, name=loop.name)
     sources = scenario.sources()
     closed = close_loop(loop, *sources)
     if closed.ninputs:
@@ -636,8 +641,10 @@ def _runner(loop, scenario, engine):
     if not isinstance(loop, ct.InputOutputSystem):
         raise ValueError(f"loop must be a python-control input/output "
                          f"system (got {type(loop).__name__})")
+    # an LTI system (a TransferFunction) has no params
     key = (scenario.source_key, engine,
-           tuple(sorted((k, repr(v)) for k, v in loop.params.items())))
+           tuple(sorted((k, repr(v)) for k, v in
+                        getattr(loop, "params", {}).items())))
     with _RUNNERS_LOCK:
         per_loop = _RUNNERS.setdefault(loop, {})
         if key in per_loop:
