@@ -766,3 +766,16 @@ def test_cli_arguments_are_refused_before_any_run(argv, message, tmp_path,
     assert message.replace("{tmp}", str(tmp_path)) in err, err
     assert "Traceback" not in err
     assert (tmp_path / "a_file").read_text() == "the user's"
+
+
+def test_a_transfer_function_is_simulated_or_refused_by_name():
+    sc = tm.scenario("ks22", t_final=0.1)
+    with pytest.raises(ValueError, match=r"the loop's input\(s\) u\[0\] are "
+                       "not driven by scenario 'ks22''s sources"):
+        tm.simulate(ct.tf([1], [1, 1]), sc)
+    lag = ct.tf([1], [1, 1], inputs="theta_ref", outputs="y")
+    r = tm.simulate(lag, sc)
+    # the first-order lag of sin(2 pi t) from rest, in closed form
+    w, t = 2 * np.pi, r.time
+    exact = (w * np.exp(-t) + np.sin(w * t) - w * np.cos(w * t)) / (1 + w**2)
+    np.testing.assert_allclose(r.outputs["y"], exact, atol=1e-7)

@@ -303,3 +303,40 @@ def test_a_loop_with_the_same_name_and_params_is_another_sweep(tmp_path):
         with pytest.raises(ValueError, match=r"belongs to a different sweep "
                            r"\(differs in controllers\)"):
             sw.sweep(other, SHORT, space, store=store, resume=True, **kw)
+
+
+def test_killed_in_the_middle_of_a_part_write_then_resume(tmp_path):
+    """SIGKILL while a part's bytes are in its temporary file (before the
+    rename): no half part is read, the temporary is removed by the next
+    open, and the resume gives the uninterrupted table."""
+    store = tmp_path / "store"
+    script = textwrap.dedent(f"""
+        import os, signal
+        import twomass_ctrl as tm
+        from twomass_ctrl import sweeps as sw
+        real, calls = os.fsync, []
+
+        def fsync(fd):
+            calls.append(fd)
+            if len(calls) == 4:       # sweep.json, then parts 1-2, then 3
+                os.kill(os.getpid(), signal.SIGKILL)
+            real(fd)
+        os.fsync = fsync
+        sw.sweep(tm.pid_loop(), tm.scenario("ks22", t_final=0.3),
+                 {{"K_s": sw.Uniform(21.0, 39.0)}}, 12, chunk_size=2,
+                 workers=1, store={str(store)!r}, progress=False,
+                 metrics=["IAE"])
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], timeout=300,
+                          capture_output=True)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
+    names = os.listdir(store)
+    assert len([n for n in names if n.startswith("part-")]) == 2
+    assert len([n for n in names if n.endswith(".tmp")]) == 1
+    kw = dict(chunk_size=2, workers=1, progress=False, metrics=["IAE"])
+    sc, space = tm.scenario("ks22", t_final=0.3), {
+        "K_s": sw.Uniform(21.0, 39.0)}
+    resumed = sw.sweep(tm.pid_loop(), sc, space, 12, store=store,
+                       resume=True, **kw)
+    assert not [n for n in os.listdir(store) if n.endswith(".tmp")]
+    _same(resumed, sw.sweep(tm.pid_loop(), sc, space, 12, **kw))
