@@ -573,23 +573,51 @@ def test_tracking_metrics_read_the_true_load_error_under_encoders():
     assert req.measure(r, (), np.inf) == np.max(np.abs(true[m]))
 
 
-def test_a_run_that_loses_the_load_says_so(tmp_path, capsys):
-    """A torque limit far below what the reference needs: the run finishes,
-    but the load is lost and the torque lives at its limit; the result,
-    a RunWarning and the CLI's exit status say so."""
+def test_the_run_warnings_rule_on_signals_by_hand():
+    """The load is lost beyond twice the reference's swing after 0.3 s;
+    the torque at its limit more than half the time is said too."""
+    class Run:
+        time = np.linspace(0.0, 2.0, 2001)
+        output_labels = ["theta_l", "theta_ref", "T_m"]
+
+        def __init__(self, theta_l, T_m):
+            ref = np.sin(2 * np.pi * self.time)            # swing 2 rad
+            self.outputs = {"theta_l": theta_l(self.time, ref),
+                            "theta_ref": ref, "T_m": T_m(self.time)}
+    calm = lambda t: 10.0 * np.sin(t)
+    follows = Run(lambda t, ref: ref + 0.1, calm)
+    assert metrics.run_warnings(follows, 30.0) == []
+    # a step-like transient of one swing is not a loss; a runaway is
+    assert metrics.run_warnings(Run(lambda t, ref: ref + 2.0 * (t < 1),
+                                    calm), 30.0) == []
+    runaway = Run(lambda t, ref: ref - 2.5 * t, lambda t: 0 * t + 30.0)
+    (lost, limit) = metrics.run_warnings(runaway, 30.0)
+    assert lost.startswith("the load is lost: max |theta_l - theta_ref| = "
+                           "5 rad after 0.3 s, more than 2 x the "
+                           "reference's whole swing (4 rad)")
+    assert limit == "the torque is at its 30 N m limit 100 % of the time"
+    # the very start is not judged (the error of a start from rest)
+    early = Run(lambda t, ref: ref + 9.0 * (t < 0.3), calm)
+    assert metrics.run_warnings(early, np.inf) == []
+
+
+def test_a_run_at_its_torque_limit_says_so(tmp_path, capsys):
+    """A torque limit below the load torque's amplitude: the run finishes,
+    but the torque lives at its limit; the result, a RunWarning and the
+    CLI's exit status say so."""
     from twomass_ctrl.simulation import RunWarning
     sc = tm.scenario("ks22", t_final=1.0)
     weak = tm.pid_loop(drive=tm.DriveSpec(T_max=0.3))
-    with pytest.warns(RunWarning, match="the load is lost"):
+    with pytest.warns(RunWarning, match="at its 0.3 N m limit 95 %"):
         r = tm.simulate(weak, sc)
-    assert len(r.warnings) == 2 and "limit" in r.warnings[1]
+    assert len(r.warnings) == 1
     healthy = tm.simulate(tm.pid_loop(drive=tm.DriveSpec(T_max=100.0)), sc)
     assert healthy.warnings == []
     argv = ["simulate", "--controller", "pid", "--T-max", "0.3",
             "--t-final", "1", "--csv", str(tmp_path / "r.csv")]
     assert _exit(argv) == 3
     err = capsys.readouterr().err
-    assert "the load is lost" in err and "0.3 N m limit" in err
+    assert "0.3 N m limit" in err and "exit 3" in err
     assert (tmp_path / "r.csv").exists()           # the run is kept
     assert _exit([*argv, "--accept-warnings"]) == 0
 
@@ -779,3 +807,18 @@ def test_a_transfer_function_is_simulated_or_refused_by_name():
     w, t = 2 * np.pi, r.time
     exact = (w * np.exp(-t) + np.sin(w * t) - w * np.cos(w * t)) / (1 + w**2)
     np.testing.assert_allclose(r.outputs["y"], exact, atol=1e-7)
+
+
+@pytest.mark.parametrize("build", [
+    lambda: tm.pid_loop(Ts=1e-4),
+    lambda: tm.smc_loop(drive=tm.DriveSpec(Ts=1e-4, encoder_counts=4096)),
+])
+def test_linearising_a_sampled_loop_is_refused_not_wrong(build):
+    """A sampled block's states have zero derivative between samples: a
+    continuous linearisation would give a pole at zero per held state."""
+    with pytest.raises(ValueError, match=r"holds sampled blocks \(.*\) whose"
+                       r" states change only at samples.*continuous design"):
+        ct.linearize(build(), 0, 0)
+    # the continuous design linearises as before: the plant's and the
+    # PID's states, no sampled one
+    assert ct.linearize(tm.pid_loop(), 0, 0).nstates == 6

@@ -353,7 +353,9 @@ def test_a_changed_result_changes_the_conclusion(fair):
                                   _assessment=None)
     r = changed.runs[("pid", "ks22")]
     out = {n: r.outputs[n] for n in r.output_labels}
-    out["e_l"] = out["e_l"] * 1e-6          # pid: suddenly perfect
+    # pid: suddenly perfect (the true load error, which every metric reads)
+    out["theta_l"] = out["theta_ref"] + 1e-6 * (out["theta_l"]
+                                                - out["theta_ref"])
     changed.runs[("pid", "ks22")] = _Run(r.time, out)
     assert changed.conclusion() != fair.conclusion()
     assert "most accurate after the transients is pid" in \

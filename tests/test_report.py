@@ -91,9 +91,11 @@ def test_diverged_runs_are_shown_as_diverged(monkeypatch, tmp_path):
     import control as ct
 
     import twomass_ctrl as tm
-    # x' = 5 x + theta_ref crosses the divergence limit near t = 4.5 s
-    unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],
-                     inputs=tm.LOOP_INPUTS, outputs=["e_l"], name="u")
+    # x' = 5 x + theta_ref crosses the divergence limit near t = 4.5 s;
+    # it drives the plant (K_s, which the robustness pass sets) with 0
+    unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0], [0.0]],
+                     [[0.0] * 4, [0.0] * 4], inputs=tm.LOOP_INPUTS,
+                     outputs=["e_l", "T_m"], name="u")
     loop = ct.interconnect([unstable, tm.plant()], inplist=tm.LOOP_INPUTS,
                            inputs=tm.LOOP_INPUTS, outlist=["e_l"],
                            outputs=["e_l"], check_unused=False)

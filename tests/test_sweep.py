@@ -83,7 +83,10 @@ def test_rows_are_the_metrics_of_the_runs_by_hand(paper_loop):
 
 @tm.jit
 def _grow_out(t, x, u, y, growth):
+    # the rig's "load angle" x and the reference it received: the metrics
+    # read the true load error theta_l - theta_ref
     y[0] = x[0]
+    y[1] = u[0]
 
 
 @tm.jit
@@ -99,7 +102,8 @@ def _grower():
                                     param_names=("growth",)),
                           params={"growth": -1.0},
                           param_specs={"growth": spec},
-                          inputs=["theta_ref"], outputs=["e_l"],
+                          inputs=["theta_ref"],
+                          outputs=["theta_l", "theta_ref"],
                           states=["x"], name="grower")
 
 

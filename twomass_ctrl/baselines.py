@@ -77,6 +77,7 @@ from ._blocks import (
     stack_empty,
 )
 from .drive import DriveSpec, implement, resolve_drive
+from .engine.structure import mark_sampled
 from .loops import output_specs
 from .paper import k_s_grid
 from .plant import (
@@ -744,7 +745,7 @@ def _baseline_loop(plant_block, controller_blocks, outputs, name,
                            outlist=output_specs(blocks, outputs),
                            outputs=outputs, check_unused=False, name=name)
     loop.drive, loop.implementation_notes = drive, notes
-    return loop
+    return mark_sampled(loop)
 
 
 def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,

@@ -17,6 +17,7 @@ import control as ct
 
 from ._blocks import check_params
 from .drive import DriveSpec, implement, resolve_drive
+from .engine.structure import mark_sampled
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
@@ -291,7 +292,7 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
                            outputs=SMC_OUTPUTS, name=name,
                            check_unused=spec is None or spec.ideal)
     loop.drive, loop.implementation_notes = spec, notes
-    return loop
+    return mark_sampled(loop)
 
 
 def output_specs(blocks, names) -> list:

@@ -171,12 +171,12 @@ def high_frequency_fraction(t, u, f_cut=50.0) -> float:
     t, u = _check(t, u)
     f_cut = _scalar("f_cut", f_cut, positive=False)
     dt = np.diff(t)
+    if not np.allclose(dt, dt[0], rtol=1e-6):
+        raise ValueError("high_frequency_fraction needs a uniform time grid")
     nyquist = 0.5 / dt[0]
     if not 0 <= f_cut < nyquist:
         raise ValueError(f"f_cut = {f_cut:g} Hz must be in [0, {nyquist:g})"
                          " Hz (the grid's Nyquist frequency)")
-    if not np.allclose(dt, dt[0], rtol=1e-6):
-        raise ValueError("high_frequency_fraction needs a uniform time grid")
     spec = np.abs(np.fft.rfft((u - np.mean(u)) * np.hanning(u.size)))**2
     freq = np.fft.rfftfreq(u.size, dt[0])
     total = spec.sum()
@@ -199,6 +199,8 @@ def load_error(resp) -> np.ndarray:
         If the response has no ``theta_l`` or ``theta_ref`` output.
     """
     labels = getattr(resp, "output_labels", None)
+    if labels is None and isinstance(getattr(resp, "outputs", None), dict):
+        labels = list(resp.outputs)          # a plain record of signals
     missing = [s for s in ("theta_l", "theta_ref")
                if labels is None or s not in labels]
     if missing:
@@ -225,14 +227,16 @@ def time_at_limit(t, T_m, T_max) -> float:
 
 
 #: A run has lost the load when, after :data:`LOAD_LOST_AFTER` seconds, the
-#: true load error exceeds LOAD_LOST_FRACTION of the reference's whole swing
-#: (max - min of theta_ref; at least LOAD_LOST_MIN_SWING rad): the load is
-#: further from the reference than the reference ever moves. A poor but
-#: working loop stays inside it (the PID's ~0.05-0.2 rad on the 1 rad sine,
-#: whose swing is 2 rad), and so does any transient after a step, whose
-#: error starts at the step's size; a load left behind (the tuned SMC's
-#: 4.5 rad on the README's sampled 30 N m drive) is outside.
-LOAD_LOST_FRACTION = 1.0
+#: true load error exceeds LOAD_LOST_FRACTION times the reference's whole
+#: swing (max - min of theta_ref; at least LOAD_LOST_MIN_SWING rad): the
+#: load is further from the reference than twice the reference ever moves.
+#: A transient after a step starts at the step's size plus the error
+#: before it (a PID without feedforward on the 0.5 rad staircase: 0.54
+#: rad), so one swing would be a false alarm; a poor but working loop
+#: stays far inside (the PID's ~0.05-0.2 rad on the sine, swing 2 rad); a
+#: load left behind is outside (the tuned SMC's 4.5 rad on the README's
+#: sampled 30 N m drive).
+LOAD_LOST_FRACTION = 2.0
 LOAD_LOST_MIN_SWING = 0.1
 LOAD_LOST_AFTER = TRACKING_CLAIM_TIME
 
@@ -276,7 +280,8 @@ def run_warnings(resp, T_max=math.inf) -> list:
             out.append(
                 f"the load is lost: max |theta_l - theta_ref| = "
                 f"{worst:.3g} rad after {LOAD_LOST_AFTER:g} s, more than "
-                f"the reference's whole swing ({limit:.3g} rad)")
+                f"{LOAD_LOST_FRACTION:g} x the reference's whole swing "
+                f"({limit:.3g} rad)")
     if "T_m" in labels and math.isfinite(T_max):
         share = time_at_limit(t, resp.outputs["T_m"], T_max)
         if share > AT_LIMIT_WARNING:
