@@ -1,8 +1,8 @@
 """The toolbox's cache folder, and numba's on-disk cache of the kernels.
 
 numba caches each ``cache=True`` function's machine code keyed by *that
-function's own file* (time stamp and size). Two things follow that numba
-does not handle, and this module does, once per function and process,
+function's own file* (time stamp and size). Three things follow that
+numba does not handle, and this module does, once per function and process,
 before a kernel is first called:
 
 * a kernel inlines the jit helpers it calls, from other modules too; when a
@@ -13,7 +13,14 @@ before a kernel is first called:
   the closure, so they compile anew;
 * a damaged index file (an emptied ``.nbi``, a killed write) makes every
   later call fail with a traceback. A cache index that cannot be read is
-  flushed, with a warning, and the function compiles anew.
+  flushed, with a warning, and the function compiles anew;
+* a damaged data file (an emptied or cut ``.nbc``: numba renames its
+  writes into place but never syncs them, so a crash can leave one empty)
+  fails the same way, later: numba reads it when the function is first
+  compiled in a process. :func:`guard_cache` (installed here on every
+  function of the closure) makes an entry that cannot be loaded a cache
+  miss, with a warning: the index is reset and the function compiled and
+  cached anew.
 
 Everything the toolbox writes here is private to the user (0700 folders,
 0600 files), and a folder or file owned by another user or writable by
@@ -32,7 +39,7 @@ from pathlib import Path
 
 __all__ = ["CacheWarning", "cache_dir", "trusted", "private_dir",
            "write_private", "jit_closure", "source_text",
-           "refresh_kernel_caches"]
+           "refresh_kernel_caches", "guard_cache"]
 
 
 class CacheWarning(UserWarning):
@@ -162,6 +169,32 @@ def _flush(dispatcher) -> None:
             pass
 
 
+def guard_cache(function) -> None:
+    """Make a damaged disk-cache entry of a numba ``function`` (a dispatcher
+    or a ``cfunc``) a cache miss: loading it warns (:class:`CacheWarning`),
+    resets the function's cache index and returns nothing, so numba
+    compiles the function and saves it anew (module notes). Idempotent."""
+    cache = getattr(function, "_cache", None)
+    load = getattr(cache, "load_overload", None)
+    if load is None or getattr(cache, "_twomass_guarded", False):
+        return
+    name = getattr(getattr(function, "py_func", None), "__qualname__",
+                   None) or getattr(function, "__qualname__", repr(function))
+
+    def load_overload(sig, target_context):
+        try:
+            return load(sig, target_context)
+        except Exception as err:          # an unreadable index or data file
+            warnings.warn(
+                f"numba's cache of {name!r} could not be loaded ("
+                f"{type(err).__name__}: {err}); it was reset and the "
+                "function compiles again", CacheWarning, stacklevel=2)
+            _flush(function)
+            return None
+    cache.load_overload = load_overload
+    cache._twomass_guarded = True
+
+
 def refresh_kernel_caches(functions) -> None:
     """Make numba's disk cache of ``functions`` safe to load (module notes).
 
@@ -178,6 +211,7 @@ def refresh_kernel_caches(functions) -> None:
     for fn in todo:
         closure = jit_closure(fn)
         for d in closure:
+            guard_cache(d)
             if not _index_ok(d):
                 warnings.warn(
                     f"numba's cache index of {d.py_func.__qualname__!r} "

@@ -24,10 +24,13 @@ compiled C controller back into the loop, in place of the sampled blocks
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
+import os
 import re
 import shutil
+import stat
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +47,7 @@ from .ctranslate import TranslationError, Translator
 from .engine.codegen import identifier as _c_name
 from .engine.sampling import direct_inputs
 from .engine.structure import EngineError, LoopStructure
-from .files import atomic_write
+from .files import atomic_write, check_file_target
 from .sampling import SampledSystem
 
 __all__ = ["CExport", "CController", "export_c", "build_shared",
@@ -129,7 +132,10 @@ def export_c(controller, Ts=None, out_dir=".", prefix="twomass_smc",
     Ts : float, optional
         Sample period (s); required with a name, checked against a loop's.
     out_dir : path, optional
-        Folder of the two files (created if missing).
+        Folder of the two files (created if missing, as ``mkdir -p``). A
+        symlink to a folder is followed: the files are written in the
+        folder it points to. A dangling symlink, a FIFO or any other
+        non-folder is refused.
     prefix : str, optional
         Prefix of the files and of every C name (a C identifier).
     real : {'double', 'float'}, optional
@@ -147,6 +153,19 @@ def export_c(controller, Ts=None, out_dir=".", prefix="twomass_smc",
         For a continuous controller, a loop without sampled blocks, a
         prefix that is not a C identifier, an unwritable ``out_dir``, or a
         kernel outside the translatable subset.
+
+    Notes
+    -----
+    The two files are written as :func:`twomass_ctrl.files.atomic_write`
+    writes (whole or not at all), and both targets are checked before
+    either is written: a FIFO, device, socket or folder at
+    ``<prefix>.h``/``<prefix>.c`` (or one with other hard links) is never
+    replaced, and a symlink there is refused too (it would make the
+    export replace a file elsewhere, or create one through a dangling
+    link); nothing is written then. An existing regular file is replaced
+    (a new export of the same prefix). If writing ``<prefix>.c`` fails
+    (a full disk), the old ``<prefix>.h`` is put back, so the pair never
+    mixes two exports.
     """
     if not (isinstance(prefix, str) and re.fullmatch(r"[A-Za-z_]\w*",
                                                        prefix, re.ASCII)):
@@ -167,25 +186,87 @@ def export_c(controller, Ts=None, out_dir=".", prefix="twomass_smc",
     if Ts is not None and not np.isclose(Ts, period, rtol=1e-9, atol=0):
         raise ValueError(f"Ts = {Ts!r} is not the loop's sample period "
                          f"{period:g} s")
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"out_dir = {str(out)!r} cannot be created: "
-                         f"{err.strerror}") from None
-    if not out.is_dir():
-        raise ValueError(f"out_dir = {str(out)!r} is not a folder")
+    out = _out_folder(out_dir)
+    h, c = out / f"{prefix}.h", out / f"{prefix}.c"
+    for target in (h, c):
+        _check_target(target)
     try:
         code = _generate(controller, s, sampled, period, prefix, real)
     except TranslationError as err:
         raise ValueError(f"cannot export {controller.name!r}: {err}") \
             from None
     header, source, meta = code
-    h, c = out / f"{prefix}.h", out / f"{prefix}.c"
-    atomic_write(h, lambda fh: fh.write(header), "out_dir")
-    atomic_write(c, lambda fh: fh.write(source), "out_dir")
+    what = "export_c file"
+    old_h = h.read_bytes() if h.exists() else None
+    atomic_write(h, header, what)
+    try:
+        atomic_write(c, source, what)
+    except BaseException:
+        # the pair is one export: put the old header back (or none)
+        with contextlib.suppress(OSError, ValueError):
+            if old_h is None:
+                h.unlink()
+            else:
+                atomic_write(h, old_h, what)
+        raise
     return CExport(header=h, source=c, prefix=prefix, real=real, Ts=period,
                    **meta)
+
+
+def _kind(path) -> str:
+    """What a path that is not a folder is, in words."""
+    mode = os.stat(path).st_mode
+    for test, word in ((stat.S_ISREG, "a regular file"),
+                       (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device")):
+        if test(mode):
+            return word
+    return "not a folder"
+
+
+def _out_folder(out_dir) -> Path:
+    """``out_dir``, created if missing (a symlink to a folder is followed);
+    ``ValueError`` naming it and what it is where it cannot hold the
+    export."""
+    out = Path(out_dir)
+    if os.path.islink(out) and not out.exists():
+        raise ValueError(f"out_dir = {str(out)!r} is a dangling symlink (to "
+                         f"{os.readlink(out)!r}, which does not exist): "
+                         "create the folder it points to, or give a folder "
+                         "or a new path")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out_dir = {str(out)!r} is {_kind(out)}, not a "
+                         "folder: give a folder or a new path (created)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        where = f" ({err.filename})" if err.filename and \
+            str(err.filename) != str(out) else ""
+        raise ValueError(f"out_dir = {str(out)!r} cannot be created: "
+                         f"{err.strerror}{where}") from None
+    if not out.is_dir():
+        raise ValueError(f"out_dir = {str(out)!r} is not a folder")
+    return out
+
+
+def _check_target(path: Path) -> None:
+    """``ValueError`` unless ``path`` may take an exported file: absent or
+    a regular file of out_dir itself, never a symlink (module notes of
+    :mod:`twomass_ctrl.files` for the rest)."""
+    if os.path.islink(path):
+        target = os.readlink(path)
+        state = "" if path.exists() else ", which does not exist"
+        raise ValueError(f"export_c file {path} is a symlink (to "
+                         f"{target!r}{state}): export_c writes its files in "
+                         "out_dir itself, never through a link that would "
+                         "replace or create a file elsewhere; remove the "
+                         "link or choose another prefix. Nothing was written")
+    try:
+        check_file_target(path, "export_c file")
+    except ValueError as err:
+        raise ValueError(f"{err}; choose another prefix or out_dir. Nothing "
+                         "was written") from None
 
 
 def _generate(loop, s, sampled, period, prefix, real):

@@ -12,6 +12,14 @@ owned by another user or writable by group or others is refused: the loop
 is then compiled from a fresh private temporary folder, with a warning
 that says why. Any ``OSError`` of the cache (read-only, full, not a
 folder) takes the same way out, named as the cache's.
+
+numba's cache of a generated module may be damaged too (an emptied index
+or data file, see :mod:`twomass_ctrl._cachedir`): its ``cfunc`` entries
+load while the module is imported, so an import that fails inside numba's
+cache removes that module's cache files (and no other's), warns and
+imports it once more, compiling anew; its jit functions load later, and
+:func:`~twomass_ctrl._cachedir.guard_cache` turns a damaged entry of one
+into a miss.
 """
 
 from __future__ import annotations
@@ -23,12 +31,14 @@ import os
 import sys
 import tempfile
 import threading
+import traceback
 import warnings
 from pathlib import Path
 
 from .._cachedir import (
     CacheWarning,
     cache_dir,
+    guard_cache,
     jit_closure,
     private_dir,
     source_text,
@@ -144,13 +154,57 @@ def load_module(source: str, extra_sources=()):
             path = _fallback_dir() / path.name
             write_private(path, source)
         modname = f"twomass_ctrl_loop_{key}"
-        spec = importlib.util.spec_from_file_location(modname, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[modname] = module
+        module = _new_module(modname, path)
         try:
-            spec.loader.exec_module(module)
-        except Exception:
-            sys.modules.pop(modname, None)
-            raise
+            _exec(modname, module)
+        except Exception as err:
+            removed = _damaged_cache_files(err, module, path)
+            if not removed:
+                raise
+            warnings.warn(f"numba's cache of the generated loop module "
+                          f"{path.name} could not be loaded ("
+                          f"{type(err).__name__}: {err}); its "
+                          f"{len(removed)} cache files were removed and the "
+                          "loop compiles again", CacheWarning, stacklevel=4)
+            module = _new_module(modname, path)
+            _exec(modname, module)
+        for obj in vars(module).values():
+            guard_cache(obj)
         _MODULES[key] = module
         return module
+
+
+def _new_module(modname: str, path: Path):
+    spec = importlib.util.spec_from_file_location(modname, path)
+    return importlib.util.module_from_spec(spec)
+
+
+def _exec(modname: str, module) -> None:
+    sys.modules[modname] = module
+    try:
+        module.__spec__.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(modname, None)
+        raise
+
+
+def _damaged_cache_files(err: BaseException, module, path: Path) -> list:
+    """If ``err`` rose from numba's cache while ``module`` (of file
+    ``path``) was imported, remove numba's cache files of that module (its
+    functions defined so far name the folder) and return them, else []."""
+    frames = traceback.extract_tb(err.__traceback__)
+    if not any(Path(f.filename).match("numba/core/caching.py")
+               for f in frames):
+        return []
+    folders = {getattr(getattr(obj, "_cache", None), "cache_path", None)
+               for obj in list(vars(module).values())}
+    removed = []
+    for folder in folders - {None}:
+        for f in Path(folder).glob(f"{path.stem}.*"):
+            if f.suffix in (".nbi", ".nbc"):
+                try:
+                    f.unlink()
+                except OSError:
+                    continue
+                removed.append(f)
+    return removed
