@@ -8,6 +8,7 @@ the CLI's exit code. ``test_properties.py`` adds property-based tests.
 
 import concurrent.futures
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -822,3 +823,44 @@ def test_linearising_a_sampled_loop_is_refused_not_wrong(build):
     # the continuous design linearises as before: the plant's and the
     # PID's states, no sampled one
     assert ct.linearize(tm.pid_loop(), 0, 0).nstates == 6
+    block = tm.sampled(ct.tf([1.0], [1.0, -0.5], dt=1e-3, inputs="e",
+                             outputs="u", name="lag"), 1e-3)
+    with pytest.raises(ValueError, match=r"linearize\('lag'\): a sampled "
+                       "block's states change only at samples"):
+        ct.linearize(block, 0, 0)
+
+
+# Two sweeps too large to hold, in a process of its own with 3 GB of
+# address space (they used to grow until memory ran out): 10**30 grid
+# points, and 10**9 sampled runs.
+_TOO_LARGE = """
+import resource
+resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+from twomass_ctrl import sweeps
+for space, n, sampler in (
+        ({f"p{i}": sweeps.Grid(tuple(range(10))) for i in range(30)}, None,
+         "grid"),
+        ({"x": sweeps.Uniform(0, 1)}, 10**9, "random")):
+    try:
+        sweeps.samples(space, n, sampler)
+        print("accepted")
+    except ValueError as err:
+        print("ValueError:", str(err)[:200])
+"""
+
+
+def test_a_sweep_too_large_to_hold_is_refused_before_it_is_built():
+    pytest.importorskip("resource")
+    proc = subprocess.run([sys.executable, "-c", _TOO_LARGE],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    grid, runs = proc.stdout.splitlines()
+    assert grid.startswith("ValueError:") and "grid" in grid, grid
+    assert runs.startswith("ValueError:") and re.search(r"\bn\b", runs), runs
+
+
+def test_a_sampled_run_with_more_samples_than_memory_is_refused():
+    for Ts in (1e-9, 1e-300):
+        with pytest.raises(ValueError, match=r"sampled every Ts = 1e-0?(9|300)"
+                           r" s takes .* samples, more than MAX_SAMPLES"):
+            tm.simulate(tm.pid_loop(Ts=Ts), tm.scenario("ks22", t_final=0.5))

@@ -69,7 +69,13 @@ def quantise(theta, counts):
     if counts <= 0:
         return theta
     q = _TWO_PI / counts
-    return q * math.floor(theta / q + 0.5)
+    n = theta / q
+    # beyond 2**52 counts every float is a whole number already; and
+    # numba's math.floor returns an int64, which would wrap beyond 2**63
+    # (quantise(1e300, 4096) read -1.4e16)
+    if abs(n) < 4503599627370496.0:
+        n = math.floor(n + 0.5)
+    return q * n
 
 
 @jit
@@ -79,7 +85,10 @@ def speed_estimate(theta, theta_prev, w_prev, primed, tau, Ts):
     constant ``tau`` stepped exactly (none for ``tau = 0``). Before the
     first reading (``primed = 0``) the difference is taken as 0."""
     raw = (theta - theta_prev) / Ts if primed > 0.5 else 0.0
-    if tau <= 0:
+    if tau <= 0 or Ts >= 40.0 * tau:
+        # no filter, or one that settles within the sample (exp(-Ts/tau)
+        # < 5e-18): its exact step is raw itself, where the rate
+        # (raw - w)/tau of a tiny tau (1e-320 s) would overflow to inf
         return raw
     return lowpass_step(w_prev, (raw - w_prev) / tau, tau, Ts)
 
@@ -134,25 +143,75 @@ def _lag_update(t, x, u, dx, T_max, slew_rate, tau):
 
 
 # ---------------------------------------------------------------- blocks
+#: Largest encoder count, noise seed and channel accepted: the kernels get
+#: them as float64 constants, which hold every whole number up to 2**53
+#: exactly; beyond it two seeds would round to the same noise stream (and
+#: a count to another count), and an int beyond a float's range would not
+#: convert at all.
+MAX_WHOLE = 2 ** 53
+
+
+def _as_float(value):
+    """``float(value)`` for a real number; None for anything else (a
+    bool, a string, None, an int too large for a float)."""
+    if not is_number(value):
+        return None
+    try:
+        return float(value)
+    except OverflowError:
+        return None
+
+
 def _check_nonneg(name, value, unit, allow_inf=False):
-    ok = is_number(value) and value >= 0 and (
-        math.isfinite(value) or (allow_inf and value == math.inf))
+    v = _as_float(value)
+    ok = v is not None and v >= 0 and (
+        math.isfinite(v) or (allow_inf and v == math.inf))
     if not ok:
         rng = "[0, inf]" if allow_inf else "[0, inf)"
         raise ValueError(f"{name} = {value!r} must lie in {rng} {unit}"
                          .rstrip())
-    return float(value)
+    return v
 
 
-def _check_counts(counts):
+#: Largest encoder noise accepted (rad per sample): a standard deviation
+#: of a whole revolution leaves nothing of the angle in the reading, so a
+#: larger one is a mistake (and near 1e308 the noisy angle overflows).
+MAX_NOISE_STD = 2 * math.pi
+
+
+def _check_noise(value):
+    v = _check_nonneg("noise_std", value, "rad")
+    if v > MAX_NOISE_STD:
+        raise ValueError(f"noise_std = {value!r} must lie in [0, 2 pi] rad "
+                         "(a standard deviation of a revolution per sample "
+                         "reads nothing of the angle)")
+    return v
+
+
+def _check_whole(name, value, low, note=""):
+    """``value`` as an int in ``[low, MAX_WHOLE]``, or ``ValueError``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, np.integer)) or not low <= value <= MAX_WHOLE:
+        raise ValueError(f"{name} = {value!r} must be a whole number in "
+                         f"[{low}, 2**53]{note}")
+    return int(value)
+
+
+def _check_counts(counts, name="encoder_counts"):
     if counts is None:
         return 0
-    if isinstance(counts, (bool, np.bool_)) or not isinstance(
-            counts, (int, np.integer)) or counts <= 0:
-        raise ValueError(f"encoder_counts = {counts!r} must be a whole "
-                         "number of counts per revolution > 0 (or None: "
-                         "exact angles)")
-    return int(counts)
+    return _check_whole(name, counts, 1, " of counts per revolution (or "
+                        "None: exact angles)")
+
+
+def _check_signal(name, value, optional=False):
+    """A signal or system name: a non-empty str (or None if optional)."""
+    if value is None and optional:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{name} = {value!r} must be a non-empty str (a "
+                         "signal or system name)")
+    return value
 
 
 def encoder(signal: str = "theta_l", counts: int | None = None, *,
@@ -168,10 +227,10 @@ def encoder(signal: str = "theta_l", counts: int | None = None, *,
     counts : int, optional
         Counts per revolution (None: exact angles).
     noise_std : float, optional
-        Standard deviation (rad) of white noise added before quantisation,
-        one value per sample period ``Ts`` (needs ``Ts``).
+        Standard deviation (rad, at most 2 pi) of white noise added before
+        quantisation, one value per sample period ``Ts`` (needs ``Ts``).
     seed, channel : int, optional
-        The noise stream (:func:`gaussian_noise`).
+        The noise stream (:func:`gaussian_noise`), 0 to 2**53 each.
     Ts : float, optional
         The period of the noise samples (the controller's).
     name : str, optional
@@ -182,15 +241,15 @@ def encoder(signal: str = "theta_l", counts: int | None = None, *,
     BlockSystem
         Static, input ``signal``, output ``<signal>_meas``.
     """
-    counts = _check_counts(counts)
-    noise_std = _check_nonneg("noise_std", noise_std, "rad")
+    signal = _check_signal("signal", signal)
+    name = _check_signal("name", name, optional=True)
+    counts = _check_counts(counts, "counts")
+    noise_std = _check_noise(noise_std)
     if noise_std > 0 and Ts is None:
         raise ValueError("noise_std > 0 needs the sample period Ts of the "
                          "noise")
-    for key, v in (("seed", seed), ("channel", channel)):
-        if isinstance(v, (bool, np.bool_)) or not isinstance(
-                v, (int, np.integer)) or v < 0:
-            raise ValueError(f"{key} = {v!r} must be a whole number >= 0")
+    seed = _check_whole("seed", seed, 0, " (the noise stream)")
+    channel = _check_whole("channel", channel, 0, " (the noise stream)")
     Ts = check_period(Ts) if Ts is not None else 1.0
     kernel = Kernel(output=_encoder_output, constants={
         "counts": float(counts), "noise_std": noise_std, "seed": float(seed),
@@ -225,8 +284,11 @@ def speed_estimator(signal: str, Ts: float, tau: float = 0.0, *,
         States ``theta_prev``, ``omega_f``, ``primed``; output the speed
         estimate :func:`speed_estimate`.
     """
+    signal = _check_signal("signal", signal)
+    output = _check_signal("output", output, optional=True)
+    name = _check_signal("name", name, optional=True)
     Ts = check_period(Ts)
-    tau = _check_nonneg("speed_filter", tau, "s")
+    tau = _check_nonneg("tau", tau, "s")
     output = output or signal.replace("theta", "omega", 1)
     kernel = Kernel(output=_speed_output, update=_speed_step,
                     constants={"tau": tau, "Ts": Ts}, feedthrough=True)
@@ -236,6 +298,23 @@ def speed_estimator(signal: str, Ts: float, tau: float = 0.0, *,
                          param_specs={}, inputs=[signal], outputs=[output],
                          states=["theta_prev", "omega_f", "primed"],
                          name=name or f"speed_{output}", rule_doc=doc)
+
+
+def _check_actuator(T_max, slew_rate, tau, tau_name):
+    """The actuator's constants as floats, or ``ValueError`` naming the
+    argument (``tau_name``: ``'tau'`` of :func:`actuator`,
+    ``'tau_torque'`` of :class:`DriveSpec`)."""
+    out = {}
+    for key, v in (("T_max", T_max), ("slew_rate", slew_rate)):
+        f = _as_float(v)
+        if f is None or not f > 0:           # NaN fails the comparison
+            raise ValueError(f"{key} = {v!r} must lie in (0, inf]")
+        out[key] = f
+    out["tau"] = _check_nonneg(tau_name, tau, "s")
+    if out["tau"] == 0 and out["slew_rate"] != math.inf:
+        raise ValueError(f"slew_rate = {slew_rate!r} acts through the torque"
+                         f" loop's lag: give {tau_name} > 0 s with it")
+    return out
 
 
 def actuator(T_max: float = math.inf, slew_rate: float = math.inf,
@@ -263,15 +342,11 @@ def actuator(T_max: float = math.inf, slew_rate: float = math.inf,
         Static saturation for ``tau = 0``, else one state ``T_a`` with
         rate :func:`torque_rate`.
     """
-    for key, v in (("T_max", T_max), ("slew_rate", slew_rate)):
-        if not (is_number(v) and v > 0 and not math.isnan(v)):
-            raise ValueError(f"{key} = {v!r} must lie in (0, inf]")
-    tau = _check_nonneg("tau_torque", tau, "s")
-    if tau == 0 and slew_rate != math.inf:
-        raise ValueError(f"slew_rate = {slew_rate!r} acts through the torque"
-                         " loop's lag: give tau_torque > 0 s with it")
-    consts = {"T_max": float(T_max), "slew_rate": float(slew_rate),
-              "tau": tau}
+    for key, v in (("command", command), ("output", output),
+                   ("name", name)):
+        _check_signal(key, v, optional=key == "name")
+    consts = _check_actuator(T_max, slew_rate, tau, "tau")
+    tau = consts["tau"]
     if tau == 0:
         kernel = Kernel(output=_saturation_output, constants=consts,
                         feedthrough=True)
@@ -313,15 +388,21 @@ class DriveSpec:
         Controller sample period (s); None: continuous time (the ideal
         loop of the paper).
     delay : int, optional
-        Computation delay in whole samples (needs ``Ts``).
+        Computation delay in whole samples (needs ``Ts``), 0 to
+        :data:`twomass_ctrl.sampling.MAX_DELAY` (16 samples: a longer one
+        is no drive's, and its delay line would cost minutes of
+        compilation; the constant's note says why). The first ``delay``
+        samples apply zero torque command (the delay line starts empty),
+        so a run no longer than ``delay * Ts`` never sees the controller.
     encoder_counts : int, optional
-        Counts per revolution of both encoders (None: exact angles). With
-        encoders the controller reads quantised angles and estimated
-        speeds (:func:`speed_estimator`), never the exact ones.
+        Counts per revolution of both encoders, 1 to 2**53 (None: exact
+        angles). With encoders the controller reads quantised angles and
+        estimated speeds (:func:`speed_estimator`), never the exact ones.
     noise_std : float, optional
-        Encoder noise (rad per sample), seeded by ``seed``.
+        Encoder noise (rad per sample, at most 2 pi), seeded by ``seed``.
     seed : int, optional
-        Noise seed (the load encoder is channel 0, the motor's 1).
+        Noise seed, 0 to 2**53 (the load encoder is channel 0, the
+        motor's 1).
     speed_filter : float, optional
         Time constant (s) of the speed estimators' filter.
     T_max : float, optional
@@ -347,7 +428,10 @@ class DriveSpec:
             check_period(self.Ts)
         check_delay(self.delay)
         _check_counts(self.encoder_counts)
-        _check_nonneg("noise_std", self.noise_std, "rad")
+        # checked even without noise: a spec is valid or refused whole,
+        # not once its noise is switched on
+        _check_whole("seed", self.seed, 0, " (the noise stream)")
+        _check_noise(self.noise_std)
         _check_nonneg("speed_filter", self.speed_filter, "s")
         if self.Ts is None:
             for key, off in (("delay", self.delay == 0),
@@ -358,8 +442,9 @@ class DriveSpec:
                         f"{key} = {getattr(self, key)!r} needs a sample "
                         "period: give Ts (the controller reads its sensors "
                         "at its samples)")
-        # the actuator's own checks
-        actuator(self.T_max, self.slew_rate, self.tau_torque)
+        # the actuator's own checks, named as this spec's fields
+        _check_actuator(self.T_max, self.slew_rate, self.tau_torque,
+                        "tau_torque")
 
     @property
     def ideal(self) -> bool:
@@ -446,10 +531,10 @@ def implement(controller_blocks, drive: DriveSpec | None, *,
         What the controller reads instead of the exact states, and how
         each block was discretised.
     """
+    if drive is not None and not isinstance(drive, DriveSpec):
+        raise ValueError(f"drive = {drive!r} must be a DriveSpec (or None)")
     if drive is None or drive.ideal:
         return list(controller_blocks), []
-    if not isinstance(drive, DriveSpec):
-        raise ValueError(f"drive = {drive!r} must be a DriveSpec")
     blocks, notes = list(controller_blocks), []
     read = {u for b in blocks for u in b.input_labels}
     extra = []

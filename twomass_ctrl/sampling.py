@@ -54,19 +54,48 @@ RULES = ("discrete", "euler")
 
 def check_period(Ts, name: str = "Ts") -> float:
     """``Ts`` as a float, or ``ValueError``: a finite number > 0 s."""
-    if not (is_number(Ts) and math.isfinite(Ts) and Ts > 0):
+    try:
+        # an int too large for a float (10**400) is not finite either
+        ok = is_number(Ts) and math.isfinite(Ts) and Ts > 0
+    except OverflowError:
+        ok = False
+    if not ok:
         raise ValueError(f"{name} = {Ts!r} must be a finite number > 0 "
                          "(seconds)")
     return float(Ts)
 
 
+#: The longest computation delay, in samples, that :func:`check_delay`
+#: accepts.
+#:
+#: A digital drive applies the command computed from the samples of
+#: ``t_k`` at ``t_{k+1}`` (one sample), and with the PWM's update and a
+#: fieldbus cycle within two or three samples; a loop whose dead time is
+#: many samples long is sampled needlessly fast for it (a longer ``Ts``
+#: models the same drive). 16 samples, several times any such delay, is
+#: therefore certainly a mistake beyond it, typically a delay given in
+#: other units (``delay=1000`` at ``Ts = 1e-3`` s is a whole second).
+#:
+#: The bound also keeps the cost in hand: the delay line is ``delay`` held
+#: copies of the outputs (states ``<output>_buf<i>``), and the compiled
+#: engine's generated ``sample_into`` shifts it with one statement per
+#: slot, so the numba compilation of a loop grows faster than linearly in
+#: the delay (measured on ``pid_loop``, Ts = 1 ms, 2 cores: 13 s at
+#: ``delay=2``, 45 s at 50, 223 s at 200; ``delay=1000`` did not finish in
+#: 14 minutes), while delays 0 to 16 all compiled in 11 to 18 s, once (the
+#: compiled loop is cached on disk).
+MAX_DELAY = 16
+
+
 def check_delay(delay, name: str = "delay") -> int:
-    """``delay`` as an int, or ``ValueError``: a whole number >= 0 of
-    samples."""
+    """``delay`` as an int, or ``ValueError``: a whole number of samples in
+    ``[0, MAX_DELAY]`` (:data:`MAX_DELAY`, 16)."""
     if isinstance(delay, (bool, np.bool_)) or not isinstance(
-            delay, (int, np.integer)) or delay < 0:
+            delay, (int, np.integer)) or not 0 <= delay <= MAX_DELAY:
         raise ValueError(f"{name} = {delay!r} must be a whole number of "
-                         "samples >= 0")
+                         f"samples in [0, {MAX_DELAY}] (a computation "
+                         "delay longer than that is no drive's: see "
+                         "twomass_ctrl.sampling.MAX_DELAY)")
     return int(delay)
 
 
@@ -95,8 +124,11 @@ class SampledSystem(ct.NonlinearIOSystem):
         Whether ``kernel.update`` is the step map ``x_{k+1}`` or dx/dt
         (explicit Euler).
     delay : int, optional
-        Computation delay in whole samples: the output computed at ``t_k``
-        is applied from ``t_{k+delay}``.
+        Computation delay in whole samples, 0 to :data:`MAX_DELAY` (16):
+        the output computed at ``t_k`` is applied from ``t_{k+delay}``.
+        Before ``t_delay`` the delay line's initial contents are applied
+        (zero unless ``x0`` sets the ``<output>_buf<i>`` states), so a run
+        no longer than ``delay * Ts`` never sees the block's output.
     params, param_specs : dict
         Parameter values and ranges (as :class:`~twomass_ctrl.BlockSystem`).
     inputs, outputs, states : list of str
@@ -212,6 +244,17 @@ class SampledSystem(ct.NonlinearIOSystem):
         return new
 
     @property
+    def linearize(self, *args, **kwargs):
+        """Refused: the block's states change only at samples, so a
+        continuous linearisation would read them as constants (poles at
+        zero). Linearise the discrete system it samples (``ct.linearize``
+        of the block given to :func:`sampled`, at ``dt = Ts``)."""
+        raise ValueError(
+            f"control.linearize({self.name!r}): a sampled block's states "
+            "change only at samples, so a continuous linearisation would "
+            "read them as constants (poles at zero); linearise the "
+            "discrete system it samples instead")
+
     def description(self) -> str:
         """One line: period, delay and discretisation rule."""
         d = f", {self.delay}-sample delay" if self.delay else ""
@@ -268,7 +311,7 @@ def sampled(system, Ts: float, delay: int = 0, name: str | None = None
     Ts : float
         Sample period in s, > 0.
     delay : int, optional
-        Computation delay in whole samples (>= 0).
+        Computation delay in whole samples, 0 to :data:`MAX_DELAY` (16).
     name : str, optional
         Name of the sampled block (default: the block's).
 

@@ -64,8 +64,18 @@ SAMPLERS = ("grid", "lhs", "sobol", "random")
 DEFAULT_METRICS = ("IAE", "RMS e_l", "peak|T_m|", "RMS T_sp")
 
 
+#: The most runs a sweep draws or a grid spans: every parameter set is a
+#: dict held in memory (and a row of the result), so beyond this a sweep
+#: cannot be held (and would run for days).
+MAX_RUNS = 10**7
+
+
 def _finite(name, v):
-    if not (is_number(v) and math.isfinite(v)):
+    try:
+        ok = is_number(v) and math.isfinite(v)
+    except OverflowError:                  # an int beyond a float
+        ok = False
+    if not ok:
         raise ValueError(f"{name} = {v!r} must be a finite number")
     return float(v)
 
@@ -81,6 +91,13 @@ class Uniform:
         lo, hi = _finite("low", self.low), _finite("high", self.high)
         if not lo < hi:
             raise ValueError(f"Uniform({lo:g}, {hi:g}): need low < high")
+        if not math.isfinite(hi - lo):
+            raise ValueError(f"Uniform({lo:g}, {hi:g}): high - low is "
+                             "beyond the float range; narrow it")
+        # floats, not the ints given (numpy makes an int beyond int64 an
+        # object array)
+        object.__setattr__(self, "low", lo)
+        object.__setattr__(self, "high", hi)
 
     def ppf(self, u):
         return self.low + (self.high - self.low) * np.asarray(u)
@@ -101,6 +118,8 @@ class LogUniform:
         if not 0 < lo < hi:
             raise ValueError(f"LogUniform({lo:g}, {hi:g}): need 0 < low < "
                              "high")
+        object.__setattr__(self, "low", lo)
+        object.__setattr__(self, "high", hi)
 
     def ppf(self, u):
         lo, hi = math.log(self.low), math.log(self.high)
@@ -129,6 +148,9 @@ class Normal:
         if not lo < hi:
             raise ValueError(f"Normal: bounds [{lo:g}, {hi:g}] are empty or "
                              "inverted")
+        for key, v in (("mean", float(self.mean)), ("std", float(self.std)),
+                       ("low", float(lo)), ("high", float(hi))):
+            object.__setattr__(self, key, v)
 
     def ppf(self, u):
         from scipy.stats import truncnorm
@@ -148,6 +170,10 @@ class Choice:
     values: tuple
 
     def __post_init__(self):
+        if isinstance(self.values, (str, bytes)) or not hasattr(
+                self.values, "__iter__"):
+            raise ValueError(f"Choice: values = {self.values!r} must be a "
+                             "sequence of numbers")
         vals = tuple(self.values)
         if not vals:
             raise ValueError("Choice: give at least one value")
@@ -191,7 +217,12 @@ def parse_distribution(text: str):
     """A distribution from ``'uniform:21:39'``, ``'loguniform:1e-4:1e-2'``,
     ``'normal:mean:std[:low:high]'``, ``'choice:a:b:...'``,
     ``'grid:a:b:...'`` or a bare number (fixed)."""
-    parts = str(text).split(":")
+    if not isinstance(text, str):
+        if is_number(text):                   # a bare number: fixed
+            return Grid((_finite("value", text),))
+        raise ValueError(f"distribution {text!r}: give a text such as "
+                         "'uniform:21:39' or a number")
+    parts = text.split(":")
     kind = parts[0].strip().lower()
     try:
         nums = [float(p) for p in parts[1:]]
@@ -216,10 +247,13 @@ def _check_space(space):
                          "to distribution")
     out = {}
     for k, d in space.items():
-        if isinstance(d, str):
-            d = parse_distribution(d)
-        elif isinstance(d, (int, float)) and not isinstance(d, bool):
-            d = Grid((d,))
+        try:
+            if isinstance(d, str):
+                d = parse_distribution(d)
+            elif isinstance(d, (int, float)) and not isinstance(d, bool):
+                d = Grid((d,))
+        except ValueError as err:
+            raise ValueError(f"space[{k!r}]: {err}") from None
         if not isinstance(d, (Uniform, LogUniform, Normal, Choice)):
             raise ValueError(f"space[{k!r}] = {d!r} is not a distribution "
                              "(Uniform, LogUniform, Normal, Choice, Grid)")
@@ -251,6 +285,10 @@ def samples(space, n=None, sampler="lhs", seed=0) -> list:
     if sampler not in SAMPLERS:
         raise ValueError(f"sampler = {sampler!r}; choose one of "
                          f"{', '.join(SAMPLERS)}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+            or seed < 0:
+        # the grid draws nothing, but a bad seed is refused all the same
+        raise ValueError(f"seed = {seed!r} must be an integer >= 0")
     keys = list(space)
     if sampler == "grid":
         bad = [k for k, d in space.items() if not isinstance(d, Choice)]
@@ -258,16 +296,20 @@ def samples(space, n=None, sampler="lhs", seed=0) -> list:
             raise ValueError(f"the grid sampler needs Grid or Choice levels; "
                              f"{', '.join(bad)} are continuous")
         import itertools
-        combos = list(itertools.product(*(space[k].values for k in keys)))
-        if n is not None and n != len(combos):
-            raise ValueError(f"n = {n!r}: the grid has {len(combos)} points "
+        size = math.prod(len(space[k].values) for k in keys)
+        if size > MAX_RUNS:
+            raise ValueError(f"the grid has {size:.3g} points, more than "
+                             f"MAX_RUNS = {MAX_RUNS:.0e}; use fewer levels or "
+                             "a sampler")
+        if n is not None and (isinstance(n, bool) or n != size):
+            raise ValueError(f"n = {n!r}: the grid has {size} points "
                              "(leave n out)")
+        combos = itertools.product(*(space[k].values for k in keys))
         return [dict(zip(keys, map(float, c))) for c in combos]
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
-        raise ValueError(f"n = {n!r} must be an integer > 0")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
-            or seed < 0:
-        raise ValueError(f"seed = {seed!r} must be an integer >= 0")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or \
+            not 0 < n <= MAX_RUNS:
+        raise ValueError(f"n = {n!r} must be an integer > 0 (at most "
+                         f"MAX_RUNS = {MAX_RUNS:.0e})")
     d = len(keys)
     from scipy.stats import qmc
     if sampler == "lhs":
@@ -281,6 +323,11 @@ def samples(space, n=None, sampler="lhs", seed=0) -> list:
     else:
         u = np.random.default_rng(int(seed)).random((int(n), d))
     cols = {k: space[k].ppf(u[:, j]) for j, k in enumerate(keys)}
+    for k, col in cols.items():
+        # a normal of huge mean or std overflows
+        if not np.all(np.isfinite(col)):
+            raise ValueError(f"space[{k!r}] = {space[k]!r} draws values "
+                             "beyond the float range; narrow it")
     return [{k: float(cols[k][i]) for k in keys} for i in range(int(n))]
 
 
@@ -719,6 +766,10 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
     if executor not in ("threads", "processes", "dask"):
         raise ValueError(f"executor = {executor!r}; choose 'threads', "
                          "'processes' or 'dask'")
+    if client is not None and not isinstance(client, str) and not hasattr(
+            client, "submit"):
+        raise ValueError(f"client = {client!r} must be a dask.distributed "
+                         "Client, a scheduler address or 'local'")
     metrics = list(metrics)
     if not metrics:
         raise ValueError("give at least one metric")
@@ -737,7 +788,15 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
                              f"controller {c!r}; known: "
                              f"{', '.join(sorted(known))}")
     if keep_worst is not None:
+        if not (isinstance(keep_worst, (tuple, list)) and
+                len(keep_worst) == 2):
+            raise ValueError(f"keep_worst = {keep_worst!r} must be a "
+                             "(metric, count) pair")
         k_metric, k_count = keep_worst
+        if isinstance(k_count, bool) or not isinstance(
+                k_count, (int, np.integer)) or k_count < 0:
+            raise ValueError(f"keep_worst = {keep_worst!r}: the count must "
+                             "be an integer >= 0")
         if k_metric not in fns:
             raise ValueError(f"keep_worst metric {k_metric!r} is not among "
                              f"the sweep's metrics {list(fns)}")

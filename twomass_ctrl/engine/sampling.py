@@ -121,6 +121,12 @@ def sample_plan(structure):
                       np.array(periods, dtype=np.int64), tuple(order))
 
 
+#: The most samples one sampled run may take (its stop arrays hold 32
+#: bytes a sample: 320 MB at the bound; Ts = 1e-7 s over 0.5 s is 5e6 and
+#: runs in seconds, Ts = 1e-9 s would be 5e8 and 16 GB).
+MAX_SAMPLES = 10**7
+
+
 def stops(plan, T, breakpoints):
     """Stop times of one run, with what happens at each.
 
@@ -141,8 +147,14 @@ def stops(plan, T, breakpoints):
     T = np.asarray(T, dtype=float)
     t0, t1 = float(T[0]), float(T[-1])
     tol = RATE_TOLERANCE * plan.base
-    n_ticks = int(np.ceil((t1 - t0) / plan.base - RATE_TOLERANCE)) \
-        if t1 > t0 else 0
+    count = (t1 - t0) / plan.base
+    if count > MAX_SAMPLES:
+        # the stops are four arrays of every sample: 32 bytes each
+        raise ValueError(
+            f"a run of {t1 - t0:g} s sampled every Ts = {plan.base:g} s "
+            f"takes {count:.3g} samples, more than MAX_SAMPLES = "
+            f"{MAX_SAMPLES:.0e}; use a larger Ts or a shorter run")
+    n_ticks = int(np.ceil(count - RATE_TOLERANCE)) if t1 > t0 else 0
     ticks = t0 + np.arange(n_ticks) * plan.base
     ticks = ticks[ticks < t1 - tol]
     br = np.array([b for b in breakpoints if t0 + tol < b < t1 - tol],
