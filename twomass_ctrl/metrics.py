@@ -23,7 +23,7 @@ __all__ = ["iae", "ise", "itae", "rms", "max_abs_after", "settling_time",
            "high_frequency_fraction", "METRICS", "summary", "NOT_REACHED",
            "format_time", "load_error", "time_at_limit", "load_lost",
            "run_warnings", "LIMIT_SHARE", "LOAD_LOST_FRACTION",
-           "AT_LIMIT_WARNING"]
+           "LOAD_LOST_MIN_SWING", "LOAD_LOST_AFTER", "AT_LIMIT_WARNING"]
 
 #: How every printed table, report and CLI line writes an infinite time
 #: (:func:`settling_time`, :func:`first_entry_time`: never reached); the

@@ -14,12 +14,11 @@ that says why. Any ``OSError`` of the cache (read-only, full, not a
 folder) takes the same way out, named as the cache's.
 
 numba's cache of a generated module may be damaged too (an emptied index
-or data file, see :mod:`twomass_ctrl._cachedir`): its ``cfunc`` entries
-load while the module is imported, so an import that fails inside numba's
-cache removes that module's cache files (and no other's), warns and
-imports it once more, compiling anew; its jit functions load later, and
-:func:`~twomass_ctrl._cachedir.guard_cache` turns a damaged entry of one
-into a miss.
+or data file, see the private ``twomass_ctrl._cachedir``): its ``cfunc``
+entries load while the module is imported, so an import that fails inside
+numba's cache removes that module's cache files (and no other's), warns
+and imports it once more, compiling anew; its jit functions load later,
+and ``_cachedir.guard_cache`` turns a damaged entry of one into a miss.
 """
 
 from __future__ import annotations
