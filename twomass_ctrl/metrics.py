@@ -237,7 +237,11 @@ def time_at_limit(t, T_m, T_max) -> float:
 #: load left behind is outside (the tuned SMC's 4.5 rad on the README's
 #: sampled 30 N m drive).
 LOAD_LOST_FRACTION = 2.0
+#: The least swing the rule of :data:`LOAD_LOST_FRACTION` assumes (rad): a
+#: reference at rest is no licence for the load to wander.
 LOAD_LOST_MIN_SWING = 0.1
+#: Start-up not judged by the rule of :data:`LOAD_LOST_FRACTION` (s): the
+#: paper's 0.3 s of convergence (:data:`twomass_ctrl.paper.TRACKING_CLAIM_TIME`).
 LOAD_LOST_AFTER = TRACKING_CLAIM_TIME
 
 #: A run is reported as living at its torque limit when more than this
