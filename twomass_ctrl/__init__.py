@@ -18,6 +18,7 @@ from . import (
                      tuning,
 )
 from ._blocks import BlockSystem, Kernel, ParamSpec, jit
+from ._version import __version__ as __version__
 from .baselines import pid_loop, rrc_loop
 from .controllers import CONTROLLERS, build_loop
 from .drive import DriveSpec, actuator, encoder, speed_estimator
@@ -49,8 +50,6 @@ from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
 from .sweeps import SweepResult, sweep
-
-__version__ = "0.2.0"
 
 __all__ = [
     "BlockSystem", "Kernel", "ParamSpec", "jit", "CacheWarning",

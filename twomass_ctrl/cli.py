@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._version import __version__
 from .files import atomic_write, check_file_target, check_output_folder
 
 __all__ = ["main", "write_csv"]
@@ -161,7 +162,6 @@ def _add_run_options(p):
 
 
 def _parser():
-    from . import __version__
     from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
     from .report import DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
     from .scenarios import scenario_names

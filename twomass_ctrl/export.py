@@ -43,6 +43,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ._blocks import Kernel, jit
+from ._version import __version__
 from .ctranslate import TranslationError, Translator
 from .engine.codegen import identifier as _c_name
 from .engine.sampling import direct_inputs
@@ -270,7 +271,6 @@ def _check_target(path: Path) -> None:
 
 
 def _generate(loop, s, sampled, period, prefix, real):
-    from . import __version__
     leaves = s.leaves
     S = set(sampled)
     tr = Translator(prefix, real)

@@ -24,6 +24,7 @@ import control as ct
 import numpy as np
 
 from ._blocks import is_number
+from ._version import __version__
 from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
@@ -642,8 +643,6 @@ def _versions():
     import control
     import numba
     import scipy
-
-    from . import __version__
     try:
         from importlib.metadata import version
         cyrk = version("CyRK")

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ._blocks import is_number
+from ._version import __version__
 from .engine import SimulationError
 from .files import atomic_write, remove_leftovers
 from .metrics import METRICS, load_error
@@ -420,7 +421,6 @@ def _run_chunk(payload, token, items, trace_signals=()):
 # -------------------------------------------------------------------- store
 def _definition(loops, fingerprints, scenario, space, n, sampler, seed,
                 metrics, solver):
-    from . import __version__
     return {
         "twomass_ctrl": __version__,
         # the fingerprint holds what the name and params do not (the
