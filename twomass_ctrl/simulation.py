@@ -134,8 +134,6 @@ def _judged(loop, resp):
     """``resp`` with ``resp.warnings``: :func:`~twomass_ctrl.metrics.
     run_warnings` at the loop's drive's torque limit (none known: only the
     load is judged)."""
-    drive = getattr(loop, "drive", None)
-    T_max = getattr(drive, "T_max", math.inf) if drive is not None else \
-        math.inf
+    T_max = getattr(getattr(loop, "drive", None), "T_max", math.inf)
     resp.warnings = run_warnings(resp, T_max)
     return resp
