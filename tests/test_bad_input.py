@@ -810,24 +810,21 @@ def test_a_transfer_function_is_simulated_or_refused_by_name():
     np.testing.assert_allclose(r.outputs["y"], exact, atol=1e-7)
 
 
-@pytest.mark.parametrize("build", [
-    lambda: tm.pid_loop(Ts=1e-4),
-    lambda: tm.smc_loop(drive=tm.DriveSpec(Ts=1e-4, encoder_counts=4096)),
-])
-def test_linearising_a_sampled_loop_is_refused_not_wrong(build):
-    """A sampled block's states have zero derivative between samples: a
-    continuous linearisation would give a pole at zero per held state."""
-    with pytest.raises(ValueError, match=r"holds sampled blocks \(.*\) whose"
-                       r" states change only at samples.*continuous design"):
-        ct.linearize(build(), 0, 0)
+def test_linearising_a_sampled_loop_gives_its_discrete_model():
+    """It used to be python-control's continuous linearisation (a pole at
+    zero per held state, no sampling), then refused; now it is the
+    discrete-time model at Ts (tests/test_linearize.py checks it exactly).
+    """
+    loop = tm.smc_loop(drive=tm.DriveSpec(Ts=1e-4, encoder_counts=4096))
+    lin = ct.linearize(loop, 0, 0)
+    assert lin.dt == 1e-4 and lin.state_labels == loop.state_labels
     # the continuous design linearises as before: the plant's and the
     # PID's states, no sampled one
     assert ct.linearize(tm.pid_loop(), 0, 0).nstates == 6
-    block = tm.sampled(ct.tf([1.0], [1.0, -0.5], dt=1e-3, inputs="e",
-                             outputs="u", name="lag"), 1e-3)
-    with pytest.raises(ValueError, match=r"linearize\('lag'\): a sampled "
-                       "block's states change only at samples"):
-        ct.linearize(block, 0, 0)
+    with pytest.raises(ValueError, match=r"x0 has 2 entries; 'lag' has 3"):
+        ct.linearize(tm.sampled(ct.tf([1.0], [1.0, -0.5], dt=1e-3,
+                                      inputs="e", outputs="u", name="lag"),
+                                1e-3, delay=1), [0, 0], 0)
 
 
 # Two sweeps too large to hold, in a process of its own with 3 GB of

@@ -31,6 +31,7 @@ from .engine import (
                      close_loop,
                      flatten,
 )
+from .engine.discrete import linearize
 from .estimators import ESTIMATOR_GAINS, smd, smpe
 from .export import export_c, sil_loop
 from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
@@ -66,5 +67,5 @@ __all__ = [
     "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
     "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
     "actuator", "encoder", "speed_estimator", "drive", "export_c",
-    "sil_loop", "plotting", "plot_response",
+    "sil_loop", "plotting", "plot_response", "linearize",
 ]

@@ -453,6 +453,44 @@ def python_call(fn, size, args_of):
     return call
 
 
+def linearized_name(sys) -> str:
+    """python-control's name of a linearised ``sys`` (its configured
+    prefix and suffix, ``'<name>$linearized'`` by default)."""
+    d = ct.config.defaults
+    return (d["iosys.linearized_system_name_prefix"] + sys.name
+            + d["iosys.linearized_system_name_suffix"])
+
+
+def point_vector(value, n: int, what: str, sys) -> np.ndarray:
+    """An operating point's ``x0`` or ``u0`` as ``n`` finite floats (a
+    scalar, or None for zero, repeated), or ``ValueError`` naming it."""
+    a = np.asarray(0.0 if value is None else value, dtype=float)
+    a = np.full(n, float(a)) if a.ndim == 0 else a.reshape(-1)
+    if a.size != n:
+        raise ValueError(f"{what} has {a.size} entries; {sys.name!r} has "
+                         f"{n}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} = {value!r} must be finite")
+    return a
+
+
+def numeric_jacobian(f, z, eps=1e-6):
+    """Jacobian of ``f`` at ``z`` by central differences, each entry
+    perturbed by ``eps * max(1, |z_i|)`` (exact for an affine ``f`` up to
+    rounding)."""
+    z = np.asarray(z, dtype=float)
+    cols = []
+    for i in range(z.size):
+        h = eps * max(1.0, abs(z[i]))
+        up, down = z.copy(), z.copy()
+        up[i] += h
+        down[i] -= h
+        cols.append((np.asarray(f(up), dtype=float)
+                     - np.asarray(f(down), dtype=float)) / (2 * h))
+    n = np.asarray(f(z)).size if not cols else cols[0].size
+    return np.column_stack(cols) if cols else np.zeros((n, 0))
+
+
 class BlockSystem(ct.NonlinearIOSystem):
     """A ``NonlinearIOSystem`` backed by a :class:`twomass_ctrl.Kernel`.
 
@@ -495,3 +533,17 @@ class BlockSystem(ct.NonlinearIOSystem):
         kwargs = {"states": list(states)} if states else {}
         super().__init__(updfcn, outfcn, params=params, inputs=list(inputs),
                          outputs=list(outputs), name=name, **kwargs)
+
+    def linearize(self, x0, u0=None, t=0, params=None, eps=1e-6,
+                  copy_names=True, **kwargs):
+        """python-control's linearisation, the block's names kept.
+
+        As ``NonlinearIOSystem.linearize`` but ``copy_names`` defaults to
+        True: python-control's default drops the signal names whenever
+        ``name=`` is given, and a block linearised without them can no
+        longer be wired by name (``control.interconnect`` then fails with
+        an ``IndexError``). ``copy_names=False`` gives python-control's
+        behaviour.
+        """
+        return super().linearize(x0, u0, t=t, params=params, eps=eps,
+                                 copy_names=copy_names, **kwargs)

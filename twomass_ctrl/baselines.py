@@ -77,7 +77,7 @@ from ._blocks import (
     stack_empty,
 )
 from .drive import DriveSpec, implement, resolve_drive
-from .engine.structure import mark_sampled
+from .engine.discrete import mark_sampled
 from .loops import output_specs
 from .paper import k_s_grid
 from .plant import (

@@ -17,7 +17,7 @@ import control as ct
 
 from ._blocks import check_params
 from .drive import DriveSpec, implement, resolve_drive
-from .engine.structure import mark_sampled
+from .engine.discrete import mark_sampled
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
 from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc

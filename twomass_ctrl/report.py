@@ -294,7 +294,12 @@ class Comparison:
         ks = ", ".join(f"{k:g}" for k in FREQUENCY_K_S)
         return (f"<p>Every loop linearised at rest (control.linearize, the "
                 f"loop cut at the motor torque), the plant exact at true K_s"
-                f" = {ks} N m/rad; ranges over those stiffnesses. A gain "
+                f" = {ks} N m/rad; ranges over those stiffnesses. A sampled "
+                "loop is analysed in discrete time: its controller's "
+                "discrete linearisation (samples, delay, speed estimators), "
+                "the plant side discretised exactly for the held torque "
+                "(zero-order hold), margins on the unit circle up to the "
+                "Nyquist frequency. A gain "
                 "margin below 0 dB is a gain-reduction margin (the loop "
                 "is stable and loses stability if its gain falls by that "
                 "much); with unstable controller poles the classical "
@@ -612,6 +617,32 @@ def _anchor(s):
     return "".join(ch if ch.isalnum() else "-" for ch in s)
 
 
+def _analysed_loop(loop, spec):
+    """The loop the frequency section linearises, and a note (or None).
+
+    A continuous loop is analysed as run. A sampled one is analysed as the
+    sampled-data loop it is (:mod:`twomass_ctrl.frequency`): a named
+    controller is rebuilt on the same drive with its encoders at the
+    finest resolution (2**53 counts) and no noise, so that the samples,
+    the delay, the speed estimators and the torque loop are all in the
+    linear model and the quantisation, which has no small-signal slope
+    (zero between counts, infinite at one), is not; a user's loop is
+    linearised as built."""
+    drive = getattr(loop, "drive", None)
+    if drive is None or drive.Ts is None:
+        return loop, None
+    where = f"the sampled loop at Ts = {drive.Ts:g} s" + (
+        f", {drive.delay}-sample delay" if drive.delay else "")
+    if not isinstance(spec, str):
+        return loop, f"{where}, linearised as built (discrete time)"
+    if not drive.sensors:
+        return loop, f"{where} (discrete time)"
+    fine = dataclasses.replace(drive, encoder_counts=2**53, noise_std=0.0)
+    return build_loop(spec, drive=fine), (
+        f"{where} (discrete time), its speed estimators kept and the "
+        "encoders' quantisation left out (no small-signal slope)")
+
+
 #: Columns of the frequency-domain table (and its records).
 FREQUENCY_COLUMNS = ("gain margin (dB)", "phase margin (deg)",
                      "crossover (rad/s)", "stability degree (1/s)",
@@ -788,18 +819,9 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         from .frequency import loop_frequency
         for c in tqdm(controllers, desc="frequency", disable=not progress,
                       unit="loop"):
-            loop = loops[c]
-            if getattr(loop, "drive", None) is not None and \
-                    loop.drive.Ts is not None:
-                if not isinstance(names[c], str):
-                    freq_notes[c] = "a sampled user loop: not analysed"
-                    continue
-                loop = build_loop(names[c])    # its continuous design
-                if getattr(loop, "drive", None) is not None and \
-                        loop.drive.Ts is not None:
-                    freq_notes[c] = "sampled by construction: not analysed"
-                    continue
-                freq_notes[c] = "analysed as its continuous design"
+            loop, note = _analysed_loop(loops[c], names[c])
+            if note:
+                freq_notes[c] = note
             try:
                 freq[c] = loop_frequency(loop, FREQUENCY_K_S)
             except ValueError as err:

@@ -40,6 +40,9 @@ from ._blocks import (
     is_number,
     jit,
     kernel_arguments,
+    linearized_name,
+    numeric_jacobian,
+    point_vector,
     python_call,
 )
 
@@ -243,17 +246,38 @@ class SampledSystem(ct.NonlinearIOSystem):
             new[nd + ny:] = np.vstack([y[None, :], buf[:d - 1]]).ravel()
         return new
 
-    @property
-    def linearize(self, *args, **kwargs):
-        """Refused: the block's states change only at samples, so a
-        continuous linearisation would read them as constants (poles at
-        zero). Linearise the discrete system it samples (``ct.linearize``
-        of the block given to :func:`sampled`, at ``dt = Ts``)."""
-        raise ValueError(
-            f"control.linearize({self.name!r}): a sampled block's states "
-            "change only at samples, so a continuous linearisation would "
-            "read them as constants (poles at zero); linearise the "
-            "discrete system it samples instead")
+    def linearize(self, x0=0.0, u0=None, t=0, params=None, eps=1e-6,
+                  copy_names=True, name=None, **kwargs):
+        """The block as a discrete-time linear system at ``dt = Ts``.
+
+        State ``x_k``: all the block's states just before the sample at
+        ``t_k``; ``x_{k+1}`` the states :meth:`sample` leaves, and ``y_k``
+        the output held after it (:meth:`applied_output`), linearised by
+        central differences at ``(x0, u0)`` (exact for a linear block up
+        to rounding). A held output without delay is overwritten at each
+        sample: a pole at zero that no input or output sees. Names are
+        always kept (``copy_names`` is accepted for python-control's
+        signature); python-control's continuous linearisation would read
+        the held states as constants.
+        """
+        if kwargs:
+            raise ValueError(f"linearize of the sampled block {self.name!r}"
+                             f": {sorted(kwargs)} not supported (it keeps "
+                             "the block's names)")
+        n, m = self.nstates, self.ninputs
+        x0 = point_vector(x0, n, "x0", self)
+        u0 = point_vector(u0, m, "u0", self)
+        p = {**self.params, **(params or {})}
+        nd, ny = self.n_discrete, self.n_held
+
+        def step(z):
+            new = self.sample(t, z[:n], z[n:], p)
+            return np.concatenate([new, new[nd:nd + ny]])
+        J = numeric_jacobian(step, np.concatenate([x0, u0]), eps)
+        A, B, C, D = J[:n, :n], J[:n, n:], J[n:, :n], J[n:, n:]
+        return ct.ss(A, B, C, D, dt=self.Ts, inputs=self.input_labels,
+                     outputs=self.output_labels, states=self.state_labels,
+                     name=name or linearized_name(self))
 
     def description(self) -> str:
         """One line: period, delay and discretisation rule."""

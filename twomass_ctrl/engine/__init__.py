@@ -10,7 +10,10 @@ One job a module:
 * :mod:`.solvers`: CyRK's C API with named arguments;
 * :mod:`.flat`: :class:`~.flat.FlatSystem` and :func:`~.flat.flatten`;
 * :mod:`.simulate`: :func:`~.simulate.run` and :func:`~.simulate.run_batch`
-  on both engines.
+  on both engines;
+* :mod:`.discrete`: a sampled loop over one period as a discrete-time
+  linear model (:func:`~.discrete.linearize`), and
+  :class:`~.discrete.SampledLoop`.
 
 Nothing here imports the plant, the controllers or the scenarios: the
 domain comes in through the arguments.

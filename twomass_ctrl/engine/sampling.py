@@ -182,11 +182,13 @@ def stops(plan, T, breakpoints):
     return stop_t, stop_tick, stop_row, stop_reset
 
 
-def python_sample(structure, plan, t, x, tick):
+def python_sample(structure, plan, t, x, tick, u=None):
     """The loop's states after the samples due at base sample ``tick``.
 
-    ``x`` is the closed loop's state just before ``t``; returns a new
-    array. python-control's output functions evaluate every block, with
+    ``x`` is the loop's state just before ``t``; returns a new array.
+    ``u`` holds the loop's inputs at ``t`` (none for a closed loop, as the
+    engines run it; :func:`twomass_ctrl.engine.discrete.linearize` passes
+    them). python-control's output functions evaluate every block, with
     the params the interconnect gave it (``_update_params`` of the run,
     as ``input_output_response`` does).
     """
@@ -194,10 +196,12 @@ def python_sample(structure, plan, t, x, tick):
     x = np.array(x, dtype=float)
     due = {a for a, m in zip(plan.leaves, plan.periods) if tick % m == 0}
     Y = np.zeros(s.y_off[-1])
+    ext = None if u is None else s.MU @ np.asarray(u, dtype=float)
 
     def inputs(a):
         r0, r1 = s.u_off[a], s.u_off[a + 1]
-        return s.MY[r0:r1] @ Y
+        v = s.MY[r0:r1] @ Y
+        return v if ext is None else v + ext[r0:r1]
 
     def states(a):
         return x[s.x_off[a]:s.x_off[a + 1]]

@@ -21,47 +21,12 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from ..sampling import SampledSystem
-
-__all__ = ["EngineError", "LoopStructure", "SampledLoop", "close_loop",
-           "leaf_systems", "mark_sampled",
+__all__ = ["EngineError", "LoopStructure", "close_loop", "leaf_systems",
            "param_specs", "unconnected_inputs"]
 
 
 class EngineError(ValueError):
     """A loop the engine cannot handle as asked (names the block)."""
-
-
-class SampledLoop(ct.InterconnectedSystem):
-    """An interconnect with sample-and-hold blocks
-    (:class:`~twomass_ctrl.sampling.SampledSystem`), as the loop builders
-    return it for a sampled drive; it simulates as any interconnect.
-
-    ``control.linearize`` is refused: a sampled block's states change only
-    at samples (zero derivative between them), so python-control's
-    continuous linearisation would return the plant's poles and a pole at
-    zero for every held state, with no error.
-    """
-
-    def linearize(self, *args, **kwargs):
-        names = ", ".join(leaf.name for leaf in leaf_systems(self)
-                          if isinstance(leaf, SampledSystem))
-        raise ValueError(
-            f"control.linearize({self.name!r}): the loop holds sampled "
-            f"blocks ({names}) whose states change only at samples; a "
-            "continuous linearisation would read them as constants (poles "
-            "at zero). Linearise the loop's continuous design (the same "
-            "builder without Ts=/drive=, e.g. tm.pid_loop()), or its "
-            "discrete controller with control.c2d of the plant")
-
-
-def mark_sampled(loop):
-    """``loop`` as a :class:`SampledLoop` if it holds a sampled block
-    (the same object, its class changed), else ``loop`` as it is."""
-    if type(loop) is ct.InterconnectedSystem and any(
-            isinstance(leaf, SampledSystem) for leaf in leaf_systems(loop)):
-        loop.__class__ = SampledLoop
-    return loop
 
 
 def leaf_systems(sys) -> list:
