@@ -57,3 +57,39 @@ def test_readme_code_runs(tmp_path):
     res = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=ENV,
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
+
+
+# Imports a quick start must not need: the packages that only the extras
+# bring (the README's install command is a plain ``pip install .``).
+_ONLY_IN_EXTRAS = """
+import importlib.abc, importlib.metadata as md, re, sys
+def _names(req):
+    return re.split(r"[ ;<>=!~\\[]", req, maxsplit=1)[0].lower().replace("-", "_")
+reqs = md.requires("twomass_ctrl") or []
+base = {_names(r) for r in reqs if "extra ==" not in r}
+extra = {_names(r) for r in reqs if "extra ==" in r} - base
+dists = md.packages_distributions()
+blocked = {mod for mod, ds in dists.items()
+           if {d.lower().replace("-", "_") for d in ds} <= extra}
+class _Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in blocked:
+            raise ImportError(f"{name} comes only with an extra")
+sys.meta_path.insert(0, _Block())
+"""
+
+
+def test_readme_quick_start_needs_only_the_install_command(tmp_path):
+    """The quick start runs with every package that only an extra
+    installs made unimportable (pandas, for resp.to_pandas(), is a base
+    dependency)."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Quick start", 1)[1]
+    block = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    assert "to_pandas" in block
+    script = tmp_path / "quick.py"
+    script.write_text(_ONLY_IN_EXTRAS + "\n" + block
+                      + "\nassert len(df) == resp.time.size\n")
+    res = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=ENV,
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]

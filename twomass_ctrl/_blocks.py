@@ -22,6 +22,7 @@ from __future__ import annotations
 import inspect
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, NamedTuple
 
@@ -32,6 +33,19 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ._cachedir import refresh_kernel_caches
+
+# python-control 0.10.2 builds every static StateSpace (a gain, a summing
+# junction, ``ct.ss([], [], [], D)``) by setting ``A.shape = (0, 0)`` on
+# its own arrays (control/statesp.py, StateSpace.__init__), which numpy
+# >= 2.5 deprecates: the warning names python-control's line, not the
+# caller's, and no call of the toolbox or of a user can avoid it. This one
+# filter (that message, that module) keeps it out of every loop build;
+# tests/test_warnings.py checks that the toolbox's own calls raise no
+# DeprecationWarning. Remove it with the python-control release that
+# fixes the constructor.
+warnings.filterwarnings(
+    "ignore", message="Setting the shape on a NumPy array",
+    category=DeprecationWarning, module=r"control\.statesp")
 
 __all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params", "jit"]
 
