@@ -23,9 +23,11 @@ from ._blocks import BlockSystem, Kernel, check_params, jit, positive, stack_emp
 from .paper import TABLE3
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 from .sampling import lowpass_step
+from .smc import DISCRETIZATIONS, check_discretization, implicit_switching
 
 __all__ = ["ESTIMATOR_GAINS", "ESTIMATOR_SPECS", "injection", "smpe_rates",
-           "smd_rates", "smpe", "smd"]
+           "smd_rates", "smpe", "smd", "implicit_injection",
+           "smpe_implicit_step", "smd_implicit_step"]
 
 #: Table 3 of the paper; Remark 4: ``tau_3 = tau_2``, ``gamma_3 = gamma_2``.
 ESTIMATOR_GAINS = {k: TABLE3[k] for k in (
@@ -99,6 +101,56 @@ def _smpe_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):
 
 
 @jit
+def implicit_injection(s, k_o, H):
+    """The injection ``k_o atan(gamma s)`` of Eq. (29)-(31) as the
+    set-valued sign it approximates, ``K Sgn(s)`` with its bound
+    ``K = k_o pi/2``, taken implicitly over ``H``: the injection that
+    brings the observer error ``s`` to zero within the step if the bound
+    allows, ``clip(s/H, -K, K)`` (:func:`twomass_ctrl.smc.implicit_switching`
+    with the sign of an injection); ``gamma`` has no part in it."""
+    return -implicit_switching(s, k_o * 0.5 * math.pi, H)
+
+
+@jit
+def smpe_implicit_step(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n,
+                       b1n, k_o1, tau_1, Ts):
+    """One implicit step of Eq. (29): ``(omega_l_hat+, v1+, eta1)``.
+
+    ``omega_l_hat+ = omega_l_hat + Ts (f + eta1)`` with ``f`` Eq. (29)'s
+    model part and ``eta1`` the implicit injection that makes
+    ``omega_l_hat+`` equal the reading ``omega_l`` (within the bound);
+    ``v1`` filters ``eta1`` exactly for a held input."""
+    f = a1n * theta_l + a2n * omega_l + b1n * theta_m
+    eta1 = implicit_injection(omega_l - omega_l_hat - Ts * f, k_o1, Ts)
+    return (omega_l_hat + Ts * (f + eta1),
+            lowpass_step(v1, (eta1 - v1) / tau_1, tau_1, Ts), eta1)
+
+
+@jit
+def smd_implicit_step(eta, v, u, k_o, tau, Ts):
+    """One implicit step of Eq. (30)/(31): ``(eta+, v+, w)``.
+
+    ``w = clip((u - eta)/Ts, -K, K)`` (:func:`implicit_injection`), so
+    ``eta+ = eta + Ts w`` equals the reading ``u`` once the bound allows:
+    on a ramp input ``w`` is then its exact slope from the next step on
+    (the implicit first-order differentiator's finite-time exactness);
+    ``v`` filters ``w`` exactly for a held input."""
+    w = implicit_injection(u - eta, k_o, Ts)
+    return eta + Ts * w, lowpass_step(v, (w - v) / tau, tau, Ts), w
+
+
+@jit
+def _smpe_implicit_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+    xn[0], xn[1], _ = smpe_implicit_step(x[0], x[1], u[0], u[1], u[2], a1n,
+                                         a2n, b1n, k_o, tau, Ts)
+
+
+@jit
+def _smd_implicit_step(t, x, u, xn, k_o, gamma, tau, Ts):
+    xn[0], xn[1], _ = smd_implicit_step(x[0], x[1], u[0], k_o, tau, Ts)
+
+
+@jit
 def _smpe_sampled_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau, Ts):
     y[0] = x[1]
 
@@ -116,18 +168,26 @@ def _smd_sampled_output(t, x, u, y, k_o, gamma, tau, Ts):
     y[0] = x[1]
 
 
-#: How :func:`twomass_ctrl.sampling.sampled` discretises the SMPE and the SMDs.
-OBSERVER_RULE = ("explicit Euler of the sliding-mode injection (for the SMD "
+#: How :func:`twomass_ctrl.sampling.sampled` discretises the SMPE and the
+#: SMDs, per ``discretization``.
+OBSERVER_RULE = {
+    "explicit": ("explicit Euler of the sliding-mode injection (for the SMD "
                  "Levant's discrete differentiator), exact zero-order-hold "
-                 "step of the equivalent-injection filter")
+                 "step of the equivalent-injection filter"),
+    "implicit": ("implicit (backward-Euler) sliding-mode injection, the "
+                 "projection onto its bound k_o pi/2; exact zero-order-hold "
+                 "step of the equivalent-injection filter"),
+}
 
+def _discrete(output, steps, param_names, derive_jit, discretization):
+    """``discrete(Ts)`` of an observer block: its step-map kernel
+    (``steps``: the explicit and the implicit step)."""
+    step = steps[DISCRETIZATIONS.index(discretization)]
 
-def _discrete(output, step, param_names, derive_jit):
-    """``discrete(Ts)`` of an observer block: its step-map kernel."""
     def discrete(Ts):
         return Kernel(output=output, update=step, param_names=param_names,
                       derive_jit=derive_jit, constants={"Ts": Ts},
-                      feedthrough=False), OBSERVER_RULE
+                      feedthrough=False), OBSERVER_RULE[discretization]
     return discrete
 
 
@@ -146,7 +206,8 @@ def _smd_arguments(k_o, gamma, tau):
     return k_o, gamma, tau
 
 
-def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
+def smpe(params: Mapping | None = None, name: str = "smpe", *,
+         discretization: str = "explicit") -> BlockSystem:
     """Sliding-mode perturbation estimator of Eq. (29).
 
     Parameters
@@ -156,6 +217,11 @@ def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
         ``gamma_1``, ``tau_1``.
     name : str, optional
         System name.
+    discretization : {'explicit', 'implicit'}, optional
+        How the block steps when sampled (:func:`twomass_ctrl.sampling.sampled`):
+        explicit Euler of the injection (the default, the paper's law
+        sampled), or :func:`smpe_implicit_step`. The continuous block is
+        the same.
 
     Returns
     -------
@@ -187,12 +253,16 @@ def smpe(params: Mapping | None = None, name: str = "smpe") -> BlockSystem:
                        inputs=["theta_l", "omega_l", "theta_m"],
                        outputs=["delta_l_hat"],
                        states=["omega_l_hat", "delta_l_hat"], name=name,
-                       discrete=_discrete(_smpe_sampled_output, _smpe_step,
-                                          keys, _smpe_arguments))
+                       discrete=_discrete(
+                           _smpe_sampled_output,
+                           (_smpe_step, _smpe_implicit_step), keys,
+                           _smpe_arguments,
+                           check_discretization(discretization)))
 
 
 def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
-        params: Mapping | None = None, name: str | None = None) -> BlockSystem:
+        params: Mapping | None = None, name: str | None = None, *,
+        discretization: str = "explicit") -> BlockSystem:
     """First-order sliding-mode differentiator of Eq. (30)/(31).
 
     Parameters
@@ -207,6 +277,9 @@ def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
         Overrides of the three gains.
     name : str, optional
         System name, ``'smd<index>'`` by default.
+    discretization : {'explicit', 'implicit'}, optional
+        How the block steps when sampled: explicit Euler (Levant's
+        discrete differentiator, the default) or :func:`smd_implicit_step`.
 
     Returns
     -------
@@ -236,5 +309,7 @@ def smd(index: int = 2, input: str = "u_l", output: str = "u_l_dot_hat",
     return BlockSystem(kernel, params=values, param_specs=specs,
                        inputs=[input], outputs=[output], states=["eta", "v"],
                        name=name, discrete=_discrete(
-                           _smd_sampled_output, _smd_step, tuple(specs),
-                           _smd_arguments))
+                           _smd_sampled_output,
+                           (_smd_step, _smd_implicit_step), tuple(specs),
+                           _smd_arguments,
+                           check_discretization(discretization)))

@@ -20,7 +20,14 @@ from .drive import DriveSpec, implement, resolve_drive
 from .engine.discrete import mark_sampled
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
-from .smc import SMC_GAINS, SMC_SPECS, lower_smc, upper_smc
+from .smc import (
+    SMC_GAINS,
+    SMC_SPECS,
+    check_discretization,
+    implicit_horizon,
+    lower_smc,
+    upper_smc,
+)
 
 __all__ = ["GAIN_PRESETS", "SMC_OUTPUTS", "LOOP_INPUTS", "smc_gains",
            "smc_loop", "output_specs", "trajectory_limits"]
@@ -202,8 +209,8 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
              smoothing: str = "atan", plant_block=None, upper=None,
              lower=None, estimator=None, differentiators=None,
              perturbation=None, Ts: float | None = None, delay: int = 0,
-             drive: DriveSpec | None = None, name: str = "smc_loop"
-             ) -> ct.InterconnectedSystem:
+             drive: DriveSpec | None = None, name: str = "smc_loop",
+             discretization: str = "explicit") -> ct.InterconnectedSystem:
     """The paper's back-stepping SMC loop around the two-mass plant.
 
     Parameters
@@ -235,6 +242,14 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
         given override its own): :func:`twomass_ctrl.drive.implement`.
     name : str, optional
         System name.
+    discretization : {'explicit', 'implicit'}, optional
+        How the sliding-mode blocks step on a sampled drive: ``'explicit'``
+        (the default: the laws held over the period, explicit Euler of the
+        injections; the paper's controller sampled) or ``'implicit'``: the
+        backward-Euler switching of both laws over the horizon
+        :func:`twomass_ctrl.smc.implicit_horizon` of the drive's delay, and
+        the implicit SMPE and SMDs (:mod:`twomass_ctrl.estimators`). The
+        continuous loop is the same either way.
 
     Returns
     -------
@@ -265,24 +280,27 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
     if nominal:
         nom.update(check_params(nominal, NOMINAL_SPECS,
                                 where="nominal model"))
+    spec = resolve_drive(Ts, delay, drive)
+    how = {"discretization": check_discretization(discretization)}
+    law = {**how, "horizon": implicit_horizon(spec.delay if spec else 0)}
     blocks = [
         plant_block if plant_block is not None else plant(),
         upper if upper is not None else upper_smc(
-            {**nom, **_pick(g, ("k_l", "lambda_l", "twist_max"))}),
+            {**nom, **_pick(g, ("k_l", "lambda_l", "twist_max"))}, **law),
         lower if lower is not None else lower_smc(
             {**nom, **_pick(g, ("lambda_m", "q_m", "k_m0", "k_m1", "k_m3",
                                 "T_max"))},
-            smoothing=smoothing),
+            smoothing=smoothing, **law),
         estimator if estimator is not None else smpe(
-            {**nom, **_pick(g, ("k_o1", "gamma_1", "tau_1"))}),
+            {**nom, **_pick(g, ("k_o1", "gamma_1", "tau_1"))}, **how),
     ]
     if differentiators is None:
         differentiators = [
-            smd(2, "u_l", "u_l_dot_hat", _pick(g, ("k_o2", "gamma_2", "tau_2"))),
+            smd(2, "u_l", "u_l_dot_hat", _pick(g, ("k_o2", "gamma_2", "tau_2")),
+                **how),
             smd(3, "u_l_dot_hat", "u_l_ddot_hat",
-                _pick(g, ("k_o3", "gamma_3", "tau_3")))]
+                _pick(g, ("k_o3", "gamma_3", "tau_3")), **how)]
     blocks += list(differentiators)
-    spec = resolve_drive(Ts, delay, drive)
     controller, notes = implement(blocks[1:], spec)
     blocks = [blocks[0], *controller,
               perturbation if perturbation is not None
