@@ -34,6 +34,7 @@ from .engine import (
 from .engine.discrete import linearize
 from .estimators import ESTIMATOR_GAINS, smd, smpe
 from .export import export_c, sil_loop
+from .fmu import export_fmu, fmu_loop
 from .loops import GAIN_PRESETS, LOOP_INPUTS, SMC_OUTPUTS, smc_gains, smc_loop
 from .plant import (
                      NOMINAL_PARAMS,
@@ -68,4 +69,5 @@ __all__ = [
     "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
     "actuator", "encoder", "speed_estimator", "drive", "export_c",
     "sil_loop", "plotting", "plot_response", "linearize",
+    "export_fmu", "fmu_loop",
 ]

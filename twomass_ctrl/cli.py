@@ -345,6 +345,31 @@ def _parser():
     p.add_argument("--compile", action="store_true",
                    help="also compile it with cc (-std=c99 -Wall -Wextra "
                    "-Werror -pedantic) into PREFIX.so")
+    p = sub.add_parser(
+        "export-fmu", help="export the sampled controller as an FMI 2.0 "
+        "co-simulation FMU",
+        description="Write FILE.fmu: an FMI 2.0 co-simulation FMU of the "
+        "discrete controller (modelDescription.xml with every input, output "
+        "and parameter and its unit; the binary for this platform, compiled "
+        "with cc; the C sources export-c writes, the FMI wrapper and the FMI "
+        "headers). fmi2DoStep(t, h) takes the samples k Ts in [t, t + h); "
+        "the outputs are then the last sample's, held (zero-order hold).")
+    p.add_argument("--controller", choices=list(DEFAULT_CONTROLLERS),
+                   default="smc")
+    p.add_argument("--gains", default=None, metavar="PRESET",
+                   help="gain preset of --controller smc")
+    p.add_argument("--Ts", type=_positive_float, required=True,
+                   metavar="SECONDS", help="sample period")
+    p.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
+                   help="computation delay in samples")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="the FMU file (default CONTROLLER.fmu in the "
+                   "current folder; replaced whole if it exists)")
+    p.add_argument("--prefix", default=None,
+                   help="C name prefix and modelIdentifier (a C identifier; "
+                   "default: the file name, other characters as _)")
+    p.add_argument("--model-name", default=None, metavar="NAME",
+                   help="modelName (default: the controller's name)")
     return parser
 
 
@@ -361,6 +386,25 @@ def _export_c(args):
           f"{len(ex.outputs)} outputs)")
     if args.compile:
         print(f"compiled -> {build_shared(ex)}")
+    return 0
+
+
+def _export_fmu(args):
+    from .controllers import build_loop
+    from .drive import DriveSpec
+    from .fmu import export_fmu
+    out = args.out if args.out is not None else f"{args.controller}.fmu"
+    # the target first: a mistake there costs no build
+    _check_writable_file(out, "--out")
+    loop = build_loop(args.controller, gains=args.gains,
+                      drive=DriveSpec(Ts=args.Ts, delay=args.delay))
+    fx = export_fmu(loop, args.Ts, out, prefix=args.prefix,
+                    model_name=args.model_name or args.controller)
+    count = {c: len(fx.names(c)) for c in ("input", "output", "parameter")}
+    print(f"{args.controller} at Ts = {args.Ts:g} s -> {fx.path} (FMI 2.0 "
+          f"co-simulation, modelIdentifier {fx.model_identifier}, "
+          f"binaries/{fx.platform}; {count['input']} inputs, "
+          f"{count['output']} outputs, {count['parameter']} parameters)")
     return 0
 
 
@@ -591,7 +635,8 @@ def main(argv=None):
         return {"simulate": _simulate, "report": _report,
                 "reproduce": _reproduce, "tune": _tune, "sweep": _sweep,
                 "design": _design,
-                "reaching": _reaching, "export-c": _export_c}[args.command](
+                "reaching": _reaching, "export-c": _export_c,
+                "export-fmu": _export_fmu}[args.command](
                     args)
     except (UsageError, ValueError, EngineError, SimulationError) as err:
         print(f"twomass-ctrl {args.command}: error: {err}", file=sys.stderr)
