@@ -58,6 +58,18 @@ def test_the_c_smc_equals_the_sampled_smc_at_every_sample(name, tmp_path):
     assert np.all(np.abs(C - X) <= 1e-12 * scale)
 
 
+@pytest.mark.parametrize("gains", ["paper", "tuned"])
+def test_the_implicit_smc_exports_exactly(gains, tmp_path):
+    """The implicit laws, SMPE and SMDs (with the delay's horizon) in C
+    equal the sampled blocks at every sample."""
+    drive = tm.DriveSpec(Ts=TS, delay=1, T_max=100.0)
+    loop = tm.smc_loop(gains, drive=drive, discretization="implicit")
+    C, X, ex = _replay(loop, tm.scenario("ks22", t_final=1.0), tmp=tmp_path)
+    assert "implicit_switching" in ex.source.read_text()
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
+    assert np.all(np.abs(C - X) <= 1e-12 * scale)
+
+
 @pytest.mark.parametrize("controller", ["smc-tuned", "pid", "rrc"])
 def test_every_controller_exports_exactly(controller, tmp_path):
     loop = tm.build_loop(controller, drive=tm.DriveSpec(Ts=TS, delay=1))

@@ -158,3 +158,15 @@ def test_implicit_loop_converges_at_first_order():
     d2 = np.max(np.abs(th[1] - th[2]))
     assert d2 < d1
     assert 1.5 < d1 / d2 < 2.7
+
+
+def test_both_engines_run_the_implicit_loop_alike():
+    drive = tm.DriveSpec(Ts=2.5e-4, delay=1, T_max=100.0)
+    loop = tm.smc_loop("tuned", drive=drive, discretization="implicit")
+    sc = tm.scenario("ks22", t_final=0.1)
+    a = tm.simulate(loop, sc, engine="python")
+    b = tm.simulate(loop, sc, engine="compiled")
+    np.testing.assert_allclose(a.outputs["theta_l"], b.outputs["theta_l"],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.outputs["T_m"], b.outputs["T_m"], rtol=0,
+                               atol=1e-6)
