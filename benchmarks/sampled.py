@@ -14,6 +14,12 @@ paper and the tuned SMC:
    (it costs milliseconds per sample), reported per sample and as the
    5 s equivalent.
 
+4. the implicit laws (``discretization='implicit'``) against the explicit
+   ones at the same gains, sampled at Ts = 1e-4 s (compiled, Radau), and
+   on the reference drive (4 kHz, one sample of delay, 17-bit encoders,
+   100 N m): the cost of the implicit step, as a ratio measured side by
+   side.
+
 Each figure is the best of ``--repeat`` runs after a warm-up run (so no
 compilation is timed). The issue's budget: the compiled sampled run at
 Ts = 1e-4 within 5x the continuous run of the same loop.
@@ -67,6 +73,21 @@ def main(argv=None):
             print(f"{gains:7} {label:34} {t:8.2f} s  "
                   f"{per * 5 / Ts / cont:7.0f}  ({per * 1e3:.2f} ms/sample,"
                   f" 5 s ~ {per * 5 / Ts:.0f} s)")
+
+
+    print("\nimplicit against explicit laws, same gains, compiled Radau, "
+          "ks22 5 s")
+    drives = {"Ts=1e-4": tm.DriveSpec(Ts=1e-4),
+              "reference drive": tm.DriveSpec(
+                  Ts=2.5e-4, delay=1, encoder_counts=2 ** 17, T_max=100.0)}
+    for gains in ("paper", "tuned"):
+        for label, drive in drives.items():
+            t = {d: best(tm.smc_loop(gains, drive=drive, discretization=d),
+                         sc, args.repeat, engine="compiled")
+                 for d in ("explicit", "implicit")}
+            print(f"{gains:7} {label:16} explicit {t['explicit'] * 1e3:7.1f} "
+                  f"ms  implicit {t['implicit'] * 1e3:7.1f} ms  ratio "
+                  f"{t['implicit'] / t['explicit']:5.2f}")
 
 
 if __name__ == "__main__":

@@ -132,7 +132,7 @@ def test_horizon_rule_is_the_smallest_spectral_radius():
 def test_explicit_blocks_are_unchanged_and_implicit_is_their_own_step():
     upper = tm.upper_smc(discretization="implicit", horizon=4)
     s = tm.sampled(upper, 1e-3)
-    assert "implicit" in s.description()
+    assert "implicit" in s.description
     assert s.kernel.constants["H"] == pytest.approx(4e-3)
     assert tm.sampled(tm.upper_smc(), 1e-3).kernel.output is \
         tm.upper_smc().kernel.output

@@ -334,3 +334,13 @@ def test_the_study_rule_finds_where_tracking_is_lost():
         res.headline()[0]
     rows[3]["max|e| steady"] = 0.02
     assert res.lost_at("a", "s") is None
+
+
+def test_implementation_notes_are_lines_of_text():
+    """Each note is a string (a sampled block's description is a property:
+    a bound method in the notes crashed the CLI's drive summary)."""
+    loop = tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3, encoder_counts=4096))
+    assert loop.implementation_notes
+    assert all(isinstance(n, str) for n in loop.implementation_notes)
+    assert any("sampled at Ts = 0.001 s" in n
+               for n in loop.implementation_notes)

@@ -18,6 +18,7 @@ from .baselines import (
     rrc_loop,
     rrc_searched_design,
 )
+from .discrete_smc import smc_discrete_loop
 from .loops import smc_gains, smc_loop
 from .statefb import statefb_loop
 
@@ -45,6 +46,9 @@ CONTROLLERS = {
                 "pid-fast), flatness feedforward",
     "rrc-searched": "resonance-ratio control, held-out design search (same "
                     "budget as the SMC), flatness feedforward",
+    "smc-discrete": "back-stepping SMC with implicit (backward-Euler) "
+                    "sliding-mode laws, designed for the drive's Ts, delay "
+                    "and encoders by a stated rule (needs a sampled drive)",
     "smc-tuned-c": "the tuned SMC exported as C (double) and run in the "
                    "loop at the drive's Ts, default 1e-4 s (software in the "
                    "loop; needs a C compiler)",
@@ -112,6 +116,12 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         g["T_max"] = min(g["T_max"], limit)
         return sil_loop(smc_loop(g, drive=spec, plant_block=plant_block),
                         name="smc_tuned_c")
+    if controller == "smc-discrete":
+        if drive is None or drive.Ts is None:
+            raise ValueError("controller 'smc-discrete' is designed for a "
+                             "sampled drive: give a drive with Ts (e.g. "
+                             "twomass_ctrl.drive.REFERENCE_DRIVE)")
+        return smc_discrete_loop(drive, plant_block=plant_block)
     if controller in ("smc", "smc-tuned"):
         g = smc_gains("tuned" if controller == "smc-tuned" else
                       "paper" if gains is None else gains)

@@ -28,7 +28,8 @@ from ._blocks import BlockSystem, Kernel, is_number, jit
 from .sampling import SampledSystem, check_delay, check_period, lowpass_step
 from .sampling import sampled as sample_block
 
-__all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "encoder",
+__all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "REFERENCE_DRIVE",
+           "encoder",
            "speed_estimator", "actuator", "implement", "resolve_drive",
            "gaussian_noise", "quantise", "torque_rate", "speed_estimate"]
 
@@ -597,3 +598,21 @@ def resolve_drive(Ts=None, delay=0, drive=None) -> DriveSpec | None:
 #: report`` unless told otherwise: continuous time, exact sensors, the
 #: torque limit :data:`DEFAULT_T_MAX`, the same for every controller.
 REPORT_DRIVE = DriveSpec(T_max=DEFAULT_T_MAX)
+
+#: A realistic drive, the measure of ``smc-discrete`` and the study's row
+#: of honour:
+#:
+#: * ``Ts = 250 us`` (4 kHz): the position/speed loop rate of industrial
+#:   servo drives, whose current loop runs at 8-16 kHz beneath it;
+#: * ``delay = 1``: the command computed from the samples at ``t_k`` is
+#:   applied at the next PWM update, ``t_{k+1}`` (one sample of
+#:   computation delay, the usual single-rate implementation);
+#: * ``encoder_counts = 2**17`` on both shafts: 17-bit encoders, the common
+#:   resolution of servo motors' absolute encoders (a 4.8e-5 rad count,
+#:   a quarter of the paper's 2e-4 rad band);
+#: * ``T_max``: :data:`DEFAULT_T_MAX`, the report's 100 N m;
+#: * the speed estimators' filter is the controller's to choose
+#:   (``smc-discrete`` sets its own); the default 0.5 ms stays for the
+#:   others.
+REFERENCE_DRIVE = DriveSpec(Ts=2.5e-4, delay=1, encoder_counts=2 ** 17,
+                            T_max=DEFAULT_T_MAX)

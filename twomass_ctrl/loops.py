@@ -210,7 +210,8 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
              lower=None, estimator=None, differentiators=None,
              perturbation=None, Ts: float | None = None, delay: int = 0,
              drive: DriveSpec | None = None, name: str = "smc_loop",
-             discretization: str = "explicit") -> ct.InterconnectedSystem:
+             discretization: str = "explicit", horizon: float | None = None
+             ) -> ct.InterconnectedSystem:
     """The paper's back-stepping SMC loop around the two-mass plant.
 
     Parameters
@@ -250,6 +251,10 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
         :func:`twomass_ctrl.smc.implicit_horizon` of the drive's delay, and
         the implicit SMPE and SMDs (:mod:`twomass_ctrl.estimators`). The
         continuous loop is the same either way.
+    horizon : float, optional
+        The implicit laws' horizon in samples (>= 1), in place of
+        :func:`~twomass_ctrl.smc.implicit_horizon` of the delay (a design
+        for a drive, :mod:`twomass_ctrl.discrete_smc`, sets it).
 
     Returns
     -------
@@ -282,7 +287,8 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
                                 where="nominal model"))
     spec = resolve_drive(Ts, delay, drive)
     how = {"discretization": check_discretization(discretization)}
-    law = {**how, "horizon": implicit_horizon(spec.delay if spec else 0)}
+    law = {**how, "horizon": implicit_horizon(spec.delay if spec else 0)
+           if horizon is None else horizon}
     blocks = [
         plant_block if plant_block is not None else plant(),
         upper if upper is not None else upper_smc(

@@ -279,6 +279,7 @@ class SampledSystem(ct.NonlinearIOSystem):
                      outputs=self.output_labels, states=self.state_labels,
                      name=name or linearized_name(self))
 
+    @property
     def description(self) -> str:
         """One line: period, delay and discretisation rule."""
         d = f", {self.delay}-sample delay" if self.delay else ""
