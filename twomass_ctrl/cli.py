@@ -329,14 +329,7 @@ def _parser():
         description="Write PREFIX.h and PREFIX.c in --out: one sample of "
         "the discrete controller (state and parameter structs, init, "
         "step), translated from the kernels the toolbox simulates.")
-    p.add_argument("--controller", choices=list(DEFAULT_CONTROLLERS),
-                   default="smc")
-    p.add_argument("--gains", default=None, metavar="PRESET",
-                   help="gain preset of --controller smc")
-    p.add_argument("--Ts", type=_positive_float, required=True,
-                   metavar="SECONDS", help="sample period")
-    p.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
-                   help="computation delay in samples")
+    _export_options(p)
     p.add_argument("--out", default=".", metavar="DIR",
                    help="output folder (default .)")
     p.add_argument("--prefix", default="twomass_smc",
@@ -354,14 +347,7 @@ def _parser():
         "with cc; the C sources export-c writes, the FMI wrapper and the FMI "
         "headers). fmi2DoStep(t, h) takes the samples k Ts in [t, t + h); "
         "the outputs are then the last sample's, held (zero-order hold).")
-    p.add_argument("--controller", choices=list(DEFAULT_CONTROLLERS),
-                   default="smc")
-    p.add_argument("--gains", default=None, metavar="PRESET",
-                   help="gain preset of --controller smc")
-    p.add_argument("--Ts", type=_positive_float, required=True,
-                   metavar="SECONDS", help="sample period")
-    p.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
-                   help="computation delay in samples")
+    _export_options(p)
     p.add_argument("--out", default=None, metavar="FILE",
                    help="the FMU file (default CONTROLLER.fmu in the "
                    "current folder; replaced whole if it exists)")
@@ -373,12 +359,36 @@ def _parser():
     return parser
 
 
-def _export_c(args):
+def _export_options(p):
+    """The options export-c and export-fmu share: which controller (every
+    registered one but the exported C itself), for which drive."""
+    from .controllers import CONTROLLERS
+    p.add_argument("--controller", default="smc",
+                   choices=[c for c in CONTROLLERS if c != "smc-tuned-c"])
+    p.add_argument("--gains", default=None, metavar="PRESET",
+                   help="gain preset of --controller smc")
+    p.add_argument("--Ts", type=_positive_float, required=True,
+                   metavar="SECONDS", help="sample period")
+    p.add_argument("--delay", type=_nonneg_int, default=0, metavar="N",
+                   help="computation delay in samples")
+    p.add_argument("--encoder-counts", type=_positive_int, default=None,
+                   metavar="N", help="encoder counts per revolution (the "
+                   "controller then reads encoders and estimated speeds; "
+                   "smc-discrete is designed for them)")
+
+
+def _export_loop(args):
+    """The loop an export command exports."""
     from .controllers import build_loop
     from .drive import DriveSpec
+    return build_loop(args.controller, gains=args.gains,
+                      drive=DriveSpec(Ts=args.Ts, delay=args.delay,
+                                      encoder_counts=args.encoder_counts))
+
+
+def _export_c(args):
     from .export import build_shared, export_c
-    loop = build_loop(args.controller, gains=args.gains,
-                      drive=DriveSpec(Ts=args.Ts, delay=args.delay))
+    loop = _export_loop(args)
     ex = export_c(loop, args.Ts, args.out, prefix=args.prefix,
                   real=args.real)
     print(f"{args.controller} at Ts = {args.Ts:g} s -> {ex.header}, "
@@ -390,14 +400,11 @@ def _export_c(args):
 
 
 def _export_fmu(args):
-    from .controllers import build_loop
-    from .drive import DriveSpec
     from .fmu import export_fmu
     out = args.out if args.out is not None else f"{args.controller}.fmu"
     # the target first: a mistake there costs no build
     _check_writable_file(out, "--out")
-    loop = build_loop(args.controller, gains=args.gains,
-                      drive=DriveSpec(Ts=args.Ts, delay=args.delay))
+    loop = _export_loop(args)
     fx = export_fmu(loop, args.Ts, out, prefix=args.prefix,
                     model_name=args.model_name or args.controller)
     count = {c: len(fx.names(c)) for c in ("input", "output", "parameter")}

@@ -43,12 +43,15 @@ from .scenarios import scenario as get_scenario
 from .simulation import simulate
 
 __all__ = ["STUDY_CONTROLLERS", "DEFAULT_TS", "EFFECTS", "FRICTION",
-           "BACKLASH", "LOSS_FACTOR", "LOSS_FLOOR", "StudyResult",
+           "BACKLASH", "LOSS_FACTOR", "LOSS_FLOOR", "SAMPLED_ONLY",
+           "StudyResult",
            "implementation_study", "plot_study"]
 
-#: The study's controllers: both SMC presets, the strongest linear design
+#: The study's controllers: both SMC presets, the SMC designed for the
+#: sampled drive (``smc-discrete``), the strongest linear design
 #: (``statefb``) and the robust PID and RRC.
-STUDY_CONTROLLERS = ("smc", "smc-tuned", "statefb", "pid", "rrc")
+STUDY_CONTROLLERS = ("smc", "smc-tuned", "smc-discrete", "statefb", "pid",
+                     "rrc")
 
 #: Sample periods of the study (s): 20 us to 2 ms.
 DEFAULT_TS = (2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3)
@@ -69,6 +72,9 @@ EFFECTS = {
     "1-sample delay": ({"delay": 1}, False),
     "friction+backlash": ({}, True),
     "all": ({"encoder_counts": 4096, "delay": 1}, True),
+    # the reference drive's sensors and delay
+    # (twomass_ctrl.drive.REFERENCE_DRIVE) at every sample period
+    "reference drive": ({"encoder_counts": 2 ** 17, "delay": 1}, False),
 }
 
 #: A controller has lost its tracking at a sample period where its steady
@@ -78,6 +84,9 @@ EFFECTS = {
 #: or where the run fails.
 LOSS_FACTOR = 2.0
 LOSS_FLOOR = 1e-3
+
+#: Controllers designed for a sampled drive only: no ideal row.
+SAMPLED_ONLY = ("smc-discrete",)
 
 
 @dataclass
@@ -103,13 +112,43 @@ class StudyResult:
         return next(r for r in self.rows if r["controller"] == controller
                     and r["Ts"] is None)
 
+    def reference(self, row) -> float:
+        """The error a row is judged against: its controller's ideal one,
+        or, for a controller designed for a sampled drive only
+        (``smc-discrete``: no continuous row), its own at the shortest
+        sample period of the same effect."""
+        ideal = self.ideal(row["controller"])
+        if ideal["status"] == "ok":
+            return ideal["max|e| steady"]
+        first = min((r for r in self.rows
+                     if r["controller"] == row["controller"]
+                     and r["effect"] == row["effect"]),
+                    key=lambda r: r["Ts"])
+        return first["max|e| steady"] if first["status"] == "ok" \
+            else math.inf
+
     def lost(self, row) -> bool:
         """Whether a row has lost its tracking (the module's rule)."""
         if row["status"] != "ok" or row.get("load lost", False):
             return True
-        ref = self.ideal(row["controller"])["max|e| steady"]
-        return row["max|e| steady"] > self.loss_factor * ref + \
-            self.loss_floor
+        return row["max|e| steady"] > self.loss_factor * \
+            self.reference(row) + self.loss_floor
+
+    def largest_ts(self, controller, effect, band=None):
+        """The largest sample period of the grid up to which (every
+        shorter one included) ``controller`` keeps the load under
+        ``effect`` and, with ``band`` (rad), its steady error within it;
+        None if it fails at the shortest."""
+        rows = sorted((r for r in self.rows if r["controller"] == controller
+                       and r["effect"] == effect), key=lambda r: r["Ts"])
+        best = None
+        for r in rows:
+            ok = r["status"] == "ok" and not r.get("load lost", False) and (
+                band is None or r["max|e| steady"] <= band)
+            if not ok:
+                break
+            best = r["Ts"]
+        return best
 
     def lost_at(self, controller, effect):
         """The shortest sample period at which ``controller`` has lost its
@@ -143,9 +182,10 @@ class StudyResult:
                 parts.append(f"{e}: " + (f"keeps it to {top * 1e3:g} ms"
                                          if ts is None else
                                          f"lost at Ts = {ts * 1e3:g} ms"))
-            ideal = self.ideal(c)["max|e| steady"]
-            lines.append(f"{c} (ideal steady error {ideal:.2g} rad): "
-                         + "; ".join(parts))
+            ideal = self.ideal(c)
+            what = (f"ideal steady error {ideal['max|e| steady']:.2g} rad"
+                    if ideal["status"] == "ok" else ideal["status"])
+            lines.append(f"{c} ({what}): " + "; ".join(parts))
         return lines
 
 
@@ -216,6 +256,11 @@ def implementation_study(controllers=STUDY_CONTROLLERS,
     def one(job):
         c, name, Ts, kw, fb = job
         row = {"controller": c, "effect": name, "Ts": Ts}
+        if Ts is None and c in SAMPLED_ONLY:
+            row.update({"status": "designed for sampled drives only",
+                        **dict.fromkeys(("max|e| steady", "RMS e", "TV T_m",
+                                         "HF T_m"), math.nan)})
+            return row
         try:
             drive = DriveSpec(Ts=Ts, T_max=T_max, **kw)
             loop = build_loop(c, drive=drive, plant_block=plant(
@@ -265,8 +310,9 @@ def plot_study(result: StudyResult, effects=None, fig=None):
             ts, e = np.array(table_e[(c, eff)]).T
             _, tv = np.array(table_tv[(c, eff)]).T
             ax_e.loglog(ts * 1e3, e, "o-", color=colours[c], label=c, ms=3)
-            ax_e.axhline(result.ideal(c)["max|e| steady"], color=colours[c],
-                         ls=":", lw=0.8)
+            ideal = result.ideal(c)["max|e| steady"]
+            if np.isfinite(ideal):
+                ax_e.axhline(ideal, color=colours[c], ls=":", lw=0.8)
             lost = result.lost_at(c, eff)
             if lost is not None:
                 k = int(np.argmin(np.abs(ts - lost)))
