@@ -17,6 +17,7 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.discrete_smc import (
+    EXACT_HORIZON,
     NOISE_TORQUE,
     REFERENCE_BOUNDS,
     TAU_FACTORS,
@@ -50,6 +51,10 @@ def test_the_rule_is_its_formulas():
                                             encoder_counts=2 ** 20))
     assert fine.speed_filter < d.speed_filter
     assert fine.gains["lambda_m"] > d.gains["lambda_m"]
+    # exact sensors: the tuned gains, implicit over >= 4 samples
+    exact = smc_discrete_design(tm.DriveSpec(Ts=2.5e-4, T_max=50.0))
+    assert exact.horizon == EXACT_HORIZON and exact.T_N == 0.0
+    assert exact.gains == {**tm.smc_gains("tuned"), "T_max": 50.0}
     with pytest.raises(ValueError, match="designed for a sampled drive"):
         smc_discrete_design(tm.DriveSpec())
     with pytest.raises(ValueError, match="'smc-discrete' is designed for a "

@@ -334,6 +334,21 @@ def test_the_study_rule_finds_where_tracking_is_lost():
         res.headline()[0]
     rows[3]["max|e| steady"] = 0.02
     assert res.lost_at("a", "s") is None
+    # the largest Ts kept: a keeps it over the grid, within 0.016 rad only
+    # to 0.1 ms; b keeps it to 0.1 ms (within 1e-3 rad), never within 1e-4
+    assert res.largest_ts("a", "s") == 1e-3
+    assert res.largest_ts("a", "s", band=0.016) == 1e-4
+    assert res.largest_ts("b", "s", band=1e-3) == 1e-4
+    assert res.largest_ts("b", "s", band=1e-4) is None
+    # a controller without a continuous form is judged against its own
+    # shortest-Ts row: 2 x 0.002 + 1e-3 = 0.005 is crossed at 1 ms
+    rows += [row("d", "ideal", None, math.nan, "designed for sampled "
+                 "drives only"), row("d", "s", 1e-4, 0.002),
+             row("d", "s", 1e-3, 0.006)]
+    res = StudyResult(rows, 1.0, "ks22")
+    assert res.lost_at("d", "s") == 1e-3 and res.largest_ts("d", "s") == 1e-4
+    assert "d (designed for sampled drives only): s: lost at" in \
+        res.headline()[2]
 
 
 def test_implementation_notes_are_lines_of_text():

@@ -8,6 +8,12 @@ of the *implicit* loop (:func:`twomass_ctrl.loops.smc_loop` with
 encoder resolution and the controller's nominal model, by the rule below;
 :func:`smc_discrete_loop` builds it. No search is involved.
 
+With exact sensors (no encoders, no noise) nothing below binds: the design
+is the tuned preset's gains with the implicit laws over a horizon of at
+least :data:`EXACT_HORIZON` samples (measured: 1.0e-4 rad on ks22 at 4 kHz
+with one sample of delay, under 0.3 % of the torque's power above 50 Hz).
+With encoders (or noise) the rule below sizes the loops for the noise.
+
 Why a noise budget. The controller differentiates the load angle four
 times on its way to the torque: the speed estimate (an angle difference),
 ``u_l`` (Eq. 14 reads ``omega_l``), ``u_l'`` and ``u_l''`` (the two SMDs),
@@ -64,8 +70,10 @@ from .drive import DriveSpec
 from .loops import smc_gains, smc_loop
 from .paper import K_S_RANGE, LOAD_TORQUE_AMPLITUDE, TABLE2
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, nominal_coefficients
+from .smc import implicit_horizon
 
 __all__ = ["NOISE_TORQUE", "TAU_FACTORS", "STIFFNESS_UNCERTAINTY",
+           "EXACT_HORIZON",
            "REFERENCE_BOUNDS", "DiscreteSMCDesign", "smc_discrete_design",
            "smc_discrete_loop", "speed_error_bound"]
 
@@ -89,6 +97,12 @@ STIFFNESS_UNCERTAINTY = max(TABLE2["K_s"] - K_S_RANGE[0],
 #: (``piecewise-limited``), measured on the implicit loop with exact states
 #: at 4 kHz (``tests/test_discrete_smc.py`` measures them again).
 REFERENCE_BOUNDS = {"delta_l": 64.5, "u_l_dot": 44.8, "u_l_ddot": 1980.0}
+
+#: The implicit laws' shortest horizon with exact sensors (samples): the
+#: deadbeat ``H = Ts`` puts 99 % of the torque's power above 50 Hz at 4
+#: kHz (it leaves out the plant's dynamics within the sample); 4 samples,
+#: the one-sample delay's horizon, keeps it below 1 % from 50 us to 0.25 ms.
+EXACT_HORIZON = 4.0
 
 #: The largest shaft twist of the reference classes (rad): the load's
 #: inertia on the sine's acceleration plus the load torque, on the softest
@@ -128,7 +142,7 @@ class DiscreteSMCDesign:
     speed_filter : float
         The speed estimators' filter (s).
     T_N : float
-        The noise time constant of the rule (s).
+        The noise time constant of the rule (s); 0 with exact sensors.
     drive : DriveSpec
         The drive with the design's speed filter.
     """
@@ -147,8 +161,10 @@ def smc_discrete_design(drive: DriveSpec, nominal: Mapping | None = None
     Parameters
     ----------
     drive : DriveSpec
-        A sampled drive (``Ts`` given); without encoders the rule sizes
-        the filters for the finest count (2**53: no quantisation noise).
+        A sampled drive (``Ts`` given). With exact sensors (no encoders,
+        no noise) no noise budget binds: the design is the tuned preset's
+        gains with the implicit laws over a horizon of at least
+        :data:`EXACT_HORIZON` samples.
     nominal : dict, optional
         The controller's nominal model (``*_n`` keys, default Table 2).
 
@@ -166,9 +182,19 @@ def smc_discrete_design(drive: DriveSpec, nominal: Mapping | None = None
                          "for a sampled drive; give DriveSpec(Ts=...)")
     n = dict(NOMINAL_PARAMS)
     n.update(check_params(nominal or {}, NOMINAL_SPECS, where="nominal"))
+    if not drive.sensors:
+        # exact sensors: no noise budget binds; the tuned gains with the
+        # implicit laws over at least EXACT_HORIZON samples
+        gains = smc_gains("tuned")
+        gains["T_max"] = min(gains["T_max"], drive.T_max)
+        return DiscreteSMCDesign(
+            gains, max(EXACT_HORIZON, implicit_horizon(drive.delay)),
+            drive.speed_filter, 0.0, drive)
     b1n = nominal_coefficients(n)["b1n"]
     counts = drive.encoder_counts or 2 ** 53
-    sigma_q = 2 * math.pi / counts / math.sqrt(12)
+    # the reading's rms error: the rounding and the encoder noise
+    sigma_q = math.hypot(2 * math.pi / counts / math.sqrt(12),
+                         drive.noise_std)
     T_N = (n["J_m_n"] * sigma_q / (b1n * NOISE_TORQUE)) ** 0.25
     tau_f, tau_d = TAU_FACTORS[0] * T_N, TAU_FACTORS[1] * T_N
     H = ((drive.delay + 0.5) * drive.Ts + tau_f) / 0.37

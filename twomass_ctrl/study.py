@@ -136,14 +136,14 @@ class StudyResult:
 
     def largest_ts(self, controller, effect, band=None):
         """The largest sample period of the grid up to which (every
-        shorter one included) ``controller`` keeps the load under
-        ``effect`` and, with ``band`` (rad), its steady error within it;
-        None if it fails at the shortest."""
+        shorter one included) ``controller`` keeps its tracking under
+        ``effect`` (:meth:`lost`) and, with ``band`` (rad), its steady
+        error within it; None if it fails at the shortest."""
         rows = sorted((r for r in self.rows if r["controller"] == controller
                        and r["effect"] == effect), key=lambda r: r["Ts"])
         best = None
         for r in rows:
-            ok = r["status"] == "ok" and not r.get("load lost", False) and (
+            ok = not self.lost(r) and (
                 band is None or r["max|e| steady"] <= band)
             if not ok:
                 break
