@@ -127,3 +127,22 @@ def test_the_cli_runs_the_design_for_the_drive(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "filter 0.00336" in res.stdout     # the design's speed filter
     assert (tmp_path / "run.csv").stat().st_size > 0
+
+
+def test_the_report_analyses_the_design_it_runs(reference_loop):
+    """The frequency section linearises smc-discrete with the same gains
+    and horizon (encoders at the finest count: no small-signal slope),
+    not a new design for finer encoders; it is stable with a 45 deg phase
+    margin on the reference drive, where the tuned explicit SMC has a
+    pole outside the unit circle (its lost load)."""
+    from twomass_ctrl.frequency import loop_frequency
+    from twomass_ctrl.report import _analysed_loop
+    lin, note = _analysed_loop(reference_loop, "smc-discrete")
+    assert "speed estimators kept" in note
+    assert lin.drive.encoder_counts == 2 ** 53
+    assert dict(lin.params)["k_l"] == reference_loop.design.gains["k_l"]
+    fr = loop_frequency(lin, (21.0, 39.0))
+    assert all(fr.stable) and min(fr.phase_margin) > 30
+    tuned = tm.build_loop("smc-tuned", drive=REFERENCE_DRIVE)
+    assert not any(loop_frequency(_analysed_loop(tuned, "smc-tuned")[0],
+                                  (21.0, 39.0)).stable)

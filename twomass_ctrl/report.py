@@ -29,6 +29,7 @@ from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from .drive import REPORT_DRIVE, DriveSpec
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
+from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plotting import clip_start_up
@@ -638,7 +639,16 @@ def _analysed_loop(loop, spec):
     if not drive.sensors:
         return loop, f"{where} (discrete time)"
     fine = dataclasses.replace(drive, encoder_counts=2**53, noise_std=0.0)
-    return build_loop(spec, drive=fine), (
+    design = getattr(loop, "design", None)
+    if design is not None:
+        # a design made for the drive's encoders (smc-discrete): the same
+        # gains and horizon, not a new design for the finer encoders
+        analysed = smc_loop(design.gains, drive=dataclasses.replace(
+            design.drive, encoder_counts=2**53, noise_std=0.0),
+            discretization="implicit", horizon=design.horizon)
+    else:
+        analysed = build_loop(spec, drive=fine)
+    return analysed, (
         f"{where} (discrete time), its speed estimators kept and the "
         "encoders' quantisation left out (no small-signal slope)")
 
