@@ -38,6 +38,7 @@ from .metrics import (
     rms,
     total_variation,
 )
+from .paper import TRACKING_BAND
 from .plant import plant
 from .scenarios import scenario as get_scenario
 from .simulation import simulate
@@ -320,6 +321,8 @@ def plot_study(result: StudyResult, effects=None, fig=None):
                           ax_e.get_ylim()[1], "x", color=colours[c], ms=9,
                           mew=2)
             ax_tv.loglog(ts * 1e3, tv, "o-", color=colours[c], ms=3)
+        ax_e.axhline(TRACKING_BAND, color="k", ls="--", lw=0.8,
+                     label="the paper's 2e-4 rad band" if j == 0 else None)
         ax_e.set_title(eff, fontsize=10)
         ax_tv.set_xlabel("Ts (ms)")
     axes[0, 0].set_ylabel(f"steady max|e| (rad), t >= {result.t_steady:g} s")
