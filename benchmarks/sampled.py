@@ -30,8 +30,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+import warnings
 
 import twomass_ctrl as tm
+from twomass_ctrl.simulation import RunWarning
 
 
 def best(loop, scenario, repeat, **kw):
@@ -49,6 +51,9 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--python-horizon", type=float, default=0.5)
     args = ap.parse_args(argv)
+    # timing, not judging: the sampled tuned loops lose the load (the
+    # study says so), which is not what is measured here
+    warnings.simplefilter("ignore", RunWarning)
     sc = tm.scenario("ks22")
     short = dataclasses.replace(sc, t_final=args.python_horizon)
     print(f"ks22, 5 s, best of {args.repeat}; ratios to the continuous "
