@@ -24,7 +24,16 @@ ROOT = Path(os.environ.get("TWOMASS_DOCS_ROOT",
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import matplotlib  # noqa: E402
+
 import twomass_ctrl  # noqa: E402
+
+# the gallery and the plot directive draw in this process with Agg; the
+# notebooks' kernels must not inherit MPLBACKEND=Agg: ipykernel picks its
+# inline backend only where MPLBACKEND is unset, and with Agg every
+# plt.show() of a notebook would leave no figure on its page
+matplotlib.use("Agg")
+os.environ.pop("MPLBACKEND", None)
 
 project = "twomass_ctrl"
 author = "the twomass_ctrl developers"
@@ -53,7 +62,12 @@ exclude_patterns = ["_build", "**.ipynb_checkpoints", "auto_examples/*.py",
                     "auto_examples/*.codeobj.json"]
 templates_path = ["_templates"]
 html_theme = "alabaster"
-html_static_path = []
+# wider than alabaster's 940 px, so that an 80-column literal block (the
+# loop diagrams of the API pages) fits beside the sidebar; custom.css keeps
+# wider ones scrolling inside their box instead of clipped
+html_theme_options = {"page_width": "1160px", "body_max_width": "none"}
+html_static_path = ["_static"]
+html_css_files = ["custom.css"]
 html_title = f"twomass_ctrl {release}"
 
 autosummary_generate = True

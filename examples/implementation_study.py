@@ -21,21 +21,29 @@ gallery);
 """
 
 import sys
+import warnings
 
 import matplotlib.pyplot as plt
 
 from twomass_ctrl import study
+from twomass_ctrl.simulation import RunWarning
 
 
 def main(*argv):
     full = "--full" in argv
     files = [a for a in argv if not a.startswith("--")]
-    if full:
-        res = study.implementation_study()
-    else:
-        res = study.implementation_study(
-            ("smc-tuned", "pid"), Ts_values=(1e-4, 1e-3),
-            effects={k: study.EFFECTS[k] for k in ("sampling", "all")})
+    # a run that loses the load warns (RunWarning); the lines printed below
+    # say which runs did, so the warnings are gathered and printed once each
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RunWarning)
+        if full:
+            res = study.implementation_study()
+        else:
+            res = study.implementation_study(
+                ("smc-tuned", "pid"), Ts_values=(1e-4, 1e-3),
+                effects={k: study.EFFECTS[k] for k in ("sampling", "all")})
+    for text in dict.fromkeys(str(w.message) for w in caught):
+        print("warning:", text)
     for line in res.headline():
         print(line)
     fig = study.plot_study(res)

@@ -6,7 +6,10 @@ what a drive engineer looks at first, on shared time axes:
 
 1. angles: ``theta_ref`` and ``theta_l`` (and ``theta_m``), rad;
 2. the tracking error ``|e_l|`` on a log scale with the paper's 2e-4 rad
-   band, where "settled" and "floor" can be read;
+   band, where "settled" and "floor" can be read; the axis starts a decade
+   below the band (lower only for an error that lives below it, and never
+   below the solver's accuracy, :func:`error_axis_floor`), said in a note
+   on the panel;
 3. torques: ``T_m`` and the shaft torque ``T_sp``, N m (with the torque
    limit, when the loop has one);
 4. the sliding variables ``s_l`` and ``s_m`` (rad/s), on SMC loops only.
@@ -25,7 +28,8 @@ import numpy as np
 from .metrics import load_error
 from .paper import TRACKING_BAND
 
-__all__ = ["DEFAULT_PANELS", "plot_response", "clip_start_up"]
+__all__ = ["DEFAULT_PANELS", "SOLVER_FLOOR", "plot_response", "clip_start_up",
+           "error_axis_floor"]
 
 #: The default panels: (title and unit, output names); a panel is drawn if
 #: the response has at least one of its outputs. ``'|e_l|'`` is the error's
@@ -52,6 +56,35 @@ def clip_start_up(ax, series):
                      loc="right")
         return True
     return False
+
+
+#: The lowest floor of the ``|e_l|`` axis (rad): the default solver's
+#: accuracy on the load angle (Radau at rtol 1e-6 is within 1e-7 rad of
+#: DOP853 at rtol 1e-12 on ks22,
+#: :data:`twomass_ctrl.engine.simulate.DEFAULT_METHOD`); an error below it
+#: is integration noise, not tracking.
+SOLVER_FLOOR = 1e-7
+
+
+def error_axis_floor(err):
+    """The bottom of a log axis of ``|e_l|`` (rad) and why: a decade below
+    the paper's 2e-4 rad band, or a decade below the error's typical level
+    (its 10th percentile: an oscillating error dips to zero at every
+    crossing, so its minimum means nothing) where that is lower, never
+    below :data:`SOLVER_FLOOR`.
+
+    Returns
+    -------
+    (float, str)
+    """
+    err = np.abs(np.asarray(err, dtype=float))
+    err = err[np.isfinite(err)]
+    typical = float(np.percentile(err, 10)) if err.size else TRACKING_BAND
+    if TRACKING_BAND / 10 <= 0.1 * typical:
+        return TRACKING_BAND / 10, "a decade below the paper's band"
+    if 0.1 * typical > SOLVER_FLOOR:
+        return 0.1 * typical, "a decade below the error's 10th percentile"
+    return SOLVER_FLOOR, "the solver's accuracy"
 
 
 def _signal(resp, name):
@@ -134,10 +167,12 @@ def plot_response(resp, signals=None, *, T_max=None, fig=None, label=None):
         if log:
             e = got[0][1]
             late = e[t >= 0.05 * t[-1]] if t.size > 1 else e
-            bottom = min(TRACKING_BAND / 3, 0.3 * max(late.min(), 1e-12))
-            ax.set_ylim(max(bottom, 1e-9), 2 * max(e.max(), TRACKING_BAND))
+            bottom, why = error_axis_floor(late)
+            ax.set_ylim(bottom, 2 * max(e.max(), TRACKING_BAND))
             ax.axhline(TRACKING_BAND, color="k", ls="--", lw=0.8,
                        label="2e-4 rad (paper's bound)")
+            ax.set_title(f"axis floor {bottom:.1g} rad: {why}", fontsize=8,
+                         loc="right")
         clipped = not log and clip_start_up(ax, [y for _, y in got])
         if (ylabel.startswith("torque") and math.isfinite(T_max)
                 and not (clipped and T_max > ax.get_ylim()[1])):

@@ -19,7 +19,7 @@ with ``dt = T``:
   hold, ``expm`` of the augmented matrix, as ``control.c2d(..., 'zoh')``);
 * ``x_{k+1} = Phi S(x_k, u_k) + Gamma u_k`` and the outputs
   ``y_k = C S(x_k, u_k) + D u_k``: the loop's outputs at ``t_k`` after the
-  sample, as :func:`twomass_ctrl.simulate` records them.
+  sample, as :func:`twomass_ctrl.simulation.simulate` records them.
 
 The loop's inputs are taken as held over each period (the zero-order-hold
 model of a reference or load that the drive samples). Blocks of several
