@@ -14,6 +14,7 @@ _ARGV = {
     "simulate_and_plot.py": ["ks22", str(_SCRATCH / "simulate.png")],
     "sweep_stiffness.py": ["10"],
     "implementation_study.py": [str(_SCRATCH / "study.png")],
+    "fmu_cosimulation.py": [str(_SCRATCH / "fmu_cosimulation.png")],
     "sweep_robustness.py": ["60", str(_SCRATCH / "sweep_store"),
                             str(_SCRATCH / "sweep_robustness.png")],
 }

@@ -145,7 +145,7 @@ def main(out=None):
                       f"friction {F_C:g} N m on the load)", fontsize=10)
     fig.savefig(out, dpi=90)
     print(f"max |error| after 0.5 s: {np.abs(err[t >= 0.5]).max():.3g} rad; "
-          f"wrote {out}")
+          f"wrote {Path(out).name}")
     return t, err
 
 
