@@ -297,7 +297,7 @@ def plot_study(result: StudyResult, effects=None, fig=None):
     effects = effects or list(dict.fromkeys(
         r["effect"] for r in result.rows if r["Ts"] is not None))
     if fig is None:
-        fig = plt.figure(figsize=(3.2 * len(effects), 5.6),
+        fig = plt.figure(figsize=(max(3.2 * len(effects), 6.4), 5.6),
                          layout="constrained")
     axes = fig.subplots(2, len(effects), sharex=True, sharey="row",
                         squeeze=False)
@@ -325,6 +325,10 @@ def plot_study(result: StudyResult, effects=None, fig=None):
                      label="the paper's 2e-4 rad band" if j == 0 else None)
         ax_e.set_title(eff, fontsize=10)
         ax_tv.set_xlabel("Ts (ms)")
+        grid = sorted({r["Ts"] * 1e3 for r in result.rows
+                       if r["effect"] == eff and r["Ts"] is not None})
+        ax_tv.set_xticks(grid, [f"{v:g}" for v in grid])
+        ax_tv.xaxis.set_minor_locator(plt.NullLocator())
     axes[0, 0].set_ylabel(f"steady max|e| (rad), t >= {result.t_steady:g} s")
     axes[1, 0].set_ylabel("total variation T_m (N m/s)")
     fig.legend(*axes[0, 0].get_legend_handles_labels(),
