@@ -111,6 +111,12 @@ nb_execution_mode = "force"
 nb_execution_timeout = 600
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True
+# TWOMASS_DOCS_NOTEBOOKS=off (tests/test_docs.py): the notebooks rendered
+# as committed, not executed; the suite runs each of them already
+# (tests/test_examples.py), and twice would cost it minutes. The getting-
+# started page is executed either way.
+if os.environ.get("TWOMASS_DOCS_NOTEBOOKS") == "off":
+    nb_execution_excludepatterns = ["notebooks/*"]
 myst_enable_extensions = ["dollarmath"]
 
 # the example scripts: every one executed, its figures captured; each

@@ -1,5 +1,8 @@
 """The documentation builds: warnings are errors, cross-references inside
-the project are checked (nitpicky), every example and notebook runs."""
+the project are checked (nitpicky), every example and the getting-started
+page run. The notebooks are rendered as committed here
+(``TWOMASS_DOCS_NOTEBOOKS=off``, docs/conf.py): each already runs in
+tests/test_examples.py, and running them twice cost the suite minutes."""
 
 import os
 import shutil
@@ -28,7 +31,7 @@ def test_the_site_builds_without_a_warning(tmp_path):
     (docs / "notebooks").unlink()
     (docs / "notebooks").symlink_to(ROOT / "notebooks")
     env = {**os.environ, "MPLBACKEND": "Agg",
-           "TWOMASS_DOCS_ROOT": str(ROOT)}
+           "TWOMASS_DOCS_ROOT": str(ROOT), "TWOMASS_DOCS_NOTEBOOKS": "off"}
     res = subprocess.run([sys.executable, "-m", "sphinx", "-W",
                           "--keep-going", "-q", "-b", "html", str(docs),
                           str(tmp_path / "html")], env=env,

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
+from twomass_ctrl.controllers import SAMPLED_ONLY
 
 
 @pytest.mark.parametrize("name", sorted(tm.CONTROLLERS))
@@ -23,8 +24,11 @@ def test_building_and_running_every_controller_warns_nothing(name):
         warnings.simplefilter("error", PendingDeprecationWarning)
         # a run's own judgement (torque at the limit) is not the question
         warnings.simplefilter("ignore", tm.simulation.RunWarning)
-        for drive in (None, tm.DriveSpec(Ts=1e-3, delay=1,
-                                          encoder_counts=4096, T_max=100.0)):
+        drives = [tm.DriveSpec(Ts=1e-3, delay=1, encoder_counts=4096,
+                               T_max=100.0)]
+        if name not in SAMPLED_ONLY:
+            drives.insert(0, None)              # the continuous loop too
+        for drive in drives:
             loop = tm.build_loop(name, drive=drive)
             # the python engine: python-control's own calls, no compile
             r = tm.simulate(loop, tm.scenario("ks22", t_final=0.01),

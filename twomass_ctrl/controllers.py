@@ -22,7 +22,8 @@ from .discrete_smc import smc_discrete_loop
 from .loops import smc_gains, smc_loop
 from .statefb import statefb_loop
 
-__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "SIL_TS", "build_loop"]
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "SAMPLED_ONLY", "SIL_TS",
+           "build_loop"]
 
 #: Sample period of ``'smc-tuned-c'`` when the drive gives none (s).
 SIL_TS = 1e-4
@@ -53,6 +54,10 @@ CONTROLLERS = {
                    "loop at the drive's Ts, default 1e-4 s (software in the "
                    "loop; needs a C compiler)",
 }
+
+#: Controllers designed for a sampled drive only (refused without ``Ts``;
+#: the study gives them no continuous row).
+SAMPLED_ONLY = ("smc-discrete",)
 
 #: The controllers of a comparison unless told otherwise (the exported C
 #: is opt-in: it needs a C compiler and compares the export with itself).
@@ -116,11 +121,11 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         g["T_max"] = min(g["T_max"], limit)
         return sil_loop(smc_loop(g, drive=spec, plant_block=plant_block),
                         name="smc_tuned_c")
+    if controller in SAMPLED_ONLY and (drive is None or drive.Ts is None):
+        raise ValueError(f"controller {controller!r} is designed for a "
+                         "sampled drive: give a drive with Ts (e.g. "
+                         "twomass_ctrl.drive.REFERENCE_DRIVE)")
     if controller == "smc-discrete":
-        if drive is None or drive.Ts is None:
-            raise ValueError("controller 'smc-discrete' is designed for a "
-                             "sampled drive: give a drive with Ts (e.g. "
-                             "twomass_ctrl.drive.REFERENCE_DRIVE)")
         return smc_discrete_loop(drive, plant_block=plant_block)
     if controller in ("smc", "smc-tuned"):
         g = smc_gains("tuned" if controller == "smc-tuned" else

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import CONTROLLERS, build_loop
+from .controllers import CONTROLLERS, SAMPLED_ONLY, build_loop
 from .drive import DEFAULT_T_MAX, DriveSpec
 from .engine import SimulationError
 from .metrics import (
@@ -85,9 +85,6 @@ EFFECTS = {
 #: or where the run fails.
 LOSS_FACTOR = 2.0
 LOSS_FLOOR = 1e-3
-
-#: Controllers designed for a sampled drive only: no ideal row.
-SAMPLED_ONLY = ("smc-discrete",)
 
 
 @dataclass
