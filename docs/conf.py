@@ -112,10 +112,12 @@ nb_execution_timeout = 600
 nb_execution_raise_on_error = True
 nb_execution_show_tb = True
 # TWOMASS_DOCS_NOTEBOOKS=off (tests/test_docs.py): the notebooks rendered
-# as committed, not executed; the suite runs each of them already
-# (tests/test_examples.py), and twice would cost it minutes. The getting-
-# started page is executed either way.
-if os.environ.get("TWOMASS_DOCS_NOTEBOOKS") == "off":
+# as committed, not executed, and of the gallery only sweep_robustness.py
+# executed (its figures and arguments stand for the rest); the suite runs
+# every notebook and example already (tests/test_examples.py), and twice
+# would cost it minutes. The getting-started page is executed either way.
+_FAST = os.environ.get("TWOMASS_DOCS_NOTEBOOKS") == "off"
+if _FAST:
     nb_execution_excludepatterns = ["notebooks/*"]
 myst_enable_extensions = ["dollarmath"]
 
@@ -128,7 +130,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
     "gallery_dirs": "auto_examples",
-    "filename_pattern": r"\.py$",
+    "filename_pattern": r"sweep_robustness\.py$" if _FAST else r"\.py$",
     "reset_argv": "_gallery.reset_argv",
     "download_all_examples": False,
     "remove_config_comments": True,

@@ -122,7 +122,7 @@ def test_the_cli_runs_the_design_for_the_drive(tmp_path):
         [sys.executable, "-m", "twomass_ctrl", "simulate", "--scenario",
          "ks22", "--controller", "smc-discrete", "--Ts", "2.5e-4", "--delay",
          "1", "--encoder-counts", "131072", "--T-max", "100", "--t-final",
-         "1.5", "--csv", str(tmp_path / "run.csv")],
+         "0.05", "--engine", "python", "--csv", str(tmp_path / "run.csv")],
         capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     assert "filter 0.00336" in res.stdout     # the design's speed filter

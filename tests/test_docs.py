@@ -1,8 +1,9 @@
 """The documentation builds: warnings are errors, cross-references inside
-the project are checked (nitpicky), every example and the getting-started
-page run. The notebooks are rendered as committed here
-(``TWOMASS_DOCS_NOTEBOOKS=off``, docs/conf.py): each already runs in
-tests/test_examples.py, and running them twice cost the suite minutes."""
+the project are checked (nitpicky), the getting-started page and one
+gallery example run. The notebooks are rendered as committed here and the
+other examples rendered unexecuted (``TWOMASS_DOCS_NOTEBOOKS=off``,
+docs/conf.py): each already runs in tests/test_examples.py, and running
+them twice cost the suite minutes."""
 
 import os
 import shutil
