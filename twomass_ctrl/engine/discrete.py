@@ -60,10 +60,7 @@ def is_sampled(sys) -> bool:
 
 def _lifted_ticks(plan) -> int:
     """Base periods after which every sampled block is due again at once."""
-    ticks = 1
-    for p in plan.periods:
-        ticks = ticks * int(p) // math.gcd(ticks, int(p))
-    return ticks
+    return math.lcm(*(int(p) for p in plan.periods))
 
 
 def rest_state(sys, u0=0.0, t=0.0, params=None) -> np.ndarray:
