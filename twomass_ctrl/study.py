@@ -110,6 +110,11 @@ class StudyResult:
         return next(r for r in self.rows if r["controller"] == controller
                     and r["Ts"] is None)
 
+    def _series(self, controller, effect) -> list:
+        """The sampled rows of one controller and effect, Ts ascending."""
+        return sorted((r for r in self.rows if r["controller"] == controller
+                       and r["effect"] == effect), key=lambda r: r["Ts"])
+
     def reference(self, row) -> float:
         """The error a row is judged against: its controller's ideal one,
         or, for a controller designed for a sampled drive only
@@ -118,10 +123,7 @@ class StudyResult:
         ideal = self.ideal(row["controller"])
         if ideal["status"] == "ok":
             return ideal["max|e| steady"]
-        first = min((r for r in self.rows
-                     if r["controller"] == row["controller"]
-                     and r["effect"] == row["effect"]),
-                    key=lambda r: r["Ts"])
+        first = self._series(row["controller"], row["effect"])[0]
         return first["max|e| steady"] if first["status"] == "ok" \
             else math.inf
 
@@ -137,10 +139,8 @@ class StudyResult:
         shorter one included) ``controller`` keeps its tracking under
         ``effect`` (:meth:`lost`) and, with ``band`` (rad), its steady
         error within it; None if it fails at the shortest."""
-        rows = sorted((r for r in self.rows if r["controller"] == controller
-                       and r["effect"] == effect), key=lambda r: r["Ts"])
         best = None
-        for r in rows:
+        for r in self._series(controller, effect):
             ok = not self.lost(r) and (
                 band is None or r["max|e| steady"] <= band)
             if not ok:
@@ -151,9 +151,8 @@ class StudyResult:
     def lost_at(self, controller, effect):
         """The shortest sample period at which ``controller`` has lost its
         tracking under ``effect``, None if it keeps it on the whole grid."""
-        rows = sorted((r for r in self.rows if r["controller"] == controller
-                       and r["effect"] == effect), key=lambda r: r["Ts"])
-        return next((r["Ts"] for r in rows if self.lost(r)), None)
+        return next((r["Ts"] for r in self._series(controller, effect)
+                     if self.lost(r)), None)
 
     def table(self, value="max|e| steady"):
         """``{(controller, effect): [(Ts, value), ...]}``, Ts ascending."""
