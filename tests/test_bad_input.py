@@ -22,6 +22,7 @@ import pytest
 import twomass_ctrl as tm
 from twomass_ctrl import metrics
 from twomass_ctrl.cli import main
+from twomass_ctrl.engine import cache as cache_module
 from twomass_ctrl.files import atomic_write, output_folder
 
 SHORT = tm.scenario("ks22", t_final=0.05)
@@ -450,6 +451,7 @@ def test_report_out_below_a_file_fails_before_any_run(tmp_path, capsys,
 # ----------------------------------------------------------------- security
 def test_cache_is_private_whatever_the_umask(tmp_path, monkeypatch):
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(cache_module, "_MODULES", {})   # as a new process
     old = os.umask(0)
     try:
         tm.flatten(tm.smc_loop(name="umask_loop"))
@@ -468,6 +470,9 @@ def test_a_cache_writable_by_others_is_not_used(tmp_path, monkeypatch):
     planted = shared / "loops" / "planted.py"
     planted.write_text("raise SystemExit('ran planted code')\n")
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(shared))
+    # as a new process would: no module of this code imported yet (loops
+    # of one structure share theirs, whatever their names)
+    monkeypatch.setattr(cache_module, "_MODULES", {})
     with pytest.warns(tm.CacheWarning, match="writable by group or others"):
         flat = tm.flatten(tm.smc_loop(name="shared_loop"))
     assert str(shared) not in flat.module.__file__
@@ -535,6 +540,7 @@ def test_an_unusable_cache_folder_is_named(tmp_path, monkeypatch):
     f = tmp_path / "a_file"
     f.write_text("x")
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(f))
+    monkeypatch.setattr(cache_module, "_MODULES", {})   # as a new process
     with pytest.warns(tm.CacheWarning, match=r"twomass_ctrl cache .*a_file"
                       r"/loops not used"):
         r = tm.simulate(tm.smc_loop(name="file_cache_loop"), SHORT)

@@ -49,14 +49,14 @@ from .report import compare
 from .sampling import SampledSystem, sampled
 from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
-from .simulation import simulate, simulate_batch
+from .simulation import precompile, simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
 from .sweeps import SweepResult, sweep
 
 __all__ = [
     "BlockSystem", "Kernel", "ParamSpec", "jit", "CacheWarning",
     "EngineError", "FlatSystem", "LoopStructure", "SimulationError",
-    "close_loop", "flatten", "simulate", "simulate_batch",
+    "close_loop", "flatten", "precompile", "simulate", "simulate_batch",
     "ESTIMATOR_GAINS", "smd", "smpe", "GAIN_PRESETS", "LOOP_INPUTS",
     "SMC_OUTPUTS", "smc_gains", "smc_loop", "NOMINAL_PARAMS", "PLANT_PARAMS",
     "linear_plant", "perturbation_block", "plant", "resonance_frequencies",

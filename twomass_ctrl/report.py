@@ -34,7 +34,7 @@ from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plotting import clip_start_up
 from .scenarios import Scenario, scenario, scenario_names
-from .simulation import simulate, simulate_batch
+from .simulation import precompile, simulate, simulate_batch
 from .sweeps import default_space
 from .sweeps import sweep as run_sweep
 
@@ -798,6 +798,12 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
     if t_final is not None:
         scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
                             for k, v in scenario_objects.items()}
+    if engine != "python":
+        # every loop's code at once, over the CPUs (one module per
+        # structure: the pid variants share theirs)
+        precompile(loops.values(), [scenario_objects[s] for s in scenarios]
+                   + ([scenario("ks22", **over)] if ks else []),
+                   progress=progress)
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
                desc="runs", disable=not progress, unit="run")
     runs, metrics, undefined = {}, {}, {}

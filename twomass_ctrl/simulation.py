@@ -9,10 +9,47 @@ import warnings
 import control as ct
 
 from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, run, run_batch
+from .engine.flat import precompile as _precompile
+from .engine.simulate import closed_loop
 from .metrics import run_warnings
 from .scenarios import Scenario, as_scenario
 
-__all__ = ["simulate", "simulate_batch", "RunWarning"]
+__all__ = ["simulate", "simulate_batch", "precompile", "RunWarning"]
+
+
+def precompile(loops, scenarios=("ks22",), *, workers=None,
+               progress=False) -> int:
+    """Compile every loop closed on every scenario, in parallel processes.
+
+    What :func:`simulate` compiles on the first run of each pair, done at
+    once: pairs with the same code (``pid`` and ``pid-fast`` on one
+    scenario; one scenario at several K_s) compile once, the distinct ones
+    spread over ``workers`` processes (default: the CPUs available). The
+    machine code goes to the disk cache, so later runs, here or in another
+    process, load it. The report, the design searches and sweeps over
+    controllers call it; call it yourself before a notebook's runs.
+
+    Parameters
+    ----------
+    loops : iterable of control.InputOutputSystem
+        Open loops, as :func:`simulate` takes them.
+    scenarios : iterable of Scenario or str, optional
+        Each loop is closed on each (default: ``'ks22'``).
+    workers : int, optional
+        Processes, this one included; 1 compiles here only.
+    progress : bool, optional
+        Show a tqdm bar that says "compiling".
+
+    Returns
+    -------
+    int
+        How many modules were compiled (0: everything was in the cache).
+        Loops that only the python engine can run are skipped.
+    """
+    scenarios = [as_scenario(s) for s in scenarios]
+    return _precompile((closed_loop(loop, s) for loop in loops
+                        for s in scenarios), workers=workers,
+                       progress=progress)
 
 
 def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,

@@ -9,6 +9,7 @@ loop's structure (:mod:`.codegen`) and cached on disk (:mod:`.cache`).
 from __future__ import annotations
 
 import hashlib
+import numbers
 import sys
 
 import control as ct
@@ -17,13 +18,14 @@ import numpy as np
 from .._blocks import BlockSystem, Kernel
 from .._cachedir import jit_closure, source_text
 from ..sampling import SampledSystem
-from .cache import kernel_sources, load_module
+from .cache import load_module, precompile_modules
 from .codegen import KernelRef, generate
 from .lti import lti_kernel
 from .sampling import sample_plan
 from .structure import EngineError, LoopStructure, leaf_systems, param_specs
 
-__all__ = ["FlatSystem", "flatten", "kernel_of", "not_compilable"]
+__all__ = ["FlatSystem", "flatten", "precompile", "kernel_of",
+           "not_compilable"]
 
 
 def kernel_of(leaf) -> Kernel:
@@ -154,6 +156,71 @@ class FlatSystem(ct.NonlinearIOSystem):
         return p
 
 
+def _generated(loop):
+    """A loop's structure, kernels, parameter offsets, generated source and
+    the kernel functions it calls."""
+    structure = LoopStructure.of(loop)
+    kernels = [kernel_of(leaf) for leaf in structure.leaves]
+    sizes = [sum(1 if size is None else size for _, size in k.layout())
+             for k in kernels]
+    p_off = np.concatenate(([0], np.cumsum(sizes))).astype(int).tolist()
+    source = generate(structure, kernels, p_off)
+    fns = [f for k in kernels for f in (k.output, k.update) if f is not None]
+    return structure, kernels, p_off, source, fns
+
+
+def precompile(loops, workers=None, progress=False) -> int:
+    """Compile the loops' modules into the disk cache, in parallel.
+
+    Loops of one structure (``pid`` and ``pid-fast``: other gains, same
+    code) share one module and compile once; the distinct ones are split
+    over ``workers`` processes (default: the CPUs available), this one
+    among them. A later :func:`flatten` of any of them loads the machine
+    code from the cache. Loops without compiled kernels are skipped (they
+    run on the python engine).
+
+    Parameters
+    ----------
+    loops : iterable of control.InputOutputSystem
+        The loops (interconnects, or already flattened ones, which are
+        skipped).
+    workers : int, optional
+        Processes, this one included; 1 compiles here only.
+    progress : bool, optional
+        Show a tqdm bar that says "compiling".
+
+    Returns
+    -------
+    int
+        The number of modules compiled (0 when all were in the cache).
+    """
+    if workers is not None and (not isinstance(workers, numbers.Integral)
+                                or workers < 1):
+        raise ValueError(f"workers must be a positive integer, got "
+                         f"{workers!r}")
+    items = []
+    for loop in loops:
+        if isinstance(loop, FlatSystem) or not_compilable(loop) is not None:
+            continue
+        _, _, _, source, fns = _generated(loop)
+        items.append((source, fns))
+    if not items:
+        return 0
+    from tqdm.auto import tqdm
+    bar = tqdm(desc="compiling", unit="loop", disable=not progress,
+               leave=False)
+
+    def show(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        done = precompile_modules(items, workers, show)
+    finally:
+        bar.close()
+    return done
+
+
 def flatten(loop, name=None) -> FlatSystem:
     """Flatten an interconnect into one compiled :class:`FlatSystem`.
 
@@ -185,14 +252,8 @@ def flatten(loop, name=None) -> FlatSystem:
     loop's structure and the kernels' sources; numba caches its machine
     code beside it, so a second process does not compile again.
     """
-    structure = LoopStructure.of(loop)
-    kernels = [kernel_of(leaf) for leaf in structure.leaves]
-    sizes = [sum(1 if size is None else size for _, size in k.layout())
-             for k in kernels]
-    p_off = np.concatenate(([0], np.cumsum(sizes))).astype(int).tolist()
-    source = generate(structure, kernels, p_off)
-    fns = [f for k in kernels for f in (k.output, k.update) if f is not None]
-    module = load_module(source, kernel_sources(fns))
+    structure, kernels, p_off, source, fns = _generated(loop)
+    module = load_module(source, fns)
     closure = {id(d.py_func): d.py_func for f in fns + [
         k.derive_jit for k in kernels if k.derive_jit is not None]
         for d in jit_closure(f)}

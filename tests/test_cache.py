@@ -1,0 +1,81 @@
+"""The compiled-module cache's key, and compiling several loops at once."""
+
+import numpy as np
+import pytest
+
+import twomass_ctrl as tm
+from twomass_ctrl.engine import cache
+from twomass_ctrl.engine.flat import _generated
+
+SHORT = tm.scenario("ks22", t_final=0.05)
+GAIN = 1.0
+
+
+@tm.jit
+def _scaled(t, x, u, y):
+    y[0] = GAIN * u[0]
+
+
+def test_loops_of_one_structure_share_one_module():
+    # pid and pid-fast differ in gains only, the renamed SMC loop in its
+    # name only: one compiled module each, and each loop keeps its answer
+    pid, fast = tm.build_loop("pid"), tm.build_loop("pid-fast")
+    a, b = tm.flatten(SHORT.close(pid)), tm.flatten(SHORT.close(fast))
+    assert a.module is b.module
+    assert a.fingerprint() != b.fingerprint()
+    assert tm.flatten(tm.smc_loop(name="renamed")).module is \
+        tm.flatten(tm.smc_loop()).module
+    ra, rb = tm.simulate(pid, SHORT), tm.simulate(fast, SHORT)
+    pa = tm.simulate(pid, SHORT, engine="python")
+    np.testing.assert_allclose(ra.outputs, pa.outputs, rtol=1e-5, atol=1e-8)
+    assert np.abs(ra.outputs - rb.outputs).max() > 1e-6
+
+
+def test_the_key_ignores_comments_but_not_code():
+    _, _, _, source, fns = _generated(tm.smc_loop())
+    key = cache.module_key(source, fns)
+    renamed = source.replace("# upper_smc.output", "# another name")
+    assert renamed != source
+    assert cache.module_key(renamed, fns) == key
+    changed = source.replace("U[11] = Y[5]", "U[11] = Y[6]")
+    assert changed != source
+    assert cache.module_key(changed, fns) != key
+
+
+def test_the_key_follows_a_global_that_a_kernel_freezes(monkeypatch):
+    # numba compiles GAIN into the machine code: another value is another
+    # module, although no source text changed
+    key = cache.module_key("x = 1\n", [_scaled])
+    monkeypatch.setattr(__import__(__name__), "GAIN", 2.0)
+    assert cache.module_key("x = 1\n", [_scaled]) != key
+
+
+def test_only_the_files_the_kernels_live_in_are_in_the_key():
+    # an edit to the report or a plot keeps every compiled loop
+    _, _, _, _, fns = _generated(tm.smc_loop())
+    files = {t.split()[1] for t in cache.dependency_texts(fns)
+             if t.startswith("file ")}
+    assert {"plant.py", "smc.py", "estimators.py"} <= files
+    assert not files & {"report.py", "plotting.py", "cli.py", "study.py"}
+
+
+def test_precompile_compiles_each_structure_once_over_processes(
+        tmp_path, monkeypatch):
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path))
+    monkeypatch.setattr(cache, "_MODULES", {})          # as a new process
+    loops = [tm.build_loop(c) for c in ("pid", "pid-fast", "rrc")]
+    assert tm.precompile(loops, [SHORT], workers=2) == 2
+    assert len(list((tmp_path / "loops").glob("loop_*.ready"))) == 2
+    assert tm.precompile(loops, [SHORT], workers=2) == 0
+    # what the child process compiled, this one loads from the cache
+    monkeypatch.setattr(cache, "_MODULES", {})
+    for loop in loops[1:]:
+        tm.simulate(loop, SHORT)
+        stats = tm.flatten(SHORT.close(loop)).module.outputs_grid.stats
+        assert len(stats.cache_hits) >= 1 and not stats.cache_misses
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
+def test_precompile_refuses_a_bad_worker_count(workers):
+    with pytest.raises(ValueError, match="workers must be a positive"):
+        tm.precompile([tm.build_loop("pid")], workers=workers)
