@@ -7,7 +7,7 @@ names, ``pid`` and ``pid-fast``, share one module), the source files of
 every kernel and jit helper it calls with the values of the globals they
 freeze, and the numba version. An edit elsewhere in the package (a report,
 a plot) keeps every compiled loop. numba caches the machine code beside
-the file, so a second process does not compile again; :func:`precompile`
+the file, so a second process does not compile again; :func:`precompile_modules`
 compiles several modules at once in parallel processes.
 
 Importing a file runs it. So, as ssh and pip do, the cache is created
@@ -27,6 +27,7 @@ and ``_cachedir.guard_cache`` turns a damaged entry of one into a miss.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import inspect
@@ -53,6 +54,7 @@ from .._cachedir import (
     trusted,
     write_private,
 )
+from .codegen import compile_module
 
 __all__ = ["cache_dir", "load_module", "module_key", "code_text",
            "dependency_texts", "precompile_modules", "trusted",
@@ -211,7 +213,12 @@ def load_module(source: str, functions=()):
     Returns
     -------
     module
-        One per key and process: loops of one structure share it.
+        One per key and process: loops of one structure share it. It is
+        compiled whole before it is returned (its ``cfunc`` entries while
+        it is imported, what the engine calls lazily by
+        :func:`~twomass_ctrl.engine.codegen.compile_module`), under a lock
+        that makes another process needing the same new module wait and
+        load this one's machine code instead of compiling it too.
     """
     key = module_key(source, functions)
     with _LOCK:
@@ -219,24 +226,56 @@ def load_module(source: str, functions=()):
             return _MODULES[key]
         path = _write(source, key)
         modname = f"twomass_ctrl_loop_{key}"
-        module = _new_module(modname, path)
-        try:
-            _exec(modname, module)
-        except Exception as err:
-            removed = _damaged_cache_files(err, module, path)
-            if not removed:
-                raise
-            warnings.warn(f"numba's cache of the generated loop module "
-                          f"{path.name} could not be loaded ("
-                          f"{type(err).__name__}: {err}); its "
-                          f"{len(removed)} cache files were removed and the "
-                          "loop compiles again", CacheWarning, stacklevel=4)
-            module = _new_module(modname, path)
-            _exec(modname, module)
-        for obj in vars(module).values():
-            guard_cache(obj)
+        with _compiling(path):
+            module = _import(modname, path)
+            compile_module(module)
+        _mark(path)
         _MODULES[key] = module
         return module
+
+
+def _import(modname: str, path: Path):
+    """Import a module file, once more after removing numba's cache of it
+    if that is what failed (module notes)."""
+    module = _new_module(modname, path)
+    try:
+        _exec(modname, module)
+    except Exception as err:
+        removed = _damaged_cache_files(err, module, path)
+        if not removed:
+            raise
+        warnings.warn(f"numba's cache of the generated loop module "
+                      f"{path.name} could not be loaded ("
+                      f"{type(err).__name__}: {err}); its "
+                      f"{len(removed)} cache files were removed and the "
+                      "loop compiles again", CacheWarning, stacklevel=5)
+        module = _new_module(modname, path)
+        _exec(modname, module)
+    for obj in vars(module).values():
+        guard_cache(obj)
+    return module
+
+
+@contextlib.contextmanager
+def _compiling(path: Path):
+    """Hold an exclusive lock on ``<module>.lock`` while a module is
+    imported and compiled: two processes that need one new module (two
+    test workers, a report and a notebook) compile it once; the second
+    waits, then loads the first's machine code from the cache. The lock
+    goes with the process that holds it, killed or not. Where ``fcntl``
+    or the lock file is not available, no lock (each compiles)."""
+    try:
+        import fcntl
+        fd = os.open(path.with_suffix(".lock"), os.O_RDWR | os.O_CREAT,
+                     0o600)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 def _ready(path: Path) -> Path:
@@ -290,7 +329,6 @@ def precompile_modules(items, workers=None, progress=None) -> int:
     notebook) is compiled here; a child that fails leaves its modules to
     be compiled here when they are used, so nothing is lost but time.
     """
-    from .codegen import compile_module
     todo, seen = [], set()
     for source, functions in items:
         key = module_key(source, functions)
@@ -327,8 +365,7 @@ def precompile_modules(items, workers=None, progress=None) -> int:
         for share in shares[1:] if share]
     done = 0
     for source, functions, path in shares[0]:
-        compile_module(load_module(source, functions))
-        _mark(path)
+        load_module(source, functions)         # compiles, and marks it
         done += 1
         if progress is not None:
             progress(done, len(todo))
@@ -360,11 +397,9 @@ for arg in sys.argv[1:]:
 
 def _compile_file(path: Path) -> None:
     """In a compiling child: import one module file and compile it."""
-    from .codegen import compile_module
     modname = "twomass_ctrl_loop_" + path.stem[len("loop_"):]
-    module = _new_module(modname, path)
-    _exec(modname, module)
-    compile_module(module)
+    with _compiling(path):
+        compile_module(_import(modname, path))
     _mark(path)
 
 
