@@ -54,7 +54,7 @@ def precompile(loops, scenarios=("ks22",), *, workers=None,
 
 def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
              engine: str = "auto", params: dict | None = None, x0=None,
-             rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+             rtol: float = DEFAULT_RTOL, atol: float | dict = DEFAULT_ATOL,
              method: str = DEFAULT_METHOD, max_steps: int | None = None
              ) -> ct.TimeResponseData:
     """Simulate a loop on a scenario.
@@ -79,8 +79,15 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
     x0 : dict or array_like, optional
         Initial state (by state name, or a full 1-D vector); default the
         scenario's (at rest).
-    rtol, atol : float, optional
-        Solver tolerances (see :data:`~twomass_ctrl.engine.simulate.DEFAULT_RTOL`).
+    rtol : float, optional
+        Relative tolerance (see :data:`~twomass_ctrl.engine.simulate.DEFAULT_RTOL`).
+    atol : float or dict, optional
+        Absolute tolerance: one number for every state, or ``{state label:
+        atol}`` for the states named (the others keep
+        :data:`~twomass_ctrl.engine.simulate.DEFAULT_ATOL`), for states
+        whose size is not the plant's; e.g. ``{"smd3_v": 1e-3}`` lets the
+        tuned SMC run at rtol 1e-8 in its rtol 1e-6 step count
+        (:func:`~twomass_ctrl.engine.simulate.atol_vector`).
     method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
         Integration method, the same algorithm on both engines (scipy's and
         CyRK's implementations).
@@ -125,7 +132,7 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
 
 def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
                    params_list, *, workers: int | None = None,
-                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                   rtol: float = DEFAULT_RTOL, atol: float | dict = DEFAULT_ATOL,
                    method: str = DEFAULT_METHOD, errors: str = "raise",
                    max_steps: int | None = None) -> list:
     """Simulate one loop over many parameter sets on the compiled engine.

@@ -24,6 +24,7 @@ import os
 import threading
 import warnings
 import weakref
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 
 import control as ct
@@ -78,8 +79,19 @@ class SimulationError(RuntimeError):
 
 # ----------------------------------------------------------------- checks
 def check_solver(rtol, atol, method, max_steps) -> None:
-    """Refuse bad solver settings with a ``ValueError`` naming them."""
-    for key, v in (("rtol", rtol), ("atol", atol)):
+    """Refuse bad solver settings with a ``ValueError`` naming them.
+
+    ``atol`` is a number, or a mapping from state labels to numbers (the
+    labels are checked against the loop by :func:`atol_vector`)."""
+    items = [("rtol", rtol)]
+    if isinstance(atol, Mapping):
+        if not atol:
+            raise ValueError("atol = {} names no state; give a number or "
+                             "{state label: atol}")
+        items += [(f"atol[{k!r}]", v) for k, v in atol.items()]
+    else:
+        items.append(("atol", atol))
+    for key, v in items:
         if not (is_number(v) and math.isfinite(v) and 0 < v < 1):
             raise ValueError(f"{key} = {v!r} must lie in (0, 1)")
     if method not in METHODS:
@@ -90,6 +102,36 @@ def check_solver(rtol, atol, method, max_steps) -> None:
             not isinstance(max_steps, bool) and max_steps > 0):
         raise ValueError(f"max_steps = {max_steps!r} must be an integer > 0 "
                          "(or None: no limit)")
+
+
+def atol_vector(system, atol):
+    """The absolute tolerance as the solvers take it: ``atol`` itself if it
+    is a number (every state), else one value per state of ``system`` from
+    a mapping ``{state label: atol}``, :data:`DEFAULT_ATOL` for the states
+    it does not name.
+
+    Per-state tolerances are for states whose size is not that of the
+    plant's: the tuned SMC's second differentiator output ``smd3_v`` (the
+    estimate of ``u_l''``, hundreds of rad/s^2, with 60 us filter
+    transients) held to the plant's 1e-8 makes every method resolve those
+    transients, 45 times the steps at rtol 1e-8; ``{"smd3_v": 1e-3}``
+    gives the plant's states the same accuracy with the rtol 1e-6 step
+    count (``docs/engines-measured.md``).
+
+    Raises
+    ------
+    ValueError
+        Naming a label that is not a state of ``system``, with the states.
+    """
+    if not isinstance(atol, Mapping):
+        return atol
+    labels = list(system.state_labels)
+    unknown = [k for k in atol if k not in labels]
+    if unknown:
+        raise ValueError(
+            f"atol names {', '.join(map(repr, unknown))}, not a state of "
+            f"{system.name!r}; its states: {', '.join(labels)}")
+    return np.array([float(atol.get(k, DEFAULT_ATOL)) for k in labels])
 
 
 def _initial_state(system, x0):
@@ -337,7 +379,8 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
             continue
         watch = _StepWatch(a, b, None)
         sol = scipy.integrate.solve_ivp(
-            fun, (a, b), x[cidx], method=method, rtol=rtol, atol=atol,
+            fun, (a, b), x[cidx], method=method, rtol=rtol,
+            atol=atol if np.ndim(atol) == 0 else atol[cidx],
             t_eval=np.unique(np.concatenate((stop_t[sel], [b]))),
             events=[diverged, watch])
         if sol.status != 0 or sol.t[-1] < b:
@@ -456,6 +499,7 @@ class _Runner:
                  max_steps=None):
         closed = self.closed
         run_params = self.params(scenario, params)
+        atol = atol_vector(closed, atol)
         x = _initial_state(closed, x0 if x0 is not None else scenario.x0)
         T = scenario.time_grid()
         check_memory(T.size, closed.nstates, closed.noutputs,
@@ -515,7 +559,10 @@ class _Runner:
                         flat.module.sample_c.address, x.copy(), p, 0,
                         flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
                         plan.periods, SAMPLED_METHODS[method], float(rtol),
-                        float(atol), int(max_steps or 0), X, info)
+                        np.ascontiguousarray(np.broadcast_to(
+                            np.asarray(atol, dtype=float),
+                            (flat.nstates,))[flat.cidx]),
+                        int(max_steps or 0), X, info)
             status, when = int(info[0]), float(info[1])
             if status:
                 why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "

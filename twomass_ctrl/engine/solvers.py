@@ -116,8 +116,10 @@ def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
         Passed to the right-hand side as its ``args`` pointer.
     method : str
         One of :data:`METHODS`.
-    rtol, atol : float
-        Tolerances.
+    rtol : float
+        Relative tolerance.
+    atol : float or ndarray
+        Absolute tolerance, one for every state or one per state.
     t_eval : ndarray
         Output times (dense output evaluated there).
     max_steps : int, optional
@@ -136,7 +138,11 @@ def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
     y0 = np.ascontiguousarray(y0, dtype=float)
     args = np.ascontiguousarray(args, dtype=float)
     t_eval = np.ascontiguousarray(t_eval, dtype=float)
-    rt, at = np.array([rtol], dtype=float), np.array([atol], dtype=float)
+    rt = np.array([rtol], dtype=float)
+    at = np.ascontiguousarray(np.atleast_1d(atol), dtype=float)
+    if at.size not in (1, y0.size):
+        raise EngineError(f"atol has {at.size} values for {y0.size} "
+                          "states")
     kw = {"diffeq_ptr": rhs_address, "t_start": float(t_start),
           "t_end": float(t_end), "y0_ptr": y0.ctypes.data,
           "y0_len": y0.size, "integration_method_int": method_int(method),
@@ -146,7 +152,7 @@ def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
           "t_eval_ptr": t_eval.ctypes.data, "t_eval_len": t_eval.size,
           "pre_eval_func": None, "events_ptr": None, "events_len": 0,
           "rtols_ptr": rt.ctypes.data, "rtols_len": 1,
-          "atols_ptr": at.ctypes.data, "atols_len": 1,
+          "atols_ptr": at.ctypes.data, "atols_len": at.size,
           "max_step": ns.MAX_SIZE if math.isinf(max_step) else
           float(max_step), "first_step": float(first_step),
           "force_retain_solver": True}

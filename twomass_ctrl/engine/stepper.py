@@ -17,7 +17,7 @@ ported line by line from scipy's ``solve_ivp`` so that the python engine
   system, a real and a complex LU, the third-order embedded error estimate
   and Gustafsson's step-size predictor. The Jacobian is a forward-difference
   estimate, refreshed when Newton stalls (as scipy's ``num_jac``, but with a
-  fixed increment ``sqrt(eps) max(|z_j|, atol/rtol)``). Stiff parts (friction,
+  fixed increment ``sqrt(eps) max(|z_j|, atol_j/rtol)``). Stiff parts (friction,
   a fast torque loop) stay on it: this is the default.
 * ``'RK45'``: Dormand-Prince 5(4), scipy's ``RK45``, for non-stiff plants.
 
@@ -228,7 +228,7 @@ def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
     if n == 0 or length == 0.0:
         return length
     for i in range(n):
-        scale[i] = atol + abs(z[i]) * rtol
+        scale[i] = atol[i] + abs(z[i]) * rtol
     d0, d1 = _rms(z, scale), _rms(f0, scale)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, length)
@@ -252,7 +252,7 @@ def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
     for i in range(n):
         work[i] = z[i]
     for j in range(n):
-        d = math.sqrt(EPS) * max(abs(z[j]), atol / rtol)
+        d = math.sqrt(EPS) * max(abs(z[j]), atol[j] / rtol)
         work[j] = z[j] + d
         d = work[j] - z[j]                 # the increment actually taken
         _f(rhs, t, work, x, cidx, u, p, dx, f1)
@@ -367,7 +367,7 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                 h = t_new - t
                 h_abs = abs(h)
                 for i in range(n):
-                    scale[i] = atol + abs(z[i]) * rtol
+                    scale[i] = atol[i] + abs(z[i]) * rtol
                 converged = False
                 while not converged:
                     # the interval ends differ in their last bits: the same h
@@ -472,7 +472,7 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                                      + Z[2, i] * RADAU_E[2]) / h
                 _lu_solve(LUr, piv_r, err)
                 for i in range(n):
-                    scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
+                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
                 error_norm = _rms(err, scale)
                 safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
                                                            n_iter)
@@ -599,7 +599,7 @@ def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
                 _f_row(rhs, t + h, ynew, x, cidx, u, p, dx, K, 6)
                 counts[1] += 6
                 for i in range(n):
-                    scale[i] = atol + max(abs(z[i]), abs(ynew[i])) * rtol
+                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
                     acc = 0.0
                     for q in range(7):
                         acc += K[q, i] * DP_E[q]
@@ -663,8 +663,10 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
         Each sampled block's period in base periods.
     method : int
         :data:`METHODS`.
-    rtol, atol : float
-        Tolerances.
+    rtol : float
+        Relative tolerance.
+    atol : ndarray of float
+        Absolute tolerance of each integrated state (``x[cidx]``).
     max_steps : int
         Step limit over the whole run, 0 for none.
     X : ndarray, (rows, len(x))
