@@ -38,13 +38,27 @@ def assert_poles_equal(actual, desired, rtol, atol=1e-6):
                                atol=atol)
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--repeats", action="store_true",
+        help="also run the checks marked 'repeat': long checks that repeat "
+             "another at other parameters (the suite's run leaves them out "
+             "to stay within its five minutes)")
+
+
 def pytest_collection_modifyitems(config, items):
-    """Start the long checks first.
+    """Start the long checks first; leave the repeats out unless asked.
 
     With pytest-xdist the long whole-run comparisons and the notebooks then
     run beside the many short tests instead of after them, which keeps the
     suite's wall time near its CPU time divided by the workers.
     """
+    if not config.getoption("--repeats"):
+        skip = pytest.mark.skip(reason="repeats a check at other parameters;"
+                                " run with --repeats")
+        for item in items:
+            if item.get_closest_marker("repeat"):
+                item.add_marker(skip)
     def weight(item):
         if item.get_closest_marker("slow"):
             return 0
