@@ -340,9 +340,13 @@ def test_conclusion_numbers_are_the_metrics(fair):
         bs = min(("smc", "smc-tuned"), key=lambda c: (err[c], c))
         bl_ = min(("statefb", "pid"), key=lambda c: (err[c], c))
         ratio = err[bl_] / err[bs]
-        assert (f"{ratio:.2g}x more accurate than the best linear" in text
+        r = ratio if ratio >= 1 else 1 / ratio
+        # two significant digits, never an exponent (120x, not 1.2e+02x)
+        shown = f"{r:.2g}" if r < 10 else f"{float(f'{r:.2g}'):,.0f}"
+        assert "e+" not in shown
+        assert (f"{shown}x more accurate than the best linear" in text
                 if ratio >= 1 else
-                f"{1 / ratio:.2g}x more accurate than the best SMC" in text)
+                f"{shown}x more accurate than the best SMC" in text)
     # Table 3's gains miss the claim (0.068 rad on ks22 in the paper's
     # 5 s run; the numbers here are this 2 s run's)
     assert "Table 3's gains (smc) miss the paper's tracking claim" in text

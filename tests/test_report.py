@@ -1,6 +1,7 @@
 """The comparison report: one call, one command, every number consistent."""
 
 import json
+import math
 import re
 from html.parser import HTMLParser
 
@@ -48,6 +49,15 @@ def test_files_are_written_and_html_is_self_contained(small):
     assert all(u.startswith(("data:image/png;base64,", "#")) for u in p.urls)
     assert any(u == "#conclusion" for u in p.urls)     # table of contents
     assert not re.search(r"https?://", text)
+
+
+def test_an_unbounded_gain_reads_inf_not_not_reached(small):
+    # the SMC's twist_max = inf is a bound that is not there; "not reached"
+    # is the settling time's word for inf, not the settings'
+    _, res = small
+    settings = res._settings_html()
+    assert "twist_max = inf" in settings
+    assert "not reached" not in settings
 
 
 def test_every_number_in_the_html_is_in_metrics_json(small):
@@ -191,7 +201,9 @@ def test_the_json_files_are_strict(small):
         raise ValueError(f"non-standard JSON constant {name}")
     data = json.loads((out / "metrics.json").read_text(),
                       parse_constant=refuse)
-    assert "null" in data
+    # what null means is said in the schema note, not as a record of data
+    assert list(data) == ["schema", "settings", "records"]
+    assert "infinite or undefined" in data["schema"]["null"]
 
 
 def test_compare_takes_the_users_loops_and_scenarios(tmp_path):
@@ -270,3 +282,11 @@ def test_report_renders_in_a_browser_without_overflow(small, tmp_path):
     from PIL import Image
     with Image.open(shot) as im:
         assert im.size[0] == 1280
+
+
+@pytest.mark.parametrize("ratio, text", [
+    (7.345, "7.3"), (1.0, "1"), (123.0, "120"), (96.0, "96"),
+    (4567.0, "4,600"), (math.inf, "inf")])
+def test_a_ratio_in_a_sentence_has_no_exponent(ratio, text):
+    from twomass_ctrl.requirements import _ratio
+    assert _ratio(ratio) == text

@@ -441,9 +441,8 @@ class Comparison:
         with output_folder(out, lambda n: n in REPORT_FILES,
                            "report folder") as tmp:
             (tmp / "metrics.json").write_text(strict_json(
-                {"settings": self.settings, "records": records,
-                 "null": "an infinite or undefined number (no torque "
-                         "limit, never reached)"}))
+                {"schema": _JSON_SCHEMA, "settings": self.settings,
+                 "records": records}))
             import csv
             with open(tmp / "metrics.csv", "w", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=list(records[0]))
@@ -541,7 +540,7 @@ class Comparison:
         rows = []
         for c in self.controllers:
             gains = st["gains"].get(c, {})
-            text = ", ".join(f"{k} = {_fmt(v)}" for k, v in gains.items())
+            text = ", ".join(f"{k} = {_gain(v)}" for k, v in gains.items())
             rows.append(f"<tr><th>{html.escape(c)}</th><td style='text-align:"
                         f"left;white-space:normal'>"
                         f"{html.escape(st['controllers'][c])}<br><small>"
@@ -603,6 +602,27 @@ def _fmt(v):
     if math.isinf(v):
         return format_time(v, unit="") if v > 0 else "-inf"
     return f"{v:.4g}"
+
+
+#: What metrics.json's parts mean (its first key): a note for a reader of
+#: the file, not data.
+_JSON_SCHEMA = {
+    "settings": "what was run: controllers (with their gains), scenarios, "
+                "the robustness pass, the drive, the solver",
+    "records": "one per controller and scenario: its metrics by name "
+               "(their units head the report's tables)",
+    "null": "a value that is infinite or undefined: no torque limit, a "
+            "time never reached, a metric a short run cannot define",
+}
+
+
+def _gain(v):
+    """A gain or setting as text: ``inf`` is a bound that is not there
+    (``twist_max = inf``), not a time that was "not reached"."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return "inf" if v == math.inf else "-inf" if v == -math.inf else \
+            f"{float(v):.4g}"
+    return str(v)
 
 
 def _num(v):

@@ -140,6 +140,14 @@ def _fmt(v):
     return f"{v:.2g}"
 
 
+def _ratio(v):
+    """A ratio for a sentence, two significant digits without an exponent:
+    ``7.3``, ``120``, ``4,600`` (not ``1.2e+02``)."""
+    if math.isinf(v):
+        return "inf"
+    return f"{v:.2g}" if v < 10 else f"{float(f'{v:.2g}'):,.0f}"
+
+
 def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
                linear=("statefb", "pid", "pid-fast", "pid-searched", "rrc",
                        "rrc-fast", "rrc-searched")):
@@ -172,11 +180,11 @@ def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
             bl = min(ln, key=lambda c: (err[c], c))
             ratio = err[bl] / err[bs] if err[bs] > 0 else math.inf
             if ratio >= 1:
-                text += (f"; the best SMC ({bs}) is {_fmt(ratio)}x more "
+                text += (f"; the best SMC ({bs}) is {_ratio(ratio)}x more "
                          f"accurate than the best linear design ({bl})")
             else:
                 text += (f"; the best linear design ({bl}) is "
-                         f"{_fmt(1 / ratio)}x more accurate than the best "
+                         f"{_ratio(1 / ratio)}x more accurate than the best "
                          f"SMC ({bs})")
         fails = [q.key for q in REQUIREMENTS if not a[(best, s)][q.key][2]]
         if fails:

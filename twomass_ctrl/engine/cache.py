@@ -213,12 +213,13 @@ def load_module(source: str, functions=()):
     Returns
     -------
     module
-        One per key and process: loops of one structure share it. It is
-        compiled whole before it is returned (its ``cfunc`` entries while
-        it is imported, what the engine calls lazily by
-        :func:`~twomass_ctrl.engine.codegen.compile_module`), under a lock
-        that makes another process needing the same new module wait and
-        load this one's machine code instead of compiling it too.
+        One per key and process: loops of one structure share it. Its
+        ``cfunc`` entries (the right-hand side the solver calls, most of
+        the compile time) compile while it is imported, under a lock that
+        makes another process needing the same new module wait and load
+        this one's machine code instead of compiling it too; the rest
+        compiles on first call (a loop run only by python-control never
+        compiles the engine's output grid).
     """
     key = module_key(source, functions)
     with _LOCK:
@@ -228,8 +229,6 @@ def load_module(source: str, functions=()):
         modname = f"twomass_ctrl_loop_{key}"
         with _compiling(path):
             module = _import(modname, path)
-            compile_module(module)
-        _mark(path)
         _MODULES[key] = module
         return module
 
@@ -364,17 +363,25 @@ def precompile_modules(items, workers=None, progress=None) -> int:
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for share in shares[1:] if share]
     done = 0
-    for source, functions, path in shares[0]:
-        load_module(source, functions)         # compiles, and marks it
-        done += 1
-        if progress is not None:
-            progress(done, len(todo))
-    for child, share in zip(children, [s for s in shares[1:] if s]):
-        child.wait()
-        done += len(share)
-        if progress is not None:
-            progress(done, len(todo))
-    return done
+    try:
+        for source, functions, path in shares[0]:
+            compile_module(load_module(source, functions))
+            _mark(path)
+            done += 1
+            if progress is not None:
+                progress(done, len(todo))
+        for child, share in zip(children, [s for s in shares[1:] if s]):
+            child.wait()
+            done += len(share)
+            if progress is not None:
+                progress(done, len(todo))
+    finally:
+        for child in children:                 # interrupted: stop them
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    # what a child left unmarked (it failed) compiles here when used
+    return sum(_ready(t[2]).exists() for t in todo)
 
 
 def _mark(path: Path) -> None:

@@ -47,7 +47,8 @@ from .structure import (
 
 __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
            "DEFAULT_ATOL", "DIVERGENCE_LIMIT", "run", "run_batch",
-           "closed_loop", "choose_engine", "check_solver", "check_memory"]
+           "closed_loop", "choose_engine", "check_solver", "check_memory",
+           "atol_vector"]
 
 #: Default solver of both engines. The loop is stiff: the 1 ms filters, the
 #: observers' injection slopes (k_o gamma up to 7500 1/s) and the lower
@@ -59,8 +60,10 @@ __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
 #: N m, in 2,800 steps). The implicit Radau IIA (order 5) of both scipy and
 #: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
 DEFAULT_METHOD = "Radau"
-#: Default tolerances of both engines (with :data:`DEFAULT_METHOD`).
+#: Default relative tolerance of both engines (with :data:`DEFAULT_METHOD`).
 DEFAULT_RTOL = 1e-6
+#: Default absolute tolerance of every state (a mapping given as ``atol``
+#: overrides the states it names, :func:`atol_vector`).
 DEFAULT_ATOL = 1e-8
 #: A state beyond this magnitude counts as diverged.
 DIVERGENCE_LIMIT = 1e8
