@@ -49,12 +49,14 @@ def test_compiled_equals_flattened_input_output_response(paper_loop, name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", [
-    "ks22", pytest.param("ks36", marks=pytest.mark.repeat), "piecewise"])
+    pytest.param("ks22", marks=pytest.mark.repeat),
+    pytest.param("ks36", marks=pytest.mark.repeat), "piecewise"])
 def test_compiled_equals_flattened_over_whole_run(paper_loop, name):
-    # 5 s each; python-control needs 25-90 s. The sine at the paper's
-    # lowest K_s and the staircase; ks36 (the same code at the highest
-    # K_s) with --repeats (ks26 runs the same code with a K_s between them,
-    # and the 0.2 s three-path check above covers every sine's start-up)
+    # 5 s each; python-control needs 25-110 s. The suite keeps one whole
+    # run, the staircase (its jumps restart the integrator at every
+    # breakpoint: the harder case); the sines at both ends of the paper's
+    # K_s (the same code as ks26, whose start-up the 0.2 s three-path
+    # check above covers) run with --repeats
     sc = tm.scenario(name)
     flat = tm.flatten(sc.close(paper_loop))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
