@@ -75,7 +75,7 @@ def test_precompile_compiles_each_structure_once_over_processes(
         assert len(stats.cache_hits) >= 1 and not stats.cache_misses
 
 
-@pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
+@pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])
 def test_precompile_refuses_a_bad_worker_count(workers):
     with pytest.raises(ValueError, match="workers must be a positive"):
         tm.precompile([tm.build_loop("pid")], workers=workers)

@@ -195,7 +195,7 @@ def precompile(loops, workers=None, progress=False) -> int:
         The number of modules compiled (0 when all were in the cache).
     """
     if workers is not None and (not isinstance(workers, numbers.Integral)
-                                or workers < 1):
+                                or isinstance(workers, bool) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got "
                          f"{workers!r}")
     items = []
@@ -248,9 +248,10 @@ def flatten(loop, name=None) -> FlatSystem:
     Notes
     -----
     The generated module is written to
-    ``twomass_ctrl.engine.cache_dir()`` under a name that hashes the
-    loop's structure and the kernels' sources; numba caches its machine
-    code beside it, so a second process does not compile again.
+    ``twomass_ctrl.engine.cache_dir()`` under a name that hashes its code
+    (without comments: loops of one structure share it) and the source
+    files of the kernels it calls; numba caches its machine code beside
+    it, so a second process does not compile again.
     """
     structure, kernels, p_off, source, fns = _generated(loop)
     module = load_module(source, fns)
