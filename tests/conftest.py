@@ -43,7 +43,7 @@ def pytest_addoption(parser):
         "--repeats", action="store_true",
         help="also run the checks marked 'repeat': long checks that repeat "
              "another at other parameters (the suite's run leaves them out "
-             "to stay within its five minutes)")
+             "to keep its time down)")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -26,8 +26,8 @@ def precompile(loops, scenarios=("ks22",), *, workers=None,
     scenario; one scenario at several K_s) compile once, the distinct ones
     spread over ``workers`` processes (default: the CPUs available). The
     machine code goes to the disk cache, so later runs, here or in another
-    process, load it. The report, the design searches and sweeps over
-    controllers call it; call it yourself before a notebook's runs.
+    process, load it. ``twomass-ctrl report`` (:func:`~twomass_ctrl.report.compare`)
+    calls it before its runs; call it yourself before a notebook's.
 
     Parameters
     ----------
