@@ -53,3 +53,23 @@ def test_baseline_run_has_no_sliding_panel_and_custom_panels(runs):
     plt.close(fig)
     with pytest.raises(ValueError, match="s_m.*not in the response"):
         tm.plot_response(runs["pid"], [("s", ("s_m",))])
+
+
+def test_the_plant_bode_plot_has_units_and_legible_resonance_labels():
+    # the magnitude's unit is on its axis; omega_a and omega_r are named
+    # with their unit, level, and their labels do not overlap each other
+    from twomass_ctrl.analysis import plant_bode, resonance_frequencies
+    cplt = plant_bode()
+    top = cplt.axes.ravel()[0]
+    assert top.get_ylabel() == "Magnitude [(rad/s)/(N m)]"
+    texts = [t for t in top.texts if "rad/s" in t.get_text()]
+    w_a, w_r = resonance_frequencies()
+    assert [t.get_text() for t in texts] == [
+        rf"$\omega_a$ = {w_a:.1f} rad/s", rf"$\omega_r$ = {w_r:.1f} rad/s"]
+    assert all(t.get_rotation() == 0 for t in texts)
+    fig = cplt.figure
+    fig.canvas.draw()
+    a, r = (t.get_window_extent(fig.canvas.get_renderer()) for t in texts)
+    assert not a.overlaps(r)
+    assert a.x1 <= r.x0                     # omega_a's left of omega_r's
+    plt.close(fig)

@@ -50,12 +50,20 @@ def plant_bode(params=None, omega=None, ax=None):
         for w, name in ((w_a, "omega_a"), (w_r, "omega_r")):
             a.axvline(w, color="0.4", lw=0.8, ls="--")
     top = np.ravel(cplt.axes)[0]
-    # labels low beside the lines and the legend bottom left, where no
-    # curve runs (the notch and the peak stay visible)
-    for w, name in ((w_a, r"\omega_a"), (w_r, r"\omega_r")):
-        top.annotate(f"${name}$ = {w:.1f}", (w, 0.03), xycoords=(
-            "data", "axes fraction"), rotation=90, va="bottom", ha="left",
-            fontsize=8)
+    # the magnitude's unit: omega per torque
+    top.set_ylabel("Magnitude [(rad/s)/(N m)]")
+    # each frequency named beside its line at the top, level and boxed, the
+    # anti-resonance's to the left of its line and the resonance's to the
+    # right (they are a factor of 3 apart), the legend bottom left, where
+    # no curve runs (the notch and the peak stay visible)
+    for w, name, side in ((w_a, r"\omega_a", "right"),
+                          (w_r, r"\omega_r", "left")):
+        top.annotate(f"${name}$ = {w:.1f} rad/s", (w, 0.96), xycoords=(
+            "data", "axes fraction"), xytext=(-4 if side == "right" else 4,
+                                              0),
+            textcoords="offset points", va="top", ha=side, fontsize=9,
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.7",
+                  "alpha": 0.9})
     for a in np.ravel(cplt.axes):
         if a.get_legend() is not None:
             a.get_legend().set_loc("lower left")
