@@ -73,3 +73,21 @@ def test_the_plant_bode_plot_has_units_and_legible_resonance_labels():
     assert not a.overlaps(r)
     assert a.x1 <= r.x0                     # omega_a's left of omega_r's
     plt.close(fig)
+
+
+def test_controllers_of_a_family_share_a_colour_and_differ_in_style():
+    from twomass_ctrl.controllers import DEFAULT_CONTROLLERS
+    from twomass_ctrl.plotting import controller_styles
+    st = controller_styles(DEFAULT_CONTROLLERS)
+    assert list(st) == list(DEFAULT_CONTROLLERS)
+    assert st["pid"]["color"] == st["pid-fast"]["color"] == \
+        st["pid-searched"]["color"] != st["rrc"]["color"]
+    assert st["smc"]["color"] == st["smc-tuned"]["color"]
+    assert len({st[c]["linestyle"] for c in ("pid", "pid-fast",
+                                              "pid-searched")}) == 3
+    # every controller is told apart by colour and line style together
+    pairs = {(s["color"], str(s["linestyle"])) for s in st.values()}
+    assert len(pairs) == len(DEFAULT_CONTROLLERS)
+    # a family's first member is solid: the reference design
+    assert all(st[c]["linestyle"] == "-" for c in ("smc", "statefb", "pid",
+                                                    "rrc"))

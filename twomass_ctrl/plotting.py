@@ -29,7 +29,7 @@ from .metrics import load_error
 from .paper import TRACKING_BAND
 
 __all__ = ["DEFAULT_PANELS", "SOLVER_FLOOR", "plot_response", "clip_start_up",
-           "error_axis_floor"]
+           "error_axis_floor", "controller_styles"]
 
 #: The default panels: (title and unit, output names); a panel is drawn if
 #: the response has at least one of its outputs. ``'|e_l|'`` is the error's
@@ -40,6 +40,36 @@ DEFAULT_PANELS = (
     ("torque (N m)", ("T_m", "T_sp")),
     ("sliding variable (rad/s)", ("s_l", "s_m")),
 )
+
+
+#: Line styles and markers of the members of one controller family, in
+#: order (solid for the first, the family's reference design).
+_MEMBER_STYLES = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"),
+                  ((0, (5, 1, 1, 1, 1, 1)), "v"), ((0, (1, 3)), "x"))
+
+
+def controller_styles(names) -> dict:
+    """A matplotlib style per controller name: one colour per family (the
+    name before its first ``-``: ``pid``, ``pid-fast`` and ``pid-searched``
+    are one family), one line style and marker per member within it, so
+    that nine controllers stay apart where nine colours would not.
+
+    Returns
+    -------
+    dict
+        ``{name: {"color", "linestyle", "marker"}}``, in the order given;
+        families take the colours ``C0``, ``C1``, ... in order of first
+        appearance.
+    """
+    families, members, out = {}, {}, {}
+    for name in names:
+        family = str(name).split("-")[0]
+        col = families.setdefault(family, f"C{len(families) % 10}")
+        k = members.get(family, 0)
+        members[family] = k + 1
+        ls, marker = _MEMBER_STYLES[k % len(_MEMBER_STYLES)]
+        out[name] = {"color": col, "linestyle": ls, "marker": marker}
+    return out
 
 
 def clip_start_up(ax, series):

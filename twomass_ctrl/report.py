@@ -32,7 +32,7 @@ from .files import output_folder, strict_json
 from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
-from .plotting import clip_start_up
+from .plotting import clip_start_up, controller_styles
 from .scenarios import Scenario, scenario, scenario_names
 from .simulation import precompile, simulate, simulate_batch
 from .sweeps import default_space
@@ -336,17 +336,19 @@ class Comparison:
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True,
                                  layout="constrained")
+        styles = controller_styles(self.controllers)
         for i, c in enumerate(self.controllers):
             r = self.runs[(c, scenario_name)]
             t = r.time
+            st = {k: v for k, v in styles[c].items() if k != "marker"}
             if i == 0:
-                axes[0].plot(t, r.outputs["theta_ref"], "k--", lw=1.0,
-                             label="theta_ref")
-            axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c)
+                axes[0].plot(t, r.outputs["theta_ref"], color="k", lw=1.6,
+                             alpha=0.35, label="theta_ref")
+            axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c, **st)
             axes[1].semilogy(t, np.maximum(np.abs(load_error(r)), 1e-9),
-                             lw=1.0)
-            axes[2].plot(t, r.outputs["T_m"], lw=1.0)
-            axes[3].plot(t, r.outputs["T_sp"], lw=1.0)
+                             lw=1.0, **st)
+            axes[2].plot(t, r.outputs["T_m"], lw=1.0, **st)
+            axes[3].plot(t, r.outputs["T_sp"], lw=1.0, **st)
         for ax, lab in zip(axes, ("theta_l (rad)", "|e_l| (rad)",
                                   "T_m (N m)", "T_sp (N m)")):
             ax.set_ylabel(lab)
@@ -374,16 +376,19 @@ class Comparison:
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(1, 3, figsize=(13, 4.5),
                                  layout="constrained")
-        for i, (c, fr) in enumerate(self.frequency.items()):
-            col = f"C{i}"
+        styles = controller_styles(self.frequency)
+        for c, fr in self.frequency.items():
+            col, ls = styles[c]["color"], styles[c]["linestyle"]
             mid = int(np.argmin(np.abs(fr.K_s - 30.0)))
             for ax, data in ((axes[0], fr.dist), (axes[1], fr.sens)):
                 db = 20 * np.log10(np.maximum(data, 1e-300))
                 ax.fill_between(fr.omega, db.min(0), db.max(0), color=col,
-                                alpha=0.2, lw=0)
-                ax.semilogx(fr.omega, db[mid], color=col, lw=1.0, label=c)
+                                alpha=0.12, lw=0)
+                ax.semilogx(fr.omega, db[mid], color=col, ls=ls, lw=1.0,
+                            label=c)
             for k, p in zip(fr.K_s, fr.poles):
-                axes[2].plot(p.real, p.imag, ".", color=col, ms=4,
+                axes[2].plot(p.real, p.imag, styles[c]["marker"],
+                             color=col, ms=4, mfc="none",
                              label=c if k == fr.K_s[0] else None)
         axes[0].set_ylabel("|e_l / T_L| (dB re 1 rad/(N m))")
         axes[1].set_ylabel("|S| at the plant input (dB)")
@@ -410,10 +415,11 @@ class Comparison:
         """``max |e_l|`` over t >= 2 s against the true K_s."""
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(9, 4.5), layout="constrained")
+        styles = controller_styles(self.robustness)
         for c, pts in self.robustness.items():
             ks = [k for k, v, _ in pts if v is not None]
-            ax.semilogy(ks, [v for _, v, _ in pts if v is not None], "o-",
-                        label=c)
+            ax.semilogy(ks, [v for _, v, _ in pts if v is not None],
+                        label=c, mfc="none", **styles[c])
             for k, v, d in pts:
                 if d is not None:
                     ax.annotate(f"diverged at {d:.2f} s", (k, 1.0),
