@@ -54,6 +54,11 @@ def controller_styles(names) -> dict:
     are one family), one line style and marker per member within it, so
     that nine controllers stay apart where nine colours would not.
 
+    Parameters
+    ----------
+    names : iterable of str
+        Controller names, in the order their lines are drawn.
+
     Returns
     -------
     dict
