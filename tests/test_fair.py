@@ -340,9 +340,9 @@ def test_conclusion_numbers_are_the_metrics(fair):
         bs = min(("smc", "smc-tuned"), key=lambda c: (err[c], c))
         bl_ = min(("statefb", "pid"), key=lambda c: (err[c], c))
         ratio = err[bl_] / err[bs]
-        r = ratio if ratio >= 1 else 1 / ratio
-        # two significant digits, never an exponent (120x, not 1.2e+02x)
-        shown = f"{r:.2g}" if r < 10 else f"{float(f'{r:.2g}'):,.0f}"
+        # two significant digits, never an exponent (120x, not 1.2e+02x;
+        # the formatter's own cases: tests/test_report.py)
+        shown = rq._ratio(ratio if ratio >= 1 else 1 / ratio)
         assert "e+" not in shown
         assert (f"{shown}x more accurate than the best linear" in text
                 if ratio >= 1 else

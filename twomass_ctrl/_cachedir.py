@@ -38,7 +38,7 @@ import warnings
 from pathlib import Path
 
 __all__ = ["CacheWarning", "cache_dir", "trusted", "private_dir",
-           "write_private", "jit_closure", "source_text",
+           "write_private", "global_names", "jit_closure", "source_text",
            "refresh_kernel_caches", "guard_cache"]
 
 
@@ -110,6 +110,17 @@ def write_private(path: Path, text: str) -> None:
         raise
 
 
+def global_names(py) -> list:
+    """The global names a Python function's code (and the code nested in
+    it) refers to."""
+    names, codes = [], [py.__code__]
+    while codes:
+        code = codes.pop()
+        codes.extend(c for c in code.co_consts if inspect.iscode(c))
+        names.extend(code.co_names)
+    return names
+
+
 def jit_closure(fn) -> list:
     """``fn`` and every jit function it calls through its globals,
     recursively, as numba dispatchers (numba inlines them all)."""
@@ -121,17 +132,13 @@ def jit_closure(fn) -> list:
             continue
         seen.add(id(py))
         out.append(f)
-        codes = [py.__code__]
-        while codes:
-            code = codes.pop()
-            codes.extend(c for c in code.co_consts if inspect.iscode(c))
-            for name in code.co_names:
-                obj = py.__globals__.get(name)
-                if hasattr(obj, "py_func"):
-                    todo.append(obj)
-                elif inspect.ismodule(obj):
-                    todo.extend(v for v in vars(obj).values()
-                                if hasattr(v, "py_func"))
+        for name in global_names(py):
+            obj = py.__globals__.get(name)
+            if hasattr(obj, "py_func"):
+                todo.append(obj)
+            elif inspect.ismodule(obj):
+                todo.extend(v for v in vars(obj).values()
+                            if hasattr(v, "py_func"))
     return out
 
 

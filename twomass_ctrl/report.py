@@ -824,12 +824,13 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
     if t_final is not None:
         scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
                             for k, v in scenario_objects.items()}
+    # the robustness pass's scenario (its runs vary K_s)
+    robust_sc = scenario("ks22", **over)
     if engine != "python":
         # every loop's code at once, over the CPUs (one module per
         # structure: the pid variants share theirs)
         precompile(loops.values(), [scenario_objects[s] for s in scenarios]
-                   + ([scenario("ks22", **over)] if ks else []),
-                   progress=progress)
+                   + ([robust_sc] if ks else []), progress=progress)
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
                desc="runs", disable=not progress, unit="run")
     runs, metrics, undefined = {}, {}, {}
@@ -844,10 +845,9 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
             bar.update()
     robustness = {}
     if ks:
-        sc = scenario("ks22", **over)
         for c in controllers:
             bar.set_postfix_str(f"{c}: {len(ks)} stiffnesses")
-            res = simulate_batch(loops[c], sc, [{"K_s": k} for k in ks],
+            res = simulate_batch(loops[c], robust_sc, [{"K_s": k} for k in ks],
                                  errors="return")
             robustness[c] = [
                 (k, None, r.time) if isinstance(r, SimulationError) else

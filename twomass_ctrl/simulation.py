@@ -35,10 +35,9 @@ def precompile(loops, scenarios=("ks22",), *, workers=None,
         Open loops, as :func:`simulate` takes them.
     scenarios : iterable of Scenario or str, optional
         Each loop is closed on each (default: ``'ks22'``).
-    workers : int, optional
-        Processes, this one included; 1 compiles here only.
-    progress : bool, optional
-        Show a tqdm bar that says "compiling".
+    workers, progress
+        As :func:`twomass_ctrl.engine.flat.precompile` takes them, which
+        compiles the closed loops (and returns the count).
 
     Returns
     -------

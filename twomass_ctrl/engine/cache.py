@@ -47,6 +47,7 @@ import numpy as np
 from .._cachedir import (
     CacheWarning,
     cache_dir,
+    global_names,
     guard_cache,
     jit_closure,
     private_dir,
@@ -120,16 +121,12 @@ def dependency_texts(functions) -> list:
                           + hashlib.sha256(_file_text(f)).hexdigest())
             except (TypeError, OSError):     # no source file at all
                 texts.add("code " + source_text(py))
-            codes = [py.__code__]
-            while codes:
-                code = codes.pop()
-                codes.extend(c for c in code.co_consts if inspect.iscode(c))
-                for name in code.co_names:
-                    if name in py.__globals__:
-                        value = _frozen(py.__globals__[name])
-                        if value is not None:
-                            texts.add(f"global {py.__module__}.{name} = "
-                                      f"{value}")
+            for name in global_names(py):
+                if name in py.__globals__:
+                    value = _frozen(py.__globals__[name])
+                    if value is not None:
+                        texts.add(f"global {py.__module__}.{name} = "
+                                  f"{value}")
     return sorted(texts)
 
 
