@@ -17,6 +17,7 @@ from twomass_ctrl import statefb as sf
 from twomass_ctrl.drive import REPORT_DRIVE
 from twomass_ctrl.frequency import controller_lti, loop_frequency
 from twomass_ctrl.metrics import max_abs_after
+from twomass_ctrl.paper import k_s_grid
 from twomass_ctrl.plant import flatness_matrix
 
 J_M, J_L, B_M, B_L, K_S = 0.02, 0.165, 0.002, 0.007, 30.0
@@ -32,81 +33,109 @@ def test_nominal_values_are_table_2():
 
 
 # ------------------------------------------------------------- statefb
-def test_statefb_rule_is_lqr_on_the_augmented_model():
+def _plant_AB(K_s=K_S):
     # the design model written out from Eq. (1)-(2), not from the toolbox
-    A = np.array([
-        [0, 1, 0, 0, 0],
-        [0, 0, 1, 0, 0],
-        [0, -K_S / J_L, -B_L / J_L, K_S / J_L, 0],
-        [0, 0, 0, 0, 1],
-        [0, K_S / J_M, 0, -K_S / J_M, -B_M / J_M]])
-    B = np.array([[0], [0], [0], [0], [1 / J_M]])
-    w = sf.STATEFB_WEIGHTS
-    Q = np.diag([w["q_I"], w["q_theta"], w["q_omega_l"], w["q_theta_m"],
-                 w["q_omega_m"]])
-    K, _, _ = ct.lqr(A, B, Q, np.eye(1))
+    A = np.array([[0, 1, 0, 0],
+                  [-K_s / J_L, -B_L / J_L, K_s / J_L, 0],
+                  [0, 0, 0, 1],
+                  [K_s / J_M, 0, -K_s / J_M, -B_M / J_M]])
+    return A, np.array([[0], [0], [0], [1 / J_M]])
+
+
+def test_statefb_rule_places_the_nominal_poles():
     d = sf.statefb_design()
-    np.testing.assert_allclose(d.K, np.ravel(K), rtol=1e-9)
-    assert d.Tt == pytest.approx(d.K[1] / d.K[0])
-    np.testing.assert_allclose(_sorted(d.poles),
-                               _sorted(np.linalg.eigvals(A - B @ K)),
-                               rtol=1e-6)
+    A, B = _plant_AB()
+    expected = -d.omega_c * np.array(sf.POLE_PATTERN)
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(
+        A - B @ d.K.reshape(1, 4)).real), np.sort(expected), rtol=1e-9)
+    assert d.bandwidths == sf.STATEFB_BANDWIDTHS
 
 
 def test_statefb_block_linearises_to_its_design_model():
     d = sf.statefb_design()
     blk = sf.statefb_block(d.params())
-    lin = ct.linearize(blk, np.zeros(2), np.zeros(9), params=blk.params)
+    lin = ct.linearize(blk, np.zeros(7), np.zeros(9), params=blk.params)
     ss = sf.statefb_controller_ss(d)
-    np.testing.assert_allclose(lin.A, ss.A, atol=1e-6)
-    np.testing.assert_allclose(lin.B[:, :4], ss.B, rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(lin.C[:1], ss.C, rtol=1e-6)
-    np.testing.assert_allclose(lin.D[:1, :4], ss.D, rtol=1e-6, atol=1e-6)
+    scale = np.abs(ss.A).max()
+    np.testing.assert_allclose(lin.A, ss.A, atol=1e-9 * scale)
+    np.testing.assert_allclose(lin.B[:, :4], ss.B, atol=1e-9 * scale)
+    np.testing.assert_allclose(lin.C[:1], ss.C, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lin.D[:1, :4], ss.D, rtol=1e-9)
 
 
-def test_statefb_observer_converges_at_its_designed_pole():
-    # separation on the nominal plant: the loop's poles are the LQR's and
-    # the observer's -g, nothing else
+def test_statefb_loop_has_the_feedbacks_and_the_observers_poles():
+    # separation on the nominal plant: the characteristic polynomial is
+    # the state feedback's times (s + omega_ol)^4 (s + omega_om)^3, so no
+    # slow mode hides anywhere (the LQR design it replaces had -0.62 rad/s)
     d = sf.statefb_design()
-    loop = tm.build_loop("statefb")
-    fr = loop_frequency(loop, [K_S])
-    expected = np.concatenate([d.poles, [-d.g]])
-    np.testing.assert_allclose(_sorted(fr.poles[0]), _sorted(expected),
-                               rtol=1e-6)
+    fr = loop_frequency(tm.build_loop("statefb"), [K_S])
+    expected = np.polymul(np.poly(d.poles), np.polymul(
+        np.poly([-d.omega_ol] * 4), np.poly([-d.omega_om] * 3)))
+    got = np.real(np.poly(fr.poles[0]))
+    np.testing.assert_allclose(got / expected, 1.0, rtol=1e-6)
+    assert d.worst_degree >= 0.75 * d.omega_c        # over K_s 21 ... 39
+
+
+def test_the_observers_gains_are_the_binomial_coefficients():
+    # (s + w)^4 and (s + w)^3, and the discrete bandwidth puts the Euler
+    # step's error poles at exp(-w Ts)
+    w, Ts = 700.0, 2.5e-4
+    g = sf.eso_gains(w)
+    np.testing.assert_allclose(g[:4], np.poly([-w] * 4)[1:], rtol=1e-12)
+    np.testing.assert_allclose(g[4:], np.poly([-w] * 3)[1:], rtol=1e-12)
+    wd = sf.discrete_bandwidth(w, Ts)
+    l1, l2, l3, l4 = sf.eso_gains(wd)[:4]
+    F = np.diag(np.ones(3), 1) - np.outer([l1, l2, l3, l4], [1, 0, 0, 0])
+    np.testing.assert_allclose(np.poly(np.eye(4) + Ts * F),
+                               np.poly([np.exp(-w * Ts)] * 4), atol=1e-12)
 
 
 def test_statefb_tracks_the_nominal_plant_to_solver_tolerance():
-    # start on the nominal trajectory, K_s = K_s_n, no load: the flatness
-    # feedforward leaves the feedback nothing to correct
+    # start on the nominal trajectory, K_s = K_s_n, no load, observers at
+    # the measured speeds: nothing for the observers to find, nothing for
+    # the feedback to correct
     w = 2 * np.pi
     ref0 = np.array([0, w, 0, -w**3, 0])            # sin(2 pi t) at t = 0
     th_m, om_m, _, _ = flatness_matrix(
         K_S, J_M, J_L, B_M, B_L) @ ref0
-    d = sf.statefb_design()
     x0 = {"plant_theta_l": 0.0, "plant_omega_l": w, "plant_theta_m": th_m,
-          "plant_omega_m": om_m,
-          # the observer at rest: T_L_hat(0) = z - g J_l omega_l = 0
-          "statefb_z": d.g * J_L * w}
+          "plant_omega_m": om_m, "statefb_w_l": w, "statefb_w_m": om_m}
     sc = tm.scenario("ks22", K_s=K_S, x0=x0, params={"T_L_amplitude": 0.0})
     r = tm.simulate(tm.build_loop("statefb"), sc, rtol=1e-8, atol=1e-10)
-    assert np.abs(r.outputs["e_l"]).max() < 1e-6
+    assert np.abs(r.outputs["e_l"]).max() < 1e-7
     assert np.abs(r.outputs["T_L_hat"]).max() < 1e-5
 
 
 def test_statefb_rejects_the_load_torque_it_estimates():
-    # with the paper's load torque on the nominal plant the observer's
-    # estimate follows T_L (1 Hz, g >> 2 pi) and the error stays small
+    # with the paper's load torque on the nominal plant the estimate
+    # follows T_L to 4 (2 pi/omega_ol)^3 and more (1 Hz)
     r = tm.simulate(tm.build_loop("statefb"), tm.scenario("ks22", K_s=K_S))
     late = r.time >= 2.0
     T_L, est = r.outputs["T_L"][late], r.outputs["T_L_hat"][late]
-    assert np.abs(est - T_L).max() < 0.05 * np.abs(T_L).max()
+    assert np.abs(est - T_L).max() < 1e-3 * np.abs(T_L).max()
 
 
-def test_statefb_design_refuses_bad_weights():
-    with pytest.raises(ValueError, match="q_theta"):
-        sf.design_statefb(1.0, 0.0, 1.0, 1.0, 1.0, 100.0)
-    with pytest.raises(ValueError, match="observer bandwidth"):
-        sf.design_statefb(1.0, 1.0, 1.0, 1.0, 1.0, -1.0)
+def test_statefb_is_the_accuracy_an_expert_reaches():
+    # the linear design's targets on the ideal 100 N m drive: max |e_l|
+    # over t >= 2 s at most 1e-5 rad on ks22 and 2e-5 rad on the worst
+    # K_s of 21 ... 39
+    loop = tm.build_loop("statefb", drive=REPORT_DRIVE)
+    sc = tm.scenario("ks22")
+    worst = {}
+    for k in (22.0, *k_s_grid(5)):
+        r = tm.simulate(loop, sc, params={"K_s": k})
+        worst[k] = max_abs_after(r.time, r.outputs["e_l"], 2.0)
+    assert worst[22.0] <= 1e-5
+    assert max(worst.values()) <= 2e-5, worst
+
+
+def test_statefb_design_refuses_bad_bandwidths():
+    with pytest.raises(ValueError, match="omega_c"):
+        sf.design_statefb(0.0, 500.0, 500.0)
+    with pytest.raises(ValueError, match="omega_om"):
+        sf.design_statefb(40.0, 500.0, math.inf)
+    with pytest.raises(ValueError, match="omega_ol"):
+        sf.design_statefb(40.0, True, 500.0)
 
 
 # ------------------------------------------------------- shipped designs
@@ -201,10 +230,11 @@ def test_bandwidth_variants_are_faster_than_the_robust_designs():
     assert wb["statefb"] > 5 * max(wb["pid-fast"], wb["rrc-fast"])
 
 
-def test_statefb_weights_are_the_searchs_result():
-    # the whole shipped search (budget 150, seed 0): the same weights
-    res = ds.design_search("statefb", budget=ds.DEFAULT_BUDGET, seed=0)
-    assert res.values == pytest.approx(sf.STATEFB_WEIGHTS, rel=1e-9)
+def test_statefb_bandwidths_are_the_searchs_result():
+    # the whole shipped search (budget 150, seed 1, the best of seeds
+    # 0-2): the same bandwidths
+    res = ds.design_search("statefb", budget=ds.DEFAULT_BUDGET, seed=1)
+    assert res.values == pytest.approx(sf.STATEFB_BANDWIDTHS, rel=1e-9)
 
 
 @pytest.mark.parametrize("family, values", [

@@ -209,11 +209,10 @@ SMC_START = {
     "tau_1": 4.330785275734035e-05, "k_o2": 2000.0,
     "gamma_2": 26.97680224137605, "tau_2": 6.206841014240396e-05,
 }
-#: Start of the state feedback search: Bryson-style weights (1 mrad of
-#: error worth 1 N m, tenfold steps down the chain) and ``g = 400`` rad/s,
-#: about ten times the resonance.
-STATEFB_START = {"q_I": 1.0e7, "q_theta": 1.0e6, "q_omega_l": 1.0e3,
-                 "q_theta_m": 1.0e2, "q_omega_m": 1.0, "g": 400.0}
+#: Start of the state feedback search: an engineer's first choice, the
+#: feedback a decade under the observers and the observers a decade above
+#: the resonance (``omega_r`` = 42 rad/s at K_s = 30).
+STATEFB_START = {"omega_c": 40.0, "omega_ol": 500.0, "omega_om": 500.0}
 
 
 def _smc_build(values, T_max):
@@ -303,11 +302,10 @@ FAMILIES = {
                   {"H": (1.05, 6.0), "K_P": (0.05, 50.0),
                    "K_I": (0.5, 5e3), "K_pos": (0.1, 300.0)},
                   _rrc_start, _rrc_build),
-    "statefb": Family("statefb", "LQR weights q_I ... q_omega_m and load "
-                      "observer bandwidth g",
-                      {"q_I": (1.0, 1e12), "q_theta": (1.0, 1e11),
-                       "q_omega_l": (1e-3, 1e8), "q_theta_m": (1e-3, 1e8),
-                       "q_omega_m": (1e-4, 1e5), "g": (10.0, 3000.0)},
+    "statefb": Family("statefb", "state feedback bandwidth omega_c and "
+                      "the observers' omega_ol, omega_om",
+                      {"omega_c": (5.0, 300.0), "omega_ol": (20.0, 5000.0),
+                       "omega_om": (20.0, 5000.0)},
                       _sfb_start, _sfb_build),
 }
 

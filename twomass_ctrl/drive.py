@@ -399,6 +399,9 @@ class DriveSpec:
         Counts per revolution of both encoders, 1 to 2**53 (None: exact
         angles). With encoders the controller reads quantised angles and
         estimated speeds (:func:`speed_estimator`), never the exact ones.
+    motor_encoder_counts : int, optional
+        The motor encoder's counts per revolution where it differs from
+        the load's (None: ``encoder_counts``; needs ``encoder_counts``).
     noise_std : float, optional
         Encoder noise (rad per sample, at most 2 pi), seeded by ``seed``.
     seed : int, optional
@@ -417,6 +420,7 @@ class DriveSpec:
     Ts: float | None = None
     delay: int = 0
     encoder_counts: int | None = None
+    motor_encoder_counts: int | None = None
     noise_std: float = 0.0
     seed: int = 0
     speed_filter: float = 5e-4
@@ -429,6 +433,12 @@ class DriveSpec:
             check_period(self.Ts)
         check_delay(self.delay)
         _check_counts(self.encoder_counts)
+        _check_counts(self.motor_encoder_counts, "motor_encoder_counts")
+        if self.motor_encoder_counts is not None and \
+                self.encoder_counts is None:
+            raise ValueError("motor_encoder_counts = "
+                             f"{self.motor_encoder_counts!r} needs "
+                             "encoder_counts (the load's) too")
         # checked even without noise: a spec is valid or refused whole,
         # not once its noise is switched on
         _check_whole("seed", self.seed, 0, " (the noise stream)")
@@ -457,6 +467,13 @@ class DriveSpec:
         """Whether the controller reads encoders instead of exact states."""
         return self.encoder_counts is not None or self.noise_std > 0
 
+    def counts(self, angle: str) -> int | None:
+        """Counts per revolution of the encoder on ``angle``
+        (``'theta_l'`` or ``'theta_m'``); None: exact."""
+        if angle == "theta_m" and self.motor_encoder_counts is not None:
+            return self.motor_encoder_counts
+        return self.encoder_counts
+
     @property
     def has_actuator(self) -> bool:
         return (self.T_max != math.inf or self.slew_rate != math.inf or
@@ -472,7 +489,10 @@ class DriveSpec:
             parts.append("exact states")
         if self.delay:
             parts.append(f"{self.delay}-sample delay")
-        if self.encoder_counts is not None:
+        if self.motor_encoder_counts not in (None, self.encoder_counts):
+            parts.append(f"{self.encoder_counts}-count load and "
+                         f"{self.motor_encoder_counts}-count motor encoders")
+        elif self.encoder_counts is not None:
             parts.append(f"{self.encoder_counts}-count encoders")
         if self.noise_std:
             parts.append(f"noise {self.noise_std:g} rad (seed {self.seed})")
@@ -546,7 +566,7 @@ def implement(controller_blocks, drive: DriveSpec | None, *,
             needs = [s for s in rename if _MEASURED[s][0] == angle]
             if not needs:
                 continue
-            extra.append(encoder(angle, drive.encoder_counts,
+            extra.append(encoder(angle, drive.counts(angle),
                                  noise_std=drive.noise_std, seed=drive.seed,
                                  channel=channel, Ts=drive.Ts))
             speed = angle.replace("theta", "omega")

@@ -1,37 +1,63 @@
-"""Full-state linear control with a load-side disturbance observer.
+"""Full-state linear control with extended-state observers and dynamic
+load compensation: the strongest linear rival of the SMC.
 
-The strongest linear design to put beside the SMC on *equal terms*: it
-reads what the SMC reads (``theta_l``, ``omega_l``, ``theta_m``,
-``omega_m``), uses the same nominal model and the same flatness feedforward
-as the baselines (:func:`twomass_ctrl.baselines.feedforward_block`), and,
-like the SMC's perturbation estimator (SMPE), estimates the load-side
-perturbation and compensates it.
+It reads what the SMC reads (``theta_l``, ``omega_l``, ``theta_m``,
+``omega_m``), uses the same nominal model and the same flatness
+feedforward as the baselines (:func:`twomass_ctrl.baselines.feedforward_block`),
+and, like the SMC's perturbation estimator (SMPE) and differentiators,
+estimates the load-side perturbation *and its derivatives* and feeds them
+through the plant's inverse. An expert's linear design, so that the
+comparison is not against a strawman.
 
-Law (:func:`statefb_law`), on the deviations from the flatness trajectory::
+Observers (:func:`eso_rates`; extended-state observers, Han's ADRC in its
+linear form, Gao 2003). On the nominal model the load accelerates as
+``omega_l' = f_l + a`` with ``f_l = (K_s_n (theta_m - theta_l) - B_l_n
+omega_l)/J_l_n`` known and ``a`` the lumped perturbation (``-T_L/J_l`` plus
+every model error: the unknown stiffness's ``(K_s - K_s_n) (theta_m -
+theta_l)/J_l``). A fourth-order observer of ``omega_l`` with ``a`` modelled
+as a cubic (``a''' = 0``)::
 
-    T_L_hat = g/(s + g) (K_s_n (theta_m - theta_l) - B_l_n omega_l
-                         - J_l_n s omega_l)                (load observer)
-    e = [theta_l - theta_ref, omega_l - theta_ref',
-         theta_m - theta_m_ff - T_L_hat/K_s_n, omega_m - omega_m_ff]
-    T_m = sat(T_m_ff + T_L_hat - K e + I),   I' = -K_I e_l + (T_m - u)/T_t
+    eps = omega_l - w_hat
+    w_hat' = f_l + a0 + l1 eps,  a0' = a1 + l2 eps,  a1' = a2 + l3 eps,
+    a2' = l4 eps,   (l1, l2, l3, l4) = (4 w, 6 w^2, 4 w^3, w^4)
 
-The observer is the load-side twin of the RRC's torque observer, realised
-properly as ``z' = -g z + g (K_s_n (theta_m - theta_l) - B_l_n omega_l + g
-J_l_n omega_l)``, ``T_L_hat = z - g J_l_n omega_l``: on the nominal plant it
-reports ``g/(s + g) T_L`` whatever the control does, so its pole ``-g``
-joins the state feedback's unchanged (separation). The compensation is the
-flatness answer to a constant load torque ``d``: the shaft must carry ``d``
-more, so the motor angle shifts by ``d/K_s_n`` and the motor torque by
-``d``. The integral of ``e_l`` removes what model error leaves.
+(all four error poles at ``-w = -omega_ol``) estimates ``a`` and its first
+two derivatives; the motor side has the same with three states
+(``omega_m`` and a linear model of ``b``, the motor's perturbation; error
+poles at ``-omega_om``), fed with the torque the block commands. A
+sinusoidal perturbation at ``omega`` is estimated to a relative error of
+about ``4 (omega/omega_ol)^3`` (load) and ``3 (omega/omega_om)^2`` (motor).
 
-Design rule (:func:`design_statefb`): LQR on the nominal model (Table 2)
-augmented with the integral of ``e_l``, states ``[int e_l, theta_l,
-omega_l, theta_m, omega_m]``, weights ``Q = diag(q_I, q_theta, q_omega_l,
-q_theta_m, q_omega_m)`` and ``R = 1 (N m)^-2``. The weights and ``g`` of
-the shipped design come from the same search, with the same budget and on
-the same held-out objective, as the tuned SMC
-(:mod:`twomass_ctrl.design`); anti-windup by back-calculation with ``T_t``
-the integral time ``K_theta / K_I``.
+Compensation (:func:`statefb_law`): with ``T_L_hat = -J_l_n a0`` and its
+derivatives, the motor trajectory that carries the estimated load exactly
+(the plant's inverse, :func:`twomass_ctrl.plant.flatness_matrix` applied
+to the perturbation)::
+
+    theta_m* = theta_m_ff + T_L_hat/K_s_n,  omega_m* = omega_m_ff + T_L_hat'/K_s_n
+    T_m*     = T_m_ff + T_L_hat + (B_m_n T_L_hat' + J_m_n T_L_hat'')/K_s_n
+               - J_m_n b0
+    T_m      = sat(T_m* - K [theta_l - theta_ref, omega_l - theta_ref',
+                             theta_m - theta_m*, omega_m - omega_m*])
+
+Both observers integrate the model's own acceleration, so a perturbation
+that is a cubic (load) or a line (motor) in time is rejected without an
+integrator and without windup: the motor observer is fed the *saturated*
+torque. No slow mode exists: on the nominal plant the loop's poles are the
+state feedback's and the observers' (separation; a test checks the
+characteristic polynomial).
+
+Design rule (:func:`design_statefb`): the feedback ``K`` places the
+nominal plant's four poles at ``-omega_c (1, 1.25, 1.5, 1.75)`` (real,
+distinct, no overshoot of their own), the observers at ``-omega_ol`` and
+``-omega_om``. Three bandwidths in rad/s, each an engineer's knob: the
+shipped values come from the design search of :mod:`twomass_ctrl.design`
+with the same budget and objective as the other families.
+
+Sampled (:func:`_sfb_discrete`): the observers are stepped by forward Euler
+with each bandwidth replaced by ``(1 - exp(-omega Ts))/Ts``, which puts
+the discrete observer's error poles exactly at ``z = exp(-omega Ts)``
+(a discrete-time design: stable for any ``omega`` and ``Ts``, where plain
+Euler of the continuous gains diverges beyond ``omega Ts = 2``).
 """
 
 from __future__ import annotations
@@ -50,7 +76,6 @@ from ._blocks import (
     ParamSpec,
     check_params,
     jit,
-    nonnegative,
     positive,
     stack_empty,
 )
@@ -58,143 +83,195 @@ from .baselines import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
 from .drive import DriveSpec, resolve_drive
 from .paper import k_s_grid
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
-from .sampling import lowpass_step
 
 __all__ = ["STATEFB_SPECS", "StateFBDesign", "design_statefb",
            "statefb_law", "statefb_block", "statefb_controller_ss",
-           "statefb_blocks", "statefb_loop", "STATEFB_WEIGHTS",
-           "STATEFB_INPUTS", "statefb_design", "augmented_model",
-           "load_torque_estimate"]
+           "statefb_blocks", "statefb_loop", "STATEFB_BANDWIDTHS",
+           "STATEFB_INPUTS", "STATEFB_STATES", "POLE_PATTERN",
+           "statefb_design", "eso_rates", "eso_gains", "discrete_bandwidth"]
 
-#: LQR weights and observer bandwidth of the shipped ``statefb`` design:
-#: the held-out design search of :mod:`twomass_ctrl.design` with the same
-#: budget as the tuned SMC (``twomass-ctrl design --family statefb``).
-STATEFB_WEIGHTS = {"q_I": 516363.0683352306,
-                   "q_theta": 1325659.2647287557,
-                   "q_omega_l": 814.6611173626726,
-                   "q_theta_m": 68.62087285912925,
-                   "q_omega_m": 2.580791719368493,
-                   "g": 234.91531927816547}
+#: Bandwidths of the shipped ``statefb`` design (rad/s): the best of three
+#: held-out design searches of :mod:`twomass_ctrl.design` (budget 150,
+#: seeds 0, 1, 2: objective -5.67, -5.91, -5.82; seed 1 here,
+#: ``twomass-ctrl design --family statefb --seed 1``). The searches agree
+#: on ``omega_c`` (40.6-40.9) and spread in the observers' bandwidths
+#: (``omega_ol`` 838-1336), along which the objective is flat.
+STATEFB_BANDWIDTHS = {"omega_c": 40.87960978181359,
+                      "omega_ol": 1335.6889234552075,
+                      "omega_om": 575.6346650116868}
 
-#: Params of :func:`statefb_block`: the gains, the observer, the limit
+#: The state feedback's nominal poles, in units of ``-omega_c``.
+POLE_PATTERN = (1.0, 1.25, 1.5, 1.75)
+
+_FINITE = lambda unit, doc: ParamSpec(-math.inf, math.inf, True, True,
+                                      unit, doc)
+
+#: Params of :func:`statefb_block`: the gains, the observers, the limit
 #: and the nominal model it reads, with ranges and units.
 STATEFB_SPECS = {
-    "K_I_sfb": nonnegative("N m/(rad s)", "state feedback integral gain "
-                           "K_I_sfb"),
-    "K_thl_sfb": nonnegative("N m/rad", "state feedback theta_l gain"),
-    "K_oml_sfb": ParamSpec(-math.inf, math.inf, True, True, "N m s/rad",
-                           "state feedback omega_l gain"),
-    "K_thm_sfb": ParamSpec(-math.inf, math.inf, True, True, "N m/rad",
-                           "state feedback theta_m gain"),
-    "K_omm_sfb": ParamSpec(-math.inf, math.inf, True, True, "N m s/rad",
-                           "state feedback omega_m gain"),
-    "g_sfb": positive("rad/s", "load observer bandwidth g_sfb"),
-    "Tt_sfb": positive("s", "anti-windup tracking time Tt_sfb"),
+    "K_thl_sfb": _FINITE("N m/rad", "state feedback theta_l gain"),
+    "K_oml_sfb": _FINITE("N m s/rad", "state feedback omega_l gain"),
+    "K_thm_sfb": _FINITE("N m/rad", "state feedback theta_m gain"),
+    "K_omm_sfb": _FINITE("N m s/rad", "state feedback omega_m gain"),
+    "omega_ol_sfb": positive("rad/s", "load observer bandwidth "
+                             "omega_ol_sfb"),
+    "omega_om_sfb": positive("rad/s", "motor observer bandwidth "
+                             "omega_om_sfb"),
     "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
                        "motor torque limit T_max (inf: none)"),
-    **{k: NOMINAL_SPECS[k] for k in ("K_s_n", "J_l_n", "B_l_n")},
+    **{k: NOMINAL_SPECS[k] for k in ("K_s_n", "J_l_n", "B_l_n", "J_m_n",
+                                     "B_m_n")},
 }
 
 #: Inputs of :func:`statefb_block` (the four plant states, the reference
 #: and the flatness feedforward).
 STATEFB_INPUTS = ["theta_l", "omega_l", "theta_m", "omega_m", "theta_ref",
                   "theta_ref_dot", "theta_m_ff", "omega_m_ff", "T_m_ff"]
+#: States of :func:`statefb_block`: the load observer (``omega_l`` and the
+#: perturbation ``a`` with two derivatives, scaled to rad/s^2 as
+#: ``a1/omega_ol``, ``a2/omega_ol^2``), the motor observer (``omega_m``,
+#: ``b`` and its derivative as ``b1/omega_om``); :func:`eso_rates`.
+STATEFB_STATES = ["w_l", "a0", "a1", "a2", "w_m", "b0", "b1"]
 
 
 @jit
-def load_torque_estimate(z, omega_l, g, J_l):
-    """The load observer's output, ``T_L_hat = z - g J_l_n omega_l``."""
-    return z - g * J_l * omega_l
+def eso_gains(w):
+    """Gains of the load and motor observers for the bandwidth ``w``:
+    ``(4w, 6w^2, 4w^3, w^4)`` and ``(3w, 3w^2, w^3)``, the coefficients of
+    ``(s + w)^4`` and ``(s + w)^3``."""
+    w2 = w * w
+    return 4.0 * w, 6.0 * w2, 4.0 * w2 * w, w2 * w2, 3.0 * w, 3.0 * w2, \
+        w2 * w
+
+
+@jit
+def eso_rates(x, theta_l, omega_l, theta_m, omega_m, T_m, w_ol, w_om,
+              K_s, J_l, B_l, J_m, B_m):
+    """Time derivatives of the two observers' states (module notes), in
+    :data:`STATEFB_STATES` order; ``T_m`` the torque the block commands.
+
+    The states are scaled so that all of a side's perturbation states are
+    in rad/s^2: ``(a0, a1/w_ol, a2/w_ol^2)`` and ``(b0, b1/w_om)``. The same
+    observer, but one whose states an integrator's error control can hold
+    to one absolute tolerance (unscaled, ``a2`` is ``w_ol^2`` times larger
+    and takes its error from ``w_ol^4`` times the speed's)."""
+    l1, l2, l3, l4, _, _, _ = eso_gains(w_ol)
+    _, _, _, _, m1, m2, m3 = eso_gains(w_om)
+    T_sp = K_s * (theta_m - theta_l)
+    e_l = omega_l - x[0]
+    e_m = omega_m - x[4]
+    return ((T_sp - B_l * omega_l) / J_l + x[1] + l1 * e_l,
+            w_ol * x[2] + l2 * e_l, w_ol * x[3] + l3 / w_ol * e_l,
+            l4 / (w_ol * w_ol) * e_l,
+            (T_m - T_sp - B_m * omega_m) / J_m + x[5] + m1 * e_m,
+            w_om * x[6] + m2 * e_m, m3 / w_om * e_m)
 
 
 @jit
 def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,
-                theta_ref_dot, theta_m_ff, omega_m_ff, T_m_ff, integral,
-                T_L_hat, K_thl, K_oml, K_thm, K_omm, K_s, T_max):
-    """State feedback torque about the flatness trajectory, with the load
-    observer's compensation (module notes). Returns ``(T_m, u)``: the
-    saturated and the raw torque."""
-    u = (T_m_ff + T_L_hat + integral
+                theta_ref_dot, theta_m_ff, omega_m_ff, T_m_ff, a0, a1, a2,
+                b0, K_thl, K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max):
+    """State feedback about the motor trajectory that carries the estimated
+    load (module notes). Returns ``(T_m, T_L_hat)``: the saturated torque
+    and the load torque estimate ``-J_l_n a0``."""
+    T_L, T_L1, T_L2 = -J_l * a0, -J_l * a1, -J_l * a2
+    theta_m_s = theta_m_ff + T_L / K_s
+    omega_m_s = omega_m_ff + T_L1 / K_s
+    u = (T_m_ff + T_L + (B_m * T_L1 + J_m * T_L2) / K_s - J_m * b0
          - K_thl * (theta_l - theta_ref) - K_oml * (omega_l - theta_ref_dot)
-         - K_thm * (theta_m - theta_m_ff - T_L_hat / K_s)
-         - K_omm * (omega_m - omega_m_ff))
-    return min(T_max, max(-T_max, u)), u
+         - K_thm * (theta_m - theta_m_s) - K_omm * (omega_m - omega_m_s))
+    return min(T_max, max(-T_max, u)), T_L
 
 
 @jit
-def _sfb_output(t, x, u, y, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt, T_max,
-                K_s, J_l, B_l):
-    T_L_hat = load_torque_estimate(x[1], u[1], g, J_l)
-    y[0], _ = statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7],
-                          u[8], x[0], T_L_hat, K_thl, K_oml, K_thm, K_omm,
-                          K_s, T_max)
-    y[1] = T_L_hat
+def _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l, J_m,
+                B_m):
+    # the law on the observers' scaled states (eso_rates)
+    return statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], u[8],
+                       x[1], w_ol * x[2], w_ol * w_ol * x[3], x[5], K_thl,
+                       K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
 
 
 @jit
-def _sfb_update(t, x, u, dx, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt, T_max,
-                K_s, J_l, B_l):
-    T_L_hat = load_torque_estimate(x[1], u[1], g, J_l)
-    T_m, raw = statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7],
-                           u[8], x[0], T_L_hat, K_thl, K_oml, K_thm, K_omm,
-                           K_s, T_max)
-    dx[0] = -K_I * (u[0] - u[4]) + (T_m - raw) / Tt     # back-calculation
-    dx[1] = -g * x[1] + g * (K_s * (u[2] - u[0]) - B_l * u[1]
-                             + g * J_l * u[1])        # load observer
+def _sfb_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+                K_s, J_l, B_l, J_m, B_m):
+    y[0], y[1] = _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max,
+                             K_s, J_l, J_m, B_m)
 
 
 @jit
-def _sfb_step(t, x, u, xn, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt, T_max,
-              K_s, J_l, B_l, Ts):
-    r = carray(stack_empty(2), (2,))
-    _sfb_update(t, x, u, r, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt, T_max,
-                K_s, J_l, B_l)
-    xn[0] = x[0] + Ts * r[0]                      # Euler: the integral
-    xn[1] = lowpass_step(x[1], r[1], 1.0 / g, Ts)  # exact: the observer
+def _sfb_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+                K_s, J_l, B_l, J_m, B_m):
+    T_m, _ = _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s,
+                         J_l, J_m, B_m)
+    dx[0], dx[1], dx[2], dx[3], dx[4], dx[5], dx[6] = eso_rates(
+        x, u[0], u[1], u[2], u[3], T_m, w_ol, w_om, K_s, J_l, B_l, J_m, B_m)
 
 
 @jit
-def _sfb_sampled_output(t, x, u, y, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt,
-                        T_max, K_s, J_l, B_l, Ts):
-    _sfb_output(t, x, u, y, K_I, K_thl, K_oml, K_thm, K_omm, g, Tt, T_max,
-                K_s, J_l, B_l)
+def discrete_bandwidth(w, Ts):
+    """The bandwidth whose forward-Euler observer has its error poles at
+    ``z = exp(-w Ts)``: ``(1 - exp(-w Ts))/Ts``."""
+    return -math.expm1(-w * Ts) / Ts
 
 
 @jit
-def _sfb_arguments(K_I_sfb, K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb,
-                   g_sfb, Tt_sfb, T_max, K_s_n, J_l_n, B_l_n):
+def _sfb_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+              K_s, J_l, B_l, J_m, B_m, Ts):
+    r = carray(stack_empty(7), (7,))
+    _sfb_update(t, x, u, r, K_thl, K_oml, K_thm, K_omm,
+                discrete_bandwidth(w_ol, Ts), discrete_bandwidth(w_om, Ts),
+                T_max, K_s, J_l, B_l, J_m, B_m)
+    for i in range(7):
+        xn[i] = x[i] + Ts * r[i]
+
+
+@jit
+def _sfb_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,
+                        T_max, K_s, J_l, B_l, J_m, B_m, Ts):
+    # the states are scaled by the discrete bandwidths (_sfb_step)
+    _sfb_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm,
+                discrete_bandwidth(w_ol, Ts), discrete_bandwidth(w_om, Ts),
+                T_max, K_s, J_l, B_l, J_m, B_m)
+
+
+@jit
+def _sfb_arguments(K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, omega_ol_sfb,
+                   omega_om_sfb, T_max, K_s_n, J_l_n, B_l_n, J_m_n, B_m_n):
     """The state feedback law's arguments: its params, by position."""
-    return (K_I_sfb, K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, g_sfb,
-            Tt_sfb, T_max, K_s_n, J_l_n, B_l_n)
+    return (K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, omega_ol_sfb,
+            omega_om_sfb, T_max, K_s_n, J_l_n, B_l_n, J_m_n, B_m_n)
 
 
 def _sfb_discrete(Ts):
-    """The sampled law: forward-Euler integral (with back-calculation),
-    the load observer stepped exactly (stable for any Ts)."""
+    """The sampled law: both observers stepped by forward Euler with the
+    discrete bandwidths of :func:`discrete_bandwidth` (error poles at
+    ``exp(-omega Ts)``)."""
     return Kernel(output=_sfb_sampled_output, update=_sfb_step,
                   param_names=tuple(STATEFB_SPECS),
                   derive_jit=_sfb_arguments, constants={"Ts": Ts},
                   feedthrough=True), (
-        "forward-Euler integral with back-calculation, exact "
-        "zero-order-hold step of the load observer")
+        "forward-Euler observers with their error poles placed at "
+        "z = exp(-omega Ts)")
 
 
 def statefb_block(params, name="statefb"):
-    """The state feedback controller with its load observer.
+    """The state feedback controller with its two observers.
 
     Parameters
     ----------
     params : dict
-        Every key of :data:`STATEFB_SPECS` (gains, ``g_sfb``, ``Tt_sfb``,
-        ``T_max`` and the nominal ``K_s_n``, ``J_l_n``, ``B_l_n``).
+        Every key of :data:`STATEFB_SPECS` (gains, ``omega_ol_sfb``,
+        ``omega_om_sfb``, ``T_max`` and the nominal ``K_s_n``, ``J_l_n``,
+        ``B_l_n``, ``J_m_n``, ``B_m_n``).
     name : str, optional
         System name.
 
     Returns
     -------
     BlockSystem
-        Inputs :data:`STATEFB_INPUTS`; states ``I`` (integral torque),
-        ``z`` (load observer); outputs ``T_m``, ``T_L_hat``.
+        Inputs :data:`STATEFB_INPUTS`; states :data:`STATEFB_STATES`;
+        outputs ``T_m``, ``T_L_hat``.
     """
     values = check_params(params, STATEFB_SPECS, where=name)
     kernel = Kernel(output=_sfb_output, update=_sfb_update,
@@ -202,36 +279,44 @@ def statefb_block(params, name="statefb"):
                     derive_jit=_sfb_arguments, feedthrough=True)
     return BlockSystem(kernel, params=values, param_specs=STATEFB_SPECS,
                        inputs=STATEFB_INPUTS, outputs=["T_m", "T_L_hat"],
-                       states=["I", "z"], name=name, discrete=_sfb_discrete)
+                       states=STATEFB_STATES, name=name,
+                       discrete=_sfb_discrete)
 
 
 # --------------------------------------------------------------- design
 @dataclass(frozen=True)
 class StateFBDesign:
-    """Result of :func:`design_statefb`: weights, gains and poles.
+    """Result of :func:`design_statefb`: bandwidths, gains and poles.
 
-    ``K`` is the LQR gain on ``[int e_l, theta_l, omega_l, theta_m,
-    omega_m]``; ``poles`` the state feedback's closed-loop poles on the
-    nominal model (the loop adds the observer's ``-g``); ``worst_degree``
-    the smallest stability degree of the whole linear loop (observer and
-    integral included) over ``K_s_grid``.
+    ``K`` is the feedback on ``[theta_l, omega_l, theta_m, omega_m]`` (about
+    the compensated trajectory); ``poles`` its closed-loop poles on the
+    nominal model (the loop adds the observers'); ``worst_degree`` the
+    smallest stability degree of the whole linear loop (observers
+    included) over ``K_s_grid``.
     """
 
-    weights: dict
-    g: float
+    omega_c: float
+    omega_ol: float
+    omega_om: float
     K: np.ndarray
-    Tt: float
     poles: np.ndarray = field(repr=False)
     worst_degree: float = 0.0
+
+    @property
+    def bandwidths(self) -> dict:
+        """The design's three knobs, as :func:`design_statefb` takes them."""
+        return {"omega_c": self.omega_c, "omega_ol": self.omega_ol,
+                "omega_om": self.omega_om}
 
     def params(self, T_max=math.inf, nominal=None):
         """python-control parameters of :func:`statefb_block`."""
         nom = _nominal(nominal)
-        K_I, K_thl, K_oml, K_thm, K_omm = (float(v) for v in self.K)
-        return {"K_I_sfb": K_I, "K_thl_sfb": K_thl, "K_oml_sfb": K_oml,
-                "K_thm_sfb": K_thm, "K_omm_sfb": K_omm, "g_sfb": self.g,
-                "Tt_sfb": self.Tt, "T_max": T_max,
-                **{k: nom[k] for k in ("K_s_n", "J_l_n", "B_l_n")}}
+        K_thl, K_oml, K_thm, K_omm = (float(v) for v in self.K)
+        return {"K_thl_sfb": K_thl, "K_oml_sfb": K_oml, "K_thm_sfb": K_thm,
+                "K_omm_sfb": K_omm, "omega_ol_sfb": self.omega_ol,
+                "omega_om_sfb": self.omega_om, "T_max": T_max,
+                **{k: nom[k] for k in ("K_s_n", "J_l_n", "B_l_n", "J_m_n",
+                                       "B_m_n")}}
 
 
 def _nominal(nominal):
@@ -244,29 +329,25 @@ def _plant_params(nom):
     return {k[:-2]: v for k, v in nom.items()}
 
 
-def augmented_model(nominal=None):
-    """``(A, B)`` of the nominal plant with the integral of ``theta_l``
-    prepended (the LQR's design model; ``T_m`` the only input)."""
-    P = linear_plant(_plant_params(_nominal(nominal)))
-    A = np.zeros((5, 5))
-    A[0, 1] = 1.0
-    A[1:, 1:] = P.A
-    B = np.zeros((5, 1))
-    B[1:, 0] = P.B[:, 0]
-    return A, B
+def _check_bandwidth(name, value):
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} = {value!r} must be a finite number > 0 "
+                         "rad/s")
+    return float(value)
 
 
-def design_statefb(q_I, q_theta, q_omega_l, q_theta_m, q_omega_m, g,
-                   nominal=None, K_s_grid=k_s_grid(5)) -> StateFBDesign:
-    """The LQR design rule (module notes).
+def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
+                   K_s_grid=k_s_grid(5)) -> StateFBDesign:
+    """The pole-placement design rule (module notes).
 
     Parameters
     ----------
-    q_I, q_theta, q_omega_l, q_theta_m, q_omega_m : float
-        Diagonal of ``Q`` (>= 0; ``q_I`` and ``q_theta`` > 0) on
-        ``[int e_l, theta_l, omega_l, theta_m, omega_m]``; ``R = 1``.
-    g : float
-        Load observer bandwidth (rad/s, > 0).
+    omega_c : float
+        Feedback bandwidth (rad/s, > 0): the nominal poles sit at
+        ``-omega_c`` times :data:`POLE_PATTERN`.
+    omega_ol, omega_om : float
+        Load and motor observer bandwidths (rad/s, > 0).
     nominal : dict, optional
         Nominal model (``*_n`` keys).
     K_s_grid : sequence of float, optional
@@ -275,47 +356,72 @@ def design_statefb(q_I, q_theta, q_omega_l, q_theta_m, q_omega_m, g,
     Returns
     -------
     StateFBDesign
+
+    Examples
+    --------
+    >>> from twomass_ctrl.statefb import design_statefb
+    >>> d = design_statefb(40.0, 500.0, 500.0)
+    >>> [round(float(p), 6) for p in sorted(d.poles.real)]
+    [-70.0, -60.0, -50.0, -40.0]
     """
-    q = {"q_I": q_I, "q_theta": q_theta, "q_omega_l": q_omega_l,
-         "q_theta_m": q_theta_m, "q_omega_m": q_omega_m}
-    for k, v in q.items():
-        strict = k in ("q_I", "q_theta")
-        if not (isinstance(v, (int, float)) and math.isfinite(v)
-                and (v > 0 if strict else v >= 0)):
-            raise ValueError(f"LQR weight {k} = {v!r} must be a finite "
-                             f"number {'>' if strict else '>='} 0")
-    if not (isinstance(g, (int, float)) and math.isfinite(g) and g > 0):
-        raise ValueError(f"observer bandwidth g = {g!r} must be a finite "
-                         "number > 0 rad/s")
-    A, B = augmented_model(nominal)
-    K, _, poles = ct.lqr(A, B, np.diag(list(q.values())), np.eye(1))
-    K = np.asarray(K).ravel()
-    design = StateFBDesign(dict(q), float(g), K, float(K[1] / K[0]),
-                           np.asarray(poles))
+    omega_c = _check_bandwidth("omega_c", omega_c)
+    omega_ol = _check_bandwidth("omega_ol", omega_ol)
+    omega_om = _check_bandwidth("omega_om", omega_om)
+    P = linear_plant(_plant_params(_nominal(nominal)))
+    poles = -omega_c * np.asarray(POLE_PATTERN)
+    K = np.asarray(ct.place(P.A, P.B[:, :1], poles)).ravel()
+    design = StateFBDesign(omega_c, omega_ol, omega_om, K, poles)
     worst = min((-np.max(np.linalg.eigvals(_closed_A(design, k, nominal)).real)
                  for k in K_s_grid), default=math.nan)
-    return StateFBDesign(dict(q), float(g), K, design.Tt,
-                         np.asarray(poles), float(worst))
+    return StateFBDesign(omega_c, omega_ol, omega_om, K, poles,
+                         float(worst))
 
 
 def statefb_controller_ss(design, nominal=None):
     """The controller's design model: :func:`statefb_block` below the
     torque limit, reference and feedforward zero. From ``(theta_l,
-    omega_l, theta_m, omega_m)`` to ``T_m``, states ``(I, z)``; the tests
-    check it against ``control.linearize`` of the block."""
+    omega_l, theta_m, omega_m)`` to ``T_m``, states
+    :data:`STATEFB_STATES`; the tests check it against
+    ``control.linearize`` of the block. Written from the module notes'
+    observers and :func:`statefb_law` in unscaled states, ``T_m = C x + D
+    y`` and ``x' = A x + B y + E T_m`` with the torque fed back into the
+    motor observer, then scaled as :func:`eso_rates` scales them."""
     nom = _nominal(nominal)
     K_s, J_l, B_l = nom["K_s_n"], nom["J_l_n"], nom["B_l_n"]
-    K_I, K_thl, K_oml, K_thm, K_omm = design.K
-    g = design.g
-    c = 1.0 + K_thm / K_s             # gain of T_L_hat in T_m
-    A = [[0.0, 0.0], [0.0, -g]]
-    B = [[-K_I, 0.0, 0.0, 0.0],
-         [-g * K_s, g * (g * J_l - B_l), g * K_s, 0.0]]
-    C = [[1.0, c]]
-    D = [[-K_thl, -K_oml - c * g * J_l, -K_thm, -K_omm]]
-    return ct.ss(A, B, C, D, inputs=["theta_l", "omega_l", "theta_m",
-                                     "omega_m"],
-                 outputs=["T_m"], states=["I", "z"])
+    J_m, B_m = nom["J_m_n"], nom["B_m_n"]
+    K_thl, K_oml, K_thm, K_omm = design.K
+    l1, l2, l3, l4, _, _, _ = eso_gains(design.omega_ol)
+    _, _, _, _, m1, m2, m3 = eso_gains(design.omega_om)
+    # T_m = C x + D y, y = (theta_l, omega_l, theta_m, omega_m)
+    C = np.zeros(7)
+    C[1] = -J_l * (1.0 + K_thm / K_s)            # T_L_hat and theta_m*
+    C[2] = -J_l * (B_m + K_omm) / K_s            # T_L_hat' and omega_m*
+    C[3] = -J_l * J_m / K_s                      # T_L_hat''
+    C[5] = -J_m
+    D = np.array([-K_thl, -K_oml, -K_thm, -K_omm])
+    A = np.zeros((7, 7))
+    B = np.zeros((7, 4))
+    A[0, 0], A[0, 1], A[1, 2], A[2, 3] = -l1, 1.0, 1.0, 1.0
+    A[1, 0], A[2, 0], A[3, 0] = -l2, -l3, -l4
+    B[0] = [-K_s / J_l, -B_l / J_l + l1, K_s / J_l, 0.0]
+    B[1, 1], B[2, 1], B[3, 1] = l2, l3, l4
+    A[4, 4], A[4, 5], A[5, 6] = -m1, 1.0, 1.0
+    A[5, 4], A[6, 4] = -m2, -m3
+    B[4] = [K_s / J_m, 0.0, -K_s / J_m, -B_m / J_m + m1]
+    B[5, 3], B[6, 3] = m2, m3
+    E = np.zeros(7)
+    E[4] = 1.0 / J_m                             # the commanded torque
+    A = A + np.outer(E, C)
+    B = B + np.outer(E, D)
+    # to the block's scaled states (eso_rates): x_block = S x
+    w, v = design.omega_ol, design.omega_om
+    S = np.array([1.0, 1.0, 1.0 / w, 1.0 / w**2, 1.0, 1.0, 1.0 / v])
+    A = S[:, None] * A / S[None, :]
+    B = S[:, None] * B
+    C = C / S
+    return ct.ss(A, B, C.reshape(1, 7), D.reshape(1, 4),
+                 inputs=["theta_l", "omega_l", "theta_m", "omega_m"],
+                 outputs=["T_m"], states=STATEFB_STATES)
 
 
 def _closed_A(design, K_s, nominal=None):
@@ -327,8 +433,8 @@ def _closed_A(design, K_s, nominal=None):
 
 def statefb_design(nominal=None):
     """The shipped design: :func:`design_statefb` with
-    :data:`STATEFB_WEIGHTS`."""
-    return design_statefb(**STATEFB_WEIGHTS, nominal=nominal)
+    :data:`STATEFB_BANDWIDTHS`."""
+    return design_statefb(**STATEFB_BANDWIDTHS, nominal=nominal)
 
 
 def statefb_blocks(design, *, nominal=None, T_max=math.inf):
@@ -344,16 +450,17 @@ def statefb_loop(design: StateFBDesign | None = None, *,
                  plant_block=None, Ts: float | None = None, delay: int = 0,
                  drive: DriveSpec | None = None, name: str = "statefb_loop"
                  ) -> ct.InterconnectedSystem:
-    """Full-state feedback with load observer around the two-mass plant.
+    """Full-state feedback with its observers around the two-mass plant.
 
     Parameters
     ----------
     design : StateFBDesign, optional
-        Default :func:`statefb_design` (the shipped weights).
+        Default :func:`statefb_design` (the shipped bandwidths).
     T_max : float, optional
-        Motor torque limit in N m (default none); activates anti-windup.
+        Motor torque limit in N m (default none); the motor observer reads
+        the saturated torque, so no windup.
     nominal : dict, optional
-        Nominal model (``*_n`` keys) of design, observer and feedforward.
+        Nominal model (``*_n`` keys) of design, observers and feedforward.
     plant_block : IO system, optional
         Replacement plant (same signal names).
     Ts, delay, drive : optional
