@@ -2,12 +2,15 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_simulate_writes_every_signal(tmp_path, capsys):
@@ -103,3 +106,41 @@ def test_report_takes_modified_scenarios(tmp_path, capsys):
                  "--sweep-n", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not KEY=NUMBER" in err[0]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["design"], "give --family (the paper's plant) or --drive FILE"),
+    (["design", "--drive", "none.toml"], "drive file 'none.toml' does not "
+     "exist"),
+    (["design", "--drive", "x.toml", "--family", "pid"], "leave out "
+     "--family and --T-max"),
+    (["design", "--family", "pid", "--seeds", "1"], "--seeds goes with "
+     "--drive"),
+    (["design", "--drive", "examples/drives/conveyor_1khz.toml", "--seeds",
+      "a"], "--seeds 'a': give comma-separated whole numbers"),
+    (["design", "--drive", "examples/drives/conveyor_1khz.toml",
+      "--families", "lqg"], "unknown family 'lqg'"),
+    (["report", "--drive", "x.toml", "--Ts", "1e-3"], "the file: leave out "
+     "--Ts"),
+    (["report", "--drive", "x.toml", "--scenarios", "ks22"], "leave out "
+     "--scenarios"),
+    (["report", "--budget", "3"], "--budget goes with --drive"),
+])
+def test_drive_options_are_checked(tmp_path, capsys, monkeypatch, argv,
+                                   message):
+    # a user's mistake: one line, exit 2, nothing written
+    monkeypatch.chdir(ROOT)
+    if argv[0] == "report":
+        argv = [*argv, "--out", str(tmp_path / "r")]
+    assert _exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_bad_drive_file_names_its_line(tmp_path, capsys):
+    f = tmp_path / "my.toml"
+    f.write_text("[drive]\nTs = 1e-3\ndelay = 99\n")
+    assert _exit_code(["design", "--drive", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "my.toml:3: drive.delay = 99 is out of range" in err

@@ -274,7 +274,7 @@ def test_tuned_preset_has_no_limit_cycle(name):
     # preset cycled at +-100 N m on piecewise)
     sc = tm.scenario(name)
     r = tm.simulate(tm.build_loop("smc-tuned", drive=REPORT_DRIVE), sc)
-    steps = rq._steps(sc)
+    steps = rq.steps_of(sc)
     settled = rq.settled_mask(r.time, steps, after=0.5)
     T = np.abs(r.outputs["T_m"][settled])
     assert T.max() < 0.98 * REPORT_DRIVE.T_max
@@ -301,7 +301,7 @@ def test_smd_headroom_trades_the_sampled_drive():
     g = {**tm.smc_gains("tuned"), "k_o2": 155.0, "k_o3": 155.0}
     pw = tm.scenario("piecewise")
     r = tm.simulate(tm.smc_loop(g, drive=REPORT_DRIVE), pw)
-    settled = rq.settled_mask(r.time, rq._steps(pw), after=0.5)
+    settled = rq.settled_mask(r.time, rq.steps_of(pw), after=0.5)
     assert np.abs(r.outputs["T_m"][settled]).max() >= 0.98 * 100.0
 
 

@@ -163,7 +163,7 @@ def _add_run_options(p):
 
 def _parser():
     from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
-    from .report import DEFAULT_ROBUST_K_S, DEFAULT_SCENARIOS
+    from .report import DEFAULT_SCENARIOS
     from .scenarios import scenario_names
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
@@ -206,16 +206,15 @@ def _parser():
     p.add_argument("--out", default="report", metavar="DIR",
                    help="output folder (default ./report; created if "
                    "missing, existing files replaced whole)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+    p.add_argument("--controllers", default=None,
                    metavar="LIST", help="comma-separated, from "
                    f"{', '.join(CONTROLLERS)} (default "
                    f"{','.join(DEFAULT_CONTROLLERS)})")
-    p.add_argument("--scenarios", default=",".join(DEFAULT_SCENARIOS),
+    p.add_argument("--scenarios", default=None,
                    metavar="LIST", help="comma-separated scenario names, "
                    "each optionally modified as name:KEY=VALUE (e.g. "
                    f"ks22:K_s=24) (default {','.join(DEFAULT_SCENARIOS)})")
-    p.add_argument("--K-s", dest="K_s", default=",".join(
-        f"{k:g}" for k in DEFAULT_ROBUST_K_S), metavar="LIST",
+    p.add_argument("--K-s", dest="K_s", default=None, metavar="LIST",
         help="true stiffnesses of the robustness pass (default 10 values "
         "over [21, 39]); 'none' skips it")
     p.add_argument("--t-final", type=_positive_float, metavar="SECONDS",
@@ -226,6 +225,15 @@ def _parser():
     p.add_argument("--sweep-n", type=int, default=None, metavar="N",
                    help="parameter sets of the robustness sweep (default "
                    "24; 0 skips it)")
+    p.add_argument("--drive", metavar="FILE", help="a drive file (TOML, "
+                   "twomass_ctrl.drivefile): every family designed for "
+                   "that drive (design --drive, cached) and judged on its "
+                   "duty by its requirements; --controllers then adds "
+                   "registered controllers as shipped")
+    p.add_argument("--budget", dest="design_budget", type=_nonneg_int,
+                   default=None, metavar="N", help="with --drive: candidate "
+                   "evaluations per family and seed (default 40)")
+    _add_search_options(p)
     from .drive import DEFAULT_T_MAX
     _add_drive_options(p, T_max=DEFAULT_T_MAX)
     p = sub.add_parser(
@@ -265,12 +273,22 @@ def _parser():
         "held-out design scenarios (twomass_ctrl.design), under a torque "
         "limit; prints the values (the shipped presets: --budget 150 "
         "--seed 0).")
-    p.add_argument("--family", required=True,
-                   choices=["smc", "pid", "rrc", "statefb"])
-    p.add_argument("--budget", type=_nonneg_int, default=150,
-                   help="candidate evaluations (default 150)")
+    p.add_argument("--family", choices=["smc", "pid", "rrc", "statefb"],
+                   help="the family to search on the paper's plant "
+                   "(without --drive)")
+    p.add_argument("--drive", metavar="FILE", help="a drive file (TOML): "
+                   "design every family for that drive at equal effort "
+                   "(twomass_ctrl.drive_design; --families, --budget, "
+                   "--seeds, --workers)")
+    p.add_argument("--families", default=None, metavar="LIST",
+                   help="with --drive: comma-separated (default "
+                   "smc,pid,rrc,statefb)")
+    _add_search_options(p)
+    p.add_argument("--budget", type=_nonneg_int, default=None,
+                   help="candidate evaluations (default 150; with --drive "
+                   "per family and seed, default 40)")
     p.add_argument("--seed", type=_nonneg_int, default=0,
-                   help="random seed (default 0)")
+                   help="random seed (default 0; without --drive)")
     p.add_argument("--T-max", dest="T_max", type=_positive_float,
                    default=None, metavar="N_M",
                    help="torque limit (default the report's, 100 N m)")
@@ -452,13 +470,56 @@ def _scenario_arg(text):
         raise UsageError(f"--scenarios {text!r}: {err}") from None
 
 
+def _report_drive(args, out):
+    from .drive_design import report_for_drive
+    names = [v.strip() for v in (args.controllers or "").split(",")
+             if v.strip()]
+    start = time.perf_counter()
+    opts = _search_args(args)
+    res = report_for_drive(args.drive, extra=names, budget=opts["budget"],
+                           seeds=opts["seeds"], workers=opts["workers"],
+                           progress=True, engine=args.engine)
+    path = res.write(out)
+    print(res)
+    print(f"report: {path} (+ metrics.csv, metrics.json); runs "
+          f"{res.wall_time:.1f} s, design and writing "
+          f"{time.perf_counter() - start - res.wall_time:.1f} s")
+    return 0
+
+
 def _report(args):
-    from .report import REPORT_FILES, compare
+    from .controllers import DEFAULT_CONTROLLERS
+    from .report import (
+        DEFAULT_ROBUST_K_S,
+        DEFAULT_SCENARIOS,
+        REPORT_FILES,
+        compare,
+    )
     out = Path(args.out)
     try:
         check_output_folder(out, lambda n: n in REPORT_FILES, "--out")
     except ValueError as err:
         raise UsageError(str(err)) from None
+    if args.drive is not None:
+        given = [k for k in ("scenarios", "t_final", "sweep_n")
+                 if getattr(args, k) is not None] + (
+            ["K_s"] if args.K_s is not None else []) + _drive_given(args)
+        if given:
+            opts = ", ".join("--" + g.replace("_", "-") for g in given)
+            raise UsageError(
+                "--drive takes the plant, drive, duty and requirements from "
+                f"the file: leave out {opts}")
+        return _report_drive(args, out)
+    for opt in ("seeds", "workers", "design_budget"):
+        if getattr(args, opt) is not None:
+            raise UsageError(f"--{opt.replace('design_', '')} goes with "
+                             "--drive")
+    if args.controllers is None:
+        args.controllers = ",".join(DEFAULT_CONTROLLERS)
+    if args.scenarios is None:
+        args.scenarios = ",".join(DEFAULT_SCENARIOS)
+    if args.K_s is None:
+        args.K_s = ",".join(f"{k:g}" for k in DEFAULT_ROBUST_K_S)
     names = lambda text: [v.strip() for v in text.split(",") if v.strip()]
     ks = [] if args.K_s.strip().lower() == "none" else \
         _float_list(args.K_s, "--K-s")
@@ -516,10 +577,96 @@ def _tune(args):
     return 0
 
 
+def _add_search_options(p):
+    p.add_argument("--seeds", default=None, metavar="LIST",
+                   help="with --drive: seeds of every family's search "
+                   "(default 0,1,2)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   metavar="N", help="with --drive: processes (default the "
+                   "CPUs)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="with --drive: design again even if a design of "
+                   "this file's content is cached")
+
+
+def _search_args(args):
+    from .drive_design import DRIVE_BUDGET, DRIVE_SEEDS
+    budget = getattr(args, "design_budget", None)
+    if budget is None:
+        budget = DRIVE_BUDGET
+    seeds = DRIVE_SEEDS if args.seeds is None else _seed_list(args.seeds)
+    return {"budget": budget, "seeds": seeds, "workers": args.workers,
+            "cache": not args.no_cache}
+
+
+def _seed_list(text):
+    try:
+        seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or any(v < 0 for v in seeds):
+        raise UsageError(f"--seeds {text!r}: give comma-separated whole "
+                         "numbers >= 0, e.g. 0,1,2")
+    return seeds
+
+
+def _drive_given(args):
+    # the drive options a user set (a drive file brings its own)
+    from .drive import DEFAULT_T_MAX
+    defaults = {"Ts": None, "delay": 0, "encoder_counts": None,
+                "noise_std": 0.0, "speed_filter": 5e-4,
+                "T_max": DEFAULT_T_MAX, "slew_rate": None, "tau_torque": 0.0}
+    return [k for k, v in defaults.items() if getattr(args, k) != v]
+
+
+def _print_design(d):
+    print(f"{d.drive_file.name}: {len(d.families)} families x "
+          f"{len(d.seeds)} seeds x budget {d.budget}"
+          + (" (from the cache)" if d.cached else f" in {d.seconds:.0f} s"))
+    for row in d.table():
+        print(f"  {row['family']:8s} objective {row['objective']:8.3f}  "
+              f"(rule {row['start']:.3f}, spread over seeds "
+              f"{row['spread']:.3f})")
+        for k, v in row["values"].items():
+            print(f"      {k:9s} = {v:.6g}")
+
+
+def _design_drive(args):
+    import json
+
+    from .drive_design import DRIVE_FAMILIES, design_for_drive
+    if args.json:
+        _check_writable_file(args.json, "--json")
+    fams = DRIVE_FAMILIES if args.families is None else [
+        v.strip() for v in args.families.split(",") if v.strip()]
+    opts = _search_args(args)
+    if args.budget is not None:
+        opts["budget"] = args.budget
+    d = design_for_drive(args.drive, fams, progress=True, **opts)
+    _print_design(d)
+    if args.json:
+        atomic_write(args.json, json.dumps(d.to_dict(), indent=2), "--json")
+    return 0
+
+
 def _design(args):
     import json
 
     from .design import DESIGN_T_MAX, design_search
+    if args.drive is not None:
+        if args.family is not None or args.T_max is not None:
+            raise UsageError("--drive designs every family for the file's "
+                             "drive and limit: leave out --family and "
+                             "--T-max (use --families)")
+        return _design_drive(args)
+    if args.family is None:
+        raise UsageError("give --family (the paper's plant) or --drive FILE "
+                         "(every family for that drive)")
+    for opt in ("families", "seeds", "workers"):
+        if getattr(args, opt) is not None:
+            raise UsageError(f"--{opt} goes with --drive")
+    if args.budget is None:
+        args.budget = 150
     if args.json:
         _check_writable_file(args.json, "--json")
     T_max = DESIGN_T_MAX if args.T_max is None else args.T_max

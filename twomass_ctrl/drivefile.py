@@ -60,7 +60,7 @@ import hashlib
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
@@ -73,12 +73,12 @@ from .paper import (
     TRACKING_BAND,
     TRACKING_CLAIM_TIME,
 )
-from .requirements import LIMIT_SHARE, SMOOTH_HF_LIMIT
+from .requirements import LIMIT_SHARE, SMOOTH_HF_LIMIT, Requirements
 from .sampling import MAX_DELAY
 from .scenarios import STAIRCASE, Scenario
 from .signals import sine_load_torque, sine_reference, trajectory_reference
 
-__all__ = ["Field", "FIELDS", "DriveFile", "Requirements", "Duty",
+__all__ = ["Field", "FIELDS", "DriveFile", "Duty",
            "load_drive_file", "drive_file_text"]
 
 class Field(NamedTuple):
@@ -193,17 +193,6 @@ FIELDS = {
 
 
 @dataclass(frozen=True)
-class Requirements:
-    """What the drive must do (``[requirements]``, units in
-    :data:`FIELDS`)."""
-
-    band: float = TRACKING_BAND
-    settling_time: float = TRACKING_CLAIM_TIME
-    smooth_hf_limit: float = SMOOTH_HF_LIMIT
-    limit_share: float = LIMIT_SHARE
-
-
-@dataclass(frozen=True)
 class Duty:
     """What the drive is asked to do (``[duty]``, units in
     :data:`FIELDS`)."""
@@ -238,12 +227,14 @@ class DriveFile:
     nominal : dict
         The controller's model (``*_n`` keys).
     drive : DriveSpec
-    requirements : Requirements
+    requirements : twomass_ctrl.requirements.Requirements
     duty : Duty
     key : str
         SHA-256 of the file's content: what a cached design is filed under.
     path : str
         Where it was read from (``'<text>'`` for a string).
+    text : str
+        The file's content (what a design search in another process reads).
     """
 
     name: str
@@ -258,6 +249,7 @@ class DriveFile:
     duty: Duty
     key: str
     path: str
+    text: str = field(default="", repr=False)
 
     @property
     def nonlinear(self) -> bool:
@@ -487,7 +479,7 @@ def drive_file_text(text: str, path: str = "<text>") -> DriveFile:
                                       "F_c_l": p["F_c_l"]},
         backlash=p["backlash"], nominal=nominal, drive=spec,
         requirements=req, duty=duty,
-        key=hashlib.sha256(text.encode()).hexdigest(), path=path)
+        key=hashlib.sha256(text.encode()).hexdigest(), path=path, text=text)
     try:
         trajectory_reference(duty.step_times, duty.step_levels,
                              **df.trajectory_limits())

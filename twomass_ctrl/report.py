@@ -33,15 +33,24 @@ from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plotting import clip_start_up, controller_styles
-from .scenarios import Scenario, scenario, scenario_names
+from .requirements import PAPER_REQUIREMENTS, Requirements
+from .scenarios import Scenario, as_scenario, scenario, scenario_names
 from .simulation import precompile, simulate, simulate_batch
 from .sweeps import default_space
 from .sweeps import sweep as run_sweep
 
-__all__ = ["DEFAULT_SCENARIOS", "DEFAULT_ROBUST_K_S", "Comparison",
+__all__ = ["DEFAULT_SCENARIOS", "DEFAULT_STRESS", "DEFAULT_ROBUST_K_S",
+           "Comparison",
            "compare", "REPORT_FILES"]
 
-DEFAULT_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise")
+#: The paper's runs and the staircase twice: through the trajectory
+#: generator (judged, a settling window after each step) and as ideal
+#: steps (:data:`DEFAULT_STRESS`).
+DEFAULT_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise-limited",
+                     "piecewise")
+#: Shown but not judged by the recommendation: ideal steps ask for an
+#: infinite acceleration, which no drive's profile generator makes.
+DEFAULT_STRESS = ("piecewise",)
 DEFAULT_ROBUST_K_S = k_s_grid(10)
 #: The files a report folder holds (anything else there is refused).
 REPORT_FILES = ("report.html", "metrics.csv", "metrics.json")
@@ -85,6 +94,16 @@ class Comparison:
         ``controller -> DriveSpec`` read back from each loop.
     frequency : dict
         ``controller -> LoopFrequency`` (:mod:`twomass_ctrl.frequency`).
+    requirement_values : Requirements
+        The numbers the runs are judged by (default the paper's; a drive
+        file's ``[requirements]``).
+    stress : tuple of str
+        Scenarios shown but left out of the recommendation (ideal steps:
+        a stress row no drive's profile generator makes).
+    plant_params : dict or None
+        The true plant of the Bode plot (None: Table 2).
+    title : str
+        The drive's name, shown in the heading (a drive file's ``name``).
     """
 
     controllers: list
@@ -102,6 +121,10 @@ class Comparison:
     frequency: dict = field(default_factory=dict, repr=False)
     frequency_notes: dict = field(default_factory=dict, repr=False)
     _assessment: dict | None = field(default=None, repr=False)
+    requirement_values: Requirements = PAPER_REQUIREMENTS
+    stress: tuple = ()
+    plant_params: dict | None = None
+    title: str = ""
 
     # ---------------------------------------------------------------- tables
     def summary(self):
@@ -140,6 +163,52 @@ class Comparison:
         (:func:`twomass_ctrl.requirements.conclusion`)."""
         from .requirements import conclusion
         return conclusion(self, self.requirements())
+
+    @property
+    def judged(self) -> list:
+        """The scenarios the recommendation is made on (all but the
+        stress rows)."""
+        return [s for s in self.scenarios if s not in self.stress]
+
+    def ranking(self):
+        """Every controller from the best to the worst over the judged
+        scenarios, with its failures
+        (:func:`twomass_ctrl.requirements.ranking`)."""
+        from .requirements import ranking
+        return ranking(self.requirements(), self.controllers, self.judged)
+
+    def recommendation(self) -> str:
+        """The one recommendation the report opens with
+        (:func:`twomass_ctrl.requirements.recommendation`)."""
+        from .requirements import recommendation
+        return recommendation(self.requirements(), self.controllers,
+                              self.judged)
+
+    def _ranking_html(self):
+        rows = []
+        for i, r in enumerate(self.ranking(), 1):
+            s, k = r["binding"]
+            m = r["margin"]
+            room = "inf" if math.isinf(m) else f"{m:.3g}"
+            fails = "; ".join(
+                f"{html.escape(q)} on {html.escape(sc)}: {_fmt(v)} "
+                f"(limit {_fmt(lim)})" for sc, q, v, lim in r["failures"])
+            rows.append(f"<tr><td>{i}</td><td>{html.escape(r['controller'])}"
+                        f"</td><td>{'yes' if r['passes'] else 'no'}</td>"
+                        f"<td>{room} ({html.escape(k)} on {html.escape(s)})"
+                        f"</td><td>{fails or '-'}</td></tr>")
+        stress = (f"<p>Not judged (stress rows): "
+                  f"{html.escape(', '.join(self.stress))}.</p>"
+                  if self.stress else "")
+        return ("<p><b>" + html.escape(self.recommendation()) + "</b></p>"
+                "<p>Ranking over the judged scenarios: a controller's room "
+                "is its smallest limit/value over every requirement of "
+                "every scenario (above 1 it passes with that room, below 1 "
+                "it fails by the inverse).</p>"
+                "<table><tr><th>#</th><th>controller</th><th>meets all</th>"
+                "<th>room (tightest)</th><th>failures (value, limit; units "
+                "as in Requirements)</th></tr>" + "".join(rows) + "</table>"
+                + stress)
 
     def records(self):
         """Every number of the report as flat records (CSV/JSON rows)."""
@@ -326,7 +395,7 @@ class Comparison:
                 lines.append(f"{c:<{width}}" + "  ".join(
                     f"{_fmt(self.metrics[(c, s)][m]):>15s}"
                     for m in SUMMARY_METRICS))
-        lines += ["", *self.conclusion()]
+        lines += ["", self.recommendation(), *self.conclusion()]
         return "\n".join(lines)
 
     # ---------------------------------------------------------------- plots
@@ -470,6 +539,7 @@ class Comparison:
             sections.append((key, title, body))
         drive = (self.drive.describe() if self.drive is not None else
                  "each loop as built (not checked equal)")
+        section("recommendation", "Recommendation", self._ranking_html())
         section("conclusion", "Conclusion", "<ul>" + "".join(
             f"<li>{html.escape(line)}</li>" for line in self.conclusion())
             + "</ul>")
@@ -507,7 +577,7 @@ class Comparison:
             section("sweep", "Robustness sweep", self._sweep_html()
                     + _img(fig, "sweep CDF"))
             plt.close(fig)
-        cplt = plant_bode()
+        cplt = plant_bode(self.plant_params)
         cplt.figure.set_size_inches(8, 6)
         section("plant", "Plant", _img(cplt.figure, "Bode plot of the plant"))
         plt.close(cplt.figure)
@@ -517,7 +587,9 @@ class Comparison:
         section("settings", "Settings", self._settings_html())
         toc = "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>"
                       for k, t, _ in sections)
-        head = (f"<h1>twomass_ctrl: which controller for this drive?</h1>"
+        head = (f"<h1>twomass_ctrl: which controller for "
+                f"{html.escape(self.title) if self.title else 'this drive'}"
+                f"?</h1>"
                 f"<p><b>Drive</b> (every controller alike): "
                 f"{html.escape(drive)}.</p>"
                 f"<p>{len(self.runs)} runs and "
@@ -724,7 +796,8 @@ def _versions():
 def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
             progress=True, sweep_n=DEFAULT_SWEEP_N, drive=REPORT_DRIVE,
-            frequency=True) -> Comparison:
+            frequency=True, requirements=None, stress=None,
+            robust_scenario=None) -> Comparison:
     """Run every controller on every scenario and over a K_s grid.
 
     Parameters
@@ -764,6 +837,14 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
     frequency : bool, optional
         Add the frequency-domain analysis (:mod:`twomass_ctrl.frequency`)
         of every loop over K_s = 21, 30, 39.
+    requirements : Requirements, optional
+        The numbers the runs are judged by (default
+        :data:`~twomass_ctrl.requirements.PAPER_REQUIREMENTS`).
+    stress : sequence of str, optional
+        Scenario labels left out of the recommendation (default those of
+        :data:`DEFAULT_STRESS` that are compared).
+    robust_scenario : Scenario or str, optional
+        The robustness pass's run (default ``'ks22'``).
 
     Returns
     -------
@@ -776,6 +857,17 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         raise ValueError("give at least one controller")
     scenario_objects = _scenario_objects(scenarios)
     scenarios = list(scenario_objects)
+    if requirements is None:
+        requirements = PAPER_REQUIREMENTS
+    if not isinstance(requirements, Requirements):
+        raise ValueError(f"requirements = {requirements!r} must be a "
+                         "twomass_ctrl.requirements.Requirements")
+    stress = tuple(s for s in DEFAULT_STRESS if s in scenarios) \
+        if stress is None else tuple(stress)
+    for s in stress:
+        if s not in scenarios:
+            raise ValueError(f"stress scenario {s!r} is not compared; "
+                             f"compared: {', '.join(scenarios)}")
     if isinstance(robust_K_s, (str, bytes)) or not hasattr(robust_K_s,
                                                              "__iter__"):
         raise ValueError(f"robust_K_s = {robust_K_s!r} must be a sequence of "
@@ -802,7 +894,7 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                          "or None")
     for c, spec in loops.items():
         if drive is not None and not isinstance(spec, str) and \
-                getattr(spec, "drive", None) != drive:
+                not _same_drive(getattr(spec, "drive", None), drive):
             raise ValueError(
                 f"controller {c!r}: the loop was built for drive "
                 f"{_describe(getattr(spec, 'drive', None))}, the comparison "
@@ -825,7 +917,9 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
         scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
                             for k, v in scenario_objects.items()}
     # the robustness pass's scenario (its runs vary K_s)
-    robust_sc = scenario("ks22", **over)
+    robust_sc = as_scenario(robust_scenario or "ks22")
+    if over:
+        robust_sc = dataclasses.replace(robust_sc, **over)
     if engine != "python":
         # every loop's code at once, over the CPUs (one module per
         # structure: the pid variants share theirs)
@@ -907,7 +1001,8 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                       scenario_objects=scenario_objects,
                       drives={c: getattr(loops[c], "drive", None)
                               for c in controllers},
-                      drive=drive, frequency=freq, frequency_notes=freq_notes)
+                      drive=drive, frequency=freq, frequency_notes=freq_notes,
+                      requirement_values=requirements, stress=stress)
 
 
 def _metric_values(r, names=None):
@@ -921,6 +1016,15 @@ def _metric_values(r, names=None):
         except ValueError as err:
             values[m], why[m] = math.nan, str(err)
     return values, why
+
+
+def _same_drive(built, drive):
+    # the speed estimators' filter is the controller's software (the
+    # discrete SMC sets its own): every other field must be the drive's
+    if built is None or drive is None:
+        return built == drive
+    return dataclasses.replace(built, speed_filter=drive.speed_filter) == \
+        drive
 
 
 def _describe(d):
@@ -975,7 +1079,10 @@ def _scenario_objects(scenarios):
     for s in scenarios:
         if isinstance(s, Scenario):
             sc = s
-            diff = _overrides(sc)
+            # a registry namesake that was modified says how; a scenario
+            # of the user's own is labelled by its name (its params are in
+            # the settings)
+            diff = _overrides(sc) if sc.name in scenario_names() else {}
             label = sc.name + (" (" + ", ".join(
                 f"{k}={v:g}" for k, v in diff.items()) + ")" if diff else "")
         elif isinstance(s, str):

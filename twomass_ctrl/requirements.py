@@ -26,8 +26,10 @@ import numpy as np
 from .metrics import high_frequency_fraction, load_error, time_at_limit
 from .paper import TRACKING_BAND, TRACKING_CLAIM_TIME
 
-__all__ = ["Requirement", "REQUIREMENTS", "SMOOTH_HF_LIMIT",
-           "LIMIT_SHARE", "settled_mask", "assess", "conclusion"]
+__all__ = ["Requirement", "Requirements", "PAPER_REQUIREMENTS",
+           "REQUIREMENTS", "SMOOTH_HF_LIMIT", "LIMIT_SHARE", "settled_mask",
+           "steps_of", "requirement_list", "assess", "conclusion",
+           "margins", "ranking", "recommendation"]
 
 #: Largest share of the torque's power above 50 Hz that counts as smooth.
 #: Why 1 %: a sampled or switched torque whose power above 50 Hz is a
@@ -56,6 +58,34 @@ class Requirement:
     limit: Callable            # T_max -> limit
 
 
+@dataclass(frozen=True)
+class Requirements:
+    """The numbers a drive's requirements are judged by (a drive file's
+    ``[requirements]``, :mod:`twomass_ctrl.drivefile`).
+
+    Attributes
+    ----------
+    band : float
+        Largest ``|e_l|`` once settled (rad); the paper's 2e-4.
+    settling_time : float
+        Time after the start and after each step that is not judged (s);
+        the paper's 0.3.
+    smooth_hf_limit : float
+        Largest share of the torque's power above 50 Hz.
+    limit_share : float
+        Largest share of the settled time at the torque limit.
+    """
+
+    band: float = TRACKING_BAND
+    settling_time: float = TRACKING_CLAIM_TIME
+    smooth_hf_limit: float = SMOOTH_HF_LIMIT
+    limit_share: float = LIMIT_SHARE
+
+
+#: The paper's claims and the report drive's limits.
+PAPER_REQUIREMENTS = Requirements()
+
+
 def settled_mask(t, steps, after=TRACKING_CLAIM_TIME):
     """True where ``t`` is at least ``after`` seconds past the start and
     past every reference step in ``steps``."""
@@ -66,15 +96,15 @@ def settled_mask(t, steps, after=TRACKING_CLAIM_TIME):
     return mask
 
 
-def _tracking(r, steps, T_max):
-    m = settled_mask(r.time, steps)
+def _tracking(r, steps, T_max, after=TRACKING_CLAIM_TIME):
+    m = settled_mask(r.time, steps, after)
     return float(np.abs(load_error(r)[m]).max()) if m.any() else math.nan
 
 
-def _at_limit(r, steps, T_max):
+def _at_limit(r, steps, T_max, after=TRACKING_CLAIM_TIME):
     if not math.isfinite(T_max):
         return 0.0
-    m = settled_mask(r.time, steps)
+    m = settled_mask(r.time, steps, after)
     if m.sum() < 2:
         return math.nan
     return time_at_limit(r.time[m], r.outputs["T_m"][m], T_max)
@@ -88,33 +118,49 @@ def _shaft(r, steps, T_max):
     return float(np.abs(r.outputs["T_sp"]).max())
 
 
-#: The requirements of the report, in its order.
-REQUIREMENTS = (
-    Requirement("tracking", f"|e_l| <= {TRACKING_BAND:g} rad from "
-                f"{TRACKING_CLAIM_TIME:g} s after the start and after each "
-                "step", "rad", "the paper's claim (Section V)", _tracking,
-                lambda T_max: TRACKING_BAND),
-    Requirement("smooth", f"share of T_m power above 50 Hz <= "
-                f"{SMOOTH_HF_LIMIT:g}", "fraction",
-                "the paper's claim of a smooth torque", _smooth,
-                lambda T_max: SMOOTH_HF_LIMIT),
-    Requirement("off limit", f"time at the torque limit after the "
-                f"transients <= {LIMIT_SHARE:.0%}", "fraction",
-                "the drive (no limit cycle)", _at_limit,
-                lambda T_max: LIMIT_SHARE),
-    Requirement("shaft", "peak |T_sp| <= T_max (the shaft is rated for "
-                "the motor)", "N m", "the drive", _shaft,
-                lambda T_max: T_max),
-)
+def requirement_list(req: Requirements = PAPER_REQUIREMENTS) -> tuple:
+    """The report's requirements, in its order, for the numbers ``req``
+    (the one place where a measure, its window and its limit meet)."""
+    after = req.settling_time
+    paper = req == PAPER_REQUIREMENTS
+    return (
+        Requirement("tracking", f"|e_l| <= {req.band:g} rad from "
+                    f"{after:g} s after the start and after each step",
+                    "rad", "the paper's claim (Section V)" if paper else
+                    "the drive file", lambda r, st, T: _tracking(
+                        r, st, T, after), lambda T_max: req.band),
+        Requirement("smooth", f"share of T_m power above 50 Hz <= "
+                    f"{req.smooth_hf_limit:g}", "fraction",
+                    "the paper's claim of a smooth torque" if paper else
+                    "the drive file", _smooth,
+                    lambda T_max: req.smooth_hf_limit),
+        Requirement("off limit", f"time at the torque limit from {after:g} "
+                    f"s after the start and after each step <= "
+                    f"{req.limit_share:.0%}", "fraction",
+                    "the drive (no limit cycle)", lambda r, st, T:
+                    _at_limit(r, st, T, after),
+                    lambda T_max: req.limit_share),
+        Requirement("shaft", "peak |T_sp| <= T_max (the shaft is rated for "
+                    "the motor)", "N m", "the drive", _shaft,
+                    lambda T_max: T_max),
+    )
 
 
-def _steps(sc):
+#: The requirements of the report on the paper's numbers, in its order.
+REQUIREMENTS = requirement_list()
+
+
+def steps_of(sc):
+    """The reference steps of a scenario (its reference block's
+    breakpoints: where a settling window starts)."""
     return tuple(getattr(getattr(sc.reference(), "kernel", None),
                          "breakpoints", ()) or ())
 
 
 def assess(comparison):
-    """Every run of a comparison against :data:`REQUIREMENTS`.
+    """Every run of a comparison against its requirements
+    (:func:`requirement_list` of ``comparison.requirement_values``, default the
+    paper's).
 
     Returns
     -------
@@ -122,18 +168,89 @@ def assess(comparison):
         ``(controller, scenario) -> {key: (value, limit, passed)}``; a
         value that cannot be measured (nan) fails.
     """
+    reqs = requirement_list(getattr(comparison, "requirement_values", None)
+                            or PAPER_REQUIREMENTS)
     out = {}
     for s in comparison.scenarios:
-        steps = _steps(comparison.scenario_objects[s])
+        steps = steps_of(comparison.scenario_objects[s])
         for c in comparison.controllers:
             r = comparison.runs[(c, s)]
             T_max = comparison.T_max(c)
             res = {}
-            for q in REQUIREMENTS:
+            for q in reqs:
                 v, lim = q.measure(r, steps, T_max), q.limit(T_max)
                 res[q.key] = (v, lim, bool(v <= lim))
             out[(c, s)] = res
     return out
+
+
+def _margin(value, limit):
+    # limit/value: > 1 passes with room, < 1 fails by that factor
+    if not math.isfinite(value):
+        return 0.0
+    if value <= 0:
+        return math.inf if limit >= 0 else 0.0
+    return limit / value
+
+
+def margins(assessment, controller, scenarios):
+    """``{(scenario, key): limit/value}`` of one controller: above 1 a
+    requirement passes with that much room, below 1 it fails by the
+    inverse (0: not measurable)."""
+    return {(s, k): _margin(v, lim)
+            for s in scenarios
+            for k, (v, lim, _) in assessment[(controller, s)].items()}
+
+
+def ranking(assessment, controllers, scenarios):
+    """The controllers from the best to the worst, each with its failures.
+
+    A controller's standing is its smallest margin (:func:`margins`) over
+    every requirement of every scenario: the one that meets every
+    requirement with the most room first; among those that fail, the one
+    whose worst failure is smallest.
+
+    Returns
+    -------
+    list of dict
+        ``{'controller', 'passes', 'margin', 'binding', 'failures'}``:
+        ``binding`` is the ``(scenario, key)`` of the smallest margin,
+        ``failures`` a list of ``(scenario, key, value, limit)``.
+    """
+    rows = []
+    for c in controllers:
+        m = margins(assessment, c, scenarios)
+        binding = min(m, key=lambda k: (m[k], k))
+        fails = [(s, k, *assessment[(c, s)][k][:2]) for (s, k), v in
+                 m.items() if not assessment[(c, s)][k][2]]
+        rows.append({"controller": c, "passes": not fails,
+                     "margin": m[binding], "binding": binding,
+                     "failures": fails})
+    rows.sort(key=lambda r: (not r["passes"], -r["margin"], r["controller"]))
+    return rows
+
+
+def recommendation(assessment, controllers, scenarios):
+    """One sentence: the controller that meets every requirement with the
+    largest margin, or "none meets them; closest: X, failing Y by Z"."""
+    rows = ranking(assessment, controllers, scenarios)
+    if not rows:
+        return "No controller was compared."
+    top = rows[0]
+    s, k = top["binding"]
+    if top["passes"]:
+        room = top["margin"]
+        room_txt = "any" if math.isinf(room) else f"{_ratio(room)}x"
+        return (f"Recommended: {top['controller']}: it meets every "
+                f"requirement on every scenario, with {room_txt} room on "
+                f"its tightest ({k} on {s}).")
+    fails = top["failures"]
+    worst = min(fails, key=lambda f: _margin(f[2], f[3]))
+    factor = 1.0 / max(_margin(worst[2], worst[3]), 1e-300)
+    more = f" and {len(fails) - 1} more" if len(fails) > 1 else ""
+    return (f"None meets every requirement; closest: {top['controller']}, "
+            f"failing {worst[1]} on {worst[0]} by {_ratio(factor)}x "
+            f"({_fmt(worst[2])} against {_fmt(worst[3])}){more}.")
 
 
 def _fmt(v):
