@@ -365,7 +365,8 @@ def test_conclusion_numbers_are_the_metrics(fair):
     for s in fair.scenarios:
         err = {c: a[(c, s)]["tracking"][0] for c in fair.controllers}
         best = min(fair.controllers, key=lambda c: (err[c], c))
-        assert f"most accurate after the transients is {best}" in text
+        assert f"most accurate from 0.3 s after the start and after each "\
+            f"step is {best}" in text
         assert f"max |e_l| {err[best]:.2g} rad" in text
         bs = min(("smc", "smc-tuned"), key=lambda c: (err[c], c))
         bl_ = min(("statefb", "pid"), key=lambda c: (err[c], c))
@@ -392,7 +393,7 @@ def test_a_changed_result_changes_the_conclusion(fair):
                                                 - out["theta_ref"])
     changed.runs[("pid", "ks22")] = _Run(r.time, out)
     assert changed.conclusion() != fair.conclusion()
-    assert "most accurate after the transients is pid" in \
+    assert "after each step is pid" in \
         changed.conclusion()[0]
 
 
@@ -401,12 +402,15 @@ class _Run:
         self.time, self.outputs = time, outputs
 
 
-def test_stars_only_where_strictly_best(fair):
+def test_stars_only_among_those_that_pass_and_by_a_margin(fair):
     best = fair.best()
+    a = fair.requirements()
     for (s, m), c in best.items():
         v = fair.metrics[(c, s)][m]
-        assert all(fair.metrics[(o, s)][m] > v for o in fair.controllers
-                   if o != c)
+        assert all(p for _, _, p in a[(c, s)].values())
+        assert all(fair.metrics[(o, s)][m] * (1 - report.STAR_MARGIN) > v
+                   for o in fair.controllers if o != c and all(
+                       p for _, _, p in a[(o, s)].values()))
     tied = dataclasses.replace(fair, metrics={
         k: {**v, "t_settle 2e-4": math.inf} for k, v in fair.metrics.items()})
     assert not any(m == "t_settle 2e-4" for _, m in tied.best())

@@ -85,8 +85,20 @@ def test_summary_is_per_scenario_and_best_is_strict(small):
         for c in res.controllers:
             assert summ[s][c]["RMS e_l"] == res.metrics[(c, s)]["RMS e_l"]
     stars = res.best()
-    assert stars[("ks22", "peak|T_m|")] == min(
-        res.controllers, key=lambda c: summ["ks22"][c]["peak|T_m|"])
+    a = res.requirements()
+    passing = {s: [c for c in res.controllers
+                   if all(p for _, _, p in a[(c, s)].values())]
+               for s in res.scenarios}
+    for (s, m), c in stars.items():
+        # a star only among those that pass, and only with a 10 % lead
+        assert c in passing[s]
+        assert all(summ[s][o][m] * (1 - report.STAR_MARGIN) > summ[s][c][m]
+                   for o in passing[s] if o != c)
+    for s in res.scenarios:
+        if len(passing[s]) == 1:
+            assert all((s, m) in stars for m in report.SUMMARY_METRICS)
+        if not passing[s]:
+            assert not any(k[0] == s for k in stars)
     assert res._repr_html_().count("&#9733;") == len(stars)
 
 

@@ -816,11 +816,15 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
     -------
     control.InterconnectedSystem
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
-        :data:`BASELINE_OUTPUTS` and ``T_sp_hat``.
+        :data:`BASELINE_OUTPUTS` and ``T_sp_hat``; ``loop.design`` holds
+        the :class:`RRCDesign` (its gains are the LTI blocks' matrices,
+        not params, so this is where a report reads them).
     """
     d = design if design is not None else tune_rrc(nominal=nominal,
                                                    **design_kwargs)
-    return _baseline_loop(plant_block, rrc_blocks(
+    loop = _baseline_loop(plant_block, rrc_blocks(
         d, nominal=nominal, feedforward=feedforward),
         BASELINE_OUTPUTS + ["T_sp_hat"], name, resolve_drive(Ts, delay, drive))
+    loop.design = d
+    return loop
 

@@ -559,6 +559,8 @@ def report_for_drive(drive_file, *, design=None, extra=None,
     res.title = df.name
     res.settings["drive file"] = {"path": df.path, "key": df.key,
                                   "name": df.name}
+    res.settings["nominal"] = dict(df.nominal)
+    res.settings["plant"] = dict(df.plant)
     res.settings["designs"] = {
         f: {"values": d.values, "objective": d.value, "seeds": d.seeds,
             "spread": d.spread, "rule objective": d.start_value}

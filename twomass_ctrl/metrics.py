@@ -325,7 +325,7 @@ METRICS = {
     "TV T_m": (lambda r: total_variation(r.time, r.outputs["T_m"]),
                "N m/s", "total variation of T_m per second (chattering)"),
     "HF T_m": (lambda r: high_frequency_fraction(r.time, r.outputs["T_m"]),
-               "", "share of T_m power above 50 Hz (chattering)"),
+               "fraction", "share of T_m power above 50 Hz (chattering)"),
     "RMS T_sp": (lambda r: rms(r.time, r.outputs["T_sp"]), "N m",
                  "RMS shaft torque (vibration)"),
     "peak|T_sp|": (lambda r: peak(r.time, r.outputs["T_sp"]), "N m",

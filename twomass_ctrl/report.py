@@ -32,6 +32,7 @@ from .files import output_folder, strict_json
 from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
+from .plant import NOMINAL_PARAMS, PLANT_PARAMS
 from .plotting import clip_start_up, controller_styles
 from .requirements import PAPER_REQUIREMENTS, Requirements
 from .scenarios import Scenario, as_scenario, scenario, scenario_names
@@ -52,6 +53,8 @@ DEFAULT_SCENARIOS = ("ks22", "ks26", "ks36", "piecewise-limited",
 #: infinite acceleration, which no drive's profile generator makes.
 DEFAULT_STRESS = ("piecewise",)
 DEFAULT_ROBUST_K_S = k_s_grid(10)
+#: How much better than the next a value must be for a star (a share).
+STAR_MARGIN = 0.10
 #: The files a report folder holds (anything else there is refused).
 REPORT_FILES = ("report.html", "metrics.csv", "metrics.json")
 
@@ -136,12 +139,19 @@ class Comparison:
 
     def best(self):
         """``{(scenario, metric): controller}`` where one controller is
-        *strictly* best (a tie, e.g. nobody settling, marks nobody)."""
+        clearly best: only among the controllers that meet every
+        requirement on that scenario, and only where its value is more
+        than :data:`STAR_MARGIN` better than the next one's (a near tie
+        marks nobody, nor does a scenario nobody passes)."""
+        a = self.requirements()
         res = {}
         for s, table in self.summary().items():
+            ok = [c for c in self.controllers
+                  if all(p for _, _, p in a[(c, s)].values())]
             for m in SUMMARY_METRICS:
-                vals = sorted((table[c][m], c) for c in self.controllers)
-                if len(vals) == 1 or vals[0][0] < vals[1][0]:
+                vals = sorted((table[c][m], c) for c in ok)
+                if len(vals) == 1 or (vals and vals[0][0] < (
+                        1 - STAR_MARGIN) * vals[1][0]):
                     res[(s, m)] = vals[0][1]
         return res
 
@@ -215,22 +225,23 @@ class Comparison:
         rows = []
 
         def row(table, c, scen, metric, value, K_s=None, diverged_at=None,
-                limit=None, passed=None):
+                limit=None, passed=None, unit=None):
             rows.append({"table": table, "controller": c, "scenario": scen,
                          "K_s": K_s, "metric": metric, "value": value,
-                         "diverged_at": diverged_at, "limit": limit,
-                         "passed": passed})
+                         "unit": unit, "diverged_at": diverged_at,
+                         "limit": limit, "passed": passed})
         for (c, s), ms in self.metrics.items():
             for m, v in ms.items():
-                row("scenario", c, s, m, v)
+                row("scenario", c, s, m, v, unit=METRICS[m][1] or None)
+        units = {q.key: q.unit for q in self._requirement_list()}
         for (c, s), res in self.requirements().items():
             for key, (v, lim, ok) in res.items():
                 row("requirement", c, s, key, None if v != v else v,
-                    limit=lim, passed=ok)
+                    limit=lim, passed=ok, unit=units[key])
         for c, pts in self.robustness.items():
             for k, v, d in pts:
-                row("robustness", c, "ks22 reference, K_s swept",
-                    ROBUST_METRIC, v, K_s=k, diverged_at=d)
+                row("robustness", c, self._robust_label(), ROBUST_METRIC, v,
+                    K_s=k, diverged_at=d, unit=METRICS[ROBUST_METRIC][1])
         for c, fr in self.frequency.items():
             for i, k in enumerate(fr.K_s):
                 for m, v in _frequency_values(fr, i).items():
@@ -311,12 +322,21 @@ class Comparison:
                        "</table></div>")
         return "".join(out)
 
+    def _requirement_list(self):
+        from .requirements import requirement_list
+        return requirement_list(self.requirement_values)
+
+    def _robust_label(self):
+        return f"{self.settings.get('robust scenario', 'ks22')} reference, " \
+            "K_s swept"
+
     def _requirements_html(self):
-        from .requirements import REQUIREMENTS
         a = self.requirements()
+        reqs = self._requirement_list()
+        units = {q.key: q.unit for q in reqs}
         defs = "".join(f"<li><b>{html.escape(q.key)}</b>: {html.escape(q.text)}"
                        f" ({html.escape(q.source)})</li>"
-                       for q in REQUIREMENTS)
+                       for q in reqs)
         head = "".join(f"<th>{html.escape(s)}</th>" for s in self.scenarios)
         rows = []
         for c in self.controllers:
@@ -326,7 +346,9 @@ class Comparison:
                 ok = all(p for _, _, p in res.values())
                 lines = "<br>".join(
                     f"{html.escape(k)} <span data-value='{_num(v)}'>"
-                    f"{_fmt(v)}</span> {'&#10003;' if p else '&#10007;'}"
+                    f"{_fmt(v)}</span>"
+                    f"{'' if units[k] == 'fraction' else ' ' + units[k]} "
+                    f"{'&#10003;' if p else '&#10007;'}"
                     for k, (v, _, p) in res.items() if v == v)
                 cls = "pass" if ok else "fail"
                 cells.append(f"<td class='{cls}'><b>{'pass' if ok else 'fail'}"
@@ -548,8 +570,11 @@ class Comparison:
                 "from the runs; units: tracking rad, smooth and off limit "
                 "fractions, shaft N m).</p>" + self._requirements_html())
         section("summary", "Summary per scenario",
-                "<p>Smaller is better; &#9733; marks a value that is "
-                "strictly the best in its column (ties mark nothing).</p>"
+                "<p>Smaller is better; &#9733; marks the best value in its "
+                "column among the controllers that meet every requirement "
+                "on the scenario, where it is more than "
+                f"{STAR_MARGIN:.0%} better than the next (a near tie, or a "
+                "scenario nobody passes, marks nothing).</p>"
                 + self._summary_html())
         parts = []
         for s in self.scenarios:
@@ -646,16 +671,23 @@ class Comparison:
                 "'settings'.</p>")
 
     def _scenario_table(self, s):
+        # two tables, the load error's and the torques', each narrower
+        # than the page (one table of 13 columns hid the shaft's)
         names = list(METRICS)
-        head = "".join(f"<th>{html.escape(m)}{_unit(METRICS[m][1])}</th>"
-                       for m in names)
-        rows = "".join(
-            f"<tr><th>{html.escape(c)}</th>" + "".join(
-                f'<td data-value="{_num(self.metrics[(c, s)][m])}">'
-                f"{_fmt(self.metrics[(c, s)][m])}</td>" for m in names)
-            + "</tr>" for c in self.controllers)
-        return (f"<div class='wide'><table class='scenario'><tr><th>"
-                f"controller</th>{head}</tr>{rows}</table></div>")
+        parts = []
+        for group in ([m for m in names if "T_" not in m],
+                      [m for m in names if "T_" in m]):
+            head = "".join(f"<th>{html.escape(m)}{_unit(METRICS[m][1])}"
+                           "</th>" for m in group)
+            rows = "".join(
+                f"<tr><th>{html.escape(c)}</th>" + "".join(
+                    f'<td data-value="{_num(self.metrics[(c, s)][m])}">'
+                    f"{_fmt(self.metrics[(c, s)][m])}</td>" for m in group)
+                + "</tr>" for c in self.controllers)
+            parts.append(f"<div class='wide'><table class='scenario'><tr>"
+                         f"<th>controller</th>{head}</tr>{rows}</table>"
+                         "</div>")
+        return "".join(parts)
 
     def _robust_table(self):
         ks = [k for k, _, _ in next(iter(self.robustness.values()))]
@@ -972,7 +1004,6 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                           "space": {k: d.spec() for k, d in space.items()},
                           "metrics": list(SWEEP_METRICS)}
     from .loops import GAIN_PRESETS
-    from .plant import NOMINAL_PARAMS, PLANT_PARAMS
     settings = {
         "drive": None if drive is None else {
             "description": drive.describe(), **dataclasses.asdict(drive)},
@@ -981,13 +1012,11 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
                       + "".join(f"; {k} = {v:g}" for k, v in
                                 _overrides(sc).items())
                       for s, sc in scenario_objects.items()},
-        "t_final": t_final, "robust_K_s": ks, "engine": engine,
+        "t_final": t_final, "robust_K_s": ks,
+        "robust scenario": robust_sc.name, "engine": engine,
         "solver": {"method": DEFAULT_METHOD, "rtol": DEFAULT_RTOL,
                    "atol": DEFAULT_ATOL},
-        "gains": {c: {k: v for k, v in dict(loops[c].params).items()
-                      if k not in PLANT_PARAMS and k not in NOMINAL_PARAMS
-                      and not k.startswith(("ref_", "T_L_"))}
-                  for c in controllers},
+        "gains": {c: _loop_gains(loops[c]) for c in controllers},
         "nominal": dict(NOMINAL_PARAMS),
         "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
         "sweep": sweep_settings,
@@ -1016,6 +1045,23 @@ def _metric_values(r, names=None):
         except ValueError as err:
             values[m], why[m] = math.nan, str(err)
     return values, why
+
+
+def _loop_gains(loop):
+    """A loop's gains for the settings: its params but the plant's, the
+    nominal model's and the sources'; for an LTI design whose gains are
+    matrices (the RRC) the numbers of its ``design`` attribute."""
+    out = {k: v for k, v in dict(loop.params).items()
+           if k not in PLANT_PARAMS and k not in NOMINAL_PARAMS
+           and not k.startswith(("ref_", "T_L_"))}
+    d = getattr(loop, "design", None)
+    if dataclasses.is_dataclass(d):
+        for f in dataclasses.fields(d):
+            v = getattr(d, f.name)
+            if isinstance(v, (int, float)) and not isinstance(v, bool) \
+                    and f.name not in out:
+                out[f.name] = float(v)
+    return out
 
 
 def _same_drive(built, drive):

@@ -265,19 +265,30 @@ def _ratio(v):
     return f"{v:.2g}" if v < 10 else f"{float(f'{v:.2g}'):,.0f}"
 
 
-def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
-               linear=("statefb", "pid", "pid-fast", "pid-searched", "rrc",
-                       "rrc-fast", "rrc-searched")):
+#: Label prefixes of the sliding-mode and the linear families (the
+#: registry's names and a drive report's ``<family>-designed``).
+SMC_FAMILY = ("smc",)
+LINEAR_FAMILIES = ("statefb", "pid", "rrc")
+
+
+def conclusion(comparison, assessment=None, smc=None, linear=None):
     """Sentences computed from the assessment (a list of str).
 
     Per scenario: who meets every requirement; the most accurate
-    controller after the transients and its RMS torque; the size of the
-    best sliding-mode controller's advantage over the best linear one
-    (ratio of their settled errors); and whether Table 3's gains meet the
-    paper's tracking claim.
+    controller in the settled window and its RMS torque (with its failed
+    requirements beside it); the size of the best sliding-mode
+    controller's advantage over the best linear one (ratio of their
+    settled errors); and whether Table 3's gains meet the paper's
+    tracking claim. ``smc`` and ``linear`` name the two sides (default:
+    the labels that start with :data:`SMC_FAMILY` and
+    :data:`LINEAR_FAMILIES`).
     """
     a = assessment if assessment is not None else assess(comparison)
     cs, lines = comparison.controllers, []
+    req = getattr(comparison, "requirement_values", None) or \
+        PAPER_REQUIREMENTS
+    window = (f"from {req.settling_time:g} s after the start and after "
+              "each step")
     for s in comparison.scenarios:
         passed = [c for c in cs if all(p for _, _, p in a[(c, s)].values())]
         err = {c: a[(c, s)]["tracking"][0] for c in cs}
@@ -287,23 +298,26 @@ def conclusion(comparison, assessment=None, smc=("smc", "smc-tuned"),
         text = (f"{s}: " + (f"{', '.join(passed)} {verb} every requirement"
                             if passed else "no controller meets every "
                             "requirement")
-                + f"; the most accurate after the transients is {best} "
-                f"(max |e_l| {_fmt(err[best])} rad, RMS T_m "
+                + f"; the most accurate {window} is {best} "
+                f"(max |e_l| {_fmt(err[best])} rad, RMS T_m over the run "
                 f"{_fmt(rms_tm)} N m)")
-        sm = [c for c in cs if c in smc]
-        ln = [c for c in cs if c in linear]
+        sm = [c for c in cs if (c in smc if smc is not None else
+                                c.startswith(SMC_FAMILY))]
+        ln = [c for c in cs if (c in linear if linear is not None else
+                                c.startswith(LINEAR_FAMILIES))]
         if sm and ln:
             bs = min(sm, key=lambda c: (err[c], c))
             bl = min(ln, key=lambda c: (err[c], c))
             ratio = err[bl] / err[bs] if err[bs] > 0 else math.inf
             if ratio >= 1:
                 text += (f"; the best SMC ({bs}) is {_ratio(ratio)}x more "
-                         f"accurate than the best linear design ({bl})")
+                         f"accurate than the best linear design ({bl}), "
+                         "same window")
             else:
                 text += (f"; the best linear design ({bl}) is "
                          f"{_ratio(1 / ratio)}x more accurate than the best "
-                         f"SMC ({bs})")
-        fails = [q.key for q in REQUIREMENTS if not a[(best, s)][q.key][2]]
+                         f"SMC ({bs}), same window")
+        fails = [k for k, (_, _, p) in a[(best, s)].items() if not p]
         if fails:
             text += f" (it fails: {', '.join(fails)})"
         lines.append(text + ".")
