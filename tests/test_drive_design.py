@@ -53,6 +53,18 @@ def test_the_design_is_cached_by_the_files_content(design):
     assert other.key != design.drive_file.key
 
 
+def test_a_dask_client_gives_the_same_design(design):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1,
+                                  processes=False) as cluster, \
+            distributed.Client(cluster) as client:
+        d = dd.design_for_drive(design.drive_file, families=("pid",),
+                                budget=2, seeds=(0, 1), client=client,
+                                cache=False)
+    assert d.families["pid"].seeds == design.families["pid"].seeds
+    assert d.families["pid"].values == design.families["pid"].values
+
+
 def test_the_designed_loops_carry_their_designs(design):
     loops = design.loops()
     assert set(loops) == {"pid-designed", "statefb-designed"}
@@ -73,7 +85,7 @@ def test_the_rules_start_from_the_users_plant():
     sampled = drive_file_text("[drive]\nTs = 1e-3\ndelay = 1\n")
     # the observers no faster than a quarter of 1/((delay + 1) Ts)
     assert dd.statefb_rule(sampled)["omega_ol"] == pytest.approx(125.0)
-    assert dd.family_start("pid", slow) != dd.family_start("pid", fast)
+    assert dd.statefb_rule(sampled)["omega_c"] == pytest.approx(125.0 / 6)
 
 
 def test_the_design_runs_are_not_the_reports(design):

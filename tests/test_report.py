@@ -224,9 +224,10 @@ def test_compare_takes_the_users_loops_and_scenarios(tmp_path):
     drive = tm.DriveSpec(Ts=1e-4, T_max=100.0)
     mine = tm.smc_loop("tuned", drive=drive)
     stiff = tm.scenario("ks22", K_s=24)
+    # (the frequency analysis of a sampled loop has its own tests)
     res = tm.compare({"mine": mine, "PID": "pid"}, ["ks22", stiff],
                      robust_K_s=[], t_final=2.0, progress=False, sweep_n=0,
-                     drive=drive)
+                     drive=drive, frequency=False)
     assert res.drives["PID"] == drive
     assert res.controllers == ["mine", "PID"]
     assert res.scenarios == ["ks22", "ks22 (K_s=24)"]

@@ -12,8 +12,10 @@ nominal model, drive and duty, on equal terms:
   (:func:`statefb_rule`); the SMC's tuned preset on a continuous drive and
   the discrete SMC's rule (:func:`~twomass_ctrl.discrete_smc.smc_discrete_design`,
   implicit laws) on a sampled one. On a sampled drive every family runs
-  as its discrete-time design: the state feedback's observers have their
-  poles placed in ``z``, the SMC's laws are implicit;
+  discretised: the SMC's laws implicit, the state feedback's observers
+  with their poles placed in ``z`` (its feedback gain is still the
+  continuous placement), the PID's own discrete law, the RRC's blocks by
+  exact zero-order hold;
 * **one search, one budget, one objective, several seeds**: the same
   seeded (1+1)-ES (:func:`twomass_ctrl.tuning.es_minimise`) moves every
   searched value up to a decade either side of the start

@@ -267,7 +267,7 @@ class DriveFile:
                      backlash=self.backlash or None)
 
     def K_s_values(self, n: int = 3) -> tuple:
-        """``n`` stiffnesses evenly over :attr:`K_s_range`, ends included
+        """``n`` stiffnesses evenly over ``K_s_range``, ends included
         (one if the range is a point)."""
         lo, hi = self.K_s_range
         if lo == hi:

@@ -200,9 +200,14 @@ class Comparison:
             s, k = r["binding"]
             m = r["margin"]
             room = "inf" if math.isinf(m) else f"{m:.3g}"
-            fails = "; ".join(
+            # the worst four, one a line (a long list would widen the page)
+            worst = r["failures"]
+            fails = "<br>".join(
                 f"{html.escape(q)} on {html.escape(sc)}: {_fmt(v)} "
-                f"(limit {_fmt(lim)})" for sc, q, v, lim in r["failures"])
+                f"(limit {_fmt(lim)})" for sc, q, v, lim in worst[:4])
+            if len(worst) > 4:
+                fails += f"<br>and {len(worst) - 4} more"
+            fails = f"<small>{fails}</small>" if fails else ""
             rows.append(f"<tr><td>{i}</td><td>{html.escape(r['controller'])}"
                         f"</td><td>{'yes' if r['passes'] else 'no'}</td>"
                         f"<td>{room} ({html.escape(k)} on {html.escape(s)})"

@@ -29,7 +29,8 @@ from .paper import TRACKING_BAND, TRACKING_CLAIM_TIME
 __all__ = ["Requirement", "Requirements", "PAPER_REQUIREMENTS",
            "REQUIREMENTS", "SMOOTH_HF_LIMIT", "LIMIT_SHARE", "settled_mask",
            "steps_of", "requirement_list", "assess", "conclusion",
-           "margins", "ranking", "recommendation"]
+           "margins", "ranking", "recommendation", "SMC_FAMILY",
+           "LINEAR_FAMILIES"]
 
 #: Largest share of the torque's power above 50 Hz that counts as smooth.
 #: Why 1 %: a sampled or switched torque whose power above 50 Hz is a
@@ -215,14 +216,16 @@ def ranking(assessment, controllers, scenarios):
     list of dict
         ``{'controller', 'passes', 'margin', 'binding', 'failures'}``:
         ``binding`` is the ``(scenario, key)`` of the smallest margin,
-        ``failures`` a list of ``(scenario, key, value, limit)``.
+        ``failures`` a list of ``(scenario, key, value, limit)``, the
+        worst first.
     """
     rows = []
     for c in controllers:
         m = margins(assessment, c, scenarios)
         binding = min(m, key=lambda k: (m[k], k))
-        fails = [(s, k, *assessment[(c, s)][k][:2]) for (s, k), v in
-                 m.items() if not assessment[(c, s)][k][2]]
+        fails = sorted(((s, k, *assessment[(c, s)][k][:2]) for (s, k), v
+                        in m.items() if not assessment[(c, s)][k][2]),
+                       key=lambda f: _margin(f[2], f[3]))
         rows.append({"controller": c, "passes": not fails,
                      "margin": m[binding], "binding": binding,
                      "failures": fails})
@@ -245,7 +248,7 @@ def recommendation(assessment, controllers, scenarios):
                 f"requirement on every scenario, with {room_txt} room on "
                 f"its tightest ({k} on {s}).")
     fails = top["failures"]
-    worst = min(fails, key=lambda f: _margin(f[2], f[3]))
+    worst = fails[0]
     factor = 1.0 / max(_margin(worst[2], worst[3]), 1e-300)
     more = f" and {len(fails) - 1} more" if len(fails) > 1 else ""
     return (f"None meets every requirement; closest: {top['controller']}, "
@@ -265,9 +268,10 @@ def _ratio(v):
     return f"{v:.2g}" if v < 10 else f"{float(f'{v:.2g}'):,.0f}"
 
 
-#: Label prefixes of the sliding-mode and the linear families (the
-#: registry's names and a drive report's ``<family>-designed``).
+#: Label prefix of the sliding-mode family (the registry's names and a
+#: drive report's ``smc-designed``).
 SMC_FAMILY = ("smc",)
+#: Label prefixes of the linear families.
 LINEAR_FAMILIES = ("statefb", "pid", "rrc")
 
 

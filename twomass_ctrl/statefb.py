@@ -53,7 +53,7 @@ distinct, no overshoot of their own), the observers at ``-omega_ol`` and
 shipped values come from the design search of :mod:`twomass_ctrl.design`
 with the same budget and objective as the other families.
 
-Sampled (:func:`_sfb_discrete`): the observers are stepped by forward Euler
+Sampled (the block's ``discrete`` kernel): the observers are stepped by forward Euler
 with each bandwidth replaced by ``(1 - exp(-omega Ts))/Ts``, which puts
 the discrete observer's error poles exactly at ``z = exp(-omega Ts)``
 (a discrete-time design: stable for any ``omega`` and ``Ts``, where plain
