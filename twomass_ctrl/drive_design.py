@@ -70,7 +70,7 @@ from .tuning import TIES, es_minimise
 __all__ = ["DRIVE_FAMILIES", "DRIVE_BUDGET", "DRIVE_SEEDS", "SEARCH_DECADES",
            "DriveDesign", "FamilyDesign", "design_for_drive",
            "design_scenarios", "run_score", "drive_objective",
-           "statefb_rule", "family_start", "family_loop",
+           "statefb_rule", "family_start", "family_loop", "family_params",
            "report_scenarios", "report_for_drive"]
 
 #: The families designed for a drive.
@@ -211,41 +211,61 @@ def _bounds(family, start):
     return out
 
 
-def family_loop(family: str, df: DriveFile, values=None):
-    """``(loop, params)``: the family's closed loop on the drive and the
-    python-control params of ``values`` (default the start)."""
+def family_params(family: str, df: DriveFile, values) -> dict:
+    """The python-control params that set ``values`` on the family's loop
+    (``{}`` for the RRC, whose values are its blocks' matrices: its loop
+    is built per design)."""
     _check_family(family)
-    values = family_start(family, df) if values is None else dict(values)
-    drive, nom, pb = df.drive, df.nominal, df.plant_block()
-    T_max = drive.T_max
+    nom, T_max = df.nominal, df.drive.T_max
     if family == "pid":
-        from .baselines import pid_loop, tune_pid
-        base = tune_pid(nom, K_s_grid=df.K_s_values(5))
-        loop = pid_loop(base, T_max=T_max, nominal=nom, plant_block=pb,
-                        drive=drive)
         Kd, Ki = values["Kd_pid"], values["Ki_pid"]
-        return loop, {**values, "Tt_pid": math.sqrt(Kd / Ki)}
+        return {**values, "Tt_pid": math.sqrt(Kd / Ki)}
     if family == "rrc":
-        from .baselines import rrc_design, rrc_loop
-        d = rrc_design(**values, nominal=nom, K_s_grid=())
-        return rrc_loop(d, nominal=nom, plant_block=pb, drive=drive), {}
+        return {}
     if family == "statefb":
-        from .statefb import design_statefb, statefb_loop
-        d = design_statefb(**values, nominal=nom, K_s_grid=())
-        loop = statefb_loop(d, T_max=T_max, nominal=nom, plant_block=pb,
-                            drive=drive)
-        return loop, d.params(T_max, nom)
-    from .loops import smc_gains, smc_loop
-    rule, ddesign = _smc_rule(df)
+        from .statefb import design_statefb
+        return design_statefb(**values, nominal=nom,
+                              K_s_grid=()).params(T_max, nom)
+    from .loops import smc_gains
+    rule, _ = _smc_rule(df)
     g = smc_gains({**rule, **values})
     for tied, leader in TIES.items():
         if leader in values:
             g[tied] = values[leader]
+    return g
+
+
+def family_loop(family: str, df: DriveFile, values=None):
+    """``(loop, params)``: the family's closed loop on the drive and the
+    python-control params of ``values`` (default the start,
+    :func:`family_params`)."""
+    _check_family(family)
+    values = family_start(family, df) if values is None else dict(values)
+    drive, nom, pb = df.drive, df.nominal, df.plant_block()
+    T_max = drive.T_max
+    params = family_params(family, df, values)
+    if family == "pid":
+        from .baselines import pid_loop, tune_pid
+        base = tune_pid(nom, K_s_grid=df.K_s_values(5))
+        return pid_loop(base, T_max=T_max, nominal=nom, plant_block=pb,
+                        drive=drive), params
+    if family == "rrc":
+        from .baselines import rrc_design, rrc_loop
+        d = rrc_design(**values, nominal=nom, K_s_grid=())
+        return rrc_loop(d, nominal=nom, plant_block=pb, drive=drive), params
+    if family == "statefb":
+        from .statefb import design_statefb, statefb_loop
+        d = design_statefb(**values, nominal=nom, K_s_grid=())
+        return statefb_loop(d, T_max=T_max, nominal=nom, plant_block=pb,
+                            drive=drive), params
+    from .loops import smc_loop
+    _, ddesign = _smc_rule(df)
     if ddesign is None:
-        return smc_loop(g, nominal=nom, plant_block=pb, drive=drive), g
-    return smc_loop(g, nominal=nom, plant_block=pb, drive=ddesign.drive,
+        return smc_loop(params, nominal=nom, plant_block=pb,
+                        drive=drive), params
+    return smc_loop(params, nominal=nom, plant_block=pb, drive=ddesign.drive,
                     discretization="implicit",
-                    horizon=ddesign.horizon), g
+                    horizon=ddesign.horizon), params
 
 
 def _check_family(family):
@@ -263,19 +283,20 @@ def _search(text, path, family, seed, budget):
     keys = list(start)
     bounds = _bounds(family, start)
     scenarios = design_scenarios(df)
-    loops = {}
+    # the candidates share one loop where the values are its params (the
+    # compiled engine takes new params without compiling), built once from
+    # the start; the RRC's values are its blocks' matrices
+    shared = None if family == "rrc" else family_loop(family, df, start)[0]
 
     def run(v):
         values = dict(zip(keys, np.exp(v).tolist()))
         try:
-            loop, params = family_loop(family, df, values)
+            if shared is None:
+                loop, params = family_loop(family, df, values)
+            else:
+                loop, params = shared, family_params(family, df, values)
         except (ValueError, np.linalg.LinAlgError, ArithmeticError):
             return 100.0, {}                   # no design for these values
-        # the candidates share one loop where the values are its params
-        # (the compiled engine takes new params without compiling); the
-        # RRC's values are its blocks' matrices
-        if family != "rrc":
-            loop = loops.setdefault(family, loop)
         return drive_objective(loop, df, params, scenarios)
     x, scores, history = es_minimise(
         run, [start[k] for k in keys], [bounds[k] for k in keys], budget,

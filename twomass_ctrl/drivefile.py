@@ -295,8 +295,7 @@ class DriveFile:
         d = self.duty
         load = lambda: sine_load_torque(d.load_torque_amplitude,
                                         d.load_torque_frequency)
-        params = {"K_s": self.plant["K_s"],
-                  **{k: v for k, v in self.plant.items() if k != "K_s"}}
+        params = dict(self.plant)
         limits = self.trajectory_limits()
         steps = (tuple(d.step_times), tuple(d.step_levels))
         return {
