@@ -116,15 +116,25 @@ def test_report_takes_modified_scenarios(tmp_path, capsys):
      "--family and --T-max"),
     (["design", "--family", "pid", "--seeds", "1"], "--seeds goes with "
      "--drive"),
-    (["design", "--drive", "examples/drives/conveyor_1khz.toml", "--seeds",
+    (["design", "--drive", "conveyor_1khz", "--seeds",
       "a"], "--seeds 'a': give comma-separated whole numbers"),
-    (["design", "--drive", "examples/drives/conveyor_1khz.toml",
+    (["design", "--drive", "conveyor_1khz",
       "--families", "lqg"], "unknown family 'lqg'"),
     (["report", "--drive", "x.toml", "--Ts", "1e-3"], "the file: leave out "
      "--Ts"),
     (["report", "--drive", "x.toml", "--scenarios", "ks22"], "leave out "
      "--scenarios"),
-    (["report", "--budget", "3"], "--budget goes with --drive"),
+    (["report", "--controllers", "pid", "--budget", "3"], "--budget goes "
+     "with --drive"),
+    (["report", "--drive", "ideal", "--ideal"], "--ideal goes with a drive "
+     "file"),
+    (["report", "--controllers", "pid", "--ideal"], "--ideal goes with "
+     "--drive"),
+    (["design", "--family", "pid", "--save", "."], "--save goes with "
+     "--drive"),
+    (["design", "--drive", "conveyor_1khz", "--save", "nowhere"],
+     "--save 'nowhere': not a folder"),
+    (["drive-file", "mine"], "no shipped drive file 'mine'"),
 ])
 def test_drive_options_are_checked(tmp_path, capsys, monkeypatch, argv,
                                    message):
@@ -144,3 +154,41 @@ def test_a_bad_drive_file_names_its_line(tmp_path, capsys):
     assert _exit_code(["design", "--drive", str(f)]) == 2
     err = capsys.readouterr().err
     assert "my.toml:3: drive.delay = 99 is out of range" in err
+
+
+def test_drive_file_prints_a_shipped_file(capsys):
+    from twomass_ctrl.cli import main
+    from twomass_ctrl.drivefile import SHIPPED_DRIVES, shipped_drive
+    assert main(["drive-file", "conveyor_1khz"]) == 0
+    assert capsys.readouterr().out == shipped_drive(
+        "conveyor_1khz").read_text()
+    assert main(["drive-file"]) == 0
+    listed = capsys.readouterr().out.splitlines()
+    assert [v.split(":")[0] for v in listed] == list(SHIPPED_DRIVES)
+
+
+@pytest.mark.parametrize("argv, drive", [
+    ([], "paper_reference"),                  # the default: a real drive
+    (["--drive", "conveyor_1khz"], "conveyor_1khz"),
+    (["--drive", "conveyor_1khz", "--controllers", "pid"], "conveyor_1khz"),
+    (["--controllers", "pid"], None),         # registered, paper's plant
+    (["--Ts", "1e-4"], None),
+    (["--drive", "ideal"], None),
+])
+def test_which_report_runs(tmp_path, monkeypatch, argv, drive):
+    from twomass_ctrl import drive_design, report
+    from twomass_ctrl.cli import main
+
+    class Ran(Exception):
+        pass
+
+    def on_drive(path, **kw):
+        raise Ran(path)
+
+    def registered(controllers, *a, **kw):
+        raise Ran(None)
+    monkeypatch.setattr(drive_design, "report_for_drive", on_drive)
+    monkeypatch.setattr(report, "compare", registered)
+    with pytest.raises(Ran) as ran:
+        main(["report", "--out", str(tmp_path / "r"), *argv])
+    assert ran.value.args[0] == drive

@@ -8,11 +8,15 @@ import pytest
 
 from twomass_ctrl import drive_design as dd
 from twomass_ctrl import requirements as rq
+from twomass_ctrl.drive import DriveSpec
 from twomass_ctrl.drivefile import drive_file_text
 from twomass_ctrl.statefb import design_statefb
 
-# a short duty on the ideal 100 N m drive, so the searches stay cheap
+# a short duty on the paper's plant, sampled at 1 kHz (so the report has
+# an ideal column), so the searches stay cheap
 SHORT = """name = "short test duty"
+[drive]
+Ts = 1e-3
 [requirements]
 band = 1e-3
 [duty]
@@ -90,8 +94,15 @@ def test_the_rules_start_from_the_users_plant():
 
 def test_the_design_runs_are_not_the_reports(design):
     df = design.drive_file
-    held = {sc.name for sc in dd.report_scenarios(df)[0]}
+    report = dd.report_scenarios(df)[0]
+    held = {sc.name for sc in report}
     assert not held & set(dd.design_scenarios(df))
+    # the report's stiffnesses: the design's ends and two it never saw
+    seen = set(df.K_s_values(dd.DESIGN_K_S))
+    ks = {sc.params["K_s"] for sc in report[:dd.REPORT_K_S]}
+    assert ks - seen == {27.0, 33.0} and {21.0, 39.0} <= ks
+    assert "held out" in next(sc for sc in report if sc.params["K_s"] ==
+                              27.0).description
 
 
 def test_the_report_on_the_drive_judges_by_the_files_numbers(design):
@@ -106,6 +117,19 @@ def test_the_report_on_the_drive_judges_by_the_files_numbers(design):
     html = res.to_html()
     assert html.index("id='recommendation'") < html.index("id='conclusion'")
     assert "short test duty" in html
+    # the ideal world's column: the paper's plant's shipped designs on the
+    # ideal drive, judged by the same numbers on the same scenarios
+    ideal = res.ideal
+    assert ideal.controllers == res.controllers
+    assert ideal.drive == DriveSpec(T_max=res.drive.T_max)
+    assert ideal.scenarios == res.scenarios
+    assert ideal.requirement_values == res.requirement_values
+    assert "pid-searched (pid)" in res.settings["ideal designs"]
+    assert "What the ideal world would say" in html
+    assert "ideal drive:<br>meets all" in html
+    assert {r["table"] for r in res.records()} >= {"ideal scenario",
+                                                    "ideal requirement"}
+    assert "What the ideal world would say" in repr(res)
     assert res.settings["designs"]["pid"]["seeds"] == {0: design.families[
         "pid"].seeds[0], 1: design.families["pid"].seeds[1]}
 

@@ -10,8 +10,7 @@ from twomass_ctrl import drivefile as dfm
 from twomass_ctrl.drive import REFERENCE_DRIVE, REPORT_DRIVE, DriveSpec
 from twomass_ctrl.paper import K_S_RANGE, TABLE2, TRACKING_BAND
 
-ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = ROOT / "examples" / "drives"
+SHIPPED = Path(dfm.__file__).parent / "drives"
 
 
 def test_an_empty_file_is_the_paper_plant_on_the_report_drive():
@@ -25,14 +24,14 @@ def test_an_empty_file_is_the_paper_plant_on_the_report_drive():
 
 
 def test_the_paper_reference_file_is_the_reference_drive():
-    d = dfm.load_drive_file(EXAMPLES / "paper_reference.toml")
+    d = dfm.load_drive_file("paper_reference")
     assert d.drive == REFERENCE_DRIVE
     assert d.plant == TABLE2
     assert d.K_s_values() == (21.0, 30.0, 39.0)
 
 
 def test_the_second_example_is_another_drive():
-    d = dfm.load_drive_file(EXAMPLES / "conveyor_1khz.toml")
+    d = dfm.load_drive_file(SHIPPED / "conveyor_1khz.toml")
     assert d.drive == DriveSpec(Ts=1e-3, delay=1, encoder_counts=4096,
                                 T_max=50.0, tau_torque=5e-4)
     assert d.plant["J_m"] == 0.01 and d.nominal["J_m_n"] == 0.01
@@ -44,6 +43,27 @@ def test_the_second_example_is_another_drive():
     assert sc["sine"].t_final == 4.0 and sc["sine"].params["J_m"] == 0.01
     # the generated steps have their blends as breakpoints
     assert len(sc["steps"].reference().kernel.breakpoints) == 4
+
+
+def test_shipped_drives_by_name_and_the_ideal_world():
+    assert dfm.shipped_drive("paper_reference").parent == SHIPPED
+    ref = dfm.load_drive_file("paper_reference")
+    assert ref.key == dfm.load_drive_file(
+        SHIPPED / "paper_reference.toml").key
+    assert ref.paper_plant
+    ideal = ref.ideal()
+    # the same file but its [drive]: continuous, exact, the same limit
+    assert ideal.drive == DriveSpec(T_max=REFERENCE_DRIVE.T_max)
+    assert ideal.duty == ref.duty and ideal.plant == ref.plant
+    assert ideal.requirements == ref.requirements and ideal.paper_plant
+    assert ideal.key != ref.key and ideal.ideal().key == ideal.key
+    conveyor = dfm.load_drive_file("conveyor_1khz")
+    assert not conveyor.paper_plant
+    assert conveyor.ideal().drive == DriveSpec(T_max=50.0)
+    assert not dfm.drive_file_text("[nominal]\nK_s = 28\n").paper_plant
+    with pytest.raises(ValueError, match="no shipped drive file 'mine'.*"
+                       "paper_reference"):
+        dfm.shipped_drive("mine")
 
 
 def test_the_key_is_the_content():

@@ -90,6 +90,28 @@ def test_the_observers_gains_are_the_binomial_coefficients():
                                np.poly([np.exp(-w * Ts)] * 4), atol=1e-12)
 
 
+def test_a_sampled_design_places_the_feedback_in_z():
+    # the zero-order-hold model written out (expm of the augmented matrix),
+    # its closed-loop poles at exp(-omega_c Ts pattern); as Ts -> 0 the
+    # gain tends to the continuous placement's
+    from scipy.linalg import expm
+    A, B = _plant_AB()
+    Ts = 1e-3
+    M = expm(np.block([[A, B], [np.zeros((1, 5))]]) * Ts)
+    Ad, Bd = M[:4, :4], M[:4, 4:]
+    d = sf.design_statefb(**sf.STATEFB_BANDWIDTHS, Ts=Ts, K_s_grid=())
+    expected = np.exp(-d.omega_c * Ts * np.array(sf.POLE_PATTERN))
+    got = np.linalg.eigvals(Ad - Bd @ d.K.reshape(1, 4))
+    np.testing.assert_allclose(np.sort(got.real), np.sort(expected),
+                               rtol=1e-9)
+    np.testing.assert_allclose(np.abs(got.imag), 0.0, atol=1e-9)
+    fine = sf.design_statefb(**sf.STATEFB_BANDWIDTHS, Ts=1e-7, K_s_grid=())
+    np.testing.assert_allclose(fine.K, sf.statefb_design().K, rtol=1e-4)
+    assert not np.allclose(d.K, sf.statefb_design().K, rtol=1e-3)
+    with pytest.raises(ValueError, match="Ts = 0"):
+        sf.design_statefb(**sf.STATEFB_BANDWIDTHS, Ts=0)
+
+
 def test_statefb_tracks_the_nominal_plant_to_solver_tolerance():
     # start on the nominal trajectory, K_s = K_s_n, no load, observers at
     # the measured speeds: nothing for the observers to find, nothing for

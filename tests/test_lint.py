@@ -1,6 +1,7 @@
-"""The project's lint: ruff with the configuration in pyproject.toml, over
-the package, the tests, the examples and the benchmarks (notebooks are
-excluded there). A lint error fails the suite, and so ``.ci/run``."""
+"""The code passes the project's linter: ``ruff check`` with the
+configuration in pyproject.toml ([tool.ruff]: pyflakes, pycodestyle, import
+order) over the package, the tests, the benchmarks and the examples, so
+that ``.ci/run`` fails on a lint error."""
 
 import shutil
 import subprocess
@@ -13,10 +14,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_ruff_finds_nothing():
-    pytest.importorskip("ruff", reason="ruff is in the test extra")
-    exe = shutil.which("ruff") or shutil.which("ruff", path=str(
-        Path(sys.executable).parent))
-    cmd = [exe] if exe else [sys.executable, "-m", "ruff"]
-    res = subprocess.run([*cmd, "check", "--no-cache", str(ROOT)],
-                         capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stdout + res.stderr
+    ruff = shutil.which("ruff") or shutil.which(
+        "ruff", path=str(Path(sys.executable).parent))
+    if ruff is None:
+        pytest.skip("ruff is in the test extra: pip install '.[test]'")
+    res = subprocess.run([ruff, "check", "--no-cache", "twomass_ctrl",
+                          "tests", "benchmarks", "examples"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout[-4000:] + res.stderr[-2000:]

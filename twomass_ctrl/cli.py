@@ -226,10 +226,20 @@ def _parser():
                    help="parameter sets of the robustness sweep (default "
                    "24; 0 skips it)")
     p.add_argument("--drive", metavar="FILE", help="a drive file (TOML, "
-                   "twomass_ctrl.drivefile): every family designed for "
-                   "that drive (design --drive, cached) and judged on its "
-                   "duty by its requirements; --controllers then adds "
-                   "registered controllers as shipped")
+                   "twomass_ctrl.drivefile) or a shipped one's name: every "
+                   "family designed for that drive (design --drive, "
+                   "cached) and judged on its duty by its requirements, "
+                   "with the ideal drive's verdict beside it; --controllers "
+                   "then adds registered controllers as shipped. Default "
+                   "paper_reference (the paper's plant on the reference "
+                   "drive) unless --controllers, --scenarios, --K-s, "
+                   "--t-final, --sweep-n or a drive option asks for the "
+                   "registered controllers on the paper's plant; 'ideal' "
+                   "asks for those on the ideal drive")
+    p.add_argument("--ideal", action="store_true",
+                   help="with --drive: add the ideal drive's column for a "
+                   "plant other than the paper's (designs every family for "
+                   "it: continuous runs, several minutes; cached)")
     p.add_argument("--budget", dest="design_budget", type=_nonneg_int,
                    default=None, metavar="N", help="with --drive: candidate "
                    "evaluations per family and seed (default 40)")
@@ -294,6 +304,16 @@ def _parser():
                    help="torque limit (default the report's, 100 N m)")
     p.add_argument("--json", metavar="FILE",
                    help="write the result (values, scores, history)")
+    p.add_argument("--save", metavar="DIR",
+                   help="with --drive: also write the design into DIR "
+                   "under the name the cache files it by (how the shipped "
+                   "drives' designs are made)")
+    p = sub.add_parser(
+        "drive-file", help="print a shipped drive file (a start for yours)",
+        description="Print one of the drive files that ship with the "
+        "toolbox (twomass_ctrl.drivefile), e.g. twomass-ctrl drive-file "
+        "conveyor_1khz > my.toml; without a name, list them.")
+    p.add_argument("name", nargs="?", help="a shipped drive's name")
     p = sub.add_parser(
         "sweep", help="Monte Carlo / grid sweep: metrics only, resumable",
         description="Run controllers over sampled parameter sets, keep "
@@ -478,7 +498,8 @@ def _report_drive(args, out):
     opts = _search_args(args)
     res = report_for_drive(args.drive, extra=names, budget=opts["budget"],
                            seeds=opts["seeds"], workers=opts["workers"],
-                           progress=True, engine=args.engine)
+                           progress=True, engine=args.engine,
+                           ideal=True if args.ideal else None)
     path = res.write(out)
     print(res)
     print(f"report: {path} (+ metrics.csv, metrics.json); runs "
@@ -500,16 +521,24 @@ def _report(args):
         check_output_folder(out, lambda n: n in REPORT_FILES, "--out")
     except ValueError as err:
         raise UsageError(str(err)) from None
-    if args.drive is not None:
-        given = [k for k in ("scenarios", "t_final", "sweep_n")
-                 if getattr(args, k) is not None] + (
-            ["K_s"] if args.K_s is not None else []) + _drive_given(args)
+    given = [k for k in ("scenarios", "t_final", "sweep_n")
+             if getattr(args, k) is not None] + (
+        ["K_s"] if args.K_s is not None else []) + _drive_given(args)
+    if args.drive is None and not given and args.controllers is None:
+        args.drive = "paper_reference"         # the default: a real drive
+    if args.drive == "ideal":
+        args.drive = None                      # the registered controllers
+        if args.ideal:
+            raise UsageError("--ideal goes with a drive file")
+    elif args.drive is not None:
         if given:
             opts = ", ".join("--" + g.replace("_", "-") for g in given)
             raise UsageError(
                 "--drive takes the plant, drive, duty and requirements from "
                 f"the file: leave out {opts}")
         return _report_drive(args, out)
+    if args.ideal:
+        raise UsageError("--ideal goes with --drive")
     for opt in ("seeds", "workers", "design_budget"):
         if getattr(args, opt) is not None:
             raise UsageError(f"--{opt.replace('design_', '')} goes with "
@@ -642,10 +671,26 @@ def _design_drive(args):
     opts = _search_args(args)
     if args.budget is not None:
         opts["budget"] = args.budget
+    if args.save is not None and not Path(args.save).is_dir():
+        raise UsageError(f"--save {args.save!r}: not a folder")
     d = design_for_drive(args.drive, fams, progress=True, **opts)
     _print_design(d)
     if args.json:
         atomic_write(args.json, json.dumps(d.to_dict(), indent=2), "--json")
+    if args.save is not None:
+        from .drive_design import save_design
+        print(f"design written to {save_design(d, args.save)}")
+    return 0
+
+
+def _drive_file(args):
+    from .drivefile import SHIPPED_DRIVES, shipped_drive
+    if args.name is None:
+        for name in SHIPPED_DRIVES:
+            from .drivefile import load_drive_file
+            print(f"{name}: {load_drive_file(name).description}")
+        return 0
+    sys.stdout.write(shipped_drive(args.name).read_text(encoding="utf-8"))
     return 0
 
 
@@ -653,6 +698,8 @@ def _design(args):
     import json
 
     from .design import DESIGN_T_MAX, design_search
+    if args.save is not None and args.drive is None:
+        raise UsageError("--save goes with --drive")
     if args.drive is not None:
         if args.family is not None or args.T_max is not None:
             raise UsageError("--drive designs every family for the file's "
@@ -788,7 +835,7 @@ def main(argv=None):
     try:
         return {"simulate": _simulate, "report": _report,
                 "reproduce": _reproduce, "tune": _tune, "sweep": _sweep,
-                "design": _design,
+                "design": _design, "drive-file": _drive_file,
                 "reaching": _reaching, "export-c": _export_c,
                 "export-fmu": _export_fmu}[args.command](
                     args)

@@ -32,8 +32,9 @@ SIL_TS = 1e-4
 CONTROLLERS = {
     "smc": "back-stepping SMC, Table 3 gains (the paper)",
     "smc-tuned": "back-stepping SMC, tuned preset (held-out design search)",
-    "statefb": "LQR full-state feedback with load observer, flatness "
-               "feedforward (held-out design search)",
+    "statefb": "full-state feedback (pole placement) with extended-state "
+               "load and motor observers, dynamic load compensation and "
+               "flatness feedforward (held-out design search)",
     "pid": "PID, robust design (largest worst-case stability degree), "
            "flatness feedforward",
     "pid-fast": "PID, bandwidth-maximising rule (largest worst-case "

@@ -12,10 +12,10 @@ nominal model, drive and duty, on equal terms:
   (:func:`statefb_rule`); the SMC's tuned preset on a continuous drive and
   the discrete SMC's rule (:func:`~twomass_ctrl.discrete_smc.smc_discrete_design`,
   implicit laws) on a sampled one. On a sampled drive every family runs
-  discretised: the SMC's laws implicit, the state feedback's observers
-  with their poles placed in ``z`` (its feedback gain is still the
-  continuous placement), the PID's own discrete law, the RRC's blocks by
-  exact zero-order hold;
+  discretised: the SMC's laws implicit, the state feedback's feedback
+  and observers with their poles placed in ``z`` (the feedback on the
+  zero-order-hold nominal plant), the PID's own discrete law, the RRC's
+  blocks by exact zero-order hold;
 * **one search, one budget, one objective, several seeds**: the same
   seeded (1+1)-ES (:func:`twomass_ctrl.tuning.es_minimise`) moves every
   searched value up to a decade either side of the start
@@ -27,7 +27,8 @@ nominal model, drive and duty, on equal terms:
   (:func:`design_scenarios`: the sine 1.2x faster against a load torque
   1.4x larger at 1.5x its frequency, and the set points mirrored) at the
   ends and the middle of the stiffness range; the report then scores the
-  duty itself at five stiffnesses (held out).
+  duty itself (held out) at the ends and the thirds of the range (the
+  thirds held out too, :data:`REPORT_K_S`).
 
 Objective per run (smaller is better)::
 
@@ -41,6 +42,12 @@ after each step (:func:`twomass_ctrl.requirements.settled_mask`).
 
 Results are cached by the drive file's content, the budget, the seeds and
 the families (``<cache>/designs/``), so the report on a drive designs once.
+The shipped drive files' designs ship too (``twomass_ctrl/drives/``, the
+same JSON under the same name, read when the cache has none), so the
+default report does not design on a new machine; ``twomass-ctrl design
+--drive paper_reference --no-cache --save twomass_ctrl/drives`` makes
+them again (a test re-runs one of the shipped searches and checks that it
+gives the shipped result).
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -70,8 +78,11 @@ from .tuning import TIES, es_minimise
 __all__ = ["DRIVE_FAMILIES", "DRIVE_BUDGET", "DRIVE_SEEDS", "SEARCH_DECADES",
            "DriveDesign", "FamilyDesign", "design_for_drive",
            "design_scenarios", "run_score", "drive_objective",
+           "design_file_name", "save_design", "SHIPPED_DESIGNS",
            "statefb_rule", "family_start", "family_loop", "family_params",
-           "report_scenarios", "report_for_drive"]
+           "report_scenarios", "report_for_drive", "IDEAL_PRESETS",
+           "DESIGN_K_S", "REPORT_K_S",
+           "ideal_loops"]
 
 #: The families designed for a drive.
 DRIVE_FAMILIES = ("smc", "pid", "rrc", "statefb")
@@ -81,8 +92,9 @@ DRIVE_BUDGET = 40
 DRIVE_SEEDS = (0, 1, 2)
 #: How far a search may move each value from its rule's start (decades).
 SEARCH_DECADES = 1.0
-#: Bumped when the objective or the families change (part of the cache key).
-_VERSION = 1
+#: Bumped when the objective or the families change (part of the cache key;
+#: 2: the state feedback's gain placed in z on a sampled drive).
+_VERSION = 2
 #: Weight of a failed requirement other than tracking in the objective.
 _PENALTY = 3.0
 
@@ -134,7 +146,8 @@ def drive_objective(loop, df: DriveFile, params=None, scenarios=None,
     """Sum over the design scenarios of the worst :func:`run_score` over
     the stiffnesses (smaller is better); returns ``(value, scores)``."""
     scenarios = design_scenarios(df) if scenarios is None else scenarios
-    K_s_values = df.K_s_values(3) if K_s_values is None else K_s_values
+    K_s_values = df.K_s_values(DESIGN_K_S) if K_s_values is None else \
+        K_s_values
     scores = {}
     for name, sc in scenarios.items():
         steps = steps_of(sc)
@@ -224,8 +237,8 @@ def family_params(family: str, df: DriveFile, values) -> dict:
         return {}
     if family == "statefb":
         from .statefb import design_statefb
-        return design_statefb(**values, nominal=nom,
-                              K_s_grid=()).params(T_max, nom)
+        return design_statefb(**values, nominal=nom, K_s_grid=(),
+                              Ts=df.drive.Ts).params(T_max, nom)
     from .loops import smc_gains
     rule, _ = _smc_rule(df)
     g = smc_gains({**rule, **values})
@@ -255,7 +268,8 @@ def family_loop(family: str, df: DriveFile, values=None):
         return rrc_loop(d, nominal=nom, plant_block=pb, drive=drive), params
     if family == "statefb":
         from .statefb import design_statefb, statefb_loop
-        d = design_statefb(**values, nominal=nom, K_s_grid=())
+        d = design_statefb(**values, nominal=nom, K_s_grid=(),
+                           Ts=drive.Ts)
         return statefb_loop(d, T_max=T_max, nominal=nom, plant_block=pb,
                             drive=drive), params
     from .loops import smc_loop
@@ -377,10 +391,44 @@ def _with_params(loop, params):
     return loop
 
 
+def design_file_name(df, budget=DRIVE_BUDGET, seeds=DRIVE_SEEDS,
+                     families=DRIVE_FAMILIES) -> str:
+    """The name a design is filed under (cache, shipped, ``--save``): the
+    drive file's content key, the budget, the seeds, the families and the
+    objective's version."""
+    return (f"{df.key[:20]}-b{budget}-s{'_'.join(map(str, seeds))}-"
+            f"{'_'.join(families)}-v{_VERSION}.json")
+
+
 def _cache_file(df, budget, seeds, families):
-    tag = f"{df.key[:20]}-b{budget}-s{'_'.join(map(str, seeds))}-" \
-          f"{'_'.join(families)}-v{_VERSION}"
-    return cache_dir() / "designs" / f"{tag}.json"
+    return cache_dir() / "designs" / design_file_name(df, budget, seeds,
+                                                      families)
+
+
+#: Where the shipped drive files' designs are.
+SHIPPED_DESIGNS = Path(__file__).parent / "drives"
+
+
+def _read_design(path, df, families, budget, seeds):
+    try:
+        data = json.loads(path.read_text())
+        if data.get("key") != df.key:
+            return None
+        return _collect(df, families, budget, seeds, data["runs"])
+    except (ValueError, KeyError, OSError):
+        return None                                # a damaged file: redo
+
+
+def save_design(design: DriveDesign, folder) -> Path:
+    """Write a design into ``folder`` under :func:`design_file_name` (the
+    JSON the cache holds; what ships in ``twomass_ctrl/drives/``)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"{str(folder)!r} is not a folder")
+    path = folder / design_file_name(design.drive_file, design.budget,
+                                     design.seeds, tuple(design.families))
+    path.write_text(json.dumps(design.to_dict(), indent=1) + "\n")
+    return path
 
 
 def _check_budget(budget, seeds):
@@ -417,7 +465,8 @@ def design_for_drive(drive_file, families=DRIVE_FAMILIES,
     progress : bool, optional
         A tqdm bar over the searches ("designing").
     cache : bool, optional
-        Read and write the result in the cache (by the file's content).
+        Read the result from the cache or the shipped designs (by the
+        file's content) and write it to the cache.
 
     Returns
     -------
@@ -438,14 +487,13 @@ def design_for_drive(drive_file, families=DRIVE_FAMILIES,
             workers, int) or workers < 1):
         raise ValueError(f"workers = {workers!r} must be an integer >= 1")
     path = _cache_file(df, budget, seeds, families)
-    if cache and path.exists():
-        try:
-            runs = json.loads(path.read_text())["runs"]
-            out = _collect(df, families, budget, seeds, runs)
-            out.cached = True
-            return out
-        except (ValueError, KeyError, OSError):
-            pass                                  # a damaged file: redo
+    if cache:
+        for p in (path, SHIPPED_DESIGNS / path.name):
+            out = _read_design(p, df, families, budget, seeds) \
+                if p.exists() else None
+            if out is not None:
+                out.cached = True
+                return out
     text = df.text
     jobs = [(f, s) for f in families for s in seeds]
     t0 = time.perf_counter()
@@ -516,30 +564,72 @@ def _collect(df, families, budget, seeds, runs):
 
 
 # ---------------------------------------------------------------- report
+#: Stiffnesses of the design runs and of the report's, as counts of
+#: :meth:`DriveFile.K_s_values <twomass_ctrl.drivefile.DriveFile.K_s_values>`:
+#: the design sees the ends and the middle, the report the ends and the
+#: thirds (two stiffnesses no design run saw).
+DESIGN_K_S, REPORT_K_S = 3, 4
+
+
 def report_scenarios(df: DriveFile) -> tuple:
     """``(scenarios, stress)`` of a drive's report: the duty's sine and
-    generated steps at the ends and the middle of the stiffness range,
-    and its ideal steps at the plant's stiffness (the stress row)."""
+    generated steps at the ends and the thirds of the stiffness range
+    (:data:`REPORT_K_S`; the thirds held out from the design runs), and
+    its ideal steps at the plant's stiffness (the stress row)."""
     import dataclasses
     base = df.scenarios()
+    seen = df.K_s_values(DESIGN_K_S)
     out = []
     for name in ("sine", "steps"):
-        for k in df.K_s_values(3):
+        for k in df.K_s_values(REPORT_K_S):
             sc = base[name]
+            held = "" if any(math.isclose(k, v) for v in seen) else \
+                " (a stiffness held out from the design)"
             out.append(dataclasses.replace(
-                sc, name=f"{name} K_s={k:g}",
+                sc, name=f"{name} K_s={k:.3g}",
+                description=sc.description + held,
                 params={**sc.params, "K_s": k}))
     ideal = dataclasses.replace(base["steps-ideal"],
                                 name=f"steps-ideal K_s={df.plant['K_s']:g}")
     return out + [ideal], (ideal.name,)
 
 
+#: Each family's shipped design for the paper's plant on the ideal drive
+#: (registered controllers; each the best of its family's searches of
+#: :mod:`twomass_ctrl.design` at one budget): the ideal column of a report
+#: on the paper's plant.
+IDEAL_PRESETS = {"smc": "smc-tuned", "pid": "pid-searched",
+                 "rrc": "rrc-searched", "statefb": "statefb"}
+
+
+def ideal_loops(df: DriveFile, families=DRIVE_FAMILIES, **design_options):
+    """``({'<family>-designed': loop}, how)``: every family designed for
+    the drive file's plant on the *ideal* drive (:meth:`DriveFile.ideal
+    <twomass_ctrl.drivefile.DriveFile.ideal>`), and how they were
+    designed: the shipped presets (:data:`IDEAL_PRESETS`) on the paper's
+    plant, else :func:`design_for_drive` of the ideal file (continuous
+    runs: slower than a sampled drive's design; cached)."""
+    ideal = df.ideal()
+    if df.paper_plant:
+        from .controllers import build_loop
+        loops = {f"{f}-designed": build_loop(IDEAL_PRESETS[f],
+                                             drive=ideal.drive)
+                 for f in families}
+        return loops, "the shipped designs " + ", ".join(
+            f"{IDEAL_PRESETS[f]} ({f})" for f in families)
+    d = design_for_drive(ideal, families, **design_options)
+    return d.loops(), (f"designed for the ideal drive at budget "
+                       f"{d.budget}, seeds {', '.join(map(str, d.seeds))}")
+
+
 def report_for_drive(drive_file, *, design=None, extra=None,
                      budget=DRIVE_BUDGET, seeds=DRIVE_SEEDS, workers=None,
-                     client=None, progress=False, engine="auto"):
+                     client=None, progress=False, engine="auto", ideal=None):
     """The comparison on a drive: every family designed for it
     (:func:`design_for_drive`, cached) run on the duty (held out from the
-    design runs) and judged by the file's requirements.
+    design runs) and judged by the file's requirements; beside it, what
+    the ideal world would say (:func:`ideal_loops`: the same on the ideal
+    drive).
 
     Parameters
     ----------
@@ -554,6 +644,11 @@ def report_for_drive(drive_file, *, design=None, extra=None,
         As :func:`design_for_drive` takes them.
     engine : str, optional
         Simulation engine.
+    ideal : bool, optional
+        Add the ideal drive's column (``Comparison.ideal``). Default: on
+        the paper's plant, where the shipped designs are that column's
+        (no design to wait for); True designs the families for another
+        plant's ideal drive (continuous runs, several minutes).
 
     Returns
     -------
@@ -573,11 +668,21 @@ def report_for_drive(drive_file, *, design=None, extra=None,
         controllers[name] = build_loop(name, drive=df.drive,
                                        plant_block=df.plant_block())
     scenarios, stress = report_scenarios(df)
-    res = compare(controllers, scenarios, robust_K_s=df.K_s_values(5),
-                  engine=engine, progress=progress, sweep_n=0,
-                  drive=df.drive, frequency=False,
-                  requirements=df.requirements, stress=stress,
-                  robust_scenario=df.scenarios()["sine"])
+    judge = dict(robust_K_s=df.K_s_values(5), engine=engine,
+                 progress=progress, sweep_n=0, frequency=False,
+                 requirements=df.requirements, stress=stress,
+                 robust_scenario=df.scenarios()["sine"])
+    res = compare(controllers, scenarios, drive=df.drive, **judge)
+    if ideal is None:
+        ideal = df.paper_plant
+    if ideal and df.drive != df.ideal().drive:
+        loops, how = ideal_loops(df, tuple(design.families), budget=budget,
+                                 seeds=seeds, workers=workers, client=client,
+                                 progress=progress)
+        res.ideal = compare(loops, scenarios, drive=df.ideal().drive,
+                            **judge)
+        res.ideal.plant_params = dict(df.plant)
+        res.settings["ideal designs"] = how
     res.plant_params = dict(df.plant)
     res.title = df.name
     res.settings["drive file"] = {"path": df.path, "key": df.key,

@@ -11,11 +11,13 @@ the true plant's params and its stiffness range, the nominal model
 requirements and the duty's scenarios.
 
 A minimal file is one line (everything else takes the paper's plant on
-the report's ideal 100 N m drive); the two shipped examples are
-``examples/drives/paper_reference.toml`` (Table 2's plant on the
-reference drive, :data:`twomass_ctrl.drive.REFERENCE_DRIVE`) and
-``examples/drives/conveyor_1khz.toml`` (a lighter, stiffer drive at 1 kHz
-with 4096-count encoders)::
+the report's ideal 100 N m drive). Two files ship with the toolbox
+(:data:`SHIPPED_DRIVES`, in ``twomass_ctrl/drives/``; a name stands for
+its file wherever a drive file is taken, and ``twomass-ctrl drive-file
+NAME`` prints one to start from): ``paper_reference`` (Table 2's plant on
+the reference drive, :data:`twomass_ctrl.drive.REFERENCE_DRIVE`: the
+default report's drive) and ``conveyor_1khz`` (a lighter, stiffer drive
+at 1 kHz with 4096-count encoders)::
 
     name = "my drive"
 
@@ -78,8 +80,8 @@ from .sampling import MAX_DELAY
 from .scenarios import STAIRCASE, Scenario
 from .signals import sine_load_torque, sine_reference, trajectory_reference
 
-__all__ = ["Field", "FIELDS", "DriveFile", "Duty",
-           "load_drive_file", "drive_file_text"]
+__all__ = ["Field", "FIELDS", "DriveFile", "Duty", "SHIPPED_DRIVES",
+           "shipped_drive", "load_drive_file", "drive_file_text"]
 
 class Field(NamedTuple):
     """One field of a drive file: unit, default, range and meaning.
@@ -285,6 +287,37 @@ class DriveFile:
             a = 0.5 * T / (self.nominal["J_m_n"] + self.nominal["J_l_n"])
         return {"a_max": a, "j_max": d.j_max, "s_max": d.s_max}
 
+    @property
+    def paper_plant(self) -> bool:
+        """Whether plant, stiffness range and nominal model are the paper's
+        (Table 2, Section V's ``K_s`` range, no friction or backlash): the
+        plant the shipped presets were designed for."""
+        return (self.plant == dict(TABLE2) and not self.nonlinear
+                and self.K_s_range == tuple(K_S_RANGE)
+                and self.nominal == {k + "_n": v for k, v in TABLE2.items()})
+
+    def ideal(self) -> DriveFile:
+        """The same file on the ideal drive: its ``[drive]`` section cut to
+        the torque limit (continuous time, no delay, exact sensors), a
+        file of its own (its own key, so its own cached design)."""
+        lines, out, skip = self.text.splitlines(), [], False
+        if self.drive.Ts is None and not any(
+                re.match(r"\s*\[drive\]", v) for v in lines):
+            return self                  # already ideal, with the default
+        for line in lines:
+            head = re.match(r"\s*\[([^\]]*)\]", line)
+            if head:
+                skip = head.group(1).strip() == "drive"
+                if skip:
+                    out.append("[drive]")
+                    if math.isfinite(self.drive.T_max):
+                        out.append(f"T_max = {self.drive.T_max!r}")
+                    continue
+            if not skip:
+                out.append(line)
+        return drive_file_text("\n".join(out) + "\n",
+                               f"{self.path} (ideal)")
+
     def scenarios(self) -> dict:
         """The duty as scenarios at the plant's ``K_s``: ``'sine'`` (the
         sine reference against the load torque), ``'steps'`` (the set
@@ -488,13 +521,27 @@ def drive_file_text(text: str, path: str = "<text>") -> DriveFile:
     return df
 
 
+#: The drive files shipped in ``twomass_ctrl/drives/``, by name.
+SHIPPED_DRIVES = ("paper_reference", "conveyor_1khz")
+
+
+def shipped_drive(name: str) -> Path:
+    """The path of a shipped drive file (:data:`SHIPPED_DRIVES`)."""
+    if name not in SHIPPED_DRIVES:
+        raise ValueError(f"no shipped drive file {name!r}; shipped: "
+                         f"{', '.join(SHIPPED_DRIVES)}")
+    return Path(__file__).parent / "drives" / f"{name}.toml"
+
+
 def load_drive_file(path) -> DriveFile:
     """Read and check a drive file.
 
     Parameters
     ----------
     path : str or Path
-        A TOML file (module notes: sections, fields, units).
+        A TOML file (module notes: sections, fields, units), or the name
+        of a shipped one (:data:`SHIPPED_DRIVES`) where no file of that
+        name exists.
 
     Returns
     -------
@@ -515,6 +562,8 @@ def load_drive_file(path) -> DriveFile:
     (0.001, 100.0, 30.0)
     """
     p = Path(path)
+    if isinstance(path, str) and path in SHIPPED_DRIVES and not p.exists():
+        p = shipped_drive(path)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

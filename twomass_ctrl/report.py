@@ -107,6 +107,12 @@ class Comparison:
         The true plant of the Bode plot (None: Table 2).
     title : str
         The drive's name, shown in the heading (a drive file's ``name``).
+    ideal : Comparison or None
+        "What the ideal world would say": the same plant, duty and
+        requirements on the ideal drive (continuous time, exact states,
+        the same torque limit), each family designed for *that* drive
+        (:func:`twomass_ctrl.drive_design.report_for_drive`); the
+        recommendation and the ranking show it as a second column.
     """
 
     controllers: list
@@ -128,6 +134,7 @@ class Comparison:
     stress: tuple = ()
     plant_params: dict | None = None
     title: str = ""
+    ideal: Comparison | None = None
 
     # ---------------------------------------------------------------- tables
     def summary(self):
@@ -194,6 +201,20 @@ class Comparison:
         return recommendation(self.requirements(), self.controllers,
                               self.judged)
 
+    def _ideal_cells(self, controller):
+        # the ideal world's verdict on the same controller name, as cells
+        if self.ideal is None:
+            return ""
+        r = {x["controller"]: x for x in self.ideal.ranking()}.get(
+            controller)
+        if r is None:
+            return "<td>-</td><td>-</td>"
+        m = r["margin"]
+        room = "inf" if math.isinf(m) else f"{m:.3g}"
+        s, k = r["binding"]
+        return (f"<td>{'yes' if r['passes'] else 'no'}</td><td>{room} "
+                f"({html.escape(k)} on {html.escape(s)})</td>")
+
     def _ranking_html(self):
         rows = []
         for i, r in enumerate(self.ranking(), 1):
@@ -211,18 +232,31 @@ class Comparison:
             rows.append(f"<tr><td>{i}</td><td>{html.escape(r['controller'])}"
                         f"</td><td>{'yes' if r['passes'] else 'no'}</td>"
                         f"<td>{room} ({html.escape(k)} on {html.escape(s)})"
-                        f"</td><td>{fails or '-'}</td></tr>")
+                        f"</td><td>{fails or '-'}</td>"
+                        f"{self._ideal_cells(r['controller'])}</tr>")
         stress = (f"<p>Not judged (stress rows): "
                   f"{html.escape(', '.join(self.stress))}.</p>"
                   if self.stress else "")
+        ideal, ideal_head = "", ""
+        if self.ideal is not None:
+            ideal = ("<p>What the ideal world would say (the same plant, "
+                     "duty and requirements in continuous time with exact "
+                     f"states, {html.escape(self.ideal.drive.describe())},"
+                     " each family designed for that drive): <b>"
+                     + html.escape(self.ideal.recommendation())
+                     + "</b></p>")
+            ideal_head = ("<th>ideal drive:<br>meets all</th><th>ideal "
+                          "drive:<br>room (tightest)</th>")
         return ("<p><b>" + html.escape(self.recommendation()) + "</b></p>"
+                + ideal +
                 "<p>Ranking over the judged scenarios: a controller's room "
                 "is its smallest limit/value over every requirement of "
                 "every scenario (above 1 it passes with that room, below 1 "
                 "it fails by the inverse).</p>"
-                "<table><tr><th>#</th><th>controller</th><th>meets all</th>"
-                "<th>room (tightest)</th><th>failures (value, limit; units "
-                "as in Requirements)</th></tr>" + "".join(rows) + "</table>"
+                "<div class='wide'><table><tr><th>#</th><th>controller</th>"
+                "<th>meets all</th><th>room (tightest)</th><th>failures "
+                "(value, limit; units as in Requirements)</th>"
+                + ideal_head + "</tr>" + "".join(rows) + "</table></div>"
                 + stress)
 
     def records(self):
@@ -252,6 +286,10 @@ class Comparison:
                 for m, v in _frequency_values(fr, i).items():
                     row("frequency", c, "linearised at rest", m, v,
                         K_s=float(k))
+        if self.ideal is not None:
+            for r in self.ideal.records():
+                if r["table"] in ("scenario", "requirement", "robustness"):
+                    rows.append({**r, "table": "ideal " + r["table"]})
         if self.sweep is not None:
             for m in self.sweep.metrics:
                 for c, qs in self.sweep.percentiles(m, SWEEP_QUANTILES
@@ -423,6 +461,9 @@ class Comparison:
                     f"{_fmt(self.metrics[(c, s)][m]):>15s}"
                     for m in SUMMARY_METRICS))
         lines += ["", self.recommendation(), *self.conclusion()]
+        if self.ideal is not None:
+            lines += ["", "What the ideal world would say: "
+                      + self.ideal.recommendation(), *self.ideal.conclusion()]
         return "\n".join(lines)
 
     # ---------------------------------------------------------------- plots
@@ -570,6 +611,15 @@ class Comparison:
         section("conclusion", "Conclusion", "<ul>" + "".join(
             f"<li>{html.escape(line)}</li>" for line in self.conclusion())
             + "</ul>")
+        if self.ideal is not None:
+            section("ideal", "The ideal world", "<p>The same controller "
+                    "families, plant, duty and requirements on "
+                    f"{html.escape(self.ideal.drive.describe())}, each "
+                    "family designed for that drive "
+                    f"({html.escape(self.settings.get('ideal designs', ''))}"
+                    "):</p>" + self.ideal._requirements_html() + "<ul>"
+                    + "".join(f"<li>{html.escape(line)}</li>"
+                              for line in self.ideal.conclusion()) + "</ul>")
         section("requirements", "Requirements",
                 "<p>Pass/fail per controller and scenario (values measured "
                 "from the runs; units: tracking rad, smooth and off limit "
@@ -724,8 +774,11 @@ def _fmt(v):
 _JSON_SCHEMA = {
     "settings": "what was run: controllers (with their gains), scenarios, "
                 "the robustness pass, the drive, the solver",
-    "records": "one per controller and scenario: its metrics by name "
-               "(their units head the report's tables)",
+    "records": "one per number: its table (scenario, requirement, "
+               "robustness, frequency, sweep; 'ideal <table>' for the ideal "
+               "drive's column of a drive's report), controller, scenario, "
+               "metric, value and unit (the limit and pass/fail for a "
+               "requirement)",
     "null": "a value that is infinite or undefined: no torque limit, a "
             "time never reached, a metric a short run cannot define",
 }

@@ -57,7 +57,14 @@ Sampled (the block's ``discrete`` kernel): the observers are stepped by forward 
 with each bandwidth replaced by ``(1 - exp(-omega Ts))/Ts``, which puts
 the discrete observer's error poles exactly at ``z = exp(-omega Ts)``
 (a discrete-time design: stable for any ``omega`` and ``Ts``, where plain
-Euler of the continuous gains diverges beyond ``omega Ts = 2``).
+Euler of the continuous gains diverges beyond ``omega Ts = 2``). Given
+the sample period (``design_statefb(..., Ts=Ts)``, as a design for a
+sampled drive does) the feedback is placed in discrete time too: ``K``
+places the zero-order-hold nominal plant's poles at ``z = exp(-omega_c
+Ts (1, 1.25, 1.5, 1.75))``. The drive's delay is in neither placement
+(it is the drive's, not the model's: a design search on the drive sees
+it; :func:`twomass_ctrl.drive_design.statefb_rule` keeps the observers
+below a quarter of the loop's rate ``1/((delay + 1) Ts)``).
 """
 
 from __future__ import annotations
@@ -290,9 +297,10 @@ class StateFBDesign:
 
     ``K`` is the feedback on ``[theta_l, omega_l, theta_m, omega_m]`` (about
     the compensated trajectory); ``poles`` its closed-loop poles on the
-    nominal model (the loop adds the observers'); ``worst_degree`` the
-    smallest stability degree of the whole linear loop (observers
-    included) over ``K_s_grid``.
+    nominal model (the loop adds the observers'), in ``s`` or, for a
+    design with a sample period ``Ts``, in ``z`` (of the zero-order-hold
+    model); ``worst_degree`` the smallest stability degree of the whole
+    continuous linear loop (observers included) over ``K_s_grid``.
     """
 
     omega_c: float
@@ -301,6 +309,7 @@ class StateFBDesign:
     K: np.ndarray
     poles: np.ndarray = field(repr=False)
     worst_degree: float = 0.0
+    Ts: float | None = None
 
     @property
     def bandwidths(self) -> dict:
@@ -338,7 +347,7 @@ def _check_bandwidth(name, value):
 
 
 def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
-                   K_s_grid=k_s_grid(5)) -> StateFBDesign:
+                   K_s_grid=k_s_grid(5), Ts=None) -> StateFBDesign:
     """The pole-placement design rule (module notes).
 
     Parameters
@@ -352,6 +361,10 @@ def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
         Nominal model (``*_n`` keys).
     K_s_grid : sequence of float, optional
         Stiffnesses for the reported worst stability degree.
+    Ts : float, optional
+        Sample period (s, > 0) of a discrete-time design: the feedback
+        places the zero-order-hold nominal plant's poles at ``z =
+        exp(-omega_c Ts POLE_PATTERN)`` (default: continuous placement).
 
     Returns
     -------
@@ -367,14 +380,20 @@ def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
     omega_c = _check_bandwidth("omega_c", omega_c)
     omega_ol = _check_bandwidth("omega_ol", omega_ol)
     omega_om = _check_bandwidth("omega_om", omega_om)
-    P = linear_plant(_plant_params(_nominal(nominal)))
+    P = linear_plant(_plant_params(_nominal(nominal)))[:, 0]
     poles = -omega_c * np.asarray(POLE_PATTERN)
-    K = np.asarray(ct.place(P.A, P.B[:, :1], poles)).ravel()
-    design = StateFBDesign(omega_c, omega_ol, omega_om, K, poles)
+    if Ts is not None:
+        if not (isinstance(Ts, (int, float)) and not isinstance(Ts, bool)
+                and math.isfinite(Ts) and Ts > 0):
+            raise ValueError(f"Ts = {Ts!r} must be a finite number > 0 s")
+        P = ct.c2d(P, float(Ts), "zoh")
+        poles = np.exp(poles * Ts)
+    K = np.asarray(ct.place(P.A, P.B, poles)).ravel()
+    design = StateFBDesign(omega_c, omega_ol, omega_om, K, poles, Ts=Ts)
     worst = min((-np.max(np.linalg.eigvals(_closed_A(design, k, nominal)).real)
                  for k in K_s_grid), default=math.nan)
     return StateFBDesign(omega_c, omega_ol, omega_om, K, poles,
-                         float(worst))
+                         float(worst), Ts)
 
 
 def statefb_controller_ss(design, nominal=None):
