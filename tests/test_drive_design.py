@@ -73,7 +73,7 @@ def test_the_designed_loops_carry_their_designs(design):
     loops = design.loops()
     assert set(loops) == {"pid-designed", "statefb-designed"}
     v = design.families["statefb"].values
-    K = design_statefb(**v, K_s_grid=()).K
+    K = design_statefb(**v, K_s_grid=(), Ts=1e-3).K       # placed in z
     p = loops["statefb-designed"].params
     assert p["K_thl_sfb"] == pytest.approx(K[0])
     assert p["omega_ol_sfb"] == pytest.approx(v["omega_ol"])

@@ -502,9 +502,13 @@ def _report_drive(args, out):
                            ideal=True if args.ideal else None)
     path = res.write(out)
     print(res)
+    runs = res.wall_time + (res.ideal.wall_time if res.ideal else 0.0)
+    ideal = f" + {res.ideal.wall_time:.1f} s on the ideal drive" \
+        if res.ideal else ""
     print(f"report: {path} (+ metrics.csv, metrics.json); runs "
-          f"{res.wall_time:.1f} s, design and writing "
-          f"{time.perf_counter() - start - res.wall_time:.1f} s")
+          f"{res.wall_time:.1f} s{ideal} (as in the report, compiling "
+          f"included), design and writing "
+          f"{time.perf_counter() - start - runs:.1f} s")
     return 0
 
 

@@ -34,7 +34,16 @@ from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS
 from .plotting import clip_start_up, controller_styles
-from .requirements import PAPER_REQUIREMENTS, Requirements
+from .requirements import (
+    PAPER_REQUIREMENTS,
+    Requirements,
+    assess,
+    conclusion,
+    ranking,
+    recommendation,
+    requirement_list,
+    room_text,
+)
 from .scenarios import Scenario, as_scenario, scenario, scenario_names
 from .simulation import precompile, simulate, simulate_batch
 from .sweeps import default_space
@@ -171,14 +180,12 @@ class Comparison:
     def requirements(self):
         """:func:`twomass_ctrl.requirements.assess` of every run."""
         if self._assessment is None:
-            from .requirements import assess
             self._assessment = assess(self)
         return self._assessment
 
     def conclusion(self):
         """The conclusion, computed from the requirements and metrics
         (:func:`twomass_ctrl.requirements.conclusion`)."""
-        from .requirements import conclusion
         return conclusion(self, self.requirements())
 
     @property
@@ -191,13 +198,11 @@ class Comparison:
         """Every controller from the best to the worst over the judged
         scenarios, with its failures
         (:func:`twomass_ctrl.requirements.ranking`)."""
-        from .requirements import ranking
         return ranking(self.requirements(), self.controllers, self.judged)
 
     def recommendation(self) -> str:
         """The one recommendation the report opens with
         (:func:`twomass_ctrl.requirements.recommendation`)."""
-        from .requirements import recommendation
         return recommendation(self.requirements(), self.controllers,
                               self.judged)
 
@@ -209,8 +214,7 @@ class Comparison:
             controller)
         if r is None:
             return "<td>-</td><td>-</td>"
-        m = r["margin"]
-        room = "inf" if math.isinf(m) else f"{m:.3g}"
+        room = room_text(r["margin"])
         s, k = r["binding"]
         return (f"<td>{'yes' if r['passes'] else 'no'}</td><td>{room} "
                 f"({html.escape(k)} on {html.escape(s)})</td>")
@@ -219,8 +223,7 @@ class Comparison:
         rows = []
         for i, r in enumerate(self.ranking(), 1):
             s, k = r["binding"]
-            m = r["margin"]
-            room = "inf" if math.isinf(m) else f"{m:.3g}"
+            room = room_text(r["margin"])
             # the worst four, one a line (a long list would widen the page)
             worst = r["failures"]
             fails = "<br>".join(
@@ -240,9 +243,9 @@ class Comparison:
         ideal, ideal_head = "", ""
         if self.ideal is not None:
             ideal = ("<p>What the ideal world would say (the same plant, "
-                     "duty and requirements in continuous time with exact "
-                     f"states, {html.escape(self.ideal.drive.describe())},"
-                     " each family designed for that drive): <b>"
+                     "duty and requirements on the ideal drive: "
+                     f"{html.escape(self.ideal.drive.describe())}; each "
+                     "family designed for that drive): <b>"
                      + html.escape(self.ideal.recommendation())
                      + "</b></p>")
             ideal_head = ("<th>ideal drive:<br>meets all</th><th>ideal "
@@ -251,8 +254,9 @@ class Comparison:
                 + ideal +
                 "<p>Ranking over the judged scenarios: a controller's room "
                 "is its smallest limit/value over every requirement of "
-                "every scenario (above 1 it passes with that room, below 1 "
-                "it fails by the inverse).</p>"
+                "every scenario: above 1 it passes with that room, below 1 "
+                "it fails by the inverse, on the requirement and scenario "
+                "named.</p>"
                 "<div class='wide'><table><tr><th>#</th><th>controller</th>"
                 "<th>meets all</th><th>room (tightest)</th><th>failures "
                 "(value, limit; units as in Requirements)</th>"
@@ -366,7 +370,6 @@ class Comparison:
         return "".join(out)
 
     def _requirement_list(self):
-        from .requirements import requirement_list
         return requirement_list(self.requirement_values)
 
     def _robust_label(self):
@@ -674,7 +677,11 @@ class Comparison:
                 f"{html.escape(drive)}.</p>"
                 f"<p>{len(self.runs)} runs and "
                 f"{sum(len(v) for v in self.robustness.values())} "
-                f"robustness runs in {self.wall_time:.1f} s.</p>"
+                f"robustness runs in {self.wall_time:.1f} s"
+                + (f"; the ideal drive's column {len(self.ideal.runs)} and "
+                   f"{sum(len(v) for v in self.ideal.robustness.values())}"
+                   f" in {self.ideal.wall_time:.1f} s"
+                   if self.ideal is not None else "") + ".</p>"
                 f"<nav><b>Contents</b><ol>{toc}</ol></nav>")
         body = "\n".join(f"<h2 id='{k}'>{html.escape(t)}</h2>{b}"
                          for k, t, b in sections)

@@ -268,6 +268,16 @@ def _ratio(v):
     return f"{v:.2g}" if v < 10 else f"{float(f'{v:.2g}'):,.0f}"
 
 
+def room_text(margin: float) -> str:
+    """A ranking's room (limit/value) in words: ``'2.7x room'`` when it
+    passes, ``'fails by 120x'`` when it does not (:func:`margins`)."""
+    if margin >= 1:
+        return f"{_ratio(margin)}x room"
+    if margin <= 0:
+        return "not measurable"
+    return f"fails by {_ratio(1 / margin)}x"
+
+
 #: Label prefix of the sliding-mode family (the registry's names and a
 #: drive report's ``smc-designed``).
 SMC_FAMILY = ("smc",)
