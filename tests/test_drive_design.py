@@ -202,3 +202,11 @@ def test_requirements_follow_the_numbers_given():
     assert "0.5 s after the start" in reqs["tracking"].text
     assert "the drive file" in reqs["tracking"].source
     assert rq.REQUIREMENTS[0].limit(100.0) == 2e-4
+
+
+def test_room_in_words():
+    assert rq.room_text(2.7) == "2.7x room"
+    assert rq.room_text(1 / 120) == "fails by 120x"
+    assert rq.room_text(1 / 4600) == "fails by 4,600x"
+    assert rq.room_text(math.inf) == "unbounded room"
+    assert rq.room_text(0.0) == "not measurable"

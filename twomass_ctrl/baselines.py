@@ -100,7 +100,7 @@ __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
            "pid_searched_design", "rrc_searched_design", "pid_fast_design",
            "rrc_fast_design", "PID_BANDWIDTH", "RRC_BANDWIDTH",
            "BANDWIDTH_MIN_DEGREE", "BANDWIDTH_OMEGA", "pid_state_controller",
-           "rrc_state_controller"]
+           "rrc_state_controller", "pid_design"]
 
 #: K_s grid over which the tuning rules require stability (N m/rad).
 ROBUST_K_S = k_s_grid(5)
@@ -567,12 +567,35 @@ def pid_searched_design(nominal=None) -> PIDDesign:
 
 def _pid_from_gains(Kp, Ki, Kd, nominal, K_s_grid):
     """A :class:`PIDDesign` of given gains, its worst stability degree
-    over ``K_s_grid`` and the rule's ``T_f``."""
+    over ``K_s_grid`` (nan for none) and the rule's ``T_f``."""
     n = _nominal(nominal)
     Tf = _pid_Tf(n)
-    degree = min(stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
-                 for k in K_s_grid)
+    degree = min((stability_degree(_pid_closed_A(Kp, Ki, Kd, Tf, k, n))
+                  for k in K_s_grid), default=math.nan)
     return _pid_design(Kp, Ki, Kd, degree, nominal)
+
+
+def pid_design(Kp, Ki, Kd, nominal=None, K_s_grid=ROBUST_K_S) -> PIDDesign:
+    """A :class:`PIDDesign` of given gains (as :func:`rrc_design` is the
+    RRC's): the rule's derivative filter ``T_f = 1/(10 omega_r)`` and
+    tracking time ``T_t = sqrt(Kd/Ki)``, the worst stability degree over
+    ``K_s_grid`` (nan for an empty grid).
+
+    Parameters
+    ----------
+    Kp, Ki, Kd : float
+        The gains (N m/rad, N m/(rad s), N m s/rad).
+    nominal : dict, optional
+        Nominal model (``*_n`` keys).
+    K_s_grid : sequence of float, optional
+        Stiffnesses of the reported worst stability degree.
+
+    Returns
+    -------
+    PIDDesign
+    """
+    return _pid_from_gains(float(Kp), float(Ki), float(Kd), nominal,
+                           tuple(K_s_grid))
 
 
 def rrc_searched_design(nominal=None) -> RRCDesign:

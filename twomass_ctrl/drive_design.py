@@ -258,8 +258,9 @@ def family_loop(family: str, df: DriveFile, values=None):
     T_max = drive.T_max
     params = family_params(family, df, values)
     if family == "pid":
-        from .baselines import pid_loop, tune_pid
-        base = tune_pid(nom, K_s_grid=df.K_s_values(5))
+        from .baselines import pid_design, pid_loop
+        base = pid_design(values["Kp_pid"], values["Ki_pid"],
+                          values["Kd_pid"], nominal=nom, K_s_grid=())
         return pid_loop(base, T_max=T_max, nominal=nom, plant_block=pb,
                         drive=drive), params
     if family == "rrc":

@@ -29,7 +29,8 @@ from .metrics import load_error
 from .paper import TRACKING_BAND
 
 __all__ = ["DEFAULT_PANELS", "SOLVER_FLOOR", "plot_response", "clip_start_up",
-           "error_axis_floor", "controller_styles"]
+           "error_axis_floor", "controller_styles", "envelope",
+           "PLOT_POINTS"]
 
 #: The default panels: (title and unit, output names); a panel is drawn if
 #: the response has at least one of its outputs. ``'|e_l|'`` is the error's
@@ -75,6 +76,40 @@ def controller_styles(names) -> dict:
         ls, marker = _MEMBER_STYLES[k % len(_MEMBER_STYLES)]
         out[name] = {"color": col, "linestyle": ls, "marker": marker}
     return out
+
+
+#: Points a drawn line keeps (:func:`envelope`): a 4 kHz drive's 5 s run
+#: has 20,000, more than a figure's pixels.
+PLOT_POINTS = 2000
+
+
+def envelope(t, y, points=PLOT_POINTS):
+    """``(t, y)`` cut to about ``points`` points for drawing, keeping each
+    bin's smallest and largest value in their order, so that no peak, no
+    chattering band and no step is lost from the figure (the numbers of a
+    report come from the whole run, never from this).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 1, 100_001)
+    >>> y = np.sin(40 * t); y[31_234] = 5.0
+    >>> tt, yy = envelope(t, y, 1000)
+    >>> len(tt) <= 1002, bool(yy.max() == 5.0), bool(yy.min() == y.min())
+    (True, True, True)
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(t)
+    if n <= points:
+        return t, y
+    bins = max(points // 2, 1)
+    edges = np.linspace(0, n, bins + 1).astype(int)
+    i_lo = np.array([a + np.argmin(y[a:b]) for a, b in zip(edges, edges[1:])])
+    i_hi = np.array([a + np.argmax(y[a:b]) for a, b in zip(edges, edges[1:])])
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    idx = np.unique(np.concatenate([[0], first, second, [n - 1]]))
+    return t[idx], y[idx]
 
 
 def clip_start_up(ax, series):

@@ -33,7 +33,7 @@ from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
 from .paper import TRACKING_BAND, k_s_grid
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS
-from .plotting import clip_start_up, controller_styles
+from .plotting import clip_start_up, controller_styles, envelope
 from .requirements import (
     PAPER_REQUIREMENTS,
     Requirements,
@@ -481,14 +481,17 @@ class Comparison:
             r = self.runs[(c, scenario_name)]
             t = r.time
             st = {k: v for k, v in styles[c].items() if k != "marker"}
+            # each line cut to its envelope (plotting.envelope): the same
+            # picture, a tenth of the drawing on a 4 kHz drive's runs
             if i == 0:
-                axes[0].plot(t, r.outputs["theta_ref"], color="k", lw=1.6,
-                             alpha=0.35, label="theta_ref")
-            axes[0].plot(t, r.outputs["theta_l"], lw=1.1, label=c, **st)
-            axes[1].semilogy(t, np.maximum(np.abs(load_error(r)), 1e-9),
-                             lw=1.0, **st)
-            axes[2].plot(t, r.outputs["T_m"], lw=1.0, **st)
-            axes[3].plot(t, r.outputs["T_sp"], lw=1.0, **st)
+                axes[0].plot(*envelope(t, r.outputs["theta_ref"]), color="k",
+                             lw=1.6, alpha=0.35, label="theta_ref")
+            axes[0].plot(*envelope(t, r.outputs["theta_l"]), lw=1.1,
+                         label=c, **st)
+            axes[1].semilogy(*envelope(t, np.maximum(np.abs(load_error(r)),
+                                                     1e-9)), lw=1.0, **st)
+            axes[2].plot(*envelope(t, r.outputs["T_m"]), lw=1.0, **st)
+            axes[3].plot(*envelope(t, r.outputs["T_sp"]), lw=1.0, **st)
         for ax, lab in zip(axes, ("theta_l (rad)", "|e_l| (rad)",
                                   "T_m (N m)", "T_sp (N m)")):
             ax.set_ylabel(lab)

@@ -30,7 +30,7 @@ __all__ = ["Requirement", "Requirements", "PAPER_REQUIREMENTS",
            "REQUIREMENTS", "SMOOTH_HF_LIMIT", "LIMIT_SHARE", "settled_mask",
            "steps_of", "requirement_list", "assess", "conclusion",
            "margins", "ranking", "recommendation", "SMC_FAMILY",
-           "LINEAR_FAMILIES"]
+           "LINEAR_FAMILIES", "room_text"]
 
 #: Largest share of the torque's power above 50 Hz that counts as smooth.
 #: Why 1 %: a sampled or switched torque whose power above 50 Hz is a
@@ -271,6 +271,8 @@ def _ratio(v):
 def room_text(margin: float) -> str:
     """A ranking's room (limit/value) in words: ``'2.7x room'`` when it
     passes, ``'fails by 120x'`` when it does not (:func:`margins`)."""
+    if math.isinf(margin):
+        return "unbounded room"           # every value measured is zero
     if margin >= 1:
         return f"{_ratio(margin)}x room"
     if margin <= 0:

@@ -28,6 +28,7 @@ and ``_cachedir.guard_cache`` turns a damaged entry of one into a miss.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import importlib.util
 import inspect
@@ -70,9 +71,12 @@ _FALLBACK = None
 _FILES: dict = {}
 
 
+@functools.lru_cache(maxsize=256)
 def code_text(source: str) -> str:
     """The code of a generated module without its comments: the tokens it
-    compiles to, one per line (comments and blank lines dropped)."""
+    compiles to, one per line (comments and blank lines dropped).
+    Memoised: a report keys the same few modules for every run, and
+    tokenizing them each time cost it seconds."""
     toks = tokenize.generate_tokens(io.StringIO(source).readline)
     return "\n".join(f"{t.type} {t.string}" for t in toks
                      if t.type not in (tokenize.COMMENT, tokenize.NL))
