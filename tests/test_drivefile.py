@@ -146,3 +146,11 @@ def test_every_field_has_a_unit_a_default_and_a_range():
             d = f.default
             if d is not None and f.kind == "float" and math.isfinite(d):
                 assert f.low <= d <= f.high, (section, key)
+
+
+def test_an_ideal_world_needs_the_drive_in_its_section():
+    d = dfm.drive_file_text('drive.Ts = 1e-3\n', "dotted.toml")
+    assert d.drive.Ts == 1e-3
+    with pytest.raises(ValueError, match="dotted.toml: the drive is not in "
+                       r"a \[drive\] section"):
+        d.ideal()

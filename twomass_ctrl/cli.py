@@ -238,8 +238,9 @@ def _parser():
                    "asks for those on the ideal drive")
     p.add_argument("--ideal", action="store_true",
                    help="with --drive: add the ideal drive's column for a "
-                   "plant other than the paper's (designs every family for "
-                   "it: continuous runs, several minutes; cached)")
+                   "plant other than the paper's or a limit other than "
+                   "100 N m (designs every family for it: continuous runs, "
+                   "several minutes; cached)")
     p.add_argument("--budget", dest="design_budget", type=_nonneg_int,
                    default=None, metavar="N", help="with --drive: candidate "
                    "evaluations per family and seed (default 40)")
@@ -688,10 +689,9 @@ def _design_drive(args):
 
 
 def _drive_file(args):
-    from .drivefile import SHIPPED_DRIVES, shipped_drive
+    from .drivefile import SHIPPED_DRIVES, load_drive_file, shipped_drive
     if args.name is None:
         for name in SHIPPED_DRIVES:
-            from .drivefile import load_drive_file
             print(f"{name}: {load_drive_file(name).description}")
         return 0
     sys.stdout.write(shipped_drive(args.name).read_text(encoding="utf-8"))

@@ -603,15 +603,23 @@ IDEAL_PRESETS = {"smc": "smc-tuned", "pid": "pid-searched",
                  "rrc": "rrc-searched", "statefb": "statefb"}
 
 
+def _presets_apply(df):
+    # the shipped designs are the paper's plant's under the design limit
+    from .design import DESIGN_T_MAX
+    return df.paper_plant and df.drive.T_max == DESIGN_T_MAX
+
+
 def ideal_loops(df: DriveFile, families=DRIVE_FAMILIES, **design_options):
     """``({'<family>-designed': loop}, how)``: every family designed for
     the drive file's plant on the *ideal* drive (:meth:`DriveFile.ideal
     <twomass_ctrl.drivefile.DriveFile.ideal>`), and how they were
     designed: the shipped presets (:data:`IDEAL_PRESETS`) on the paper's
-    plant, else :func:`design_for_drive` of the ideal file (continuous
+    plant under their design's 100 N m limit
+    (:data:`twomass_ctrl.design.DESIGN_T_MAX`), else
+    :func:`design_for_drive` of the ideal file (continuous
     runs: slower than a sampled drive's design; cached)."""
     ideal = df.ideal()
-    if df.paper_plant:
+    if _presets_apply(df):
         from .controllers import build_loop
         loops = {f"{f}-designed": build_loop(IDEAL_PRESETS[f],
                                              drive=ideal.drive)
@@ -647,9 +655,10 @@ def report_for_drive(drive_file, *, design=None, extra=None,
         Simulation engine.
     ideal : bool, optional
         Add the ideal drive's column (``Comparison.ideal``). Default: on
-        the paper's plant, where the shipped designs are that column's
-        (no design to wait for); True designs the families for another
-        plant's ideal drive (continuous runs, several minutes).
+        the paper's plant under a 100 N m limit, where the shipped designs
+        are that column's (no design to wait for); True designs the
+        families for another plant's (or limit's) ideal drive (continuous
+        runs, several minutes).
 
     Returns
     -------
@@ -675,7 +684,7 @@ def report_for_drive(drive_file, *, design=None, extra=None,
                  robust_scenario=df.scenarios()["sine"])
     res = compare(controllers, scenarios, drive=df.drive, **judge)
     if ideal is None:
-        ideal = df.paper_plant
+        ideal = _presets_apply(df)
     if ideal and df.drive != df.ideal().drive:
         loops, how = ideal_loops(df, tuple(design.families), budget=budget,
                                  seeds=seeds, workers=workers, client=client,
@@ -684,6 +693,7 @@ def report_for_drive(drive_file, *, design=None, extra=None,
                             **judge)
         res.ideal.plant_params = dict(df.plant)
         res.settings["ideal designs"] = how
+        res.settings["ideal drive"] = res.ideal.drive.describe()
     res.plant_params = dict(df.plant)
     res.title = df.name
     res.settings["drive file"] = {"path": df.path, "key": df.key,

@@ -315,8 +315,12 @@ class DriveFile:
                     continue
             if not skip:
                 out.append(line)
-        return drive_file_text("\n".join(out) + "\n",
-                               f"{self.path} (ideal)")
+        df = drive_file_text("\n".join(out) + "\n", f"{self.path} (ideal)")
+        if df.drive != DriveSpec(T_max=self.drive.T_max):
+            raise ValueError(f"{self.path}: the drive is not in a [drive] "
+                             "section of its own (dotted keys?), so its "
+                             "ideal drive cannot be written: move it there")
+        return df
 
     def scenarios(self) -> dict:
         """The duty as scenarios at the plant's ``K_s``: ``'sine'`` (the
