@@ -90,6 +90,56 @@ def test_the_observers_gains_are_the_binomial_coefficients():
                                np.poly([np.exp(-w * Ts)] * 4), atol=1e-12)
 
 
+@pytest.mark.parametrize("order, beta", [(5, B_L / J_L), (4, B_M / J_M)])
+def test_the_angle_fed_observers_poles_are_at_minus_omega(order, beta):
+    # the error chain written out: angle measured, speed damped by -beta;
+    # its polynomial is (s + w)^n, and the Euler step with the discrete
+    # bandwidth puts every pole at exp(-w Ts)
+    w, Ts = 300.0, 2.5e-4
+    for bw, step in ((w, None), (sf.discrete_bandwidth(w, Ts), Ts)):
+        g = sf.angle_eso_gains(bw, beta, order)[:order]
+        F = np.diag(np.ones(order - 1), 1) - np.outer(g, np.eye(order)[0])
+        F[1, 1] -= beta
+        if step is None:
+            np.testing.assert_allclose(np.poly(F)[1:],
+                                       np.poly([-w] * order)[1:], rtol=1e-9)
+        else:
+            np.testing.assert_allclose(
+                np.poly(np.eye(order) + Ts * F),
+                np.poly([np.exp(-w * Ts)] * order), atol=1e-12)
+
+
+def test_the_angle_fed_loop_has_the_feedbacks_and_the_observers_poles():
+    d = sf.design_statefb(40.0, 300.0, 400.0, observer="angle",
+                          K_s_grid=(21.0, 39.0))
+    loop = sf.statefb_loop(d)
+    assert loop.nstates == 4 + 9
+    fr = loop_frequency(loop, [K_S])
+    expected = np.polymul(np.poly(d.poles), np.polymul(
+        np.poly([-d.omega_ol] * 5), np.poly([-d.omega_om] * 4)))
+    got = np.real(np.poly(fr.poles[0]))
+    np.testing.assert_allclose(got / expected, 1.0, rtol=1e-5)
+    # stable over the band, if less damped than the speed-fed loop (11.2
+    # 1/s at K_s = 21 or 39 for these bandwidths: the stiffness error is
+    # the angle-fed chain's perturbation to find from angles)
+    assert 5.0 < d.worst_degree < d.omega_c
+    with pytest.raises(ValueError, match="observer = 'count'"):
+        sf.design_statefb(40.0, 300.0, 400.0, observer="count")
+
+
+def test_the_angle_fed_observers_read_no_speed():
+    # the speeds are not read: a loop whose speed inputs are garbage runs
+    # as one whose speeds are true
+    d = sf.design_statefb(40.0, 300.0, 400.0, observer="angle")
+    blk = sf.statefb_block(d.params(), observer="angle")
+    u = np.array([0.1, 0.0, 0.12, 0.0, 0.1, 0.0, 0.12, 0.0, 0.5])
+    x = np.linspace(0.01, 0.09, 9)
+    bad = u.copy()
+    bad[[1, 3]] = [1e3, -1e3]
+    np.testing.assert_array_equal(blk.dynamics(0, x, u), blk.dynamics(0, x, bad))
+    np.testing.assert_array_equal(blk.output(0, x, u), blk.output(0, x, bad))
+
+
 def test_a_sampled_design_places_the_feedback_in_z():
     # the zero-order-hold model written out (expm of the augmented matrix),
     # its closed-loop poles at exp(-omega_c Ts pattern); as Ts -> 0 the

@@ -14,8 +14,9 @@ nominal model, drive and duty, on equal terms:
   implicit laws) on a sampled one. On a sampled drive every family runs
   discretised: the SMC's laws implicit, the state feedback's feedback
   and observers with their poles placed in ``z`` (the feedback on the
-  zero-order-hold nominal plant), the PID's own discrete law, the RRC's
-  blocks by exact zero-order hold;
+  zero-order-hold nominal plant; the observers fed by the angles where
+  encoders measure them, :func:`statefb_observer`), the PID's own
+  discrete law, the RRC's blocks by exact zero-order hold;
 * **one search, one budget, one objective, several seeds**: the same
   seeded (1+1)-ES (:func:`twomass_ctrl.tuning.es_minimise`) moves every
   searched value up to a decade either side of the start
@@ -79,7 +80,8 @@ __all__ = ["DRIVE_FAMILIES", "DRIVE_BUDGET", "DRIVE_SEEDS", "SEARCH_DECADES",
            "DriveDesign", "FamilyDesign", "design_for_drive",
            "design_scenarios", "run_score", "drive_objective",
            "design_file_name", "save_design", "SHIPPED_DESIGNS",
-           "statefb_rule", "family_start", "family_loop", "family_params",
+           "statefb_rule", "statefb_observer", "family_start",
+           "family_loop", "family_params",
            "report_scenarios", "report_for_drive", "IDEAL_PRESETS",
            "DESIGN_K_S", "REPORT_K_S",
            "ideal_loops"]
@@ -93,8 +95,9 @@ DRIVE_SEEDS = (0, 1, 2)
 #: How far a search may move each value from its rule's start (decades).
 SEARCH_DECADES = 1.0
 #: Bumped when the objective or the families change (part of the cache key;
-#: 2: the state feedback's gain placed in z on a sampled drive).
-_VERSION = 2
+#: 2: the state feedback's gain placed in z on a sampled drive; 3: its
+#: observers fed by the angles on a drive with encoders).
+_VERSION = 3
 #: Weight of a failed requirement other than tracking in the objective.
 _PENALTY = 3.0
 
@@ -181,6 +184,15 @@ def statefb_rule(df: DriveFile) -> dict:
             "omega_om": w_o}
 
 
+def statefb_observer(df: DriveFile) -> str:
+    """The state feedback's observer structure for a drive: fed by the
+    angles where encoders measure them (the observers' own speeds, not
+    differences of counts: at equal bandwidths on the reference drive, 2x
+    less error and 6x less torque variation on the sine), by the speeds
+    otherwise (:func:`twomass_ctrl.statefb.statefb_block`)."""
+    return "angle" if df.drive.encoder_counts else "speed"
+
+
 def _smc_rule(df):
     from .discrete_smc import smc_discrete_design
     from .loops import smc_gains
@@ -238,7 +250,9 @@ def family_params(family: str, df: DriveFile, values) -> dict:
     if family == "statefb":
         from .statefb import design_statefb
         return design_statefb(**values, nominal=nom, K_s_grid=(),
-                              Ts=df.drive.Ts).params(T_max, nom)
+                              Ts=df.drive.Ts,
+                              observer=statefb_observer(df)).params(T_max,
+                                                                     nom)
     from .loops import smc_gains
     rule, _ = _smc_rule(df)
     g = smc_gains({**rule, **values})
@@ -270,7 +284,7 @@ def family_loop(family: str, df: DriveFile, values=None):
     if family == "statefb":
         from .statefb import design_statefb, statefb_loop
         d = design_statefb(**values, nominal=nom, K_s_grid=(),
-                           Ts=drive.Ts)
+                           Ts=drive.Ts, observer=statefb_observer(df))
         return statefb_loop(d, T_max=T_max, nominal=nom, plant_block=pb,
                             drive=drive), params
     from .loops import smc_loop
@@ -290,11 +304,13 @@ def _check_family(family):
 
 
 # ---------------------------------------------------------------- search
-def _search(text, path, family, seed, budget):
+def _search(text, path, family, seed, budget, start=None):
     # one (family, seed) search; a process pool's or dask's task, so it
-    # takes the file's text (the DriveFile's scenarios hold closures)
+    # takes the file's text (the DriveFile's scenarios hold closures) and
+    # the rule's start, computed once for every seed (the PID's and the
+    # RRC's rules are seconds of Nelder-Mead each)
     df = drive_file_text(text, path)
-    start = family_start(family, df)
+    start = family_start(family, df) if start is None else dict(start)
     keys = list(start)
     bounds = _bounds(family, start)
     scenarios = design_scenarios(df)
@@ -498,8 +514,10 @@ def design_for_drive(drive_file, families=DRIVE_FAMILIES,
     text = df.text
     jobs = [(f, s) for f in families for s in seeds]
     t0 = time.perf_counter()
-    _precompile(df, families, workers)
-    runs = _run_jobs(text, df.path, jobs, budget, workers, client, progress)
+    starts = {f: family_start(f, df) for f in families}
+    _precompile(df, starts, workers)
+    runs = _run_jobs(text, df.path, jobs, budget, workers, client, progress,
+                     starts)
     out = _collect(df, families, budget, seeds, runs)
     out.seconds = time.perf_counter() - t0
     if cache:
@@ -508,39 +526,40 @@ def design_for_drive(drive_file, families=DRIVE_FAMILIES,
     return out
 
 
-def _precompile(df, families, workers):
+def _precompile(df, starts, workers):
     from .simulation import precompile
     loops = []
-    for f in families:
+    for f, start in starts.items():
         try:
-            loops.append(family_loop(f, df)[0])
+            loops.append(family_loop(f, df, start)[0])
         except ValueError:
             continue
     precompile(loops, list(design_scenarios(df).values()),
                workers=workers)
 
 
-def _run_jobs(text, path, jobs, budget, workers, client, progress):
+def _run_jobs(text, path, jobs, budget, workers, client, progress, starts):
     from tqdm.auto import tqdm
     bar = tqdm(total=len(jobs), desc="designing", disable=not progress)
     runs = []
     try:
         if client is not None:
             futures = [client.submit(_search, text, path, f, s, budget,
-                                     pure=False) for f, s in jobs]
+                                     starts[f], pure=False)
+                       for f, s in jobs]
             from dask.distributed import as_completed as dask_completed
             for fut in dask_completed(futures):
                 runs.append(fut.result())
                 bar.update()
         elif workers == 1 or len(jobs) == 1:
             for f, s in jobs:
-                runs.append(_search(text, path, f, s, budget))
+                runs.append(_search(text, path, f, s, budget, starts[f]))
                 bar.update()
         else:
             n = workers or len(os.sched_getaffinity(0))
             with ProcessPoolExecutor(max_workers=min(n, len(jobs))) as ex:
-                futs = [ex.submit(_search, text, path, f, s, budget)
-                        for f, s in jobs]
+                futs = [ex.submit(_search, text, path, f, s, budget,
+                                  starts[f]) for f, s in jobs]
                 for fut in as_completed(futs):
                     runs.append(fut.result())
                     bar.update()

@@ -28,6 +28,17 @@ poles at ``-omega_om``), fed with the torque the block commands. A
 sinusoidal perturbation at ``omega`` is estimated to a relative error of
 about ``4 (omega/omega_ol)^3`` (load) and ``3 (omega/omega_om)^2`` (motor).
 
+On a drive with encoders a speed is a difference of counts, whose noise
+(a count over a sample) the observers would amplify; the angle-fed
+observers (``observer="angle"``, :func:`angle_eso_rates`) read only the
+angles and carry the speeds as states of their own: the load chain
+``(theta_l, omega_l, a, a', a'')`` with five error poles at ``-omega_ol``,
+the motor chain ``(theta_m, omega_m, b, b')`` with four at ``-omega_om``,
+the gains corrected for the model's known damping so that the poles are
+exactly there (:func:`angle_eso_gains`), and the law fed the observers'
+angles and speeds. :func:`twomass_ctrl.drive_design.statefb_observer`
+chooses it wherever encoders measure the angles.
+
 Compensation (:func:`statefb_law`): with ``T_L_hat = -J_l_n a0`` and its
 derivatives, the motor trajectory that carries the estimated load exactly
 (the plant's inverse, :func:`twomass_ctrl.plant.flatness_matrix` applied
@@ -95,7 +106,9 @@ __all__ = ["STATEFB_SPECS", "StateFBDesign", "design_statefb",
            "statefb_law", "statefb_block", "statefb_controller_ss",
            "statefb_blocks", "statefb_loop", "STATEFB_BANDWIDTHS",
            "STATEFB_INPUTS", "STATEFB_STATES", "POLE_PATTERN",
-           "statefb_design", "eso_rates", "eso_gains", "discrete_bandwidth"]
+           "statefb_design", "eso_rates", "eso_gains", "discrete_bandwidth",
+           "STATEFB_ANGLE_STATES", "OBSERVERS", "angle_eso_gains",
+           "angle_eso_rates"]
 
 #: Bandwidths of the shipped ``statefb`` design (rad/s): the best of three
 #: held-out design searches of :mod:`twomass_ctrl.design` (budget 150,
@@ -262,7 +275,125 @@ def _sfb_discrete(Ts):
         "z = exp(-omega Ts)")
 
 
-def statefb_block(params, name="statefb"):
+# ------------------------------------------- angle-fed observers (encoders)
+#: States of the angle-fed observers (``observer="angle"``): the load's
+#: angle, speed and perturbation with two derivatives (scaled as in
+#: :data:`STATEFB_STATES`), the motor's angle, speed and perturbation with
+#: one.
+STATEFB_ANGLE_STATES = ["th_l", "w_l", "a0", "a1", "a2", "th_m", "w_m",
+                        "b0", "b1"]
+#: The observer structures of :func:`statefb_block`.
+OBSERVERS = ("speed", "angle")
+
+
+@jit
+def angle_eso_gains(w, beta, order):
+    """Gains of an angle-fed observer chain of ``order`` states (5: the
+    load's, 4: the motor's) whose error poles are all at ``-w``, for a
+    speed equation with the known damping ``-beta omega``: the error's
+    characteristic polynomial is ``s^(n-1) (s + beta) + l1 s^(n-2) (s +
+    beta) + l2 s^(n-3) + ... + ln``, so ``l1 = c1 - beta``, ``l2 = c2 -
+    beta l1`` and ``l_k = c_k`` beyond, with ``c`` the coefficients of
+    ``(s + w)^n``. Returns five gains (the fifth 0 for ``order`` 4)."""
+    w2 = w * w
+    if order == 5:
+        c1, c2, c3, c4, c5 = 5.0 * w, 10.0 * w2, 10.0 * w2 * w, \
+            5.0 * w2 * w2, w2 * w2 * w
+    else:
+        c1, c2, c3, c4, c5 = 4.0 * w, 6.0 * w2, 4.0 * w2 * w, w2 * w2, 0.0
+    l1 = c1 - beta
+    return l1, c2 - beta * l1, c3, c4, c5
+
+
+@jit
+def angle_eso_rates(x, theta_l, theta_m, T_m, w_ol, w_om, K_s, J_l, B_l,
+                    J_m, B_m):
+    """Time derivatives of the angle-fed observers' states
+    (:data:`STATEFB_ANGLE_STATES`): the module notes' observers with the
+    measured *angle* as output, so that a speed is the observer's, not a
+    difference of encoder counts; the load chain's error poles at
+    ``-w_ol`` (five), the motor's at ``-w_om`` (four)
+    (:func:`angle_eso_gains`). Scaled as :func:`eso_rates` scales."""
+    l1, l2, l3, l4, l5 = angle_eso_gains(w_ol, B_l / J_l, 5)
+    m1, m2, m3, m4, _ = angle_eso_gains(w_om, B_m / J_m, 4)
+    T_sp = K_s * (theta_m - theta_l)
+    e_l = theta_l - x[0]
+    e_m = theta_m - x[5]
+    return (x[1] + l1 * e_l,
+            (T_sp - B_l * x[1]) / J_l + x[2] + l2 * e_l,
+            w_ol * x[3] + l3 * e_l, w_ol * x[4] + l4 / w_ol * e_l,
+            l5 / (w_ol * w_ol) * e_l,
+            x[6] + m1 * e_m,
+            (T_m - T_sp - B_m * x[6]) / J_m + x[7] + m2 * e_m,
+            w_om * x[8] + m3 * e_m, m4 / w_om * e_m)
+
+
+@jit
+def _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l,
+                J_m, B_m):
+    # the law on the observers' angles, speeds and scaled perturbations
+    return statefb_law(x[0], x[1], x[5], x[6], u[4], u[5], u[6], u[7], u[8],
+                       x[2], w_ol * x[3], w_ol * w_ol * x[4], x[7], K_thl,
+                       K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
+
+
+@jit
+def _sfa_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+                K_s, J_l, B_l, J_m, B_m):
+    y[0], y[1] = _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max,
+                             K_s, J_l, J_m, B_m)
+
+
+@jit
+def _sfa_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+                K_s, J_l, B_l, J_m, B_m):
+    T_m, _ = _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s,
+                         J_l, J_m, B_m)
+    (dx[0], dx[1], dx[2], dx[3], dx[4], dx[5], dx[6], dx[7],
+     dx[8]) = angle_eso_rates(x, u[0], u[2], T_m, w_ol, w_om, K_s, J_l, B_l,
+                              J_m, B_m)
+
+
+@jit
+def _sfa_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+              K_s, J_l, B_l, J_m, B_m, Ts):
+    # forward Euler with the discrete bandwidths: every error pole at
+    # exp(-omega Ts), as for the speed-fed observers (the chain's
+    # polynomial in (z - 1)/Ts)
+    r = carray(stack_empty(9), (9,))
+    _sfa_update(t, x, u, r, K_thl, K_oml, K_thm, K_omm,
+                discrete_bandwidth(w_ol, Ts), discrete_bandwidth(w_om, Ts),
+                T_max, K_s, J_l, B_l, J_m, B_m)
+    for i in range(9):
+        xn[i] = x[i] + Ts * r[i]
+
+
+@jit
+def _sfa_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,
+                        T_max, K_s, J_l, B_l, J_m, B_m, Ts):
+    _sfa_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm,
+                discrete_bandwidth(w_ol, Ts), discrete_bandwidth(w_om, Ts),
+                T_max, K_s, J_l, B_l, J_m, B_m)
+
+
+def _sfa_discrete(Ts):
+    """The sampled angle-fed law (:func:`_sfb_discrete`'s rule)."""
+    return Kernel(output=_sfa_sampled_output, update=_sfa_step,
+                  param_names=tuple(STATEFB_SPECS),
+                  derive_jit=_sfb_arguments, constants={"Ts": Ts},
+                  feedthrough=True), (
+        "forward-Euler angle-fed observers with their error poles placed "
+        "at z = exp(-omega Ts)")
+
+
+def _check_observer(observer):
+    if observer not in OBSERVERS:
+        raise ValueError(f"observer = {observer!r} must be one of "
+                         f"{', '.join(map(repr, OBSERVERS))}")
+    return observer
+
+
+def statefb_block(params, name="statefb", observer="speed"):
     """The state feedback controller with its two observers.
 
     Parameters
@@ -273,21 +404,29 @@ def statefb_block(params, name="statefb"):
         ``B_l_n``, ``J_m_n``, ``B_m_n``).
     name : str, optional
         System name.
+    observer : {'speed', 'angle'}, optional
+        What the observers read: the measured speeds (:func:`eso_rates`,
+        the default) or only the angles (:func:`angle_eso_rates`: on a
+        drive with encoders, the observers' own speeds instead of
+        differenced counts; the speed inputs are then not read).
 
     Returns
     -------
     BlockSystem
-        Inputs :data:`STATEFB_INPUTS`; states :data:`STATEFB_STATES`;
-        outputs ``T_m``, ``T_L_hat``.
+        Inputs :data:`STATEFB_INPUTS`; states :data:`STATEFB_STATES` (or
+        :data:`STATEFB_ANGLE_STATES`); outputs ``T_m``, ``T_L_hat``.
     """
     values = check_params(params, STATEFB_SPECS, where=name)
-    kernel = Kernel(output=_sfb_output, update=_sfb_update,
+    angle = _check_observer(observer) == "angle"
+    kernel = Kernel(output=_sfa_output if angle else _sfb_output,
+                    update=_sfa_update if angle else _sfb_update,
                     param_names=tuple(STATEFB_SPECS),
                     derive_jit=_sfb_arguments, feedthrough=True)
     return BlockSystem(kernel, params=values, param_specs=STATEFB_SPECS,
                        inputs=STATEFB_INPUTS, outputs=["T_m", "T_L_hat"],
-                       states=STATEFB_STATES, name=name,
-                       discrete=_sfb_discrete)
+                       states=STATEFB_ANGLE_STATES if angle else
+                       STATEFB_STATES, name=name,
+                       discrete=_sfa_discrete if angle else _sfb_discrete)
 
 
 # --------------------------------------------------------------- design
@@ -310,6 +449,7 @@ class StateFBDesign:
     poles: np.ndarray = field(repr=False)
     worst_degree: float = 0.0
     Ts: float | None = None
+    observer: str = "speed"
 
     @property
     def bandwidths(self) -> dict:
@@ -347,7 +487,8 @@ def _check_bandwidth(name, value):
 
 
 def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
-                   K_s_grid=k_s_grid(5), Ts=None) -> StateFBDesign:
+                   K_s_grid=k_s_grid(5), Ts=None,
+                   observer="speed") -> StateFBDesign:
     """The pole-placement design rule (module notes).
 
     Parameters
@@ -365,6 +506,8 @@ def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
         Sample period (s, > 0) of a discrete-time design: the feedback
         places the zero-order-hold nominal plant's poles at ``z =
         exp(-omega_c Ts POLE_PATTERN)`` (default: continuous placement).
+    observer : {'speed', 'angle'}, optional
+        The observers' structure (:func:`statefb_block`).
 
     Returns
     -------
@@ -389,11 +532,13 @@ def design_statefb(omega_c, omega_ol, omega_om, nominal=None,
         P = ct.c2d(P, float(Ts), "zoh")
         poles = np.exp(poles * Ts)
     K = np.asarray(ct.place(P.A, P.B, poles)).ravel()
-    design = StateFBDesign(omega_c, omega_ol, omega_om, K, poles, Ts=Ts)
+    observer = _check_observer(observer)
+    design = StateFBDesign(omega_c, omega_ol, omega_om, K, poles, Ts=Ts,
+                           observer=observer)
     worst = min((-np.max(np.linalg.eigvals(_closed_A(design, k, nominal)).real)
                  for k in K_s_grid), default=math.nan)
     return StateFBDesign(omega_c, omega_ol, omega_om, K, poles,
-                         float(worst), Ts)
+                         float(worst), Ts, observer)
 
 
 def statefb_controller_ss(design, nominal=None):
@@ -443,11 +588,20 @@ def statefb_controller_ss(design, nominal=None):
                  outputs=["T_m"], states=STATEFB_STATES)
 
 
+def _controller_ss(design, nominal=None):
+    # the speed-fed design model (written out), or the angle-fed block
+    # linearised (its states differ; the tests check its poles instead)
+    if design.observer == "speed":
+        return statefb_controller_ss(design, nominal)
+    blk = statefb_block(design.params(math.inf, nominal), observer="angle")
+    lin = ct.linearize(blk, np.zeros(9), np.zeros(9), params=blk.params)
+    return ct.ss(lin.A, lin.B[:, :4], lin.C[:1], lin.D[:1, :4])
+
+
 def _closed_A(design, K_s, nominal=None):
     nom = _nominal(nominal)
     P = linear_plant({**_plant_params(nom), "K_s": K_s})[0:4, 0]
-    return ct.feedback(P, statefb_controller_ss(design, nominal),
-                       sign=1).A
+    return ct.feedback(P, _controller_ss(design, nominal), sign=1).A
 
 
 def statefb_design(nominal=None):
@@ -461,7 +615,8 @@ def statefb_blocks(design, *, nominal=None, T_max=math.inf):
     return [feedforward_block(nominal, True),
             ct.summing_junction(["theta_l", "-theta_ref"], "e_l",
                                 name="err_l"),
-            statefb_block(design.params(T_max, nominal))]
+            statefb_block(design.params(T_max, nominal),
+                          observer=design.observer)]
 
 
 def statefb_loop(design: StateFBDesign | None = None, *,
