@@ -288,13 +288,16 @@ OBSERVERS = ("speed", "angle")
 
 @jit
 def angle_eso_gains(w, beta, order):
-    """Gains of an angle-fed observer chain of ``order`` states (5: the
-    load's, 4: the motor's) whose error poles are all at ``-w``, for a
-    speed equation with the known damping ``-beta omega``: the error's
+    """Gains of an angle-fed observer chain with every error pole at
+    ``-w``.
+
+    The chain has ``order`` states (5: the load's, 4: the motor's) and a
+    speed equation with the known damping ``-beta omega``; the error's
     characteristic polynomial is ``s^(n-1) (s + beta) + l1 s^(n-2) (s +
-    beta) + l2 s^(n-3) + ... + ln``, so ``l1 = c1 - beta``, ``l2 = c2 -
-    beta l1`` and ``l_k = c_k`` beyond, with ``c`` the coefficients of
-    ``(s + w)^n``. Returns five gains (the fifth 0 for ``order`` 4)."""
+    beta) + l2 s^(n-3) + l3 s^(n-4) + ...``, so ``l1 = c1 - beta``,
+    ``l2 = c2 - beta l1`` and ``l_k = c_k`` beyond, with ``c`` the
+    coefficients of ``(s + w)^n``. Returns five gains (the fifth 0 for
+    ``order`` 4)."""
     w2 = w * w
     if order == 5:
         c1, c2, c3, c4, c5 = 5.0 * w, 10.0 * w2, 10.0 * w2 * w, \
