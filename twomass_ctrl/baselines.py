@@ -561,8 +561,8 @@ RRC_SEARCHED = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
 def pid_searched_design(nominal=None) -> PIDDesign:
     """The ``pid-searched`` design: :data:`PID_SEARCHED`, the rule's
     ``T_f``."""
-    Kp, Ki, Kd = (PID_SEARCHED[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
-    return _pid_from_gains(Kp, Ki, Kd, nominal, ROBUST_K_S)
+    return pid_design(*(PID_SEARCHED[k] for k in ("Kp_pid", "Ki_pid",
+                                                  "Kd_pid")), nominal)
 
 
 def _pid_from_gains(Kp, Ki, Kd, nominal, K_s_grid):

@@ -243,8 +243,10 @@ def family_params(family: str, df: DriveFile, values) -> dict:
     _check_family(family)
     nom, T_max = df.nominal, df.drive.T_max
     if family == "pid":
-        Kd, Ki = values["Kd_pid"], values["Ki_pid"]
-        return {**values, "Tt_pid": math.sqrt(Kd / Ki)}
+        from .baselines import pid_design  # T_t by the PID's own rule
+        d = pid_design(values["Kp_pid"], values["Ki_pid"], values["Kd_pid"],
+                       nominal=nom, K_s_grid=())
+        return {**values, "Tt_pid": d.Tt}
     if family == "rrc":
         return {}
     if family == "statefb":
@@ -704,11 +706,12 @@ def report_for_drive(drive_file, *, design=None, extra=None,
     res = compare(controllers, scenarios, drive=df.drive, **judge)
     if ideal is None:
         ideal = _presets_apply(df)
-    if ideal and df.drive != df.ideal().drive:
+    ideal_drive = df.ideal().drive if ideal else None
+    if ideal and df.drive != ideal_drive:
         loops, how = ideal_loops(df, tuple(design.families), budget=budget,
                                  seeds=seeds, workers=workers, client=client,
                                  progress=progress)
-        res.ideal = compare(loops, scenarios, drive=df.ideal().drive,
+        res.ideal = compare(loops, scenarios, drive=ideal_drive,
                             **judge)
         res.ideal.plant_params = dict(df.plant)
         res.settings["ideal designs"] = how
