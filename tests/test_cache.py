@@ -31,6 +31,31 @@ def test_loops_of_one_structure_share_one_module():
     assert np.abs(ra.outputs - rb.outputs).max() > 1e-6
 
 
+
+def test_loops_that_differ_in_their_reference_share_one_module():
+    # the sine, the staircase and the trajectory are one kernel with padded
+    # tables: a report's three scenarios of a controller compile once
+    loop = tm.build_loop("pid")
+    modules = {tm.flatten(tm.scenario(name).close(loop)).module
+               for name in ("ks22", "piecewise", "piecewise-smooth",
+                            "piecewise-limited")}
+    assert len(modules) == 1
+    # a staircase longer than the tables is a structure of its own, and
+    # still runs every step
+    from twomass_ctrl.signals import REFERENCE_STEPS
+    n = REFERENCE_STEPS + 1
+    times = np.arange(1, n + 1) * 0.01
+    levels = np.arange(n + 1) * 0.1
+    long = tm.Scenario("long", "more steps than the tables", lambda:
+                       tm.staircase_reference(times, levels),
+                       tm.sine_load_torque, t_final=0.2)
+    flat = tm.flatten(long.close(loop))
+    assert flat.module not in modules
+    r = tm.simulate(loop, long)
+    ref = dict(zip(r.output_labels, r.outputs))["theta_ref"]
+    for t, level in ((0.055, levels[5]), (0.195, levels[-1])):
+        assert ref[np.argmin(np.abs(r.time - t))] == pytest.approx(level)
+
 def test_the_key_ignores_comments_but_not_code():
     _, _, _, source, fns = _generated(tm.smc_loop())
     key = cache.module_key(source, fns)

@@ -24,9 +24,9 @@ from ._blocks import (
 )
 from .paper import LOAD_TORQUE_AMPLITUDE, LOAD_TORQUE_FREQUENCY
 
-__all__ = ["REFERENCE_OUTPUTS", "sine_reference", "staircase_reference",
-           "sine_load_torque", "smoothstep", "SMOOTHSTEP_PEAKS",
-           "trajectory_reference", "blend_duration"]
+__all__ = ["REFERENCE_OUTPUTS", "REFERENCE_STEPS", "sine_reference",
+           "staircase_reference", "sine_load_torque", "smoothstep",
+           "SMOOTHSTEP_PEAKS", "trajectory_reference", "blend_duration"]
 
 #: Outputs of every reference block: the angle and its first four
 #: derivatives.
@@ -122,30 +122,63 @@ def _add_step(t, y, t0, step, rise):
             y[k] += step * smoothstep(tau, k) / rise ** k
 
 
+#: Steps that a reference's tables hold in one compiled structure: the
+#: sine, every staircase and every trajectory of up to this many steps give
+#: the same kernel arguments (the tables padded), so loops that differ only
+#: in their reference share one compiled module (a report runs the sine and
+#: both kinds of steps on each controller). A longer staircase gets tables
+#: of its own length, and its own module.
+REFERENCE_STEPS = 16
+
+# the reference's shapes, the kernel's ``ref_shape`` argument
+_SINE, _STAIRCASE, _TRAJECTORY = 0.0, 1.0, 2.0
+
+
 @jit
-def _trajectory_output(t, x, u, y, times, levels, rises):
+def _reference_output(t, x, u, y, ref_amplitude, ref_frequency,
+                      ref_rise_time, ref_shape, ref_steps, times, levels,
+                      rises):
+    """Every reference in one kernel, chosen by ``ref_shape``: the sine
+    ``ref_amplitude sin(2 pi ref_frequency t)``; the staircase of
+    ``ref_steps`` steps at ``times`` to ``levels``, each blended over
+    ``ref_rise_time`` (0: ideal steps); the trajectory, step ``i`` blended
+    over its own ``rises[i]``."""
+    if ref_shape == _SINE:
+        amp, w = ref_amplitude, 2.0 * math.pi * ref_frequency
+        s, c = math.sin(w * t), math.cos(w * t)
+        y[0], y[1], y[2] = amp * s, amp * w * c, -amp * w ** 2 * s
+        y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
+        return
     for k in range(5):
         y[k] = 0.0
     y[0] = levels[0]
-    for i in range(times.size):
-        _add_step(t, y, times[i], levels[i + 1] - levels[i], rises[i])
+    for i in range(int(ref_steps)):
+        rise = ref_rise_time if ref_shape == _STAIRCASE else rises[i]
+        _add_step(t, y, times[i], levels[i + 1] - levels[i], rise)
 
 
-@jit
-def _sine_reference_output(t, x, u, y, ref_amplitude, ref_frequency):
-    amp, w = ref_amplitude, 2.0 * math.pi * ref_frequency
-    s, c = math.sin(w * t), math.cos(w * t)
-    y[0], y[1], y[2] = amp * s, amp * w * c, -amp * w ** 2 * s
-    y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
+def _reference_kernel(shape, param_names=(), times=(), levels=(0.0,),
+                      rises=None, breakpoints=()):
+    """The :func:`_reference_output` kernel of one shape: the arguments
+    that are not the block's params are constants, the tables padded to
+    :data:`REFERENCE_STEPS` steps."""
+    n = len(times)
+    size = max(n, REFERENCE_STEPS)
 
-
-@jit
-def _staircase_output(t, x, u, y, ref_rise_time, times, levels):
-    for k in range(5):
-        y[k] = 0.0
-    y[0] = levels[0]
-    for i in range(times.size):
-        _add_step(t, y, times[i], levels[i + 1] - levels[i], ref_rise_time)
+    def padded(values, length):
+        out = np.zeros(length)
+        out[:len(values)] = values
+        return out
+    constants = {"ref_amplitude": 0.0, "ref_frequency": 0.0,
+                 "ref_rise_time": 0.0, "ref_shape": shape,
+                 "ref_steps": float(n), "times": padded(times, size),
+                 "levels": padded(levels, size + 1),
+                 "rises": padded(() if rises is None else rises, size)}
+    for name in param_names:
+        del constants[name]
+    return Kernel(output=_reference_output, param_names=tuple(param_names),
+                  constants=constants, feedthrough=False,
+                  breakpoints=tuple(breakpoints))
 
 
 @jit
@@ -176,8 +209,7 @@ def sine_reference(amplitude: float = 1.0, frequency: float = 1.0,
              "ref_frequency": nonnegative("Hz", "reference frequency")}
     values = check_params({"ref_amplitude": amplitude,
                            "ref_frequency": frequency}, specs, where=name)
-    kernel = Kernel(output=_sine_reference_output,
-                    param_names=tuple(specs), feedthrough=False)
+    kernel = _reference_kernel(_SINE, param_names=tuple(specs))
     return BlockSystem(kernel, params=values, param_specs=specs, inputs=[],
                        outputs=REFERENCE_OUTPUTS, name=name)
 
@@ -228,9 +260,8 @@ def staircase_reference(times, levels, rise_time: float = 0.0,
     breaks = set(times.tolist())
     if rise > 0:
         breaks |= set((times + rise).tolist())
-    kernel = Kernel(output=_staircase_output, param_names=("ref_rise_time",),
-                    constants={"times": times, "levels": levels},
-                    feedthrough=False, breakpoints=tuple(sorted(breaks)))
+    kernel = _reference_kernel(_STAIRCASE, ("ref_rise_time",), times, levels,
+                               breakpoints=sorted(breaks))
     return BlockSystem(kernel, params=values, param_specs=specs, inputs=[],
                        outputs=REFERENCE_OUTPUTS, name=name)
 
@@ -289,12 +320,9 @@ def trajectory_reference(times, levels, *, v_max=math.inf, a_max=math.inf,
                 f"trajectory: the step at t = {times[i]:g} s needs "
                 f"{rises[i]:.4g} s within the limits, but the next starts at "
                 f"{times[i + 1]:g} s; space the steps or raise the limits")
-    kernel = Kernel(output=_trajectory_output, param_names=(),
-                    constants={"times": times, "levels": levels,
-                               "rises": rises},
-                    feedthrough=False,
-                    breakpoints=tuple(sorted(set(times.tolist())
-                                             | set(ends.tolist()))))
+    kernel = _reference_kernel(
+        _TRAJECTORY, (), times, levels, rises,
+        breakpoints=sorted(set(times.tolist()) | set(ends.tolist())))
     return BlockSystem(kernel, params={}, param_specs={}, inputs=[],
                        outputs=REFERENCE_OUTPUTS, name=name)
 
