@@ -421,6 +421,25 @@ def test_every_controller_runs_under_the_same_torque_limit(fair):
     assert fair.settings["drive"]["T_max"] == REPORT_DRIVE.T_max
 
 
+def test_every_factory_takes_its_limit_from_the_drive():
+    # one rule (drive.torque_limit): a factory given a drive limits its
+    # controller there, as build_loop's do, and a smaller own limit stays
+    drive = tm.DriveSpec(T_max=50.0)
+    for make in (tm.pid_loop, tm.statefb_loop, tm.smc_loop):
+        assert make(drive=drive).params["T_max"] == 50.0
+        assert make().params["T_max"] in (math.inf, 100.0)
+    assert tm.pid_loop(T_max=30.0, drive=drive).params["T_max"] == 30.0
+    # the PID winds up against the drive's 50 N m, not an infinite limit:
+    # the same run as the registry's loop, and another than without it
+    sc = tm.scenario("piecewise", t_final=1.0)
+    direct = tm.simulate(tm.pid_loop(drive=drive), sc)
+    built = tm.simulate(tm.build_loop("pid", drive=drive), sc)
+    np.testing.assert_array_equal(direct.outputs, built.outputs)
+    windup = tm.simulate(tm.pid_loop(drive=drive), sc,
+                         params={"T_max": math.inf})
+    assert np.abs(direct.outputs - windup.outputs).max() > 1e-3
+
+
 def test_a_loop_built_for_another_drive_is_refused():
     with pytest.raises(ValueError, match="unequal|built for drive"):
         report.compare({"mine": tm.smc_loop()}, ["ks22"], robust_K_s=[],

@@ -51,6 +51,7 @@ from .scenarios import SCENARIOS, Scenario, scenario, scenario_names
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import precompile, simulate, simulate_batch
 from .smc import SMC_GAINS, SMOOTHING, lower_smc, upper_smc
+from .statefb import statefb_loop
 from .sweeps import SweepResult, sweep
 
 __all__ = [
@@ -65,7 +66,7 @@ __all__ = [
     "SMOOTHING", "lower_smc", "upper_smc", "analysis", "baselines",
     "controllers", "metrics", "paper", "report", "reproduce", "sweeps",
     "tuning",
-    "pid_loop", "rrc_loop", "CONTROLLERS", "build_loop", "compare",
+    "pid_loop", "rrc_loop", "statefb_loop", "CONTROLLERS", "build_loop", "compare",
     "sweep", "SweepResult", "SampledSystem", "sampled", "DriveSpec",
     "actuator", "encoder", "speed_estimator", "drive", "export_c",
     "sil_loop", "plotting", "plot_response", "linearize",

@@ -76,7 +76,7 @@ from ._blocks import (
     positive,
     stack_empty,
 )
-from .drive import DriveSpec, implement, resolve_drive
+from .drive import DriveSpec, implement, resolve_drive, torque_limit
 from .engine.discrete import mark_sampled
 from .loops import output_specs
 from .paper import k_s_grid
@@ -785,7 +785,9 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
     feedforward : bool, optional
         Flatness feedforward (two-degree-of-freedom) on, or rigid only.
     T_max : float, optional
-        Motor torque limit in N m (default none); activates anti-windup.
+        Motor torque limit in N m (default none; the drive's actuator limit
+        where that is smaller, :func:`twomass_ctrl.drive.torque_limit`);
+        a finite limit activates the anti-windup.
     nominal : dict, optional
         Nominal model (``*_n`` keys) used by design and feedforward.
     plant_block : IO system, optional
@@ -805,9 +807,10 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
         :data:`BASELINE_OUTPUTS`.
     """
     d = design if design is not None else tune_pid(nominal)
+    spec = resolve_drive(Ts, delay, drive)
     return _baseline_loop(plant_block, pid_blocks(
-        d, nominal=nominal, feedforward=feedforward, T_max=T_max),
-        BASELINE_OUTPUTS, name, resolve_drive(Ts, delay, drive))
+        d, nominal=nominal, feedforward=feedforward,
+        T_max=torque_limit(T_max, spec)), BASELINE_OUTPUTS, name, spec)
 
 
 def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,

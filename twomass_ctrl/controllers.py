@@ -8,8 +8,6 @@ controller does not use is refused rather than ignored.
 
 from __future__ import annotations
 
-import math
-
 from .baselines import (
     pid_fast_design,
     pid_loop,
@@ -19,7 +17,7 @@ from .baselines import (
     rrc_searched_design,
 )
 from .discrete_smc import smc_discrete_loop
-from .loops import smc_gains, smc_loop
+from .loops import smc_loop
 from .statefb import statefb_loop
 
 __all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "SAMPLED_ONLY", "SIL_TS",
@@ -109,7 +107,8 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         raise ValueError(f"feedforward applies to the baselines "
                          f"{', '.join(_FF)} only, "
                          f"not {controller!r}")
-    limit = math.inf if drive is None else drive.T_max
+    # each factory limits its controller to the drive's torque itself
+    # (twomass_ctrl.drive.torque_limit)
     if controller == "smc-tuned-c":
         import dataclasses
 
@@ -118,9 +117,8 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
         spec = drive if drive is not None else DriveSpec()
         if spec.Ts is None:
             spec = dataclasses.replace(spec, Ts=SIL_TS)
-        g = smc_gains("tuned")
-        g["T_max"] = min(g["T_max"], limit)
-        return sil_loop(smc_loop(g, drive=spec, plant_block=plant_block),
+        return sil_loop(smc_loop("tuned", drive=spec,
+                                 plant_block=plant_block),
                         name="smc_tuned_c")
     if controller in SAMPLED_ONLY and (drive is None or drive.Ts is None):
         raise ValueError(f"controller {controller!r} is designed for a "
@@ -129,17 +127,16 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
     if controller == "smc-discrete":
         return smc_discrete_loop(drive, plant_block=plant_block)
     if controller in ("smc", "smc-tuned"):
-        g = smc_gains("tuned" if controller == "smc-tuned" else
-                      "paper" if gains is None else gains)
-        g["T_max"] = min(g["T_max"], limit)
+        g = "tuned" if controller == "smc-tuned" else \
+            "paper" if gains is None else gains
         return smc_loop(g, drive=drive, plant_block=plant_block)
     if controller == "statefb":
-        return statefb_loop(T_max=limit, drive=drive, plant_block=plant_block)
+        return statefb_loop(drive=drive, plant_block=plant_block)
     ff = True if feedforward is None else bool(feedforward)
     name = controller.replace("-", "_") + "_loop"
     if controller.startswith("pid"):
         design = _DESIGNS[controller]()
-        return pid_loop(design, feedforward=ff, T_max=limit, drive=drive,
+        return pid_loop(design, feedforward=ff, drive=drive,
                         plant_block=plant_block, name=name)
     return rrc_loop(_DESIGNS[controller](), feedforward=ff, drive=drive,
                     plant_block=plant_block, name=name)

@@ -31,6 +31,7 @@ from .sampling import sampled as sample_block
 __all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "REFERENCE_DRIVE",
            "encoder",
            "speed_estimator", "actuator", "implement", "resolve_drive",
+           "torque_limit",
            "gaussian_noise", "quantise", "torque_rate", "speed_estimate"]
 
 _TWO_PI = 2.0 * math.pi
@@ -597,6 +598,25 @@ def implement(controller_blocks, drive: DriveSpec | None, *,
                               drive.tau_torque, command=cmd,
                               output=command))
     return blocks + extra, notes
+
+
+def torque_limit(T_max=math.inf, drive: DriveSpec | None = None):
+    """The torque a controller limits its command to, and winds up
+    against: the smaller of its own ``T_max`` and the drive's actuator
+    limit.
+
+    The one home of this rule: :func:`~twomass_ctrl.loops.smc_loop`,
+    :func:`~twomass_ctrl.baselines.pid_loop` and
+    :func:`~twomass_ctrl.statefb.statefb_loop` apply it to the drive they
+    are given, so a controller never asks for more than the drive delivers
+    and the PID's anti-windup sees the limit that saturates it
+    (``pid_loop(drive=DriveSpec(T_max=50))`` winds up against 50 N m).
+    A ``T_max`` that is not a number is returned as it is, for the block's
+    own check to name it.
+    """
+    if drive is None or not is_number(T_max):
+        return T_max
+    return min(T_max, drive.T_max)
 
 
 def resolve_drive(Ts=None, delay=0, drive=None) -> DriveSpec | None:

@@ -16,7 +16,7 @@ from collections.abc import Mapping
 import control as ct
 
 from ._blocks import check_params
-from .drive import DriveSpec, implement, resolve_drive
+from .drive import DriveSpec, implement, resolve_drive, torque_limit
 from .engine.discrete import mark_sampled
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, perturbation_block, plant
@@ -286,6 +286,7 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
         nom.update(check_params(nominal, NOMINAL_SPECS,
                                 where="nominal model"))
     spec = resolve_drive(Ts, delay, drive)
+    g["T_max"] = torque_limit(g["T_max"], spec)
     how = {"discretization": check_discretization(discretization)}
     law = {**how, "horizon": implicit_horizon(spec.delay if spec else 0)
            if horizon is None else horizon}

@@ -98,7 +98,7 @@ from ._blocks import (
     stack_empty,
 )
 from .baselines import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
-from .drive import DriveSpec, resolve_drive
+from .drive import DriveSpec, resolve_drive, torque_limit
 from .paper import k_s_grid
 from .plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
 
@@ -634,8 +634,9 @@ def statefb_loop(design: StateFBDesign | None = None, *,
     design : StateFBDesign, optional
         Default :func:`statefb_design` (the shipped bandwidths).
     T_max : float, optional
-        Motor torque limit in N m (default none); the motor observer reads
-        the saturated torque, so no windup.
+        Motor torque limit in N m (default none; the drive's actuator limit
+        where that is smaller, :func:`twomass_ctrl.drive.torque_limit`);
+        the motor observer reads the saturated torque, so no windup.
     nominal : dict, optional
         Nominal model (``*_n`` keys) of design, observers and feedforward.
     plant_block : IO system, optional
@@ -652,6 +653,7 @@ def statefb_loop(design: StateFBDesign | None = None, *,
         :data:`twomass_ctrl.baselines.BASELINE_OUTPUTS` and ``T_L_hat``.
     """
     d = design if design is not None else statefb_design(nominal)
+    spec = resolve_drive(Ts, delay, drive)
     return _baseline_loop(plant_block, statefb_blocks(
-        d, nominal=nominal, T_max=T_max), BASELINE_OUTPUTS + ["T_L_hat"],
-        name, resolve_drive(Ts, delay, drive))
+        d, nominal=nominal, T_max=torque_limit(T_max, spec)),
+        BASELINE_OUTPUTS + ["T_L_hat"], name, spec)
