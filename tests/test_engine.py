@@ -273,3 +273,28 @@ def test_second_process_loads_compiled_code_from_disk(tmp_path):
     assert runs[0]["misses"] >= 1 and runs[0]["hits"] == 0
     assert runs[1]["hits"] >= 1 and runs[1]["misses"] == 0
     assert list((tmp_path / "loops").glob("loop_*.py"))
+
+
+def test_the_private_python_control_entries_give_what_the_public_give():
+    # engine/ctlapi.py is the one place the python engine calls
+    # python-control's private _rhs, _out and _update_params (set the
+    # params once per run, as input_output_response does); pinned here
+    # against the public dynamics() and output(), on an interconnect and on
+    # one of its blocks
+    from twomass_ctrl.engine import ctlapi
+    closed = tm.scenario("ks22").close(tm.smc_loop())
+    params = {"K_s": 31.0, "ref_amplitude": 0.5}
+    rng = np.random.default_rng(0)
+    x, u = rng.normal(size=closed.nstates), np.zeros(closed.ninputs)
+    ctlapi.set_params(closed, params)
+    np.testing.assert_array_equal(ctlapi.rhs(closed, 0.3, x, u),
+                                  closed.dynamics(0.3, x, u, params))
+    ctlapi.set_params(closed, params)
+    np.testing.assert_array_equal(ctlapi.out(closed, 0.3, x, u),
+                                  closed.output(0.3, x, u, params))
+    block = closed.syslist[0]
+    assert ctlapi.current_params(block)["K_s"] == 31.0
+    xb, ub = rng.normal(size=block.nstates), rng.normal(size=block.ninputs)
+    np.testing.assert_array_equal(
+        ctlapi.out(block, 0.1, xb, ub),
+        block.output(0.1, xb, ub, ctlapi.current_params(block)))

@@ -14,6 +14,8 @@ One job a module:
 * :mod:`.discrete`: a sampled loop over one period as a discrete-time
   linear model (:func:`~.discrete.linearize`), and
   :class:`~.discrete.SampledLoop`.
+* :mod:`.ctlapi`: the python-control entries the python engine calls
+  (the private ones among them, in this one place, with why).
 
 Nothing here imports the plant, the controllers or the scenarios: the
 domain comes in through the arguments.

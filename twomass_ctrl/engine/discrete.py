@@ -39,6 +39,7 @@ import scipy.linalg
 
 from .._blocks import linearized_name, numeric_jacobian, point_vector
 from ..sampling import SampledSystem
+from . import ctlapi
 from .sampling import python_sample, sample_plan
 from .structure import LoopStructure, leaf_systems
 
@@ -86,7 +87,7 @@ def rest_state(sys, u0=0.0, t=0.0, params=None) -> np.ndarray:
     if plan is None:
         raise ValueError(f"{sys.name!r} has no sampled block: its rest state"
                          " is the one you choose (x0)")
-    sys._update_params(params)
+    ctlapi.set_params(sys, params)
     u0 = point_vector(u0, sys.ninputs, "u0", sys)
     ticks = _lifted_ticks(plan)
     x = np.zeros(sys.nstates)
@@ -188,7 +189,7 @@ def linearize(sys, x0=None, u0=0.0, t=0.0, params=None, eps=1e-6,
 def _sampled_linearize(sys, x0, u0, t, params, eps, name):
     s = LoopStructure.of(sys)
     plan = sample_plan(s)
-    sys._update_params(params)
+    ctlapi.set_params(sys, params)
     n, m = sys.nstates, sys.ninputs
     # the lifted period: every block due again at once
     ticks = _lifted_ticks(plan)

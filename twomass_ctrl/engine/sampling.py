@@ -23,6 +23,7 @@ import numpy as np
 
 from .._blocks import BlockSystem
 from ..sampling import SampledSystem
+from . import ctlapi
 from .lti import feedthrough_inputs
 
 __all__ = ["SamplePlan", "direct_inputs", "sample_plan", "stops",
@@ -189,8 +190,8 @@ def python_sample(structure, plan, t, x, tick, u=None):
     ``u`` holds the loop's inputs at ``t`` (none for a closed loop, as the
     engines run it; :func:`twomass_ctrl.engine.discrete.linearize` passes
     them). python-control's output functions evaluate every block, with
-    the params the interconnect gave it (``_update_params`` of the run,
-    as ``input_output_response`` does).
+    the params the interconnect gave it (:func:`.ctlapi.set_params` of
+    the run, as ``input_output_response`` does).
     """
     s, leaves = structure, structure.leaves
     x = np.array(x, dtype=float)
@@ -206,13 +207,13 @@ def python_sample(structure, plan, t, x, tick, u=None):
     def states(a):
         return x[s.x_off[a]:s.x_off[a + 1]]
     def params(leaf):
-        return getattr(leaf, "_current_params", leaf.params)
+        return ctlapi.current_params(leaf)
     for a in plan.order:
         leaf = leaves[a]
         if a in due:
             y = leaf.applied_output(t, states(a), inputs(a), params(leaf))
         else:
-            y = leaf._out(t, states(a), inputs(a))
+            y = ctlapi.out(leaf, t, states(a), inputs(a))
         Y[s.y_off[a]:s.y_off[a + 1]] = np.asarray(y, dtype=float).ravel()
     for a in sorted(due):
         x[s.x_off[a]:s.x_off[a + 1]] = leaves[a].sample(

@@ -31,6 +31,7 @@ import control as ct
 import numpy as np
 
 from .._blocks import BlockSystem, check_params, is_number, jit
+from . import ctlapi
 from .flat import FlatSystem, flatten, not_compilable
 from .sampling import direct_inputs, python_sample, sample_plan, stops
 from .solvers import METHODS, solve
@@ -336,7 +337,7 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
                     stop_reset, method, rtol, atol, max_steps):
     """The python engine's sampled-data run: scipy's ``solve_ivp`` on the
     continuous states between samples, python-control's interconnect for
-    the right-hand side (``_rhs``) and the outputs (``_out``), the samples
+    the right-hand side and the outputs (:mod:`.ctlapi`), the samples
     by :func:`~.sampling.python_sample`. Returns ``(X, Y)`` on ``T``."""
     import scipy.integrate
     x = np.array(x, dtype=float)
@@ -351,7 +352,7 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
         return xx
 
     def fun(t, z):
-        return np.asarray(closed._rhs(t, full(z), u0))[cidx]
+        return np.asarray(ctlapi.rhs(closed, t, full(z), u0))[cidx]
 
     def diverged(t, z):
         steps[0] += 1
@@ -362,7 +363,7 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
         for r, t, z in zip(rows, times, Z.T):
             xx = full(z)
             X[:, r] = xx
-            Y[:, r] = np.asarray(closed._out(t, xx, u0)).reshape(-1)
+            Y[:, r] = np.asarray(ctlapi.out(closed, t, xx, u0)).reshape(-1)
 
     hard = np.nonzero((stop_tick >= 0) | (stop_reset == 1))[0]
     bounds = sorted({0, stop_t.size - 1, *hard.tolist()})
@@ -605,7 +606,7 @@ class _Runner:
         with self.lock:
             # as input_output_response does: the params set once per run,
             # then python-control's own right-hand side and outputs
-            closed._update_params(params)
+            ctlapi.set_params(closed, params)
             return _python_sampled(closed, cidx, sample, x, T, stop_t,
                                    stop_tick, stop_row, stop_reset, method,
                                    rtol, atol, max_steps)
