@@ -437,7 +437,8 @@ def _sample_body(s, sampled, direct, assign_inputs, call, y_slot, held,
         x0 = s.x_off[a]
         xd = f"x[{x0}:{x0 + nd}]"
         body = assign_inputs(a, range(leaf.ninputs))
-        body += call(a, "output", f"YK[0:{ny}]", xd)
+        if d:
+            body += call(a, "output", f"YK[0:{ny}]", xd)
         if nd:
             body += call(a, "update", f"XK[0:{nd}]", xd)
             if leaf.rule == "euler":
@@ -446,7 +447,10 @@ def _sample_body(s, sampled, direct, assign_inputs, call, y_slot, held,
             else:
                 body.append(f"    {xd} = XK[0:{nd}]  # the step map")
         if d == 0:
-            body.append(f"    {held(a)} = YK[0:{ny}]  # held output")
+            # y_k is what phase 1 gave: the output reads only the inputs
+            # it feeds through, which phase 1 set to these values, and
+            # the state before this step (one call of the law, not two)
+            body.append(f"    {held(a)} = {y_slot(a)}  # held output")
         else:
             body.append(f"    {held(a)} = {held(a, d)}  # y[k-{d}] applied")
             for i in range(d, 1, -1):
