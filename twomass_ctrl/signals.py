@@ -148,7 +148,18 @@ def _reference_output(t, x, u, y, ref_amplitude, ref_frequency,
         s, c = math.sin(w * t), math.cos(w * t)
         y[0], y[1], y[2] = amp * s, amp * w * c, -amp * w ** 2 * s
         y[3], y[4] = -amp * w ** 3 * c, amp * w ** 4 * s
-        return
+    else:
+        _steps_output(t, y, ref_rise_time, ref_shape, ref_steps, times,
+                      levels, rises)
+
+
+@jit
+def _steps_output(t, y, ref_rise_time, ref_shape, ref_steps, times, levels,
+                  rises):
+    """The staircase's and the trajectory's outputs; a function of its own,
+    so that the sine's branch above stays small enough for the compiler
+    to inline the reference into the generated right-hand side (measured:
+    one kernel with both branches inline made the sine runs 12 % slower)."""
     for k in range(5):
         y[k] = 0.0
     y[0] = levels[0]
