@@ -22,15 +22,26 @@ paper and the tuned SMC:
 
 Each figure is the best of ``--repeat`` runs after a warm-up run (so no
 compilation is timed). The issue's budget: the compiled sampled run at
-Ts = 1e-4 within 5x the continuous run of the same loop.
+Ts = 1e-4 within 3x the continuous run of the same loop.
+
+``--baseline REV`` also times the headline runs (both presets,
+continuous and sampled at 1e-4, compiled Radau) for that git revision, in
+a temporary worktree run by a child process with its own cache,
+alternating with this tree in rounds, and prints each ratio this/REV.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import twomass_ctrl as tm
 from twomass_ctrl.simulation import RunWarning
@@ -46,11 +57,83 @@ def best(loop, scenario, repeat, **kw):
     return min(times)
 
 
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The headline runs, timed by a child process of either tree (API that
+#: every version has): best of ``repeat`` after a warm-up, in ms.
+_HEADLINE = """
+import json, time, warnings
+import twomass_ctrl as tm
+warnings.simplefilter("ignore")
+sc = tm.scenario("ks22")
+def best(loop):
+    tm.simulate(loop, sc)
+    ts = []
+    for _ in range({repeat}):
+        t = time.perf_counter(); tm.simulate(loop, sc)
+        ts.append(time.perf_counter() - t)
+    return 1e3 * min(ts)
+print(json.dumps({{f"{{g}} {{w}}": best(tm.smc_loop(g, Ts=Ts))
+                  for g in ("paper", "tuned")
+                  for w, Ts in (("continuous", None), ("Ts=1e-4", 1e-4))}}))
+"""
+
+
+def _headline(tree, cache, repeat):
+    Path(cache).mkdir(exist_ok=True)
+    env = {**os.environ, "PYTHONPATH": str(tree),
+           "TWOMASS_CTRL_CACHE": str(cache),
+           "NUMBA_CACHE_DIR": str(Path(cache) / "numba")}
+    out = subprocess.run([sys.executable, "-c",
+                          _HEADLINE.format(repeat=repeat)], env=env,
+                         cwd=cache, check=True, capture_output=True,
+                         text=True).stdout
+    import json
+    return json.loads(out.splitlines()[-1])
+
+
+def baseline_rounds(rev, repeat, rounds=3):
+    """Alternate this tree's and ``rev``'s headline runs; print them."""
+    with tempfile.TemporaryDirectory() as tmp:
+        wt = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q",
+                        "--detach", str(wt), rev], check=True)
+        mine, base = [], []
+        try:
+            for _ in range(rounds):
+                mine.append(_headline(ROOT, Path(tmp) / "mine", repeat))
+                base.append(_headline(wt, Path(tmp) / "base", repeat))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove",
+                            "--force", str(wt)], check=False)
+    print(f"\nside by side with {rev} (median of {rounds} rounds, each the "
+          f"best of {repeat}), ks22 5 s, compiled Radau:")
+    print(f"{'run':22} {'this tree':>10} {rev:>12} {'ratio':>7}")
+    for key in mine[0]:
+        a = statistics.median(r[key] for r in mine)
+        b = statistics.median(r[key] for r in base)
+        print(f"{key:22} {a:8.1f} ms {b:9.1f} ms {a / b:7.3f}")
+    for g in ("paper", "tuned"):
+        for name, rows in (("this tree", mine), (rev, base)):
+            ratio = statistics.median(r[f"{g} Ts=1e-4"] /
+                                      r[f"{g} continuous"] for r in rows)
+            print(f"{g} sampled/continuous, {name}: {ratio:.2f}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--python-horizon", type=float, default=0.5)
+    ap.add_argument("--baseline", metavar="REV",
+                    help="also time the headline runs of this git revision,"
+                    " side by side")
+    ap.add_argument("--baseline-only", action="store_true",
+                    help="only the side-by-side headline runs")
     args = ap.parse_args(argv)
+    if args.baseline:
+        baseline_rounds(args.baseline, args.repeat)
+        if args.baseline_only:
+            return
     # timing, not judging: the sampled tuned loops lose the load (the
     # study says so), which is not what is measured here
     warnings.simplefilter("ignore", RunWarning)
