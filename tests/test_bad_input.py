@@ -614,8 +614,8 @@ def test_a_run_at_its_torque_limit_says_so(tmp_path, capsys):
     CLI's exit status say so."""
     from twomass_ctrl.simulation import RunWarning
     sc = tm.scenario("ks22", t_final=1.0)
-    weak = tm.pid_loop(drive=tm.DriveSpec(T_max=0.3))
-    with pytest.warns(RunWarning, match="at its 0.3 N m limit 95 %"):
+    weak = tm.pid_loop(drive=tm.DriveSpec(T_max=0.3))   # anti-windup too
+    with pytest.warns(RunWarning, match="at its 0.3 N m limit 93 %"):
         r = tm.simulate(weak, sc)
     assert len(r.warnings) == 1
     healthy = tm.simulate(tm.pid_loop(drive=tm.DriveSpec(T_max=100.0)), sc)

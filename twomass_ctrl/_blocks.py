@@ -49,6 +49,9 @@ warnings.filterwarnings(
 
 __all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params", "jit"]
 
+# the options of every compiled kernel (the two decorators below)
+_JIT_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+
 #: Decorator of every kernel and equation function: ``njit`` cached on disk,
 #: without the GIL, under numpy's error model. Python's error model checks
 #: every division for zero and raises ``ZeroDivisionError``; those checks
@@ -58,7 +61,11 @@ __all__ = ["ParamSpec", "Kernel", "BlockSystem", "check_params", "jit"]
 #: division by zero gives inf or nan, which both engines' divergence checks
 #: report as a failed run; the parameters that divide are range-checked to be
 #: nonzero before any kernel runs.
-jit = njit(cache=True, nogil=True, error_model="numpy")
+jit = njit(**_JIT_OPTIONS)
+#: :data:`jit` whose function numba inlines into its callers before they
+#: are compiled, for a small kernel that must cost no call where it is
+#: used (the references': :mod:`twomass_ctrl.signals`).
+inline_jit = njit(**_JIT_OPTIONS, inline="always")
 
 
 @intrinsic(prefer_literal=True)

@@ -19,6 +19,7 @@ from ._blocks import (
     Kernel,
     check_params,
     finite,
+    inline_jit,
     jit,
     nonnegative,
 )
@@ -134,7 +135,7 @@ REFERENCE_STEPS = 16
 _SINE, _STAIRCASE, _TRAJECTORY = 0.0, 1.0, 2.0
 
 
-@jit
+@inline_jit
 def _reference_output(t, x, u, y, ref_amplitude, ref_frequency,
                       ref_rise_time, ref_shape, ref_steps, times, levels,
                       rises):
