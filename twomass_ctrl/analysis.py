@@ -13,6 +13,7 @@ import control as ct
 import numpy as np
 
 from .baselines import pid_blocks, rrc_blocks, tune_pid, tune_rrc
+from .paper import K_S_CHECKS, K_S_NOMINAL
 from .plant import linear_plant, resonance_frequencies
 
 __all__ = ["LoopAnalysis", "plant_bode", "loop_transfer", "analyse_baseline"]
@@ -70,7 +71,7 @@ def plant_bode(params=None, omega=None, ax=None):
     return cplt
 
 
-def loop_transfer(controller="pid", K_s=30.0, design=None):
+def loop_transfer(controller="pid", K_s=K_S_NOMINAL, design=None):
     """Loop transfer function ``L(s)`` cut at the motor torque.
 
     Parameters
@@ -130,7 +131,7 @@ class LoopAnalysis:
                                       self.gain_margin_down))
 
 
-def analyse_baseline(controller="pid", K_s_values=(21.0, 30.0, 39.0),
+def analyse_baseline(controller="pid", K_s_values=K_S_CHECKS,
                      design=None):
     """Gain/phase margins and closed-loop poles of a baseline.
 

@@ -51,6 +51,7 @@ import numpy as np
 from .drive import DEFAULT_T_MAX
 from .engine import SimulationError
 from .metrics import load_error, rms, total_variation
+from .paper import K_S_CHECKS, K_S_NOMINAL
 from .scenarios import Scenario
 from .signals import sine_load_torque, sine_reference, staircase_reference
 from .simulation import simulate_batch
@@ -65,7 +66,7 @@ __all__ = ["DESIGN_SCENARIOS", "DESIGN_K_S", "DESIGN_T_MAX", "FAMILIES", "T_SKIP
 DESIGN_T_MAX = DEFAULT_T_MAX
 #: True stiffnesses of the design runs (N m/rad): both ends of the
 #: uncertainty range and the nominal value.
-DESIGN_K_S = (21.0, 30.0, 39.0)
+DESIGN_K_S = K_S_CHECKS
 #: Torque variation per second above which the objective penalises (N m/s).
 TV_BUDGET = 1000.0
 #: Final window in which the torque must be off its limit (s).
@@ -103,11 +104,13 @@ DESIGN_SCENARIOS = {
     "design-sine": Scenario(
         "design-sine", "theta_ref = sin(2 pi 1.2 t), T_L = 0.5 sin(2 pi "
         "1.5 t) (design set, not scored by the report)",
-        _design_sine, _design_load, params={"K_s": 30.0}, t_final=2.5),
+        _design_sine, _design_load, params={"K_s": K_S_NOMINAL},
+        t_final=2.5),
     "design-steps": Scenario(
         "design-steps", "steps of +1.0 rad at 0.6 s and -1.5 rad at 1.6 s, "
         "T_L = 0.5 sin(2 pi 1.5 t) (design set, not scored by the report)",
-        _design_steps, _design_load, params={"K_s": 30.0}, t_final=2.6),
+        _design_steps, _design_load, params={"K_s": K_S_NOMINAL},
+        t_final=2.6),
 }
 
 

@@ -39,6 +39,7 @@ import control as ct
 import numpy as np
 
 from .engine.discrete import is_sampled, linearize, rest_state
+from .paper import K_S_CHECKS
 from .plant import PLANT_PARAMS, STATES, linear_plant
 from .sampling import SampledSystem
 
@@ -144,7 +145,7 @@ def loop_measures(K, K_s_values, nominal=None, omega=None):
     return degree, peak, wb
 
 
-def sensitivity_bandwidth(loop, K_s_values=(21.0, 30.0, 39.0), omega=None):
+def sensitivity_bandwidth(loop, K_s_values=K_S_CHECKS, omega=None):
     """:func:`loop_measures` of any toolbox loop (linearised at rest)."""
     base = {k: v for k, v in dict(loop.params).items() if k in PLANT_PARAMS}
     base.pop("K_s", None)
@@ -306,7 +307,7 @@ def _margins(L, dt):
             c if c is not None else math.nan)
 
 
-def loop_frequency(loop, K_s_values=(21.0, 30.0, 39.0), omega=None,
+def loop_frequency(loop, K_s_values=K_S_CHECKS, omega=None,
                    params=None):
     """The loop's frequency-domain analysis over true stiffnesses.
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["TABLE2", "TABLE3", "K_M_COEFFICIENT", "K_S_RANGE", "K_S_NOMINAL",
+           "K_S_CHECKS",
            "k_s_grid", "LOAD_TORQUE_AMPLITUDE", "LOAD_TORQUE_FREQUENCY",
            "DISTURBANCE_BOUND", "TRACKING_BAND", "TRACKING_CLAIM_TIME",
            "S_M_CLAIM_TIME"]
@@ -36,6 +37,9 @@ K_M_COEFFICIENT = 450.0
 K_S_RANGE = (21.0, 39.0)
 #: Table 2's stiffness, the controller's nominal model.
 K_S_NOMINAL = TABLE2["K_s"]
+#: Where designs and frequency analyses are checked: the range's ends and
+#: the nominal stiffness.
+K_S_CHECKS = (K_S_RANGE[0], K_S_NOMINAL, K_S_RANGE[1])
 
 #: Section V: ``T_L = 0.35 sin(2 pi t)`` N m.
 LOAD_TORQUE_AMPLITUDE = 0.35

@@ -31,7 +31,7 @@ from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from .files import output_folder, strict_json
 from .loops import smc_loop
 from .metrics import METRICS, format_time, load_error
-from .paper import TRACKING_BAND, k_s_grid
+from .paper import K_S_CHECKS, K_S_NOMINAL, TRACKING_BAND, k_s_grid
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS
 from .plotting import clip_start_up, controller_styles, envelope
 from .requirements import (
@@ -71,7 +71,7 @@ REPORT_FILES = ("report.html", "metrics.csv", "metrics.json")
 SUMMARY_METRICS = ["RMS e_l", "max|e_l| t>=2s", "t_settle 2e-4",
                    "peak|T_m|", "RMS T_m", "TV T_m", "HF T_m", "peak|T_sp|"]
 #: Stiffnesses of the frequency-domain band (N m/rad).
-FREQUENCY_K_S = (21.0, 30.0, 39.0)
+FREQUENCY_K_S = K_S_CHECKS
 #: Robustness measure per K_s.
 ROBUST_METRIC = "max|e_l| t>=2s"
 #: Parameter sets of the default robustness sweep (``--sweep-n``), and
@@ -522,7 +522,7 @@ class Comparison:
         styles = controller_styles(self.frequency)
         for c, fr in self.frequency.items():
             col, ls = styles[c]["color"], styles[c]["linestyle"]
-            mid = int(np.argmin(np.abs(fr.K_s - 30.0)))
+            mid = int(np.argmin(np.abs(fr.K_s - K_S_NOMINAL)))
             for ax, data in ((axes[0], fr.dist), (axes[1], fr.sens)):
                 db = 20 * np.log10(np.maximum(data, 1e-300))
                 ax.fill_between(fr.omega, db.min(0), db.max(0), color=col,
@@ -567,7 +567,7 @@ class Comparison:
                 if d is not None:
                     ax.annotate(f"diverged at {d:.2f} s", (k, 1.0),
                                 rotation=90, fontsize=7)
-        ax.axvline(30.0, color="0.5", ls=":", lw=0.8)
+        ax.axvline(K_S_NOMINAL, color="0.5", ls=":", lw=0.8)
         ax.set_xlabel("true K_s (N m/rad); nominal 30")
         ax.set_ylabel("max |e_l| over t >= 2 s (rad)")
         ax.set_title("Robustness over the stiffness range (sine reference, "

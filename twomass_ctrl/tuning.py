@@ -28,7 +28,12 @@ import numpy as np
 from .engine import SimulationError
 from .loops import smc_gains, smc_loop
 from .metrics import load_error, settling_time
-from .paper import K_M_COEFFICIENT, K_S_RANGE, TRACKING_BAND, k_s_grid
+from .paper import (
+    K_M_COEFFICIENT,
+    K_S_CHECKS,
+    TRACKING_BAND,
+    k_s_grid,
+)
 from .plant import NOMINAL_PARAMS, PLANT_PARAMS, motor_perturbation
 from .scenarios import scenario
 from .simulation import simulate_batch
@@ -254,8 +259,7 @@ class ReachingReport:
     min_ratio: float               # min of k_m / |delta_m| where delta_m != 0
 
 
-def reaching_check(gains="paper", K_s_values=(K_S_RANGE[0], 30.0,
-                                              K_S_RANGE[1]),
+def reaching_check(gains="paper", K_s_values=K_S_CHECKS,
                    scenario_name="ks22"):
     """Check the reaching condition Eq. (27) along simulated runs.
 
