@@ -50,6 +50,7 @@ import numpy as np
 
 from .drive import DEFAULT_T_MAX
 from .engine import SimulationError
+from .loops import GAIN_PRESETS
 from .metrics import load_error, rms, total_variation
 from .paper import K_S_CHECKS, K_S_NOMINAL
 from .scenarios import Scenario
@@ -199,19 +200,6 @@ def _smc_start():
     return {k: SMC_START[k] for k in _SMC_SPACE}
 
 
-#: Start of the SMC search: the first tuned preset (a settling-time search
-#: on the sine alone, ``twomass-ctrl tune --budget 150 --seed 2 --T-max
-#: 100``; it fell into a limit cycle on ``piecewise``) with the two
-#: remedies at the values found by hand to clear that cycle (``k_m0 =
-#: 2000``, ``k_o2 = k_o3 = 2000``).
-SMC_START = {
-    "k_l": 57.005686569369715, "lambda_l": 49.32745009096111,
-    "lambda_m": 116.46405840135154, "q_m": 10.84443878729421,
-    "k_m0": 2000.0, "k_m1": 3246.8743655402777,
-    "k_o1": 116.90763053090151, "gamma_1": 13.65417107746785,
-    "tau_1": 4.330785275734035e-05, "k_o2": 2000.0,
-    "gamma_2": 26.97680224137605, "tau_2": 6.206841014240396e-05,
-}
 #: Start of the state feedback search: an engineer's first choice, the
 #: feedback a decade under the observers and the observers a decade above
 #: the resonance (``omega_r`` = 42 rad/s at K_s = 30).
@@ -255,6 +243,13 @@ _SMC_SPACE = {
     "k_o2": (2000.0, 8000.0), "gamma_2": (10.0, 300.0),
     "tau_2": (2e-5, 2e-3),
 }
+
+#: Start of the SMC search: the tuned preset
+#: (:data:`twomass_ctrl.loops.GAIN_PRESETS`, the one home of its numbers:
+#: the first tuned preset of a settling-time search on the sine alone with
+#: the two remedies of its limit cycle, ``k_m0 = 2000`` and ``k_o2 = k_o3 =
+#: 2000``), its gains of the search space.
+SMC_START = {k: GAIN_PRESETS["tuned"][k] for k in _SMC_SPACE}
 
 
 def _pid_start():
