@@ -377,9 +377,23 @@ def rrc_speed_poles(H, K_P, K_I, nominal=None, K_s=None):
         n["K_s"] = K_s
     J_m, R = n["J_m"], n["J_l"] / n["J_m"]
     w_a2 = n["K_s"] / n["J_l"]
-    K = (H**2 - 1) / R
+    K = _rrc_K(H, n)
     return np.roots([1, K_P / J_m, w_a2 * (1 + K * R) + K_I / J_m,
                      K_P / J_m * w_a2, K_I / J_m * w_a2])
+
+
+def _rrc_K(H, n):
+    """The RRC's torque feedback gain ``K = (H^2 - 1)/R`` (``R = J_l/J_m``)
+    for the resonance ratio ``H``, on the nominal model ``n``."""
+    return (H**2 - 1) / (n["J_l"] / n["J_m"])
+
+
+def _rrc_g(g, n):
+    """The RRC's observer bandwidth: ``g``, or ``10 omega_r`` when None."""
+    if g is not None:
+        return float(g)
+    _, w_r = resonance_frequencies(n)
+    return 10.0 * w_r
 
 
 def _check_H_g(H, g):
@@ -480,10 +494,9 @@ def _tune_rrc(H, g, nominal_items, K_s_grid):
 
 def _rrc_rule(H, g, nominal, K_s_grid, known=None):
     n = _nominal(nominal)
-    w_a, w_r = resonance_frequencies(n)
-    g = 10.0 * w_r if g is None else float(g)
-    R = n["J_l"] / n["J_m"]
-    K = (H**2 - 1) / R
+    w_a, _ = resonance_frequencies(n)
+    g = _rrc_g(g, n)
+    K = _rrc_K(H, n)
     # identical-radius placement (Hori 1999): all four speed-loop poles on
     # the circle of radius omega_a; at H = sqrt 5 all at -omega_a
     # the circle's radius is omega_a and both pole pairs get the damping
@@ -534,9 +547,8 @@ def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
             raise ValueError(f"RRC gain {k} = {v!r} must be a finite number "
                              "> 0")
     n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    g = 10.0 * w_r if g is None else float(g)
-    K = (H**2 - 1) / (n["J_l"] / n["J_m"])
+    g = _rrc_g(g, n)
+    K = _rrc_K(H, n)
     d = RRCDesign(float(H), K, float(K_P), float(K_I), float(K_pos), g, 0.0,
                   rrc_speed_poles(H, K_P, K_I, nominal), np.zeros(0))
     worst = min((stability_degree(_rrc_closed_A(d, k, nominal))
@@ -633,10 +645,9 @@ def rrc_state_controller(H, K_P, K_I, K_pos, g=None, nominal=None
     :func:`twomass_ctrl.frequency.controller_lti` of the RRC loop.
     """
     n = _nominal(nominal)
-    _, w_r = resonance_frequencies(n)
-    g = 10.0 * w_r if g is None else float(g)
+    g = _rrc_g(g, n)
     J_m = n["J_m"]
-    K = (H**2 - 1) / (n["J_l"] / J_m)
+    K = _rrc_K(H, n)
     return ct.ss([[-g * K, g * K_I], [0.0, 0.0]],
                  [[0.0, 0.0, 0.0, K * g * g * J_m - g * K_P],
                   [-K_pos, 0.0, 0.0, -1.0]],
