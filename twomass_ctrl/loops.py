@@ -241,6 +241,8 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
     drive : DriveSpec, optional
         The whole implementation (sensors, actuator; ``Ts``/``delay``
         given override its own): :func:`twomass_ctrl.drive.implement`.
+        Its torque limit also bounds the lower SMC's own ``T_max``
+        (:func:`twomass_ctrl.drive.torque_limit`).
     name : str, optional
         System name.
     discretization : {'explicit', 'implicit'}, optional
