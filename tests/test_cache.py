@@ -31,7 +31,6 @@ def test_loops_of_one_structure_share_one_module():
     assert np.abs(ra.outputs - rb.outputs).max() > 1e-6
 
 
-
 def test_loops_that_differ_in_their_reference_share_one_module():
     # the sine, the staircase and the trajectory are one kernel with padded
     # tables: a report's three scenarios of a controller compile once
@@ -55,6 +54,7 @@ def test_loops_that_differ_in_their_reference_share_one_module():
     ref = dict(zip(r.output_labels, r.outputs))["theta_ref"]
     for t, level in ((0.055, levels[5]), (0.195, levels[-1])):
         assert ref[np.argmin(np.abs(r.time - t))] == pytest.approx(level)
+
 
 def test_the_key_ignores_comments_but_not_code():
     _, _, _, source, fns = _generated(tm.smc_loop())
