@@ -25,6 +25,7 @@ compiles use the CPUs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import statistics
@@ -34,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from _worktree import ROOT, tree_env, worktree
 
 _FIRST = """
 import time
@@ -54,9 +55,7 @@ _SAMPLED = ("from twomass_ctrl.drive import DriveSpec\n"
 
 
 def _env(tree: Path, cache: Path) -> dict:
-    return {**os.environ, "PYTHONPATH": str(tree), "MPLBACKEND": "Agg",
-            "TWOMASS_CTRL_CACHE": str(cache),
-            "NUMBA_CACHE_DIR": str(cache / "numba")}
+    return {**tree_env(tree, cache), "MPLBACKEND": "Agg"}
 
 
 def _first(tree: Path, build: str, tmp: Path) -> tuple:
@@ -110,24 +109,17 @@ def main(argv=None):
                     help="only the first simulations (seconds, not minutes)")
     args = ap.parse_args(argv)
     print(f"cold start, {os.cpu_count()} cores, empty caches per process")
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, \
+            contextlib.ExitStack() as stack:
         tmp = Path(tmp)
         trees = {"this tree": ROOT}
         if args.baseline:
-            wt = tmp / "baseline"
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q",
-                            "--detach", str(wt), args.baseline], check=True)
-            trees[args.baseline] = wt
+            trees[args.baseline] = stack.enter_context(
+                worktree(args.baseline, tmp))
         rows = {name: [] for name in trees}
-        try:
-            for _ in range(args.rounds):
-                for name, tree in trees.items():
-                    rows[name].append(_measure(tree, tmp,
-                                               not args.skip_report))
-        finally:
-            if args.baseline:
-                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove",
-                                "--force", str(wt)], check=False)
+        for _ in range(args.rounds):
+            for name, tree in trees.items():
+                rows[name].append(_measure(tree, tmp, not args.skip_report))
     names = list(trees)
     keys = list(rows[names[0]][0])
     head = "".join(f"{n:>16}" for n in names)

@@ -33,10 +33,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _worktree import tree_env, worktree
 
 import twomass_ctrl as tm
-
-ROOT = Path(__file__).resolve().parent.parent
 
 #: Times ``repeat`` default runs of the paper loop in a child process and
 #: prints their median (ms); it uses only API that every version has.
@@ -81,26 +80,17 @@ def _baseline_rounds(rev, t_final, rounds=3, repeat=21):
     returns (this, baseline) medians in ms over all rounds."""
     loop, sc = tm.smc_loop(), tm.scenario("ks22", t_final=t_final)
     tm.simulate(loop, sc)
-    with tempfile.TemporaryDirectory() as tmp:
-        wt = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q",
-                        "--detach", str(wt), rev], check=True)
-        env = {**os.environ, "PYTHONPATH": str(wt),
-               "TWOMASS_CTRL_CACHE": str(Path(tmp) / "cache"),
-               "NUMBA_CACHE_DIR": str(Path(tmp) / "cache" / "numba")}
+    with tempfile.TemporaryDirectory() as tmp, worktree(rev, tmp) as wt:
+        env = tree_env(wt, Path(tmp) / "cache")
         code = _CHILD.format(t_final=t_final, repeat=repeat)
         mine, base = [], []
-        try:
-            for _ in range(rounds):
-                mine.append(1e3 * _median_time(
-                    lambda: tm.simulate(loop, sc), repeat))
-                out = subprocess.run([sys.executable, "-c", code], env=env,
-                                     cwd=tmp, check=True,
-                                     capture_output=True, text=True)
-                base.append(float(out.stdout.split()[-1]))
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove",
-                            "--force", str(wt)], check=False)
+        for _ in range(rounds):
+            mine.append(1e3 * _median_time(
+                lambda: tm.simulate(loop, sc), repeat))
+            out = subprocess.run([sys.executable, "-c", code], env=env,
+                                 cwd=tmp, check=True,
+                                 capture_output=True, text=True)
+            base.append(float(out.stdout.split()[-1]))
     return statistics.median(mine), statistics.median(base)
 
 

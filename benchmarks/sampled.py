@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
+import json
 import statistics
 import subprocess
 import sys
@@ -42,6 +42,8 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+
+from _worktree import ROOT, tree_env, worktree
 
 import twomass_ctrl as tm
 from twomass_ctrl.simulation import RunWarning
@@ -56,8 +58,6 @@ def best(loop, scenario, repeat, **kw):
         times.append(time.perf_counter() - t0)
     return min(times)
 
-
-ROOT = Path(__file__).resolve().parent.parent
 
 #: The headline runs, timed by a child process of either tree (API that
 #: every version has): best of ``repeat`` after a warm-up, in ms.
@@ -80,32 +80,20 @@ print(json.dumps({{f"{{g}} {{w}}": best(tm.smc_loop(g, Ts=Ts))
 
 
 def _headline(tree, cache, repeat):
-    Path(cache).mkdir(exist_ok=True)
-    env = {**os.environ, "PYTHONPATH": str(tree),
-           "TWOMASS_CTRL_CACHE": str(cache),
-           "NUMBA_CACHE_DIR": str(Path(cache) / "numba")}
     out = subprocess.run([sys.executable, "-c",
-                          _HEADLINE.format(repeat=repeat)], env=env,
-                         cwd=cache, check=True, capture_output=True,
-                         text=True).stdout
-    import json
+                          _HEADLINE.format(repeat=repeat)],
+                         env=tree_env(tree, cache), cwd=cache, check=True,
+                         capture_output=True, text=True).stdout
     return json.loads(out.splitlines()[-1])
 
 
 def baseline_rounds(rev, repeat, rounds=3):
     """Alternate this tree's and ``rev``'s headline runs; print them."""
-    with tempfile.TemporaryDirectory() as tmp:
-        wt = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q",
-                        "--detach", str(wt), rev], check=True)
+    with tempfile.TemporaryDirectory() as tmp, worktree(rev, tmp) as wt:
         mine, base = [], []
-        try:
-            for _ in range(rounds):
-                mine.append(_headline(ROOT, Path(tmp) / "mine", repeat))
-                base.append(_headline(wt, Path(tmp) / "base", repeat))
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove",
-                            "--force", str(wt)], check=False)
+        for _ in range(rounds):
+            mine.append(_headline(ROOT, Path(tmp) / "mine", repeat))
+            base.append(_headline(wt, Path(tmp) / "base", repeat))
     print(f"\nside by side with {rev} (median of {rounds} rounds, each the "
           f"best of {repeat}), ks22 5 s, compiled Radau:")
     print(f"{'run':22} {'this tree':>10} {rev:>12} {'ratio':>7}")

@@ -197,7 +197,7 @@ class Family:
 
 
 def _smc_start():
-    return {k: SMC_START[k] for k in _SMC_SPACE}
+    return dict(SMC_START)
 
 
 #: Start of the state feedback search: an engineer's first choice, the

@@ -568,7 +568,7 @@ class Comparison:
                     ax.annotate(f"diverged at {d:.2f} s", (k, 1.0),
                                 rotation=90, fontsize=7)
         ax.axvline(K_S_NOMINAL, color="0.5", ls=":", lw=0.8)
-        ax.set_xlabel("true K_s (N m/rad); nominal 30")
+        ax.set_xlabel(f"true K_s (N m/rad); nominal {K_S_NOMINAL:g}")
         ax.set_ylabel("max |e_l| over t >= 2 s (rad)")
         ax.set_title("Robustness over the stiffness range (sine reference, "
                      "T_L = 0.35 sin 2 pi t)", fontsize=10)
