@@ -49,7 +49,7 @@ t3 = time.perf_counter()
 print(t1 - t0, t3 - t2)
 """
 _CONTINUOUS = "loop = tm.smc_loop()"
-_SAMPLED = ("from twomass_ctrl.drive import DriveSpec\n"
+_SAMPLED = ("from twomass_ctrl.model.drive import DriveSpec\n"
             "loop = tm.smc_loop('tuned', drive=DriveSpec(Ts=1e-4, "
             "T_max=100.0))")
 

@@ -36,6 +36,7 @@ import numpy as np
 from _worktree import tree_env, worktree
 
 import twomass_ctrl as tm
+from twomass_ctrl.core.engine import flatten
 
 #: Times ``repeat`` default runs of the paper loop in a child process and
 #: prints their median (ms); it uses only API that every version has.
@@ -122,7 +123,7 @@ def main(argv=None):
     rows = [("compiled engine, RK45", t_comp45),
             ("compiled engine, Radau (default)", t_comp)]
     if not args.skip_plain:
-        flat = tm.flatten(sc.close(loop))
+        flat = flatten(sc.close(loop))
         # warm both python paths (numba compilation) before timing
         tm.simulate(loop, tm.scenario("ks22", t_final=0.01), engine="python")
         tm.simulate(flat, tm.scenario("ks22", t_final=0.01), engine="python")

@@ -27,9 +27,9 @@ from engine import _median_time  # benchmarks/engine.py, beside this file
 from numba import carray, cfunc, njit
 
 import twomass_ctrl as tm
-from twomass_ctrl._blocks import stack_empty
-from twomass_ctrl.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
-from twomass_ctrl.engine.solvers import solve
+from twomass_ctrl.core.blocks import stack_empty
+from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
+from twomass_ctrl.core.engine.solvers import solve
 
 
 def _median_ms(fn, repeat):
@@ -46,7 +46,7 @@ def main(argv=None):
 
     loop, sc = tm.smc_loop(), tm.scenario(args.scenario)
     closed = sc.close(loop)
-    flat = tm.flatten(closed)
+    flat = flatten(closed)
     if flat.breakpoints:
         ap.error(f"scenario {args.scenario!r} has breakpoints; this profile "
                  "integrates one segment")

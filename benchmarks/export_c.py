@@ -18,7 +18,9 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from twomass_ctrl.export import C_FLAGS, export_c
+from twomass_ctrl.control.registry import build_loop
+from twomass_ctrl.core.export import C_FLAGS, export_c
+from twomass_ctrl.model.drive import DriveSpec
 
 DRIVER = r"""
 #include <stdio.h>
@@ -60,7 +62,8 @@ def main(argv=None):
     for c in ("smc", "smc-tuned", "pid", "rrc"):
         for real in ("double", "float"):
             prefix = f"b_{c.replace('-', '_')}_{real}"
-            ex = export_c(c, args.Ts, tmp, prefix=prefix, real=real)
+            ex = export_c(build_loop(c, drive=DriveSpec(Ts=args.Ts)),
+                          args.Ts, tmp, prefix=prefix, real=real)
             drv = tmp / f"{prefix}_main.c"
             drv.write_text(DRIVER.replace("PREFIX", prefix).replace(
                 "N;", f"{args.n}L;"))

@@ -46,7 +46,7 @@ from pathlib import Path
 from _worktree import ROOT, tree_env, worktree
 
 import twomass_ctrl as tm
-from twomass_ctrl.simulation import RunWarning
+from twomass_ctrl.run.simulate import RunWarning
 
 
 def best(loop, scenario, repeat, **kw):

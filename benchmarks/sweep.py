@@ -54,7 +54,7 @@ def _old_path(n):
     import resource
 
     import twomass_ctrl as tm
-    from twomass_ctrl import sweeps as sw
+    from twomass_ctrl.studies import sweeps as sw
     space = {**sw.default_space(), "ref_amplitude": sw.Uniform(0.5, 1.5)}
     loop = tm.smc_loop()
     sets = sw.samples(space, n, "lhs", seed=1)

@@ -29,8 +29,9 @@ import time
 import numpy as np
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine.simulate import atol_vector
-from twomass_ctrl.engine.solvers import solve
+from twomass_ctrl.core.engine import flatten
+from twomass_ctrl.core.engine.integrate import atol_vector
+from twomass_ctrl.core.engine.solvers import solve
 
 LOOSE = {"smd3_v": 1e-3}
 
@@ -54,7 +55,7 @@ def main(argv=None):
     print(f"ks22, {args.t_final:g} s; error: max |theta_l - reference| "
           "(DOP853, rtol 1e-11)")
     for preset in ("paper", "tuned"):
-        flat = tm.flatten(sc.close(tm.smc_loop(preset)))
+        flat = flatten(sc.close(tm.smc_loop(preset)))
         p = flat.pack(flat.params)
         ref = _run(flat, p, args.t_final, "DOP853", 1e-11, 1e-13).y[:, 0]
         cases = [("Radau, atol 1e-8", "Radau", 1e-8),

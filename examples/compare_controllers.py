@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from twomass_ctrl.paper import TRACKING_BAND
-from twomass_ctrl.report import compare
+from twomass_ctrl.studies.report import compare
 
 
 def main(out="compare_report"):

@@ -23,7 +23,7 @@ from twomass_ctrl.cli import write_csv
 
 
 def main(name="piecewise-smooth", out="run.csv"):
-    resp = tm.simulate(tm.baselines.rrc_loop(), name, params={"K_s": 25.0})
+    resp = tm.simulate(tm.control.baselines.rrc_loop(), name, params={"K_s": 25.0})
     write_csv(out, resp)                         # whole file or nothing
     out = Path(out)
     print(f"{out.name}: {resp.time.size} rows, "

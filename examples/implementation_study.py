@@ -29,9 +29,9 @@ import warnings
 
 import matplotlib.pyplot as plt
 
-from twomass_ctrl import study
 from twomass_ctrl.paper import TRACKING_BAND
-from twomass_ctrl.simulation import RunWarning
+from twomass_ctrl.run.simulate import RunWarning
+from twomass_ctrl.studies import study
 
 #: The grid of ``--table``.
 TABLE_TS = (5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3)

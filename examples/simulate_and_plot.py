@@ -3,7 +3,7 @@ Simulate and plot one scenario
 ==============================
 
 Simulate one paper scenario with the SMC (Table 3's gains) and draw it with
-:func:`twomass_ctrl.plotting.plot_response`: the angles, the load error on
+:func:`twomass_ctrl.run.plotting.plot_response`: the angles, the load error on
 a log axis with the paper's 2e-4 rad band, the torques and the two sliding
 variables, on shared time axes.
 
@@ -22,7 +22,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 import twomass_ctrl as tm
-from twomass_ctrl.metrics import load_error, max_abs_after
+from twomass_ctrl.run.metrics import load_error, max_abs_after
 
 
 def main(name="ks22", out="simulate_and_plot.png"):

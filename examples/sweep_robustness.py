@@ -9,7 +9,7 @@ A robustness sweep: SMC against RRC over the default space, resumable.
     python examples/sweep_robustness.py [n] [store] [figure.png]
 
 K_s over [21, 39], J_l +-30 %, B_m and B_l x0.5-x2, load amplitude 0-2 N m
-(``tm.sweeps.default_space()``), Latin hypercube, metrics only; run it
+(``tm.studies.sweeps.default_space()``), Latin hypercube, metrics only; run it
 again with the same store and it only finishes what is missing.
 """
 
@@ -18,7 +18,7 @@ import sys
 import matplotlib.pyplot as plt
 
 import twomass_ctrl as tm
-from twomass_ctrl import sweeps as sw
+from twomass_ctrl.studies import sweeps as sw
 
 
 def main(n=60, store="sweep_store", png="sweep_robustness.png"):

@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import twomass_ctrl as tm
-from twomass_ctrl.metrics import load_error, max_abs_after, settling_time
 from twomass_ctrl.paper import TRACKING_BAND
+from twomass_ctrl.run.metrics import load_error, max_abs_after, settling_time
 
 
 def main(n=10):

@@ -20,10 +20,12 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import metrics
 from twomass_ctrl.cli import main
-from twomass_ctrl.engine import cache as cache_module
-from twomass_ctrl.files import atomic_write, output_folder
+from twomass_ctrl.core.blocks import BlockSystem, Kernel, jit
+from twomass_ctrl.core.engine import CacheWarning, EngineError, flatten
+from twomass_ctrl.core.engine import cache as cache_module
+from twomass_ctrl.core.files import atomic_write, output_folder
+from twomass_ctrl.run import metrics
 
 SHORT = tm.scenario("ks22", t_final=0.05)
 
@@ -120,7 +122,7 @@ def test_a_singular_algebraic_loop_is_refused_on_both_engines():
                            outlist=["theta_l"], outputs=["theta_l"],
                            check_unused=False)
     for engine in ("python", "compiled"):
-        with pytest.raises(tm.EngineError, match="algebraic loop .*g_one, "
+        with pytest.raises(EngineError, match="algebraic loop .*g_one, "
                            "g_two"):
             tm.simulate(loop, SHORT, engine=engine)
 
@@ -143,18 +145,18 @@ def test_helper_edit_in_another_module_is_seen_by_a_new_process(tmp_path):
     # keys the kernel's cache by the kernel's own file)
     (tmp_path / "helper_mod.py").write_text(textwrap.dedent("""
         import twomass_ctrl as tm
-        @tm.jit
+        @tm.core.blocks.jit
         def gain():
             return 2.0
     """))
     (tmp_path / "kernel_mod.py").write_text(textwrap.dedent("""
-        import twomass_ctrl as tm
+        from twomass_ctrl.core.blocks import BlockSystem, Kernel, jit
         from helper_mod import gain
-        @tm.jit
+        @jit
         def out(t, x, u, y):
             y[0] = gain() * u[0]
         def block():
-            return tm.BlockSystem(tm.Kernel(output=out), params={},
+            return BlockSystem(Kernel(output=out), params={},
                                   param_specs={}, inputs=["theta_ref"],
                                   outputs=["y"], name="scaled")
     """))
@@ -192,13 +194,13 @@ def test_cli_refuses_options_a_controller_does_not_take(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ crashes
-@tm.jit
+@jit
 def _double_output(t, x, u, y):
     y[0] = 2.0 * u[0]
 
 
 def test_a_loop_without_states_runs_on_the_compiled_engine():
-    block = tm.BlockSystem(tm.Kernel(output=_double_output), params={},
+    block = BlockSystem(Kernel(output=_double_output), params={},
                            param_specs={}, inputs=["theta_ref"],
                            outputs=["y"], name="double")
     r = tm.simulate(block, SHORT, engine="compiled")
@@ -243,7 +245,7 @@ def test_a_damaged_kernel_cache_index_is_reset(tmp_path):
 def test_a_kernel_module_that_is_not_an_identifier(tmp_path):
     (tmp_path / "my-kernels.py").write_text(textwrap.dedent("""
         import twomass_ctrl as tm
-        @tm.jit
+        @tm.core.blocks.jit
         def out(t, x, u, y):
             y[0] = u[0]
     """))
@@ -254,13 +256,14 @@ def test_a_kernel_module_that_is_not_an_identifier(tmp_path):
         mod = importlib.util.module_from_spec(spec)
         sys.modules["my-kernels"] = mod
         spec.loader.exec_module(mod)
-        blk = tm.BlockSystem(tm.Kernel(output=mod.out), params={},
+        from twomass_ctrl.core.blocks import BlockSystem, Kernel
+        blk = BlockSystem(Kernel(output=mod.out), params={},
                              param_specs={}, inputs=["theta_ref"],
                              outputs=["y"], name="b")
         sc = tm.scenario("ks22", t_final=0.01)
         try:
             tm.simulate(blk, sc, engine="compiled")
-        except tm.EngineError as err:
+        except tm.core.engine.EngineError as err:
             print("ERR", err)
         with warnings.catch_warnings(record=True):
             warnings.simplefilter("always")
@@ -277,11 +280,12 @@ def test_a_kernel_module_that_is_not_an_identifier(tmp_path):
 
 
 def test_ctrl_c_is_one_line_and_exit_130(monkeypatch, capsys, tmp_path):
-    from twomass_ctrl import report
+    from twomass_ctrl.studies import drive_report
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
-    monkeypatch.setattr(report, "compare", interrupted)
+    # the default report is the drive's: its runs are drive_report's compare
+    monkeypatch.setattr(drive_report, "compare", interrupted)
     assert main(["report", "--out", str(tmp_path / "r")]) == 130
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err
@@ -356,7 +360,7 @@ def test_report_folder_is_switched_whole(tmp_path):
 
 _KILLED = textwrap.dedent("""
     import os, signal, sys
-    from twomass_ctrl.files import atomic_write, output_folder
+    from twomass_ctrl.core.files import atomic_write, output_folder
     folder, kind = sys.argv[1], sys.argv[2]
 
     def die(fh=None):
@@ -412,7 +416,7 @@ def test_reproduce_on_a_full_disk_leaves_the_old_figures(tmp_path,
                                                          monkeypatch):
     import matplotlib.figure
 
-    from twomass_ctrl import reproduce as rp
+    from twomass_ctrl.studies import reproduce as rp
     out = tmp_path / "repro"
     out.mkdir()
     (out / "fig04.png").write_bytes(b"old figure")
@@ -439,9 +443,11 @@ def test_reproduce_on_a_full_disk_leaves_the_old_figures(tmp_path,
 
 def test_report_out_below_a_file_fails_before_any_run(tmp_path, capsys,
                                                       monkeypatch):
-    from twomass_ctrl import report
-    monkeypatch.setattr(report, "compare", lambda *a, **k: pytest.fail(
-        "ran the comparison"))
+    from twomass_ctrl import cli
+    from twomass_ctrl.studies import drive_report
+    for where in (cli, drive_report):
+        monkeypatch.setattr(where, "compare", lambda *a, **k: pytest.fail(
+            "ran the comparison"))
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["report", "--out", str(f / "sub")]) == 2
@@ -454,7 +460,7 @@ def test_cache_is_private_whatever_the_umask(tmp_path, monkeypatch):
     monkeypatch.setattr(cache_module, "_MODULES", {})   # as a new process
     old = os.umask(0)
     try:
-        tm.flatten(tm.smc_loop(name="umask_loop"))
+        flatten(tm.smc_loop(name="umask_loop"))
     finally:
         os.umask(old)
     loops = tmp_path / "cache" / "loops"
@@ -473,25 +479,25 @@ def test_a_cache_writable_by_others_is_not_used(tmp_path, monkeypatch):
     # as a new process would: no module of this code imported yet (loops
     # of one structure share theirs, whatever their names)
     monkeypatch.setattr(cache_module, "_MODULES", {})
-    with pytest.warns(tm.CacheWarning, match="writable by group or others"):
-        flat = tm.flatten(tm.smc_loop(name="shared_loop"))
+    with pytest.warns(CacheWarning, match="writable by group or others"):
+        flat = flatten(tm.smc_loop(name="shared_loop"))
     assert str(shared) not in flat.module.__file__
     r = tm.simulate(flat, SHORT, engine="python")
     assert np.all(np.isfinite(r.outputs["theta_l"]))
 
 
 def test_a_qualname_with_code_in_it_never_reaches_the_source():
-    @tm.jit
+    @jit
     def sneaky(t, x, u, y):
         y[0] = u[0]
     sneaky.py_func.__qualname__ = "sneaky\nimport os; os.system('echo x')"
     sneaky.py_func.__module__ = __name__
-    blk = tm.BlockSystem(tm.Kernel(output=sneaky), params={},
+    blk = BlockSystem(Kernel(output=sneaky), params={},
                          param_specs={}, inputs=["theta_ref"],
                          outputs=["y"], name="sneaky")
-    with pytest.raises(tm.EngineError, match="is not an Python identifier"
+    with pytest.raises(EngineError, match="is not an Python identifier"
                        "|cannot be imported|not a.*identifier"):
-        tm.flatten(blk)
+        flatten(blk)
 
 
 # ------------------------------------------------------------- vague errors
@@ -504,10 +510,10 @@ def test_a_qualname_with_code_in_it_never_reaches_the_source():
      r"loop must be a python-control input/output system \(got NoneType\)"),
     (lambda: tm.simulate(tm.smc_loop(), None), ValueError,
      r"scenario must be a Scenario or the name"),
-    (lambda: tm.Kernel(output=None), ValueError,
+    (lambda: Kernel(output=None), ValueError,
      r"Kernel\(output=None\): give the compiled output function"),
-    (lambda: tm.Kernel(output=lambda t, x, u, y: None), ValueError,
-     r"is not compiled: decorate it with twomass_ctrl.jit"),
+    (lambda: Kernel(output=lambda t, x, u, y: None), ValueError,
+     r"is not compiled: decorate it with twomass_ctrl.core.blocks.jit"),
     (lambda: tm.simulate(tm.smc_loop(), SHORT, max_steps=0), ValueError,
      r"max_steps = 0 must be an integer > 0"),
 ])
@@ -532,7 +538,7 @@ def test_an_nlsys_algebraic_loop_names_its_blocks():
     loop = ct.interconnect([a, b, out], inplist=["T_L"], inputs=["T_L"],
                            outlist=["theta_l"], outputs=["theta_l"],
                            check_unused=False)
-    with pytest.raises(tm.EngineError, match="algebraic loop .*nl_a, nl_b"):
+    with pytest.raises(EngineError, match="algebraic loop .*nl_a, nl_b"):
         tm.simulate(loop, SHORT, engine="python")
 
 
@@ -541,7 +547,7 @@ def test_an_unusable_cache_folder_is_named(tmp_path, monkeypatch):
     f.write_text("x")
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(f))
     monkeypatch.setattr(cache_module, "_MODULES", {})   # as a new process
-    with pytest.warns(tm.CacheWarning, match=r"twomass_ctrl cache .*a_file"
+    with pytest.warns(CacheWarning, match=r"twomass_ctrl cache .*a_file"
                       r"/loops not used"):
         r = tm.simulate(tm.smc_loop(name="file_cache_loop"), SHORT)
     assert np.all(np.isfinite(r.outputs["theta_l"]))
@@ -562,7 +568,7 @@ def test_batch_errors_name_the_entry(paper_loop):
 def test_tracking_metrics_read_the_true_load_error_under_encoders():
     """With encoders the loop's e_l is the quantised, held measurement;
     every metric and requirement reads theta_l - theta_ref instead."""
-    from twomass_ctrl import requirements
+    from twomass_ctrl.run import requirements
     loop = tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3, encoder_counts=256))
     r = tm.simulate(loop, tm.scenario("ks22", t_final=2.5))
     true = r.outputs["theta_l"] - r.outputs["theta_ref"]
@@ -612,7 +618,7 @@ def test_a_run_at_its_torque_limit_says_so(tmp_path, capsys):
     """A torque limit below the load torque's amplitude: the run finishes,
     but the torque lives at its limit; the result, a RunWarning and the
     CLI's exit status say so."""
-    from twomass_ctrl.simulation import RunWarning
+    from twomass_ctrl.run.simulate import RunWarning
     sc = tm.scenario("ks22", t_final=1.0)
     weak = tm.pid_loop(drive=tm.DriveSpec(T_max=0.3))   # anti-windup too
     with pytest.warns(RunWarning, match="at its 0.3 N m limit 93 %"):
@@ -703,7 +709,7 @@ def test_a_sweep_on_a_disk_that_fills_keeps_what_ran(small_disk, tmp_path):
     sweep."""
     import shutil
 
-    from twomass_ctrl import sweeps as sw
+    from twomass_ctrl.studies import sweeps as sw
     loop, sc = tm.pid_loop(), tm.scenario("ks22", t_final=0.3)
     space = {"K_s": sw.Uniform(21.0, 39.0)}
     kw = dict(chunk_size=2, workers=1, progress=False, metrics=["IAE"])
@@ -787,7 +793,7 @@ def test_a_short_run_leaves_a_windowed_metric_undefined(tmp_path):
 ])
 def test_cli_arguments_are_refused_before_any_run(argv, message, tmp_path,
                                                   capsys, monkeypatch):
-    from twomass_ctrl import simulation
+    from twomass_ctrl.run import simulate as simulation
     (tmp_path / "a_file").write_text("the user's")
 
     def no_run(*a, **k):

@@ -8,9 +8,9 @@ import pytest
 from conftest import assert_poles_equal
 
 import twomass_ctrl as tm
-from twomass_ctrl import analysis
-from twomass_ctrl import baselines as bl
-from twomass_ctrl.plant import flatness_matrix
+from twomass_ctrl.control import baselines as bl
+from twomass_ctrl.design import analysis
+from twomass_ctrl.model.plant import flatness_matrix
 
 J_M, J_L = 0.02, 0.165
 
@@ -238,7 +238,7 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     # against 0.041/0.042/0.117/0.055) and the IAE is lower
     import dataclasses
 
-    from twomass_ctrl.metrics import iae
+    from twomass_ctrl.run.metrics import iae
     sc = tm.scenario("piecewise-smooth", K_s=30.0,
                      params={"T_L_amplitude": 0.0})
     hold_ends = (1.5, 2.5, 3.5, 5.0)

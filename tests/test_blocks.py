@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.estimators import smd_rates, smpe_rates
-from twomass_ctrl.signals import smoothstep
-from twomass_ctrl.smc import lower_law, switching, upper_law
+from twomass_ctrl.control.estimators import smd_rates, smpe_rates
+from twomass_ctrl.control.smc import SMOOTHING, lower_law, switching, upper_law
+from twomass_ctrl.model.signals import smoothstep
 
 # Nominal coefficients (Table 2, K_s = 30), NOTES.md signs
 A1N, A2N, B1N = -30 / 0.165, -0.007 / 0.165, 30 / 0.165
@@ -63,11 +63,11 @@ def test_upper_law_twist_bound(r, rd, rdd, x1, x2, dh):
 @pytest.mark.parametrize("s", [-0.3, -0.01, 0.0, 0.02, 1.5])
 def test_switching_functions(kind, fn, s):
     q = 34.0
-    assert switching(s, q, tm.SMOOTHING[kind]) == pytest.approx(fn(s, q),
+    assert switching(s, q, SMOOTHING[kind]) == pytest.approx(fn(s, q),
                                                                 rel=1e-14)
 
 
-@pytest.mark.parametrize("smoothing", list(tm.SMOOTHING))
+@pytest.mark.parametrize("smoothing", list(SMOOTHING))
 def test_lower_law_eq_20_28(smoothing):
     x1, x3, x4, ul, uld, uldd = 0.4, 0.55, 3.0, 0.5, 2.5, -30.0
     lam, q = 25.0, 34.0
@@ -75,15 +75,15 @@ def test_lower_law_eq_20_28(smoothing):
     s = ed + lam * e
     u_mn = -C1N * x1 - C2N * x3 - C3N * x4 + uldd - lam * ed
     k_m = 450 * abs(x1) + 450 * abs(x3)                       # Section V
-    u_ms = -k_m * switching(s, q, tm.SMOOTHING[smoothing])
+    u_ms = -k_m * switching(s, q, SMOOTHING[smoothing])
     expected = ((u_mn + u_ms) / B2N, s, e)
     np.testing.assert_allclose(
         lower_law(x1, x3, x4, ul, uld, uldd, C1N, C2N, C3N, B2N, lam, q, 0.0,
-                  450.0, 450.0, tm.SMOOTHING[smoothing], np.inf), expected,
+                  450.0, 450.0, SMOOTHING[smoothing], np.inf), expected,
         rtol=1e-13)
     # an actuator limit clips the torque and nothing else
     clipped = lower_law(x1, x3, x4, ul, uld, uldd, C1N, C2N, C3N, B2N, lam,
-                        q, 0.0, 450.0, 450.0, tm.SMOOTHING[smoothing], 0.5)
+                        q, 0.0, 450.0, 450.0, SMOOTHING[smoothing], 0.5)
     assert clipped[0] == np.clip(expected[0], -0.5, 0.5)
     assert clipped[1:] == pytest.approx(expected[1:], rel=1e-13)
     blk = tm.lower_smc(smoothing=smoothing)
@@ -270,7 +270,7 @@ def test_plant_and_perturbation_with_distinct_values():
 
 
 def test_pid_block_with_distinct_values():
-    from twomass_ctrl import baselines as bl
+    from twomass_ctrl.control import baselines as bl
     g = {"Kp_pid": 7.0, "Ki_pid": 12.0, "Kd_pid": 1.6, "Tf_pid": 2.5e-3,
          "Tt_pid": 0.36, "T_max": 3.0}
     e_l, e_m, T_ff, integ, x_f = 0.1, 0.02, 0.5, 0.4, 0.01

@@ -4,14 +4,15 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine import cache
-from twomass_ctrl.engine.flat import _generated
+from twomass_ctrl.core.blocks import jit
+from twomass_ctrl.core.engine import cache, flatten
+from twomass_ctrl.core.engine.flat import _generated
 
 SHORT = tm.scenario("ks22", t_final=0.05)
 GAIN = 1.0
 
 
-@tm.jit
+@jit
 def _scaled(t, x, u, y):
     y[0] = GAIN * u[0]
 
@@ -20,11 +21,11 @@ def test_loops_of_one_structure_share_one_module():
     # pid and pid-fast differ in gains only, the renamed SMC loop in its
     # name only: one compiled module each, and each loop keeps its answer
     pid, fast = tm.build_loop("pid"), tm.build_loop("pid-fast")
-    a, b = tm.flatten(SHORT.close(pid)), tm.flatten(SHORT.close(fast))
+    a, b = flatten(SHORT.close(pid)), flatten(SHORT.close(fast))
     assert a.module is b.module
     assert a.fingerprint() != b.fingerprint()
-    assert tm.flatten(tm.smc_loop(name="renamed")).module is \
-        tm.flatten(tm.smc_loop()).module
+    assert flatten(tm.smc_loop(name="renamed")).module is \
+        flatten(tm.smc_loop()).module
     ra, rb = tm.simulate(pid, SHORT), tm.simulate(fast, SHORT)
     pa = tm.simulate(pid, SHORT, engine="python")
     np.testing.assert_allclose(ra.outputs, pa.outputs, rtol=1e-5, atol=1e-8)
@@ -35,20 +36,20 @@ def test_loops_that_differ_in_their_reference_share_one_module():
     # the sine, the staircase and the trajectory are one kernel with padded
     # tables: a report's three scenarios of a controller compile once
     loop = tm.build_loop("pid")
-    modules = {tm.flatten(tm.scenario(name).close(loop)).module
+    modules = {flatten(tm.scenario(name).close(loop)).module
                for name in ("ks22", "piecewise", "piecewise-smooth",
                             "piecewise-limited")}
     assert len(modules) == 1
     # a staircase longer than the tables is a structure of its own, and
     # still runs every step
-    from twomass_ctrl.signals import REFERENCE_STEPS
+    from twomass_ctrl.model.signals import REFERENCE_STEPS
     n = REFERENCE_STEPS + 1
     times = np.arange(1, n + 1) * 0.01
     levels = np.arange(n + 1) * 0.1
     long = tm.Scenario("long", "more steps than the tables", lambda:
                        tm.staircase_reference(times, levels),
                        tm.sine_load_torque, t_final=0.2)
-    flat = tm.flatten(long.close(loop))
+    flat = flatten(long.close(loop))
     assert flat.module not in modules
     r = tm.simulate(loop, long)
     ref = dict(zip(r.output_labels, r.outputs))["theta_ref"]
@@ -96,7 +97,7 @@ def test_precompile_compiles_each_structure_once_over_processes(
     monkeypatch.setattr(cache, "_MODULES", {})
     for loop in loops[1:]:
         tm.simulate(loop, SHORT)
-        stats = tm.flatten(SHORT.close(loop)).module.outputs_grid.stats
+        stats = flatten(SHORT.close(loop)).module.outputs_grid.stats
         assert len(stats.cache_hits) >= 1 and not stats.cache_misses
 
 

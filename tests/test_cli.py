@@ -9,6 +9,7 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.cli import main
+from twomass_ctrl.control.smc_loop import SMC_OUTPUTS
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -18,9 +19,9 @@ def test_simulate_writes_every_signal(tmp_path, capsys):
     assert main(["simulate", "--scenario", "ks26", "--t-final", "0.2",
                  "--csv", str(out)]) == 0
     header = out.read_text().splitlines()[0].split(",")
-    assert header == ["time", *tm.SMC_OUTPUTS]
+    assert header == ["time", *SMC_OUTPUTS]
     data = np.loadtxt(out, delimiter=",", skiprows=1)
-    assert data.shape == (201, 1 + len(tm.SMC_OUTPUTS))
+    assert data.shape == (201, 1 + len(SMC_OUTPUTS))
     ref = tm.simulate(tm.smc_loop(), tm.scenario("ks26", t_final=0.2))
     # CSV keeps 10 significant digits
     np.testing.assert_allclose(data[:, header.index("theta_l")],
@@ -158,7 +159,7 @@ def test_a_bad_drive_file_names_its_line(tmp_path, capsys):
 
 def test_drive_file_prints_a_shipped_file(capsys):
     from twomass_ctrl.cli import main
-    from twomass_ctrl.drivefile import SHIPPED_DRIVES, shipped_drive
+    from twomass_ctrl.run.drivefile import SHIPPED_DRIVES, shipped_drive
     assert main(["drive-file", "conveyor_1khz"]) == 0
     assert capsys.readouterr().out == shipped_drive(
         "conveyor_1khz").read_text()
@@ -176,8 +177,7 @@ def test_drive_file_prints_a_shipped_file(capsys):
     (["--drive", "ideal"], None),
 ])
 def test_which_report_runs(tmp_path, monkeypatch, argv, drive):
-    from twomass_ctrl import drive_design, report
-    from twomass_ctrl.cli import main
+    from twomass_ctrl import cli
 
     class Ran(Exception):
         pass
@@ -187,8 +187,8 @@ def test_which_report_runs(tmp_path, monkeypatch, argv, drive):
 
     def registered(controllers, *a, **kw):
         raise Ran(None)
-    monkeypatch.setattr(drive_design, "report_for_drive", on_drive)
-    monkeypatch.setattr(report, "compare", registered)
+    monkeypatch.setattr(cli, "report_for_drive", on_drive)
+    monkeypatch.setattr(cli, "compare", registered)
     with pytest.raises(Ran) as ran:
-        main(["report", "--out", str(tmp_path / "r"), *argv])
+        cli.main(["report", "--out", str(tmp_path / "r"), *argv])
     assert ran.value.args[0] == drive

@@ -9,8 +9,8 @@ import control as ct
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine import solvers
-from twomass_ctrl.engine.codegen import check_identifier
+from twomass_ctrl.core.engine import EngineError, flatten, solvers
+from twomass_ctrl.core.engine.codegen import check_identifier
 
 EXPECTED = Path(__file__).parent / "data" / "tiny_loop_generated.py.txt"
 
@@ -34,12 +34,12 @@ def test_generated_source_of_a_small_loop_is_the_expected_text():
     # pydy's way: the generated code is compared as text, so a change of
     # the generator shows up as a diff a reviewer reads (regenerate the
     # file from this loop when the change is meant)
-    source = inspect.getsource(tm.flatten(_tiny_loop()).module)
+    source = inspect.getsource(flatten(_tiny_loop()).module)
     assert source == EXPECTED.read_text()
 
 
 def test_generated_lines_name_blocks_and_signals():
-    source = inspect.getsource(tm.flatten(tm.smc_loop()).module)
+    source = inspect.getsource(flatten(tm.smc_loop()).module)
     assert "U[11] = Y[5]  # lower_smc.u_l <- upper_smc.u_l" in source
     assert "p[18],  # k_m1" in source and "p[19],  # k_m3" in source
     assert "p[10])  # twist_max" in source
@@ -53,7 +53,7 @@ def test_generated_lines_name_blocks_and_signals():
     ("os.system('x')", True), ("a\nimport os", True), ("1abc", False),
     ("class", False), ("a.b", False), ("", True)])
 def test_names_pasted_into_source_are_identifiers(text, dotted):
-    with pytest.raises(tm.EngineError, match="not a.*identifier"):
+    with pytest.raises(EngineError, match="not a.*identifier"):
         check_identifier(text, "name", dotted=dotted)
     assert check_identifier("pkg.mod_1", "m", dotted=True) == "pkg.mod_1"
 
@@ -66,5 +66,5 @@ def test_cyrk_c_signature_is_the_one_bound():
     wrong = ctypes.CFUNCTYPE(ctypes.c_void_p, *[
         ctypes.c_int if name == "t_eval_len" else t
         for name, t in solvers.C_SIGNATURE])
-    with pytest.raises(tm.EngineError, match="another C signature"):
+    with pytest.raises(EngineError, match="another C signature"):
         solvers.check_signature(wrong)

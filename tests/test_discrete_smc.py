@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.discrete_smc import (
+from twomass_ctrl.control.discrete_smc import (
     EXACT_HORIZON,
     NOISE_TORQUE,
     REFERENCE_BOUNDS,
@@ -24,8 +24,8 @@ from twomass_ctrl.discrete_smc import (
     smc_discrete_design,
     speed_error_bound,
 )
-from twomass_ctrl.drive import REFERENCE_DRIVE, quantise, speed_estimate
-from twomass_ctrl.metrics import high_frequency_fraction, load_error
+from twomass_ctrl.model.drive import REFERENCE_DRIVE, quantise, speed_estimate
+from twomass_ctrl.run.metrics import high_frequency_fraction, load_error
 
 
 def test_the_rule_is_its_formulas():
@@ -110,7 +110,7 @@ def test_the_explicit_laws_at_the_same_gains_do_worse(reference_loop):
     sc = tm.scenario("ks22", t_final=2.0)
     imp = tm.simulate(reference_loop, sc)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", tm.simulation.RunWarning)
+        warnings.simplefilter("ignore", tm.run.simulate.RunWarning)
         ex = tm.simulate(exp, sc)
     hf = [high_frequency_fraction(r.time, r.outputs["T_m"]) for r in
           (imp, ex)]
@@ -135,8 +135,8 @@ def test_the_report_analyses_the_design_it_runs(reference_loop):
     not a new design for finer encoders; it is stable with a 45 deg phase
     margin on the reference drive, where the tuned explicit SMC has a
     pole outside the unit circle (its lost load)."""
-    from twomass_ctrl.frequency import loop_frequency
-    from twomass_ctrl.report import _analysed_loop
+    from twomass_ctrl.model.frequency import loop_frequency
+    from twomass_ctrl.studies.report import _analysed_loop
     lin, note = _analysed_loop(reference_loop, "smc-discrete")
     assert "speed estimators kept" in note
     assert lin.drive.encoder_counts == 2 ** 53

@@ -46,4 +46,4 @@ def test_the_site_builds_without_a_warning(tmp_path):
     assert (html / "index.html").exists()
     # the gallery ran the examples and kept their figures
     assert list((html / "_images").glob("sphx_glr_sweep_robustness_*.png"))
-    assert (html / "generated" / "twomass_ctrl.sweeps.sweep.html").exists()
+    assert (html / "generated" / "twomass_ctrl.studies.sweeps.sweep.html").exists()

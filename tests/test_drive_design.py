@@ -6,11 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from twomass_ctrl import drive_design as dd
-from twomass_ctrl import requirements as rq
-from twomass_ctrl.drive import DriveSpec
-from twomass_ctrl.drivefile import drive_file_text
-from twomass_ctrl.statefb import design_statefb
+from twomass_ctrl.control.statefb import design_statefb
+from twomass_ctrl.design import for_drive as dd
+from twomass_ctrl.model.drive import DriveSpec
+from twomass_ctrl.run import requirements as rq
+from twomass_ctrl.run.drivefile import drive_file_text
+from twomass_ctrl.studies.drive_report import report_for_drive
 
 # a short duty on the paper's plant, sampled at 1 kHz (so the report has
 # an ideal column), so the searches stay cheap
@@ -106,7 +107,7 @@ def test_the_design_runs_are_not_the_reports(design):
 
 
 def test_the_report_on_the_drive_judges_by_the_files_numbers(design):
-    res = dd.report_for_drive(design.drive_file, design=design)
+    res = report_for_drive(design.drive_file, design=design)
     assert res.requirement_values.band == 1e-3
     assert res.stress == ("steps-ideal K_s=30",)
     assert set(res.controllers) == {"pid-designed", "statefb-designed"}

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from twomass_ctrl import drivefile as dfm
-from twomass_ctrl.drive import REFERENCE_DRIVE, REPORT_DRIVE, DriveSpec
+import twomass_ctrl as tm
+from twomass_ctrl.model.drive import REFERENCE_DRIVE, REPORT_DRIVE, DriveSpec
 from twomass_ctrl.paper import K_S_RANGE, TABLE2, TRACKING_BAND
+from twomass_ctrl.run import drivefile as dfm
 
-SHIPPED = Path(dfm.__file__).parent / "drives"
+SHIPPED = Path(tm.__file__).parent / "drives"
 
 
 def test_an_empty_file_is_the_paper_plant_on_the_report_drive():

@@ -10,6 +10,9 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
+from twomass_ctrl.control.smc_loop import LOOP_INPUTS
+from twomass_ctrl.core.blocks import BlockSystem, Kernel, ParamSpec, jit
+from twomass_ctrl.core.engine import EngineError, flatten
 
 COMPARED = ["theta_l", "T_m", "delta_l_hat", "u_l_dot_hat", "u_l_ddot_hat"]
 TIGHT = {"rtol": 1e-8, "atol": 1e-10, "method": "RK45"}
@@ -23,7 +26,7 @@ def test_three_paths_agree_on_the_paper_run(paper_loop):
     # the plain interconnect is ~25x slower per call: 0.2 s of ks22, which
     # covers the start-up transient where every signal moves fastest
     sc = tm.scenario("ks22", t_final=0.2)
-    flat = tm.flatten(sc.close(paper_loop))
+    flat = flatten(sc.close(paper_loop))
     plain = tm.simulate(paper_loop, sc, engine="python", **TIGHT)
     flat_r = tm.simulate(flat, sc, engine="python", **TIGHT)
     comp = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
@@ -40,7 +43,7 @@ def test_compiled_equals_flattened_input_output_response(paper_loop, name):
     # first switching time (the sine runs: above, and all of them in full
     # below)
     sc = tm.scenario(name, t_final=0.6)
-    flat = tm.flatten(sc.close(paper_loop))
+    flat = flatten(sc.close(paper_loop))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
     b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
     for key, d in _max_diff(a, b).items():
@@ -58,7 +61,7 @@ def test_compiled_equals_flattened_over_whole_run(paper_loop, name):
     # K_s (the same code as ks26, whose start-up the 0.2 s three-path
     # check above covers) run with --repeats
     sc = tm.scenario(name)
-    flat = tm.flatten(sc.close(paper_loop))
+    flat = flatten(sc.close(paper_loop))
     a = tm.simulate(flat, sc, engine="python", **TIGHT)
     b = tm.simulate(paper_loop, sc, engine="compiled", **TIGHT)
     for key, d in _max_diff(a, b).items():
@@ -93,7 +96,7 @@ def test_lti_prefilter_loop_flattens_exactly():
                           outlist=["theta_l", "r_f", "T_m"],
                           outputs=["theta_l", "r_f", "T_m"], name="pre_loop",
                           check_unused=False)
-    flat = tm.flatten(sys)
+    flat = flatten(sys)
     assert flat.state_labels == sys.state_labels
     T = np.linspace(0, 1, 501)
     U = 0.1 * np.sin(3 * T)
@@ -103,22 +106,22 @@ def test_lti_prefilter_loop_flattens_exactly():
     np.testing.assert_allclose(b.outputs, a.outputs, atol=1e-9)
 
 
-@tm.jit
+@jit
 def _dirty_output(t, x, u, y, T_d):
     y[0] = (u[0] - x[0]) / T_d
 
 
-@tm.jit
+@jit
 def _dirty_update(t, x, u, dx, T_d):
     dx[0] = (u[0] - x[0]) / T_d
 
 
 def _dirty_derivative(T_d):
     # a user's own compiled block: s / (T_d s + 1) on theta_ref
-    kernel = tm.Kernel(output=_dirty_output, update=_dirty_update,
+    kernel = Kernel(output=_dirty_output, update=_dirty_update,
                        param_names=("T_d",))
-    spec = tm.ParamSpec(0.0, np.inf, True, True, "s", "time constant T_d")
-    return tm.BlockSystem(kernel, params={"T_d": T_d},
+    spec = ParamSpec(0.0, np.inf, True, True, "s", "time constant T_d")
+    return BlockSystem(kernel, params={"T_d": T_d},
                           param_specs={"T_d": spec}, inputs=["theta_ref"],
                           outputs=["y"], states=["z"], name="dirty")
 
@@ -141,15 +144,15 @@ def test_user_kernel_block_matches_its_analytic_response(engine):
 
 
 def test_kernel_that_cannot_be_imported_is_refused_by_name():
-    @tm.jit
+    @jit
     def local_output(t, x, u, y):
         y[0] = 2.0 * u[0]
 
-    block = tm.BlockSystem(tm.Kernel(output=local_output), params={},
+    block = BlockSystem(Kernel(output=local_output), params={},
                            param_specs={}, inputs=["theta_ref"],
                            outputs=["y"], name="local_gain")
     sc = tm.scenario("ks22", t_final=0.1)
-    with pytest.raises(tm.EngineError, match="'.*local_output' of block "
+    with pytest.raises(EngineError, match="'.*local_output' of block "
                        "'local_gain' cannot be imported"):
         tm.simulate(block, sc, engine="compiled")
     with pytest.warns(UserWarning, match="'local_gain'"):
@@ -167,17 +170,17 @@ def test_algebraic_loop_is_named():
         ["sum.T_L", "torque.T_L"], ["gain_one.a", "gain_two.a"],
         ["gain_two.b", "gain_one.b"], ["sum.a", "gain_two.a"]],
         outlist=["sum.c"], outputs=["c"])
-    with pytest.raises(tm.EngineError, match="algebraic loop.*gain_one.*"
+    with pytest.raises(EngineError, match="algebraic loop.*gain_one.*"
                        "gain_two"):
-        tm.flatten(sys)
+        flatten(sys)
 
 
 def test_uncompilable_block_is_refused_by_name():
     py = ct.nlsys(lambda t, x, u, params: -x, None, states=1, inputs=1,
                   outputs=1, name="my_python_block")
-    with pytest.raises(tm.EngineError, match="'my_python_block'.*no compiled "
+    with pytest.raises(EngineError, match="'my_python_block'.*no compiled "
                        "kernel"):
-        tm.flatten(ct.interconnect([py], inplist=["u[0]"],
+        flatten(ct.interconnect([py], inplist=["u[0]"],
                                    outlist=["y[0]"]))
 
 
@@ -196,10 +199,10 @@ def _diverging_loop():
     # x' = 5 x + theta_ref grows as e^{5t}: crosses the divergence limit
     # (1e8) near t = ln(1e8 * 5 * 2 pi) / 5 ~ 4.5 s from a sine input
     unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],
-                     inputs=tm.LOOP_INPUTS, outputs=["theta_l"],
+                     inputs=LOOP_INPUTS, outputs=["theta_l"],
                      name="unstable")
-    return ct.interconnect([unstable], inplist=tm.LOOP_INPUTS,
-                           inputs=tm.LOOP_INPUTS, outlist=["theta_l"],
+    return ct.interconnect([unstable], inplist=LOOP_INPUTS,
+                           inputs=LOOP_INPUTS, outlist=["theta_l"],
                            outputs=["theta_l"], name="unstable_loop")
 
 
@@ -262,7 +265,7 @@ def test_second_process_loads_compiled_code_from_disk(tmp_path):
         "import json, twomass_ctrl as tm\n"
         "loop = tm.smc_loop(); sc = tm.scenario('ks22', t_final=0.01)\n"
         "tm.simulate(loop, sc, engine='compiled')\n"
-        "m = tm.flatten(sc.close(loop)).module\n"
+        "m = tm.core.engine.flatten(sc.close(loop)).module\n"
         "print(json.dumps({'hits': len(m.outputs_grid.stats.cache_hits),"
         " 'misses': len(m.outputs_grid.stats.cache_misses)}))\n")
     env = {**os.environ, "TWOMASS_CTRL_CACHE": str(tmp_path)}
@@ -281,7 +284,7 @@ def test_the_private_python_control_entries_give_what_the_public_give():
     # params once per run, as input_output_response does); pinned here
     # against the public dynamics() and output(), on an interconnect and on
     # one of its blocks
-    from twomass_ctrl.engine import ctlapi
+    from twomass_ctrl.core.engine import ctlapi
     closed = tm.scenario("ks22").close(tm.smc_loop())
     params = {"K_s": 31.0, "ref_amplitude": 0.5}
     rng = np.random.default_rng(0)

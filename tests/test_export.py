@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine.structure import LoopStructure
-from twomass_ctrl.export import CController, build_shared, export_c, sil_loop
+from twomass_ctrl.core.blocks import BlockSystem, Kernel, ParamSpec
+from twomass_ctrl.core.engine.structure import LoopStructure
+from twomass_ctrl.core.export import CController, build_shared, export_c, sil_loop
+from twomass_ctrl.core.sampled import SampledSystem
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None and shutil.which("gcc") is None,
@@ -30,7 +32,7 @@ def _replay(loop, scenario, real="double", tmp=None):
     c = CController(ex, build_shared(ex))
     s = LoopStructure.of(loop)
     idx = [i for a, leaf in enumerate(s.leaves)
-           if isinstance(leaf, tm.SampledSystem)
+           if isinstance(leaf, SampledSystem)
            for i in range(s.x_off[a], s.x_off[a + 1])]
     outs = dict(zip(resp.output_labels, resp.outputs))
     sources = sc.sources()
@@ -112,11 +114,11 @@ def test_a_changed_equation_changes_the_c(tmp_path, monkeypatch):
     body = '''
 import twomass_ctrl as tm
 
-@tm.jit
+@tm.core.blocks.jit
 def law(e, k):
     return -k * e
 
-@tm.jit
+@tm.core.blocks.jit
 def my_output(t, x, u, y, k):
     y[0] = law(u[0], k)
 '''
@@ -127,10 +129,10 @@ def my_output(t, x, u, y, k):
     def export(folder):
         mod = importlib.import_module("mykernels")
         mod = importlib.reload(mod)
-        blk = tm.BlockSystem(tm.Kernel(output=mod.my_output,
+        blk = BlockSystem(Kernel(output=mod.my_output,
                                        param_names=("k",)),
                              params={"k": 2.0},
-                             param_specs={"k": tm.ParamSpec(
+                             param_specs={"k": ParamSpec(
                                  0, 1e9, True, True, "", "gain k")},
                              inputs=["e"], outputs=["y"], name="p")
         loop = ct.interconnect([tm.sampled(blk, TS)], inplist=["e"],
@@ -178,18 +180,21 @@ def test_a_c_block_refuses_to_travel_to_another_process():
 def test_bad_exports_name_the_culprit(tmp_path):
     with pytest.raises(ValueError, match="no sampled controller block"):
         export_c(tm.smc_loop(), out_dir=tmp_path)
-    with pytest.raises(ValueError, match="Ts is required"):
-        export_c("smc", out_dir=tmp_path)
+    # a name is the registry's to resolve: the message says how
+    with pytest.raises(ValueError, match=r"give the loop, not its name, "
+                       r"e.g. tm.build_loop\('smc'"):
+        export_c("smc", 1e-3, out_dir=tmp_path)
+    pid = tm.pid_loop(Ts=1e-3)
     with pytest.raises(ValueError, match="prefix = '1abc' is not a C"):
-        export_c("pid", 1e-3, tmp_path, prefix="1abc")
+        export_c(pid, 1e-3, tmp_path, prefix="1abc")
     with pytest.raises(ValueError, match="real = 'half'"):
-        export_c("pid", 1e-3, tmp_path, real="half")
+        export_c(pid, 1e-3, tmp_path, real="half")
     with pytest.raises(ValueError, match="is not the loop's sample period"):
         export_c(tm.pid_loop(Ts=1e-3), 2e-3, tmp_path)
     blocker = tmp_path / "file"
     blocker.write_text("x")
     with pytest.raises(ValueError, match="out_dir"):
-        export_c("pid", 1e-3, blocker / "sub")
+        export_c(pid, 1e-3, blocker / "sub")
 
 
 def test_the_cli_exports_and_refuses(tmp_path, capsys):
@@ -205,7 +210,7 @@ def test_the_cli_exports_and_refuses(tmp_path, capsys):
 
 
 def test_the_report_takes_the_exported_c_as_one_more_controller():
-    from twomass_ctrl.metrics import summary
+    from twomass_ctrl.run.metrics import summary
     res = tm.compare(["smc-tuned-c"], ["ks22"], robust_K_s=[], t_final=2.0,
                      progress=False, sweep_n=0)
     sc = tm.scenario("ks22", t_final=2.0)

@@ -9,16 +9,17 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import baselines as bl
-from twomass_ctrl import design as ds
-from twomass_ctrl import report
-from twomass_ctrl import requirements as rq
-from twomass_ctrl import statefb as sf
-from twomass_ctrl.drive import REPORT_DRIVE
-from twomass_ctrl.frequency import controller_lti, loop_frequency
-from twomass_ctrl.metrics import max_abs_after
+from twomass_ctrl.control import baselines as bl
+from twomass_ctrl.control import statefb as sf
+from twomass_ctrl.control.smc_loop import GAIN_PRESETS
+from twomass_ctrl.design import search as ds
+from twomass_ctrl.model.drive import REPORT_DRIVE
+from twomass_ctrl.model.frequency import controller_lti, loop_frequency
+from twomass_ctrl.model.plant import PLANT_PARAMS, flatness_matrix
 from twomass_ctrl.paper import k_s_grid
-from twomass_ctrl.plant import flatness_matrix
+from twomass_ctrl.run import requirements as rq
+from twomass_ctrl.run.metrics import max_abs_after
+from twomass_ctrl.studies import report
 
 J_M, J_L, B_M, B_L, K_S = 0.02, 0.165, 0.002, 0.007, 30.0
 
@@ -28,7 +29,7 @@ def _sorted(p):
 
 
 def test_nominal_values_are_table_2():
-    assert tm.PLANT_PARAMS == {"K_s": K_S, "J_m": J_M, "J_l": J_L,
+    assert PLANT_PARAMS == {"K_s": K_S, "J_m": J_M, "J_l": J_L,
                                "B_m": B_M, "B_l": B_L}
 
 
@@ -228,7 +229,7 @@ GRID = tuple(bl.ROBUST_K_S)
 
 
 def test_frequency_response_is_python_controls():
-    from twomass_ctrl.frequency import frequency_response
+    from twomass_ctrl.model.frequency import frequency_response
     w = np.logspace(-1, 4, 37)
     for c in ("rrc", "statefb"):
         K = controller_lti(tm.build_loop(c))
@@ -247,7 +248,7 @@ def test_state_controllers_are_the_loops_linearised(name):
     else:
         d = bl.rrc_fast_design()
         K = bl.rrc_state_controller(d.H, d.K_P, d.K_I, d.K_pos, d.g)
-    from twomass_ctrl.frequency import frequency_response
+    from twomass_ctrl.model.frequency import frequency_response
     w = np.logspace(-1, 4, 41)
     np.testing.assert_allclose(frequency_response(K, w),
                                frequency_response(controller_lti(loop), w),
@@ -255,12 +256,12 @@ def test_state_controllers_are_the_loops_linearised(name):
 
 
 def _measures(K):
-    from twomass_ctrl.frequency import loop_measures
+    from twomass_ctrl.model.frequency import loop_measures
     return loop_measures(K, GRID, None, bl.BANDWIDTH_OMEGA)
 
 
 def test_bandwidth_rules_are_local_maxima_under_their_constraints():
-    from twomass_ctrl.frequency import MODULUS_MARGIN
+    from twomass_ctrl.model.frequency import MODULUS_MARGIN
     d = bl.pid_fast_design()
     pid = lambda x: bl.pid_state_controller(*x, d.Tf)
     r = bl.rrc_fast_design()
@@ -293,7 +294,7 @@ def test_bandwidth_variants_are_faster_than_the_robust_designs():
     # what the names say: every fast variant has the larger worst-case
     # sensitivity bandwidth; the cascades stay near 10 rad/s, pinned by the
     # non-collocated resonance, while the full-state design is ~10x faster
-    from twomass_ctrl.frequency import sensitivity_bandwidth
+    from twomass_ctrl.model.frequency import sensitivity_bandwidth
     wb = {c: sensitivity_bandwidth(tm.build_loop(c), GRID)[2]
           for c in ("pid", "pid-fast", "rrc", "rrc-fast", "statefb")}
     assert wb["pid-fast"] > 1.5 * wb["pid"]
@@ -311,7 +312,7 @@ def test_statefb_bandwidths_are_the_searchs_result():
 
 @pytest.mark.parametrize("family, values", [
     ("pid", bl.PID_SEARCHED), ("rrc", bl.RRC_SEARCHED),
-    ("smc", {k: tm.GAIN_PRESETS["searched"][k]
+    ("smc", {k: GAIN_PRESETS["searched"][k]
              for k in ds.FAMILIES["smc"].space}),
 ])
 def test_shipped_designs_score_what_the_search_recorded(family, values):
@@ -328,7 +329,7 @@ def test_shipped_designs_score_what_the_search_recorded(family, values):
 def test_design_scenarios_are_held_out():
     scored = {tm.scenario(s).params["K_s"] for s in report.DEFAULT_SCENARIOS}
     assert not scored & set(ds.DESIGN_K_S)
-    assert not set(ds.DESIGN_SCENARIOS) & set(tm.scenarios.scenario_names())
+    assert not set(ds.DESIGN_SCENARIOS) & set(tm.run.scenarios.scenario_names())
 
 
 def test_design_search_refuses_bad_input():
@@ -339,7 +340,7 @@ def test_design_search_refuses_bad_input():
 
 
 # ------------------------------------------------- the safe tuned preset
-@pytest.mark.parametrize("name", tm.scenarios.scenario_names())
+@pytest.mark.parametrize("name", tm.run.scenarios.scenario_names())
 def test_tuned_preset_has_no_limit_cycle(name):
     # after each transient the torque is off the limit and the error is
     # back in the paper's band: no bang-bang cycle, no stall (the first
@@ -359,7 +360,7 @@ def test_smd_headroom_trades_the_sampled_drive():
     # what GAIN_PRESETS states: the shipped headroom (2000) loses the load
     # on a drive sampled at 0.1 ms, a smaller one (500) keeps it; and too
     # little (155) brings back the limit cycle on the ideal steps
-    from twomass_ctrl.drive import DriveSpec
+    from twomass_ctrl.model.drive import DriveSpec
     sc = tm.scenario("ks22", t_final=2.0, dt=1e-4)
 
     def steady(k_o):
@@ -382,7 +383,7 @@ def test_a_bounded_twist_holds_and_does_not_replace_the_headroom():
     # holds along an ideal-step run, but with small SMDs (k_o = 350) a
     # 1 rad bound leaves the design search's 1.5 rad steps on the torque
     # limit to the end of the run, where the shipped headroom converges
-    from twomass_ctrl.drive import DriveSpec
+    from twomass_ctrl.model.drive import DriveSpec
     g = {**tm.smc_gains("tuned"), "k_o2": 350.0, "k_o3": 350.0,
          "twist_max": 1.0}
     r = tm.simulate(tm.smc_loop(g, drive=REPORT_DRIVE), "piecewise")

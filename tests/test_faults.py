@@ -35,9 +35,10 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import baselines
 from twomass_ctrl.cli import main
-from twomass_ctrl.plant import resonance_frequencies
+from twomass_ctrl.control import baselines
+from twomass_ctrl.core.engine import CacheWarning
+from twomass_ctrl.model.plant import resonance_frequencies
 
 TS = 1e-3
 
@@ -178,7 +179,7 @@ def test_what_sits_at_a_prefix_file_is_never_replaced(tmp_path, pid_ctl,
                          ids=["over an export", "new"])
 def test_a_full_disk_between_the_two_files_leaves_no_mixed_pair(
         tmp_path, pid_ctl, monkeypatch, earlier):
-    export = sys.modules["twomass_ctrl.export"]
+    export = sys.modules["twomass_ctrl.core.export"]
     real_write = export.atomic_write
 
     def full_disk_on_c(path, data, what="output file"):
@@ -237,14 +238,14 @@ CHILD = textwrap.dedent("""
                            name="faults_loop")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        flat = tm.flatten(loop)
+        flat = tm.core.engine.flatten(loop)
         r = tm.simulate(loop, tm.scenario("ks22", t_final=0.2))
     print(json.dumps({
         "outputs": r.outputs.tolist(),
         "hits": flat.module.rhs_c.cache_hits,
         "module": flat.module.__file__,
         "cache_warnings": [str(w.message) for w in caught
-                           if issubclass(w.category, tm.CacheWarning)]}))
+                           if issubclass(w.category, tm.core.engine.CacheWarning)]}))
 """)
 TIMEOUT = 300
 
@@ -359,12 +360,12 @@ def test_an_emptied_numba_data_file_of_a_kernel_is_compiled_again(
     # a user kernel of its own module, so its numba cache is new and its own
     src = tmp_path / "faults_kernel.py"
     src.write_text(textwrap.dedent("""
-        import twomass_ctrl as tm
-        @tm.jit
+        from twomass_ctrl.core.blocks import BlockSystem, Kernel, jit
+        @jit
         def tripled(t, x, u, y):
             y[0] = 3.0 * u[0]
         def block():
-            return tm.BlockSystem(tm.Kernel(output=tripled), params={},
+            return BlockSystem(Kernel(output=tripled), params={},
                                   param_specs={}, inputs=["theta_ref"],
                                   outputs=["y"], name="tripled")
     """))
@@ -385,11 +386,11 @@ def test_an_emptied_numba_data_file_of_a_kernel_is_compiled_again(
     data = list(folder.glob("faults_kernel.tripled-*.nbc"))
     assert len(data) == 1
     data[0].write_bytes(b"")
-    with pytest.warns(tm.CacheWarning, match=r"numba's cache of 'tripled' "
+    with pytest.warns(CacheWarning, match=r"numba's cache of 'tripled' "
                       r"could not be loaded \(EOFError.*compiles again"):
         fresh(1)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", tm.CacheWarning)
+        warnings.simplefilter("error", CacheWarning)
         fresh(2)                            # the cache was written anew
 
 
@@ -423,7 +424,7 @@ def test_a_sampled_notch_and_a_tf_filter_agree_on_both_engines():
     loop, notch = _notch_loop()
     sc = tm.scenario("ks22", t_final=0.15)      # one output per sample
     with warnings.catch_warnings():
-        warnings.simplefilter("error", tm.CacheWarning)
+        warnings.simplefilter("error", CacheWarning)
         a = tm.simulate(loop, sc, engine="compiled")
     b = tm.simulate(loop, sc, engine="python")
     out = {e: dict(zip(r.output_labels, r.outputs)) for e, r in

@@ -14,9 +14,10 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl._version import __version__
-from twomass_ctrl.engine.structure import LoopStructure
-from twomass_ctrl.export import C_FLAGS, CController, export_c, sil_loop
-from twomass_ctrl.fmu import export_fmu, fmu_loop
+from twomass_ctrl.core.engine.structure import LoopStructure
+from twomass_ctrl.core.export import C_FLAGS, CController, export_c, sil_loop
+from twomass_ctrl.core.fmu import export_fmu, fmu_loop
+from twomass_ctrl.core.sampled import SampledSystem
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None and shutil.which("gcc") is None,
@@ -32,14 +33,16 @@ def _fmpy():
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    """A PID (a loop) and the tuned SMC (a name), each exported once, with
-    the export_c pair of the same loop for comparison."""
+    """A PID and the tuned SMC (as the registry builds it, under its name),
+    each exported once, with the export_c pair of the same loop for
+    comparison."""
     out = {}
     for key, loop in (("pid", tm.pid_loop(Ts=TS)),
-                      ("smc", tm.smc_loop("tuned", Ts=TS))):
+                      ("smc", tm.build_loop("smc-tuned",
+                                            drive=tm.DriveSpec(Ts=TS)))):
         folder = tmp_path_factory.mktemp(key)
-        fx = export_fmu(loop if key == "pid" else "smc-tuned", TS,
-                        folder / f"{key}.fmu")
+        fx = export_fmu(loop, TS, folder / f"{key}.fmu",
+                        model_name=None if key == "pid" else "smc-tuned")
         ex = export_c(loop, out_dir=folder / "c", prefix=key)
         out[key] = (loop, fx, ex)
     return out
@@ -296,35 +299,33 @@ def test_the_fmu_rebuilds_from_its_sources(fmus, tmp_path):
 def test_bad_exports_name_the_culprit(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="no sampled controller block"):
         export_fmu(tm.smc_loop(), path=tmp_path / "a.fmu")
-    with pytest.raises(ValueError, match="Ts is required"):
-        export_fmu("pid", path=tmp_path / "a.fmu")
+    with pytest.raises(ValueError, match="give the loop, not its name"):
+        export_fmu("pid", TS, path=tmp_path / "a.fmu")
+    pid = tm.pid_loop(Ts=TS)
     with pytest.raises(ValueError, match="is not the loop's sample period"):
         export_fmu(tm.pid_loop(Ts=1e-3), 2e-3, tmp_path / "a.fmu")
     with pytest.raises(ValueError, match="prefix = '1abc' is not a C"):
-        export_fmu("pid", TS, tmp_path / "a.fmu", prefix="1abc")
+        export_fmu(pid, TS, tmp_path / "a.fmu", prefix="1abc")
     with pytest.raises(ValueError, match="names an FMI header"):
-        export_fmu("pid", TS, tmp_path / "a.fmu", prefix="fmi2Functions")
-    with pytest.raises(ValueError, match="gains= selects the preset"):
-        export_fmu(tm.pid_loop(Ts=TS), TS, tmp_path / "a.fmu",
-                   gains="tuned")
+        export_fmu(pid, TS, tmp_path / "a.fmu", prefix="fmi2Functions")
     # the target: a folder, a FIFO, a missing folder, a file as folder
     (tmp_path / "dir.fmu").mkdir()
     with pytest.raises(ValueError, match="dir.fmu: is a directory"):
-        export_fmu("pid", TS, tmp_path / "dir.fmu")
+        export_fmu(pid, TS, tmp_path / "dir.fmu")
     os.mkfifo(tmp_path / "fifo.fmu")
     with pytest.raises(ValueError, match="fifo.fmu: is not a regular file"):
-        export_fmu("pid", TS, tmp_path / "fifo.fmu")
+        export_fmu(pid, TS, tmp_path / "fifo.fmu")
     with pytest.raises(ValueError, match="does not exist"):
-        export_fmu("pid", TS, tmp_path / "missing" / "a.fmu")
+        export_fmu(pid, TS, tmp_path / "missing" / "a.fmu")
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="Nothing was written"):
-        export_fmu("pid", TS, tmp_path / "file" / "a.fmu")
+        export_fmu(pid, TS, tmp_path / "file" / "a.fmu")
     # no C compiler
     keep = tmp_path / "keep.fmu"
     keep.write_bytes(b"an earlier FMU")
-    monkeypatch.setattr("twomass_ctrl.fmu.shutil.which", lambda name: None)
+    monkeypatch.setattr("twomass_ctrl.core.fmu.shutil.which", lambda name: None)
     with pytest.raises(ValueError, match="needs a C compiler"):
-        export_fmu("pid", TS, keep)
+        export_fmu(pid, TS, keep)
     monkeypatch.undo()
     # nothing already written is lost by a refused export
     with pytest.raises(ValueError):
@@ -431,7 +432,7 @@ def test_the_fmu_has_the_loops_structure(fmus):
     loop, fx, ex = fmus["smc"]
     s = LoopStructure.of(loop)
     n_out = sum(leaf.noutputs for leaf in s.leaves
-                if isinstance(leaf, tm.SampledSystem))
+                if isinstance(leaf, SampledSystem))
     assert len(fx.names("output")) == n_out == len(ex.outputs)
     assert [v.value_reference for v in fx.variables] == \
         list(range(len(fx.variables)))

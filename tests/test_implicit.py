@@ -18,12 +18,12 @@ import pytest
 import scipy.optimize
 
 import twomass_ctrl as tm
-from twomass_ctrl.estimators import (
+from twomass_ctrl.control.estimators import (
     implicit_injection,
     smd_implicit_step,
     smpe_implicit_step,
 )
-from twomass_ctrl.smc import implicit_horizon, implicit_switching
+from twomass_ctrl.control.smc import implicit_horizon, implicit_switching
 
 
 def _inclusion(s, k, H, eps):

@@ -175,7 +175,7 @@ def test_sampled_controller_and_disturbance_response_are_exact():
     """controller_lti of the sampled LTI loop is the discrete controller's
     state part, and loop_frequency's disturbance response is the exact
     c2d loop's T_L -> theta_l, up to Nyquist (nan above it)."""
-    from twomass_ctrl.frequency import (
+    from twomass_ctrl.model.frequency import (
         controller_lti,
         frequency_response,
         loop_frequency,
@@ -205,7 +205,7 @@ def test_sampling_fast_keeps_the_continuous_margins_and_slow_loses_them():
     1.5 deg: half a sample's phase lag at crossover is ~0.2 deg); the
     tuned SMC, stable in continuous time, is unstable sampled at 0.1 ms,
     as its sampled runs lose the load there."""
-    from twomass_ctrl.frequency import loop_frequency
+    from twomass_ctrl.model.frequency import loop_frequency
     ks = (21.0, 39.0)
     cont = loop_frequency(tm.build_loop("pid"), ks)
     samp = loop_frequency(tm.build_loop("pid", drive=tm.DriveSpec(Ts=1e-4)),
@@ -225,7 +225,7 @@ def test_an_encoder_drive_is_linearised_at_rest_primed():
     """At x = 0 a speed estimator has not read yet (its output is 0
     whatever it reads); the rest state has it primed, so the RRC on an
     encoder drive keeps its speed feedback and is stable."""
-    from twomass_ctrl.engine.discrete import rest_state
+    from twomass_ctrl.core.engine.discrete import rest_state
     loop = tm.build_loop("rrc", drive=tm.DriveSpec(
         Ts=1e-4, encoder_counts=2**53))
     x = rest_state(loop)

@@ -10,13 +10,15 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
+from twomass_ctrl.control.smc_loop import LOOP_INPUTS, SMC_OUTPUTS
+from twomass_ctrl.core.engine import EngineError
 
 SINE_RUNS = ["ks22", "ks26", "ks36"]
 
 
 def test_loop_signals_and_params(paper_loop):
-    assert paper_loop.input_labels == tm.LOOP_INPUTS
-    assert paper_loop.output_labels == tm.SMC_OUTPUTS
+    assert paper_loop.input_labels == LOOP_INPUTS
+    assert paper_loop.output_labels == SMC_OUTPUTS
     assert paper_loop.nstates == 10
     # true plant and nominal model are separate keys; all gains present once
     for key in ["K_s", "K_s_n", "J_m", "J_m_n", "k_l", "q_m", "k_o2", "k_o3",
@@ -107,7 +109,7 @@ def test_smd_outputs_follow_numerical_derivatives(paper_runs, name):
 def test_piecewise_jumps_are_simulated_exactly(paper_runs):
     r = paper_runs["piecewise"]
     T, ref = r.time, r.outputs["theta_ref"]
-    times, levels = tm.scenarios.STAIRCASE
+    times, levels = tm.run.scenarios.STAIRCASE
     for k, t in enumerate(times):
         i = np.searchsorted(T, t)
         # the grid point at a switching time is reported after the jump
@@ -147,5 +149,5 @@ def test_user_python_block_runs_on_python_engine_with_warning():
                       "compiled kernel"):
         r = tm.simulate(loop, sc)
     assert np.all(r.outputs["delta_l_hat"] == 0)
-    with pytest.raises(tm.EngineError, match="'no_estimator'"):
+    with pytest.raises(EngineError, match="'no_estimator'"):
         tm.simulate(loop, sc, engine="compiled")

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from twomass_ctrl import metrics as m
+from twomass_ctrl.run import metrics as m
 
 T = np.linspace(0.0, 5.0, 50001)          # dt = 1e-4 s
 # trapezoidal rule on dt = 1e-4: relative error ~ dt^2 f''/12 -> 1e-8 level

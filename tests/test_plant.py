@@ -8,7 +8,9 @@ import pytest
 from conftest import assert_poles_equal
 
 import twomass_ctrl as tm
-from twomass_ctrl.plant import (
+from twomass_ctrl.core.engine import flatten
+from twomass_ctrl.model.plant import (
+    PLANT_PARAMS,
     backlash_twist,
     friction_torque,
     load_perturbation,
@@ -77,7 +79,7 @@ def test_damped_transfer_function_matches_analytic(K_s):
 def test_nonlinear_plant_matches_eq_1_2():
     x = np.array([0.3, -1.2, 0.5, 2.0])
     u = np.array([1.5, 0.2])
-    p = tm.PLANT_PARAMS
+    p = PLANT_PARAMS
     dx = tm.plant().dynamics(0.0, x, u)
     twist = p["K_s"] * (x[2] - x[0])
     np.testing.assert_allclose(dx, [
@@ -229,7 +231,7 @@ def test_friction_and_backlash_on_both_engines():
     loop = tm.smc_loop(plant_block=p)
     sc = tm.scenario("ks22", t_final=0.3)
     tight = {"method": "RK45", "rtol": 1e-8, "atol": 1e-10}
-    a = tm.simulate(tm.flatten(sc.close(loop)), sc, engine="python", **tight)
+    a = tm.simulate(flatten(sc.close(loop)), sc, engine="python", **tight)
     b = tm.simulate(loop, sc, engine="compiled", **tight)
     assert np.abs(a.outputs["theta_l"] - b.outputs["theta_l"]).max() < 1e-6
     assert "F_c_m" in b.params and b.params["b_bl"] == 2e-3

@@ -58,7 +58,7 @@ def test_baseline_run_has_no_sliding_panel_and_custom_panels(runs):
 def test_the_plant_bode_plot_has_units_and_legible_resonance_labels():
     # the magnitude's unit is on its axis; omega_a and omega_r are named
     # with their unit, level, and their labels do not overlap each other
-    from twomass_ctrl.analysis import plant_bode, resonance_frequencies
+    from twomass_ctrl.design.analysis import plant_bode, resonance_frequencies
     cplt = plant_bode()
     top = cplt.axes.ravel()[0]
     assert top.get_ylabel() == "Magnitude [(rad/s)/(N m)]"
@@ -76,8 +76,8 @@ def test_the_plant_bode_plot_has_units_and_legible_resonance_labels():
 
 
 def test_controllers_of_a_family_share_a_colour_and_differ_in_style():
-    from twomass_ctrl.controllers import DEFAULT_CONTROLLERS
-    from twomass_ctrl.plotting import controller_styles
+    from twomass_ctrl.control.registry import DEFAULT_CONTROLLERS
+    from twomass_ctrl.run.plotting import controller_styles
     st = controller_styles(DEFAULT_CONTROLLERS)
     assert list(st) == list(DEFAULT_CONTROLLERS)
     assert st["pid"]["color"] == st["pid-fast"]["color"] == \

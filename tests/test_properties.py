@@ -28,17 +28,18 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import twomass_ctrl as tm
-from twomass_ctrl import sweeps
 from twomass_ctrl.cli import main
-from twomass_ctrl.drive import (
+from twomass_ctrl.core.engine import EngineError
+from twomass_ctrl.core.sampled import MAX_DELAY
+from twomass_ctrl.model.drive import (
     gaussian_noise,
     quantise,
     speed_estimate,
     torque_rate,
 )
-from twomass_ctrl.sampling import MAX_DELAY
+from twomass_ctrl.studies import sweeps
 
-CLEAR = (ValueError, tm.EngineError, tm.SimulationError)
+CLEAR = (ValueError, EngineError, tm.SimulationError)
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])

@@ -7,9 +7,10 @@ from html.parser import HTMLParser
 
 import pytest
 
-from twomass_ctrl import report
 from twomass_ctrl.cli import main
-from twomass_ctrl.metrics import METRICS
+from twomass_ctrl.control.smc_loop import LOOP_INPUTS
+from twomass_ctrl.run.metrics import METRICS
+from twomass_ctrl.studies import report
 
 
 @pytest.fixture(scope="module")
@@ -116,10 +117,10 @@ def test_diverged_runs_are_shown_as_diverged(monkeypatch, tmp_path):
     # x' = 5 x + theta_ref crosses the divergence limit near t = 4.5 s;
     # it drives the plant (K_s, which the robustness pass sets) with 0
     unstable = ct.ss([[5.0]], [[1.0, 0, 0, 0]], [[1.0], [0.0]],
-                     [[0.0] * 4, [0.0] * 4], inputs=tm.LOOP_INPUTS,
+                     [[0.0] * 4, [0.0] * 4], inputs=LOOP_INPUTS,
                      outputs=["e_l", "T_m"], name="u")
-    loop = ct.interconnect([unstable, tm.plant()], inplist=tm.LOOP_INPUTS,
-                           inputs=tm.LOOP_INPUTS, outlist=["e_l"],
+    loop = ct.interconnect([unstable, tm.plant()], inplist=LOOP_INPUTS,
+                           inputs=LOOP_INPUTS, outlist=["e_l"],
                            outputs=["e_l"], check_unused=False)
     monkeypatch.setitem(report.CONTROLLERS, "bad", "diverging test rig")
     orig = report.build_loop
@@ -220,7 +221,7 @@ def test_the_json_files_are_strict(small):
 
 def test_compare_takes_the_users_loops_and_scenarios(tmp_path):
     import twomass_ctrl as tm
-    from twomass_ctrl.metrics import summary
+    from twomass_ctrl.run.metrics import summary
     drive = tm.DriveSpec(Ts=1e-4, T_max=100.0)
     mine = tm.smc_loop("tuned", drive=drive)
     stiff = tm.scenario("ks22", K_s=24)
@@ -301,5 +302,5 @@ def test_report_renders_in_a_browser_without_overflow(small, tmp_path):
     (7.345, "7.3"), (1.0, "1"), (123.0, "120"), (96.0, "96"),
     (4567.0, "4,600"), (math.inf, "inf")])
 def test_a_ratio_in_a_sentence_has_no_exponent(ratio, text):
-    from twomass_ctrl.requirements import _ratio
+    from twomass_ctrl.run.requirements import _ratio
     assert _ratio(ratio) == text

@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from twomass_ctrl import reproduce as rp
-from twomass_ctrl.metrics import (
+from twomass_ctrl.run.metrics import (
     first_entry_time,
     max_abs_after,
     settling_time,
     total_variation,
 )
+from twomass_ctrl.studies import reproduce as rp
 
 
 @pytest.fixture(scope="module")

@@ -14,14 +14,16 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.drive import (
+from twomass_ctrl.core.engine import flatten
+from twomass_ctrl.core.engine.schedule import sample_plan, stops
+from twomass_ctrl.core.engine.structure import LoopStructure
+from twomass_ctrl.core.sampled import SampledSystem
+from twomass_ctrl.model.drive import (
     gaussian_noise,
     quantise,
     speed_estimate,
     torque_rate,
 )
-from twomass_ctrl.engine.sampling import sample_plan, stops
-from twomass_ctrl.engine.structure import LoopStructure
 
 TS = 1e-3
 NO_LOAD = {"T_L_amplitude": 0.0}
@@ -217,7 +219,7 @@ def test_two_rates_in_one_loop():
 def test_continuous_loops_are_unchanged_by_default():
     a = tm.smc_loop()
     assert a.drive is None and a.implementation_notes == []
-    assert not any(isinstance(leaf, tm.SampledSystem)
+    assert not any(isinstance(leaf, SampledSystem)
                    for leaf in LoopStructure.of(a).leaves)
 
 
@@ -288,7 +290,7 @@ def test_seeded_noise_is_the_same_on_both_engines():
 def test_a_flattened_sampled_loop_runs_on_the_python_engine():
     sc = short(t_final=0.05)
     loop = tm.smc_loop("tuned", Ts=5e-4, delay=1)
-    flat = tm.flatten(tm.engine.closed_loop(loop, sc))
+    flat = flatten(tm.core.engine.closed_loop(loop, sc))
     a = tm.simulate(loop, sc, engine="compiled")
     b = tm.simulate(flat, sc, engine="python", rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(out(a, "theta_l"), out(b, "theta_l"),
@@ -315,7 +317,7 @@ def test_the_cli_refuses_a_bad_drive_in_one_line(tmp_path, capsys):
 
 
 def test_the_study_rule_finds_where_tracking_is_lost():
-    from twomass_ctrl.study import StudyResult
+    from twomass_ctrl.studies.study import StudyResult
 
     def row(c, e, Ts, err, status="ok"):
         return {"controller": c, "effect": e, "Ts": Ts, "status": status,

@@ -8,8 +8,8 @@ import json
 
 import pytest
 
-from twomass_ctrl import drive_design as dd
-from twomass_ctrl.drivefile import SHIPPED_DRIVES, load_drive_file
+from twomass_ctrl.design import for_drive as dd
+from twomass_ctrl.run.drivefile import SHIPPED_DRIVES, load_drive_file
 
 
 @pytest.mark.parametrize("name", SHIPPED_DRIVES)

@@ -13,8 +13,9 @@ import pandas as pd
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import sweeps as sw
 from twomass_ctrl.cli import main
+from twomass_ctrl.core.blocks import BlockSystem, Kernel, ParamSpec, jit
+from twomass_ctrl.studies import sweeps as sw
 
 SHORT = tm.scenario("ks22", t_final=0.3)
 SPACE = {"K_s": sw.Uniform(21.0, 39.0), "B_l": sw.LogUniform(0.0035, 0.014),
@@ -72,7 +73,7 @@ def test_rows_are_the_metrics_of_the_runs_by_hand(paper_loop):
     for row, params in zip(res.rows, sw.samples(SPACE, 6, "lhs", seed=2)):
         r = tm.simulate(paper_loop, SHORT, params=params)
         assert row["status"] == "ok"
-        assert row["IAE"] == tm.metrics.iae(r.time, r.outputs["e_l"])
+        assert row["IAE"] == tm.run.metrics.iae(r.time, r.outputs["e_l"])
         assert row["final_error"] == abs(r.outputs["e_l"][-1])
         assert {k: row[k] for k in params} == params
     # a row stays small: no trace, no response
@@ -81,7 +82,7 @@ def test_rows_are_the_metrics_of_the_runs_by_hand(paper_loop):
         np.percentile([r["IAE"] for r in res.rows], 50))
 
 
-@tm.jit
+@jit
 def _grow_out(t, x, u, y, growth):
     # the rig's "load angle" x and the reference it received: the metrics
     # read the true load error theta_l - theta_ref
@@ -89,7 +90,7 @@ def _grow_out(t, x, u, y, growth):
     y[1] = u[0]
 
 
-@tm.jit
+@jit
 def _grow_update(t, x, u, dx, growth):
     dx[0] = growth * x[0] + u[0]
 
@@ -97,8 +98,8 @@ def _grow_update(t, x, u, dx, growth):
 def _grower():
     # x' = growth x + theta_ref: growth 5 crosses the divergence limit near
     # t = 4.5 s; the range of growth is [-10, 10]
-    spec = tm.ParamSpec(-10.0, 10.0, False, False, "1/s", "growth rate")
-    return tm.BlockSystem(tm.Kernel(output=_grow_out, update=_grow_update,
+    spec = ParamSpec(-10.0, 10.0, False, False, "1/s", "growth rate")
+    return BlockSystem(Kernel(output=_grow_out, update=_grow_update,
                                     param_names=("growth",)),
                           params={"growth": -1.0},
                           param_specs={"growth": spec},
@@ -295,7 +296,7 @@ def test_a_loop_with_the_same_name_and_params_is_another_sweep(tmp_path):
     a = sw.sweep(fast, SHORT, space, **kw)
     b = sw.sweep(slow, SHORT, space, **kw)
     for loop, res in ((fast, a), (slow, b)):
-        iae = tm.metrics.METRICS["IAE"][0]
+        iae = tm.run.metrics.METRICS["IAE"][0]
         by_hand = [iae(tm.simulate(loop, SHORT, params={"K_s": k}))
                    for k in (22.0, 36.0)]
         np.testing.assert_array_equal([r["IAE"] for r in res.rows],

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.engine.simulate import DEFAULT_ATOL
+from twomass_ctrl.core.engine import flatten
+from twomass_ctrl.core.engine.integrate import DEFAULT_ATOL
 
 SHORT = tm.scenario("ks22", t_final=0.2)
 # the python engine (python-control, scipy, in Python at every step): a
@@ -22,7 +23,7 @@ def test_a_mapping_of_the_default_is_the_scalar_default(engine, drive):
     # states only)
     loop = tm.build_loop("smc", drive=drive)
     sc = SHORT if engine == "compiled" else BRIEF
-    states = tm.flatten(sc.close(loop)).state_labels
+    states = flatten(sc.close(loop)).state_labels
     a = tm.simulate(loop, sc, engine=engine)
     b = tm.simulate(loop, sc, engine=engine,
                     atol={s: DEFAULT_ATOL for s in states})

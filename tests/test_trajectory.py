@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import signals as sg
-from twomass_ctrl.loops import trajectory_limits
+from twomass_ctrl.control.smc_loop import trajectory_limits
+from twomass_ctrl.model import signals as sg
 
 TIMES, LEVELS = (0.1, 0.6), (0.0, 0.5, -0.25)
 
@@ -88,4 +88,4 @@ def test_limited_staircase_stays_within_its_limits():
     y = _outputs(ref, t)
     assert np.abs(y[:, 2]).max() <= lim["a_max"] * (1 + 1e-9)
     assert np.abs(y[:, 4]).max() <= lim["s_max"] * (1 + 1e-9)
-    np.testing.assert_allclose(y[-1, 0], tm.scenarios.STAIRCASE[1][-1])
+    np.testing.assert_allclose(y[-1, 0], tm.run.scenarios.STAIRCASE[1][-1])

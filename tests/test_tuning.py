@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl import tuning
-from twomass_ctrl.metrics import max_abs_after, settling_time
+from twomass_ctrl.design import smc_tuning as tuning
+from twomass_ctrl.run.metrics import max_abs_after, settling_time
 
 
 def test_search_is_deterministic_for_a_seed():

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import twomass_ctrl as tm
-from twomass_ctrl.controllers import SAMPLED_ONLY
+from twomass_ctrl.control.registry import SAMPLED_ONLY
 
 
 @pytest.mark.parametrize("name", sorted(tm.CONTROLLERS))
@@ -23,7 +23,7 @@ def test_building_and_running_every_controller_warns_nothing(name):
         warnings.simplefilter("error", DeprecationWarning)
         warnings.simplefilter("error", PendingDeprecationWarning)
         # a run's own judgement (torque at the limit) is not the question
-        warnings.simplefilter("ignore", tm.simulation.RunWarning)
+        warnings.simplefilter("ignore", tm.run.simulate.RunWarning)
         drives = [tm.DriveSpec(Ts=1e-3, delay=1, encoder_counts=4096,
                                T_max=100.0)]
         if name not in SAMPLED_ONLY:

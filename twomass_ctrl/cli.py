@@ -15,7 +15,41 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
-from .files import atomic_write, check_file_target, check_output_folder
+from .control.registry import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
+from .core.engine import (
+    DEFAULT_ATOL,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    EngineError,
+    SimulationError,
+)
+from .core.export import build_shared, export_c
+from .core.files import atomic_write, check_file_target, check_output_folder
+from .core.fmu import export_fmu
+from .design.for_drive import (
+    DRIVE_BUDGET,
+    DRIVE_FAMILIES,
+    DRIVE_SEEDS,
+    design_for_drive,
+    save_design,
+)
+from .design.search import DESIGN_T_MAX, design_search
+from .design.smc_tuning import reaching_check, search
+from .model.drive import DEFAULT_T_MAX, DriveSpec
+from .run.drivefile import SHIPPED_DRIVES, load_drive_file, shipped_drive
+from .run.metrics import format_time
+from .run.scenarios import scenario, scenario_names
+from .run.simulate import RunWarning, simulate
+from .studies.drive_report import report_for_drive
+from .studies.report import (
+    DEFAULT_ROBUST_K_S,
+    DEFAULT_SCENARIOS,
+    REPORT_FILES,
+    compare,
+)
+from .studies.reproduce import claims_markdown, reproduce
+from .studies.sweeps import DEFAULT_METRICS, default_space, parse_distribution
+from .studies.sweeps import sweep as run_sweep
 
 __all__ = ["main", "write_csv"]
 
@@ -49,7 +83,7 @@ def write_csv(path, resp):
     Parameters
     ----------
     path : str or Path
-        Destination (see :func:`twomass_ctrl.files.atomic_write`: an
+        Destination (see :func:`twomass_ctrl.core.files.atomic_write`: an
         existing file is replaced only by a complete one and keeps its
         mode; a symlink's target is written; a FIFO or device is refused).
     resp : control.TimeResponseData
@@ -88,7 +122,7 @@ def _nonneg_int(text):
 
 
 def _add_drive_options(p, T_max=None):
-    """The drive the controller runs on (:class:`twomass_ctrl.drive.DriveSpec`);
+    """The drive the controller runs on (:class:`twomass_ctrl.model.drive.DriveSpec`);
     without any, the ideal continuous loop of the paper (the report: its
     default torque limit ``T_max``)."""
     g = p.add_argument_group(
@@ -114,7 +148,7 @@ def _add_drive_options(p, T_max=None):
                    help="actuator torque limit (every controller is told "
                    "it: anti-windup, SMC saturation)" + (
                        "" if T_max is None else
-                       f"; default {T_max:g} N m, see twomass_ctrl.drive."
+                       f"; default {T_max:g} N m, see twomass_ctrl.model.drive."
                        "DEFAULT_T_MAX for the reasoning"))
     g.add_argument("--slew-rate", type=_positive_float, metavar="N_M_PER_S",
                    help="actuator slew-rate limit (needs --tau-torque)")
@@ -123,11 +157,10 @@ def _add_drive_options(p, T_max=None):
 
 
 def drive_of(args):
-    """The :class:`~twomass_ctrl.drive.DriveSpec` of parsed drive options (None
+    """The :class:`~twomass_ctrl.model.drive.DriveSpec` of parsed drive options (None
     for the ideal loop)."""
     import math
 
-    from .drive import DriveSpec
     if args.encoder_counts == 0:
         raise UsageError("--encoder-counts must be > 0 (omit it for exact "
                          "angles)")
@@ -142,7 +175,6 @@ def drive_of(args):
 
 
 def _add_run_options(p):
-    from .engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
     p.add_argument("--K-s", dest="K_s", type=_positive_float, metavar="VALUE",
                    help="true shaft stiffness in N m/rad (default: the "
                    "scenario's); the controller keeps its nominal 30")
@@ -162,9 +194,6 @@ def _add_run_options(p):
 
 
 def _parser():
-    from .controllers import CONTROLLERS, DEFAULT_CONTROLLERS
-    from .report import DEFAULT_SCENARIOS
-    from .scenarios import scenario_names
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
         description="Back-stepping sliding-mode control of a two-mass "
@@ -226,7 +255,7 @@ def _parser():
                    help="parameter sets of the robustness sweep (default "
                    "24; 0 skips it)")
     p.add_argument("--drive", metavar="FILE", help="a drive file (TOML, "
-                   "twomass_ctrl.drivefile) or a shipped one's name: every "
+                   "twomass_ctrl.run.drivefile) or a shipped one's name: every "
                    "family designed for that drive (design --drive, "
                    "cached) and judged on its duty by its requirements, "
                    "with the ideal drive's verdict beside it; --controllers "
@@ -245,7 +274,6 @@ def _parser():
                    default=None, metavar="N", help="with --drive: candidate "
                    "evaluations per family and seed (default 40)")
     _add_search_options(p)
-    from .drive import DEFAULT_T_MAX
     _add_drive_options(p, T_max=DEFAULT_T_MAX)
     p = sub.add_parser(
         "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
@@ -281,7 +309,7 @@ def _parser():
         "design", help="equal-effort design search on the held-out "
         "objective", description="Search one controller family's design "
         "with the seeded (1+1)-ES every shipped design came from, on the "
-        "held-out design scenarios (twomass_ctrl.design), under a torque "
+        "held-out design scenarios (twomass_ctrl.design.search), under a torque "
         "limit; prints the values (the shipped presets: --budget 150 "
         "--seed 0).")
     p.add_argument("--family", choices=["smc", "pid", "rrc", "statefb"],
@@ -289,7 +317,7 @@ def _parser():
                    "(without --drive)")
     p.add_argument("--drive", metavar="FILE", help="a drive file (TOML): "
                    "design every family for that drive at equal effort "
-                   "(twomass_ctrl.drive_design; --families, --budget, "
+                   "(twomass_ctrl.design.for_drive; --families, --budget, "
                    "--seeds, --workers)")
     p.add_argument("--families", default=None, metavar="LIST",
                    help="with --drive: comma-separated (default "
@@ -312,7 +340,7 @@ def _parser():
     p = sub.add_parser(
         "drive-file", help="print a shipped drive file (a start for yours)",
         description="Print one of the drive files that ship with the "
-        "toolbox (twomass_ctrl.drivefile), e.g. twomass-ctrl drive-file "
+        "toolbox (twomass_ctrl.run.drivefile), e.g. twomass-ctrl drive-file "
         "conveyor_1khz > my.toml; without a name, list them.")
     p.add_argument("name", nargs="?", help="a shipped drive's name")
     p = sub.add_parser(
@@ -401,7 +429,6 @@ def _parser():
 def _export_options(p):
     """The options export-c and export-fmu share: which controller (every
     registered one but the exported C itself), for which drive."""
-    from .controllers import CONTROLLERS
     p.add_argument("--controller", default="smc",
                    choices=[c for c in CONTROLLERS if c != "smc-tuned-c"])
     p.add_argument("--gains", default=None, metavar="PRESET",
@@ -418,15 +445,12 @@ def _export_options(p):
 
 def _export_loop(args):
     """The loop an export command exports."""
-    from .controllers import build_loop
-    from .drive import DriveSpec
     return build_loop(args.controller, gains=args.gains,
                       drive=DriveSpec(Ts=args.Ts, delay=args.delay,
                                       encoder_counts=args.encoder_counts))
 
 
 def _export_c(args):
-    from .export import build_shared, export_c
     loop = _export_loop(args)
     ex = export_c(loop, args.Ts, args.out, prefix=args.prefix,
                   real=args.real)
@@ -439,7 +463,6 @@ def _export_c(args):
 
 
 def _export_fmu(args):
-    from .fmu import export_fmu
     out = args.out if args.out is not None else f"{args.controller}.fmu"
     # the target first: a mistake there costs no build
     _check_writable_file(out, "--out")
@@ -470,7 +493,6 @@ def _scenario_arg(text):
     """A ``--scenarios`` entry: a name, or ``name:KEY=VALUE[:KEY=VALUE]``
     for a modified scenario (true-plant keys such as ``K_s``, ``t_final``,
     ``dt``)."""
-    from .scenarios import scenario
     name, *pairs = text.split(":")
     if not pairs:
         return name
@@ -492,7 +514,6 @@ def _scenario_arg(text):
 
 
 def _report_drive(args, out):
-    from .drive_design import report_for_drive
     names = [v.strip() for v in (args.controllers or "").split(",")
              if v.strip()]
     start = time.perf_counter()
@@ -514,13 +535,6 @@ def _report_drive(args, out):
 
 
 def _report(args):
-    from .controllers import DEFAULT_CONTROLLERS
-    from .report import (
-        DEFAULT_ROBUST_K_S,
-        DEFAULT_SCENARIOS,
-        REPORT_FILES,
-        compare,
-    )
     out = Path(args.out)
     try:
         check_output_folder(out, lambda n: n in REPORT_FILES, "--out")
@@ -559,7 +573,6 @@ def _report(args):
         _float_list(args.K_s, "--K-s")
     start = time.perf_counter()
     sweep_n = {} if args.sweep_n is None else {"sweep_n": args.sweep_n}
-    from .drive import DriveSpec
     res = compare(names(args.controllers),
                   [_scenario_arg(v) for v in names(args.scenarios)],
                   robust_K_s=ks, t_final=args.t_final, engine=args.engine,
@@ -574,7 +587,6 @@ def _report(args):
 
 
 def _reproduce(args):
-    from .reproduce import claims_markdown, reproduce
     start = time.perf_counter()
     rep = reproduce(args.out, presets=[p.strip() for p in
                                        args.presets.split(",") if p.strip()],
@@ -588,8 +600,6 @@ def _reproduce(args):
 
 
 def _tune(args):
-    from .metrics import format_time
-    from .tuning import search
     if args.budget < 0:
         raise UsageError(f"--budget {args.budget}: must be >= 0")
     if args.json:
@@ -624,7 +634,6 @@ def _add_search_options(p):
 
 
 def _search_args(args):
-    from .drive_design import DRIVE_BUDGET, DRIVE_SEEDS
     budget = getattr(args, "design_budget", None)
     if budget is None:
         budget = DRIVE_BUDGET
@@ -646,7 +655,6 @@ def _seed_list(text):
 
 def _drive_given(args):
     # the drive options a user set (a drive file brings its own)
-    from .drive import DEFAULT_T_MAX
     defaults = {"Ts": None, "delay": 0, "encoder_counts": None,
                 "noise_std": 0.0, "speed_filter": 5e-4,
                 "T_max": DEFAULT_T_MAX, "slew_rate": None, "tau_torque": 0.0}
@@ -668,7 +676,6 @@ def _print_design(d):
 def _design_drive(args):
     import json
 
-    from .drive_design import DRIVE_FAMILIES, design_for_drive
     if args.json:
         _check_writable_file(args.json, "--json")
     fams = DRIVE_FAMILIES if args.families is None else [
@@ -683,13 +690,11 @@ def _design_drive(args):
     if args.json:
         atomic_write(args.json, json.dumps(d.to_dict(), indent=2), "--json")
     if args.save is not None:
-        from .drive_design import save_design
         print(f"design written to {save_design(d, args.save)}")
     return 0
 
 
 def _drive_file(args):
-    from .drivefile import SHIPPED_DRIVES, load_drive_file, shipped_drive
     if args.name is None:
         for name in SHIPPED_DRIVES:
             print(f"{name}: {load_drive_file(name).description}")
@@ -701,7 +706,6 @@ def _drive_file(args):
 def _design(args):
     import json
 
-    from .design import DESIGN_T_MAX, design_search
     if args.save is not None and args.drive is None:
         raise UsageError("--save goes with --drive")
     if args.drive is not None:
@@ -737,10 +741,6 @@ def _design(args):
 
 
 def _sweep(args):
-    from .controllers import build_loop
-    from .scenarios import scenario
-    from .sweeps import DEFAULT_METRICS, default_space, parse_distribution
-    from .sweeps import sweep as run_sweep
     names = [v.strip() for v in args.controllers.split(",") if v.strip()]
     if not names:
         raise UsageError("--controllers: give at least one")
@@ -778,7 +778,6 @@ def _sweep(args):
 
 
 def _reaching(args):
-    from .tuning import reaching_check
     ks = _float_list(args.K_s, "--K-s")
     for r in reaching_check(args.gains, ks):
         print(f"K_s = {r.K_s:g}: Eq. (27) {'holds' if r.holds else 'FAILS'}"
@@ -788,9 +787,6 @@ def _reaching(args):
 
 
 def _simulate(args):
-    from .controllers import build_loop
-    from .scenarios import scenario
-    from .simulation import RunWarning, simulate
     _check_writable_file(args.csv)
     overrides = {}
     if args.t_final is not None:
@@ -830,7 +826,6 @@ def _simulate(args):
 
 def main(argv=None):
     """Entry point; returns the exit status."""
-    from .engine import EngineError, SimulationError
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -1,0 +1,162 @@
+"""The package's layers, read from its imports.
+
+Each module imports only its own layer and those below it, the import graph
+of the package's modules has no circle, no module imports the package's
+``__init__`` from inside, and ``core`` imports nothing of the package
+outside itself (but the version string), so that it could ship on its own.
+Imports inside functions are refused too: the package has no optional
+dependency of its own (fmpy, pyarrow and dask are imported where needed,
+by their own names, and are not the package's modules).
+"""
+
+from __future__ import annotations
+
+import ast
+import graphlib
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "twomass_ctrl"
+
+#: The floors, bottom first; a module may import its floor and those below.
+FLOORS = [("_version", "_compat", "paper"), ("core",), ("model",),
+          ("control",), ("run",), ("design",), ("studies",),
+          ("cli", "__main__", "__init__")]
+
+
+def _modules():
+    """Dotted name (below the package) -> (path, is a package)."""
+    out = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+        is_pkg = parts[-1] == "__init__"
+        if is_pkg:
+            parts = parts[:-1]
+        out[".".join(parts) or "__init__"] = (path, is_pkg)
+    return out
+
+
+MODULES = _modules()
+
+
+def _floor(name: str) -> int:
+    head = name.split(".")[0]
+    return next(i for i, names in enumerate(FLOORS) if head in names)
+
+
+def _imports(name):
+    """(target module below the package, line, inside a function) of each
+    import of the package's own modules in ``name``."""
+    path, is_pkg = MODULES[name]
+    tree = ast.parse(path.read_text())
+    here = [] if name == "__init__" else name.split(".")
+    package = here if is_pkg else here[:-1]
+    inside = {id(n) for f in ast.walk(tree)
+              if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+              for n in ast.walk(f)}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                mod = base + (node.module.split(".") if node.module else [])
+            elif node.module.split(".")[0] == "twomass_ctrl":
+                mod = node.module.split(".")[1:]
+            else:
+                continue
+            targets = []
+            for alias in node.names:
+                sub = ".".join(mod + [alias.name])
+                targets.append(sub if sub in MODULES else
+                               ".".join(mod) or "__init__")
+        elif isinstance(node, ast.Import):
+            targets = [".".join(a.name.split(".")[1:]) or "__init__"
+                       for a in node.names
+                       if a.name.split(".")[0] == "twomass_ctrl"]
+        else:
+            continue
+        found += [(t, node.lineno, id(node) in inside) for t in targets]
+    return found
+
+
+def test_the_floors_name_every_module():
+    assert {m.split(".")[0] for m in MODULES} == {
+        n for names in FLOORS for n in names}
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_a_module_imports_only_its_floor_and_those_below(name):
+    for target, line, in_function in _imports(name):
+        where = f"twomass_ctrl.{name} line {line} imports {target}"
+        assert target in MODULES, f"{where}: no such module"
+        assert target != "__init__" or name == "__main__", \
+            f"{where}: the package's __init__ from inside"
+        assert _floor(target) <= _floor(name), f"{where}: a floor above"
+        assert not in_function, f"{where} inside a function"
+        if name.split(".")[0] == "core":
+            assert target.split(".")[0] in ("core", "_version"), \
+                f"{where}: core imports only core"
+
+
+def test_the_modules_import_no_circle():
+    graph = graphlib.TopologicalSorter()
+    for name in MODULES:
+        # a package's __init__ is run by its submodules' imports: an edge
+        # from a module to its own package is not a circle
+        graph.add(name, *(t for t, _, _ in _imports(name)
+                          if not name.startswith(t + ".") and t != name))
+    graph.prepare()         # raises CycleError, naming the circle
+
+
+# ------------------------------------------------------- the 0.2 paths
+@pytest.mark.parametrize("old, new", [
+    ("baselines", "control.baselines"), ("engine.simulate",
+                                         "core.engine.integrate"),
+    ("engine.lti", "core.lti"), ("drive_design", "design.for_drive"),
+    ("sweeps", "studies.sweeps")])
+def test_a_0_2_module_path_gives_the_module_with_a_warning(old, new):
+    import importlib
+    import sys
+
+    import twomass_ctrl as tm
+    sys.modules.pop(f"twomass_ctrl.{old}", None)
+    with pytest.warns(FutureWarning, match=f"twomass_ctrl.{old} is now "
+                      f"twomass_ctrl.{new}"):
+        module = importlib.import_module(f"twomass_ctrl.{old}")
+    assert module is importlib.import_module(f"twomass_ctrl.{new}")
+    assert module.__spec__.name == f"twomass_ctrl.{new}"
+    assert getattr(tm, old.split(".")[0]).__name__.startswith("twomass_ctrl")
+
+
+def test_the_old_plant_path_leaves_the_plant_function_in_place():
+    import importlib
+
+    import twomass_ctrl as tm
+    from twomass_ctrl.model import plant as module
+    old = importlib.import_module("twomass_ctrl.plant")
+    assert old is module and old.NOMINAL_PARAMS is module.NOMINAL_PARAMS
+    assert callable(tm.plant) and tm.plant is module.plant
+
+
+def test_a_0_2_front_door_name_gives_the_object_with_a_warning():
+    import twomass_ctrl as tm
+    from twomass_ctrl.core.blocks import Kernel
+    from twomass_ctrl.design.search import design_search
+    with pytest.warns(FutureWarning, match="now twomass_ctrl.core.blocks"):
+        assert tm.Kernel is Kernel
+    with pytest.warns(FutureWarning, match="design.search.design_search"):
+        from twomass_ctrl.design import design_search as old
+    assert old is design_search
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        tm.nothing          # noqa: B018
+
+
+def test_the_front_door_is_small_and_every_name_is_there():
+    import twomass_ctrl as tm
+    assert len(tm.__all__) <= 50
+    missing = [n for n in tm.__all__ if not hasattr(tm, n)]
+    assert not missing
+    # every loop factory alike
+    assert {"smc_loop", "pid_loop", "rrc_loop", "statefb_loop",
+            "smc_discrete_loop", "build_loop"} <= set(tm.__all__)

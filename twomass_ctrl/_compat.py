@@ -1,0 +1,111 @@
+"""The module paths of 0.2, kept for one release.
+
+0.3 put the modules in layers (``core``, ``model``, ``control``, ``run``,
+``design``, ``studies``). An import of an old path, such as
+``twomass_ctrl.baselines`` or ``twomass_ctrl.engine.simulate``, still
+gives the module, now at its new path, with a ``FutureWarning`` naming
+that path. The old paths go in 0.4. ``FutureWarning``, not
+``DeprecationWarning``: the warning is for a notebook's user, and Python
+hides a ``DeprecationWarning`` raised inside the import machinery.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.machinery
+import sys
+import warnings
+
+#: Old module path (below ``twomass_ctrl.``) -> new one.
+MOVED = {
+    "_blocks": "core.blocks",
+    "_cachedir": "core.cachedir",
+    "files": "core.files",
+    "sampling": "core.sampled",
+    "ctranslate": "core.ctranslate",
+    "export": "core.export",
+    "fmu": "core.fmu",
+    "engine": "core.engine",
+    "engine.cache": "core.engine.cache",
+    "engine.codegen": "core.engine.codegen",
+    "engine.ctlapi": "core.engine.ctlapi",
+    "engine.discrete": "core.engine.discrete",
+    "engine.flat": "core.engine.flat",
+    "engine.lti": "core.lti",
+    "engine.sampling": "core.engine.schedule",
+    "engine.simulate": "core.engine.integrate",
+    "engine.solvers": "core.engine.solvers",
+    "engine.stepper": "core.engine.stepper",
+    "engine.structure": "core.engine.structure",
+    "plant": "model.plant",
+    "signals": "model.signals",
+    "drive": "model.drive",
+    "frequency": "model.frequency",
+    "smc": "control.smc",
+    "estimators": "control.estimators",
+    "discrete_smc": "control.discrete_smc",
+    "baselines": "control.baselines",
+    "statefb": "control.statefb",
+    "loops": "control.smc_loop",
+    "controllers": "control.registry",
+    "scenarios": "run.scenarios",
+    "simulation": "run.simulate",
+    "metrics": "run.metrics",
+    "requirements": "run.requirements",
+    "drivefile": "run.drivefile",
+    "plotting": "run.plotting",
+    "tuning": "design.smc_tuning",
+    "analysis": "design.analysis",
+    "drive_design": "design.for_drive",
+    "report": "studies.report",
+    "sweeps": "studies.sweeps",
+    "reproduce": "studies.reproduce",
+    "study": "studies.study",
+}
+_PACKAGE = __name__.rpartition(".")[0]
+
+
+def moved_warning(old: str, new: str) -> None:
+    """Warn that ``old`` (a path below the package) is now ``new``."""
+    warnings.warn(f"{_PACKAGE}.{old} is now {_PACKAGE}.{new}; the old path "
+                  "goes in 0.4", FutureWarning, stacklevel=3)
+
+
+class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finds an old path and loads it as the module at its new one."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        old = fullname[len(_PACKAGE) + 1:] \
+            if fullname.startswith(_PACKAGE + ".") else None
+        if old not in MOVED:
+            return None
+        return importlib.machinery.ModuleSpec(fullname, self)
+
+    def create_module(self, spec):
+        old = spec.name[len(_PACKAGE) + 1:]
+        moved_warning(old, MOVED[old])
+        module = importlib.import_module(f"{_PACKAGE}.{MOVED[old]}")
+        spec.loader_state = module.__spec__
+        return module
+
+    def exec_module(self, module):
+        # the import machinery gave the module the old path's spec: the
+        # module keeps its own (its name, file and reloads are the new path's)
+        module.__spec__ = module.__spec__.loader_state
+
+
+#: Old module paths whose name is also a function of the front door
+#: (``tm.plant``): imported as a module, the old path would replace the
+#: function on the package, so it is registered at its new module, without
+#: a warning (in 0.2 the function already hid the module there).
+SHADOWED = ("plant",)
+
+
+def install() -> None:
+    """Put the finder of old paths last on ``sys.meta_path`` (once)."""
+    for old in SHADOWED:
+        sys.modules.setdefault(f"{_PACKAGE}.{old}", importlib.import_module(
+            f"{_PACKAGE}.{MOVED[old]}"))
+    if not any(isinstance(f, _Alias) for f in sys.meta_path):
+        sys.meta_path.append(_Alias())

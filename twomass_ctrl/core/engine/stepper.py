@@ -1,0 +1,721 @@
+"""The compiled engine's sampled-data loop: integrators that never return to
+Python between samples.
+
+A loop with sample-and-hold blocks (:class:`twomass_ctrl.core.sampled.SampledSystem`)
+is a continuous plant whose inputs jump at the sample instants. CyRK's solver
+integrates one interval per call from Python; at 50,000 samples a run that
+would cost as much as the mathematics many times over. :func:`run_sampled`
+therefore walks the whole run in compiled code: at each *stop* (a sample
+instant, an output time or a source breakpoint) it applies the due blocks'
+discrete updates (the generated ``sample_into``), records the state, and
+integrates the continuous states to the next stop with one of two methods,
+ported line by line from scipy's ``solve_ivp`` so that the python engine
+(which calls scipy between samples) runs the same algorithms:
+
+* ``'Radau'``: Radau IIA of order 5, scipy's ``Radau`` (Hairer and Wanner,
+  *Solving ODEs II*, IV.8): simplified Newton on the transformed collocation
+  system, a real and a complex LU, the third-order embedded error estimate
+  and Gustafsson's step-size predictor. The Jacobian is a forward-difference
+  estimate, refreshed when Newton stalls (as scipy's ``num_jac``, but with a
+  fixed increment ``sqrt(eps) max(|z_j|, atol_j/rtol)``). Stiff parts (friction,
+  a fast torque loop) stay on it: this is the default.
+* ``'RK45'``: Dormand-Prince 5(4), scipy's ``RK45``, for non-stiff plants.
+
+The step size carries over from one interval to the next (a sample instant
+is not a restart: the method is one-step, and its error control copes with
+the jump of the held inputs); a source breakpoint selects a fresh first step
+as scipy would at the start of a new call. Only the continuous states
+(``cidx``) are integrated; the held and discrete states are constants
+between samples.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from ..blocks import jit
+
+#: The step loops and their helpers allocate nothing (every array comes
+#: from :func:`run_sampled`), so they are compiled without numba's
+#: reference counting (``_nrt=False``): at one step per sample the atomic
+#: increments and decrements of every array argument cost more than the
+#: arithmetic (perf showed NRT_incref/decref at a third of the run; without
+#: them the paper loop at Ts = 1e-4 runs about twice as fast).
+nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+
+__all__ = ["METHODS", "run_sampled"]
+
+#: Methods of :func:`run_sampled`, by number.
+METHODS = {"Radau": 0, "RK45": 1}
+
+EPS = float(np.finfo(float).eps)
+DIVERGENCE_LIMIT = 1e8
+
+# --- Radau IIA (5): scipy.integrate._ivp.radau's constants ---------------
+S6 = 6 ** 0.5
+RADAU_C = np.array([(4 - S6) / 10, (4 + S6) / 10, 1.0])
+RADAU_E = np.array([-13 - 7 * S6, -13 + 7 * S6, -1.0]) / 3
+MU_REAL = 3 + 3 ** (2 / 3) - 3 ** (1 / 3)
+MU_COMPLEX = (3 + 0.5 * (3 ** (1 / 3) - 3 ** (2 / 3))
+              - 0.5j * (3 ** (5 / 6) + 3 ** (7 / 6)))
+RADAU_T = np.array([
+    [0.09443876248897524, -0.14125529502095421, 0.03002919410514742],
+    [0.25021312296533332, 0.20412935229379994, -0.38294211275726192],
+    [1, 1, 0]])
+RADAU_TI = np.array([
+    [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
+    [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
+    [0.50287263494578682, -2.57192694985560522, 0.59603920482822492]])
+TI_COMPLEX = RADAU_TI[1] + 1j * RADAU_TI[2]
+# the collocation polynomial (dense output) of the last step: Q = Z^T P
+RADAU_P = np.array([
+    [13 / 3 + 7 * S6 / 3, -23 / 3 - 22 * S6 / 3, 10 / 3 + 5 * S6],
+    [13 / 3 - 7 * S6 / 3, -23 / 3 + 22 * S6 / 3, 10 / 3 - 5 * S6],
+    [1 / 3, -8 / 3, 10 / 3]])
+NEWTON_MAXITER = 6
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+SAFETY = 0.9
+
+# --- Dormand-Prince 5(4): scipy.integrate._ivp.rk.RK45's tableau ----------
+DP_C = np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1])
+DP_A = np.array([
+    [0, 0, 0, 0, 0],
+    [1 / 5, 0, 0, 0, 0],
+    [3 / 40, 9 / 40, 0, 0, 0],
+    [44 / 45, -56 / 15, 32 / 9, 0, 0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
+DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+DP_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200,
+                 -22 / 525, 1 / 40])
+
+# status codes of run_sampled (info[0])
+OK, DIVERGED, STEP_LIMIT, STEP_TOO_SMALL, SINGULAR = 0, 1, 2, 3, 4
+
+
+@nonrt
+def _rms(v, scale):
+    acc = 0.0
+    for i in range(v.size):
+        acc += (v[i] / scale[i]) ** 2
+    return math.sqrt(acc / max(v.size, 1))
+
+
+@nonrt
+def _lu_factor(A, piv):
+    """In-place LU with partial pivoting (LAPACK's row swaps in ``piv``);
+    the diagonal of U is stored inverted, so a solve only multiplies.
+    False if a pivot is exactly zero."""
+    n = A.shape[0]
+    for k in range(n):
+        p, m = k, abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > m:
+                m, p = abs(A[i, k]), i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+        if A[k, k] == 0:
+            return False
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            A[i, k] *= inv
+            f = A[i, k]
+            for j in range(k + 1, n):
+                A[i, j] -= f * A[k, j]
+        A[k, k] = inv
+    return True
+
+
+@nonrt
+def _lu_solve(A, piv, b):
+    """Solve with :func:`_lu_factor`'s result, in place on ``b``."""
+    n = A.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+    for i in range(n):
+        for j in range(i):
+            b[i] -= A[i, j] * b[j]
+    for i in range(n - 1, -1, -1):
+        for j in range(i + 1, n):
+            b[i] -= A[i, j] * b[j]
+        b[i] *= A[i, i]                 # the inverted pivot
+
+
+def _data(context, builder, arrty, value):
+    return cgutils.create_struct_proxy(arrty)(context, builder,
+                                              value=value).data
+
+
+@intrinsic
+def _call_rhs(typingctx, address, dy, t, y, args):
+    """Call the generated ``rhs_c(dy, t, y, args)`` at ``address`` (a C
+    function pointer) on arrays: the integrator is compiled once for every
+    loop, and each loop compiles only its own right-hand side."""
+    sig = types.void(types.intp, dy, types.float64, y, args)
+
+    def codegen(context, builder, signature, llargs):
+        ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ir.DoubleType(), ptr,
+                                               ptr])
+        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
+        a = signature.args
+        builder.call(fn, [_data(context, builder, a[1], llargs[1]),
+                          llargs[2],
+                          _data(context, builder, a[3], llargs[3]),
+                          _data(context, builder, a[4], llargs[4])])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@intrinsic
+def _call_sample(typingctx, address, t, x, p, due):
+    """Call the generated ``sample_c(t, x, p, due)`` at ``address``."""
+    sig = types.void(types.intp, types.float64, x, p, due)
+
+    def codegen(context, builder, signature, llargs):
+        ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [
+            ir.DoubleType(), ptr, ptr, ir.IntType(64).as_pointer()])
+        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
+        a = signature.args
+        builder.call(fn, [llargs[1],
+                          _data(context, builder, a[2], llargs[2]),
+                          _data(context, builder, a[3], llargs[3]),
+                          _data(context, builder, a[4], llargs[4])])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@nonrt
+def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):
+    """:func:`_f` into row ``row`` of ``out`` (a row view would cost a
+    reference count per call, as much as the mathematics)."""
+    for i in range(cidx.size):
+        x[cidx[i]] = z[i]
+    _call_rhs(rhs, dx, t, x, p)
+    for i in range(cidx.size):
+        out[row, i] = dx[cidx[i]]
+
+
+@nonrt
+def _f(rhs, t, z, x, cidx, u, p, dx, out):
+    """dz/dt of the continuous states ``z`` (the others held in ``x``);
+    ``rhs`` is the address of the loop's ``rhs_c``."""
+    for i in range(cidx.size):
+        x[cidx[i]] = z[i]
+    _call_rhs(rhs, dx, t, x, p)
+    for i in range(cidx.size):
+        out[i] = dx[cidx[i]]
+
+
+@nonrt
+def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
+                  dx, work, f1, scale):
+    """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, I.II.4)."""
+    n = z.size
+    length = abs(t_bound - t0)
+    if n == 0 or length == 0.0:
+        return length
+    for i in range(n):
+        scale[i] = atol[i] + abs(z[i]) * rtol
+    d0, d1 = _rms(z, scale), _rms(f0, scale)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, length)
+    for i in range(n):
+        work[i] = z[i] + h0 * f0[i]
+    _f(rhs, t0 + h0, work, x, cidx, u, p, dx, f1)
+    for i in range(n):
+        work[i] = f1[i] - f0[i]
+    d2 = _rms(work, scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
+    return min(100 * h0, h1, length)
+
+
+@nonrt
+def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
+    """Forward-difference Jacobian of the continuous part."""
+    n = z.size
+    for i in range(n):
+        work[i] = z[i]
+    for j in range(n):
+        d = math.sqrt(EPS) * max(abs(z[j]), atol[j] / rtol)
+        work[j] = z[j] + d
+        d = work[j] - z[j]                 # the increment actually taken
+        _f(rhs, t, work, x, cidx, u, p, dx, f1)
+        for i in range(n):
+            J[i, j] = (f1[i] - f[i]) / d
+        work[j] = z[j]
+
+
+@nonrt
+def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+           stop_reset, periods, due, X, u, dx, z, f, work, f1, scale, J, sc,
+           rtol, atol, counts, order):
+    """What happens at stop ``k``: the due samples, the recorded state, and
+    for the interval that follows a fresh derivative (the held inputs may
+    have jumped: the Jacobian is marked stale, refreshed if Newton stalls)
+    and, after a source breakpoint, a fresh first step. Returns
+    ``DIVERGED``, -1 (nothing to integrate) or ``OK``."""
+    n = cidx.size
+    t = stop_t[k]
+    for i in range(n):
+        x[cidx[i]] = z[i]
+    if stop_tick[k] >= 0:
+        for j in range(periods.size):
+            due[j] = 1 if stop_tick[k] % periods[j] == 0 else 0
+        _call_sample(sample, t, x, p, due)
+        for i in range(x.size):
+            if not abs(x[i]) <= DIVERGENCE_LIMIT:
+                return DIVERGED
+    if stop_row[k] >= 0:
+        for i in range(x.size):
+            X[stop_row[k], i] = x[i]
+    if k == stop_t.size - 1 or n == 0:
+        return -1
+    _f(rhs, t, z, x, cidx, u, p, dx, f)
+    counts[1] += 1
+    if stop_reset[k] == 1 or math.isnan(sc[0]):
+        sc[0] = _initial_step(rhs, t, z, f, stop_t[k + 1], order, rtol,
+                              atol, x, cidx, u, p, dx, work, f1, scale)
+        sc[1], sc[2] = np.nan, np.nan
+        sc[6] = 0.0
+        if order == 3:                      # Radau
+            _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1,
+                      J)
+            counts[1] += n
+            sc[3], sc[4] = 1.0, 0.0
+    elif stop_tick[k] >= 0:
+        sc[3] = 0.0
+    return OK
+
+
+@nonrt
+def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+               stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc,
+               rtol, atol, max_steps, counts, tinfo, F, Z, W, ynew, err,
+               scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c):
+    """A whole run on Radau IIA (5): at each stop :func:`_begin`, then
+    scipy's ``Radau._step_impl`` in a loop to the next stop. The stop loop
+    is written out here and in :func:`_rk45_run` rather than shared: a call
+    per interval with three dozen array arguments made the paper loop at
+    Ts = 1e-4 10 % slower (measured with ``benchmarks/sampled.py``).
+    ``sc`` holds the solver's scalars: step, previous step, previous error
+    norm (nan: none), whether ``J`` is current, whether the LUs are valid,
+    the step they were factored for, whether the last step's collocation
+    polynomial (``Q``, from ``yold`` at ``sc[7]`` over ``sc[8]``) may seed
+    Newton. Returns a status code.
+
+    Three departures from scipy, all for the sampled regime where every
+    step ends on a sample instant: the LUs are refactored when the step
+    actually taken changes (scipy also refactors whenever the predicted
+    step grows by 20 %, and keeps a stale one when a step is clipped to
+    the interval's end); the polynomial of the step before seeds Newton
+    across a sample as within an interval; and, as in Hairer's RADAU5
+    (``FACCON``, ``sc[9]``), the first Newton iteration may already count
+    as converged by the previous solve's contraction rate, where scipy
+    always takes a second (on the plant, which is linear between samples
+    without friction, one iteration is exact)."""
+    n = z.size
+    newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
+    for k in range(stop_t.size):
+        t = stop_t[k]
+        tinfo[0] = t
+        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
+                    scale, J, sc, rtol, atol, counts, 3)
+        if st == DIVERGED:
+            return DIVERGED
+        if st < 0:
+            continue
+        t_bound = stop_t[k + 1]
+        while t < t_bound:
+            if max_steps > 0 and counts[0] >= max_steps:
+                return STEP_LIMIT
+            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+            h_abs = sc[0]
+            h_abs_old, err_old = sc[1], sc[2]
+            if h_abs < min_step:
+                h_abs = min_step
+                h_abs_old, err_old = np.nan, np.nan
+            rejected = False
+            accepted = False
+            n_iter = 0
+            rate = np.nan
+            error_norm = 0.0
+            h = 0.0
+            t_new = t
+            while not accepted:
+                if h_abs < min_step:
+                    return STEP_TOO_SMALL
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    scale[i] = atol[i] + abs(z[i]) * rtol
+                converged = False
+                while not converged:
+                    # the interval ends differ in their last bits: the same h
+                    if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
+                        mr, mc = MU_REAL / h, MU_COMPLEX / h
+                        for i in range(n):
+                            for j in range(n):
+                                LUr[i, j] = -J[i, j]
+                                LUc[i, j] = -J[i, j]
+                            LUr[i, i] += mr
+                            LUc[i, i] += mc
+                        ok = _lu_factor(LUr, piv_r) and _lu_factor(LUc, piv_c)
+                        if not ok:
+                            return SINGULAR
+                        sc[4] = 1.0
+                        sc[5] = h
+                    # solve_collocation_system, seeded by the last polynomial
+                    mr, mc = MU_REAL / h, MU_COMPLEX / h
+                    for k in range(3):
+                        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
+                        for i in range(n):
+                            Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
+                                Q[1, i] + xk * Q[2, i])) - z[i]) \
+                                if sc[6] == 1.0 else 0.0
+                    for k in range(3):
+                        for i in range(n):
+                            W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
+                                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
+                    dw_old = np.nan
+                    rate = np.nan
+                    # Hairer's RADAU5: the previous solve's rate seeds the
+                    # convergence test of the first iteration
+                    faccon = max(sc[9], EPS) ** 0.8
+                    converged = False
+                    k_it = 0
+                    for k_it in range(NEWTON_MAXITER):
+                        finite = True
+                        for s in range(3):
+                            for i in range(n):
+                                work[i] = z[i] + Z[s, i]
+                            _f_row(rhs, t + RADAU_C[s] * h, work, x, cidx, u, p,
+                                   dx, F, s)
+                            counts[1] += 1
+                            for i in range(n):
+                                if not math.isfinite(F[s, i]):
+                                    finite = False
+                        if not finite:
+                            break
+                        for i in range(n):
+                            fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
+                                     RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
+                                     - mr * W[0, i])
+                            fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
+                                     TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
+                                     - mc * (W[1, i] + 1j * W[2, i]))
+                        _lu_solve(LUr, piv_r, fr)
+                        _lu_solve(LUc, piv_c, fc)
+                        acc = 0.0
+                        for i in range(n):
+                            acc += (fr[i] / scale[i]) ** 2 + \
+                                (fc[i].real / scale[i]) ** 2 + \
+                                (fc[i].imag / scale[i]) ** 2
+                        dw = math.sqrt(acc / (3 * n))
+                        if not math.isnan(dw_old):
+                            rate = dw / dw_old
+                        if not math.isnan(rate) and (
+                                rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
+                                (1 - rate) * dw > newton_tol):
+                            break
+                        for i in range(n):
+                            W[0, i] += fr[i]
+                            W[1, i] += fc[i].real
+                            W[2, i] += fc[i].imag
+                        for s in range(3):
+                            for i in range(n):
+                                Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
+                                           RADAU_T[s, 1] * W[1, i] +
+                                           RADAU_T[s, 2] * W[2, i])
+                        if not math.isnan(rate):
+                            faccon = rate / (1 - rate)
+                        if dw == 0 or faccon * dw < newton_tol:
+                            converged = True
+                            break
+                        dw_old = dw
+                    n_iter = k_it + 1
+                    sc[9] = faccon
+                    if not converged:
+                        if sc[3] == 1.0:
+                            break
+                        _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
+                                  work, f1, J)
+                        counts[1] += n
+                        sc[3] = 1.0
+                        sc[4] = 0.0
+                if not converged:
+                    h_abs *= 0.5
+                    sc[4] = 0.0
+                    continue
+                for i in range(n):
+                    ynew[i] = z[i] + Z[2, i]
+                    err[i] = f[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] * RADAU_E[1]
+                                     + Z[2, i] * RADAU_E[2]) / h
+                _lu_solve(LUr, piv_r, err)
+                for i in range(n):
+                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
+                error_norm = _rms(err, scale)
+                safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
+                                                           n_iter)
+                if rejected and error_norm > 1:
+                    for i in range(n):
+                        work[i] = z[i] + err[i]
+                    _f(rhs, t, work, x, cidx, u, p, dx, f1)
+                    counts[1] += 1
+                    for i in range(n):
+                        err[i] = f1[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] *
+                                          RADAU_E[1] + Z[2, i] * RADAU_E[2]) / h
+                    _lu_solve(LUr, piv_r, err)
+                    error_norm = _rms(err, scale)
+                if error_norm > 1:
+                    factor = _predict_factor(h_abs, h_abs_old, error_norm,
+                                             err_old)
+                    h_abs *= max(MIN_FACTOR, safety * factor)
+                    sc[4] = 0.0
+                    rejected = True
+                else:
+                    accepted = True
+            recompute_jac = n_iter > 2 and rate > 1e-3
+            factor = _predict_factor(h_abs, h_abs_old, error_norm, err_old)
+            factor = min(MAX_FACTOR, safety * factor)
+            if not recompute_jac and factor < 1.2:
+                factor = 1.0
+            elif recompute_jac:
+                sc[4] = 0.0
+            for i in range(n):
+                yold[i] = z[i]
+                for q in range(3):
+                    Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
+                               + Z[2, i] * RADAU_P[2, q])
+            sc[6], sc[7], sc[8] = 1.0, t, h
+            for i in range(n):
+                z[i] = ynew[i]
+            # at the interval's end the next stop computes it afresh
+            if t_new < t_bound or recompute_jac:
+                _f(rhs, t_new, z, x, cidx, u, p, dx, f)
+                counts[1] += 1
+            if recompute_jac:
+                _jacobian(rhs, t_new, z, f, rtol, atol, x, cidx, u, p, dx, work,
+                          f1, J)
+                counts[1] += n
+                sc[3] = 1.0
+            else:
+                sc[3] = 0.0
+            sc[1] = h_abs
+            sc[2] = error_norm
+            sc[0] = h_abs * factor
+            t = t_new
+            counts[0] += 1
+            for i in range(n):
+                if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    return DIVERGED
+    return OK
+
+
+
+
+@nonrt
+def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
+    """Gustafsson's predictor (scipy's ``predict_factor``)."""
+    if math.isnan(error_norm_old) or math.isnan(h_abs_old) or \
+            error_norm == 0:
+        multiplier = 1.0
+    else:
+        multiplier = h_abs / h_abs_old * (error_norm_old / error_norm) ** 0.25
+    if error_norm == 0:
+        return math.inf
+    return min(1.0, multiplier) * error_norm ** -0.25
+
+
+@nonrt
+def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+              stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc, rtol,
+              atol, max_steps, counts, tinfo, K, ynew, scale, err):
+    """A whole run on Dormand-Prince 5(4): at each stop :func:`_begin`,
+    then scipy's ``RungeKutta._step_impl`` in a loop to the next stop
+    (``sc[0]``: the step)."""
+    n = z.size
+    exponent = -1.0 / 5.0
+    for k in range(stop_t.size):
+        t = stop_t[k]
+        tinfo[0] = t
+        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
+                    scale, J, sc, rtol, atol, counts, 4)
+        if st == DIVERGED:
+            return DIVERGED
+        if st < 0:
+            continue
+        t_bound = stop_t[k + 1]
+        while t < t_bound:
+            if max_steps > 0 and counts[0] >= max_steps:
+                return STEP_LIMIT
+            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+            h_abs = max(sc[0], min_step)
+            accepted = False
+            rejected = False
+            t_new = t
+            while not accepted:
+                if h_abs < min_step:
+                    return STEP_TOO_SMALL
+                t_new = t + h_abs
+                if t_new > t_bound:
+                    t_new = t_bound
+                h = t_new - t
+                h_abs = abs(h)
+                for i in range(n):
+                    K[0, i] = f[i]
+                for s in range(1, 6):
+                    for i in range(n):
+                        acc = 0.0
+                        for q in range(s):
+                            acc += K[q, i] * DP_A[s, q]
+                        work[i] = z[i] + acc * h
+                    _f_row(rhs, t + DP_C[s] * h, work, x, cidx, u, p, dx, K, s)
+                for i in range(n):
+                    acc = 0.0
+                    for q in range(6):
+                        acc += K[q, i] * DP_B[q]
+                    ynew[i] = z[i] + h * acc
+                _f_row(rhs, t + h, ynew, x, cidx, u, p, dx, K, 6)
+                counts[1] += 6
+                for i in range(n):
+                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
+                    acc = 0.0
+                    for q in range(7):
+                        acc += K[q, i] * DP_E[q]
+                    err[i] = acc * h
+                error_norm = _rms(err, scale)
+                if error_norm < 1:
+                    if error_norm == 0:
+                        factor = MAX_FACTOR
+                    else:
+                        factor = min(MAX_FACTOR, SAFETY * error_norm ** exponent)
+                    if rejected:
+                        factor = min(1.0, factor)
+                    h_abs *= factor
+                    accepted = True
+                else:
+                    h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** exponent)
+                    rejected = True
+            for i in range(n):
+                z[i] = ynew[i]
+                f[i] = K[6, i]
+            sc[0] = h_abs
+            t = t_new
+            counts[0] += 1
+            for i in range(n):
+                if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    return DIVERGED
+    return OK
+
+
+@jit
+def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
+                stop_reset, periods, method, rtol, atol, max_steps, X,
+                info):
+    """Walk a sampled-data run through its stops, all in compiled code.
+
+    Parameters
+    ----------
+    rhs : int
+        Address of the loop's ``rhs_c(dx, t, x, p)`` (held states have
+        dx = 0).
+    sample : int
+        Address of its ``sample_c(t, x, p, due)``: the due blocks'
+        discrete updates, in place on ``x``.
+    x : ndarray
+        Full state at ``stop_t[0]``, before its samples; overwritten.
+    p : ndarray
+        Packed parameters.
+    nu : int
+        Number of loop inputs (held at zero).
+    cidx : ndarray of int64
+        Indices of the continuous states in ``x``.
+    stop_t : ndarray
+        Increasing stop times.
+    stop_tick : ndarray of int64
+        Base-period sample number at each stop, -1 for none.
+    stop_row : ndarray of int64
+        Row of ``X`` to record the state in (after the samples), -1 none.
+    stop_reset : ndarray of int64
+        1 where the sources jump: a fresh first step.
+    periods : ndarray of int64
+        Each sampled block's period in base periods.
+    method : int
+        :data:`METHODS`.
+    rtol : float
+        Relative tolerance.
+    atol : ndarray of float
+        Absolute tolerance of each integrated state (``x[cidx]``).
+    max_steps : int
+        Step limit over the whole run, 0 for none.
+    X : ndarray, (rows, len(x))
+        Recorded states.
+    info : ndarray of float, (4,)
+        Written: status, time reached, accepted steps, evaluations.
+    """
+    n = cidx.size
+    u = np.zeros(max(nu, 1))[:nu]
+    dx = np.zeros(x.size)
+    due = np.zeros(periods.size, np.int64)
+    z = np.empty(n)
+    f = np.empty(n)
+    for i in range(n):
+        z[i] = x[cidx[i]]
+    # every work array made once: slicing per interval costs as much as
+    # the mathematics at one step per sample
+    ws = np.zeros((20, n))
+    F, Z, W = ws[1:4], ws[4:7], ws[7:10]
+    work, f1, ynew, err, scale, fr = ws[10], ws[11], ws[12], ws[13], \
+        ws[14], ws[15]
+    Q, yold = ws[16:19], ws[19]
+    K = ws[0:7]
+    LUc = np.zeros((n, n), np.complex128)
+    fc = np.zeros(n, np.complex128)
+    J = np.zeros((n, n))
+    LUr = np.zeros((n, n))
+    piv_r = np.zeros(n, np.int64)
+    piv_c = np.zeros(n, np.int64)
+    sc = np.array([np.nan, np.nan, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+                   1.0])
+    counts = np.zeros(2, np.int64)
+    tinfo = np.zeros(1)
+    tinfo[0] = stop_t[0]
+    if method == 0:
+        status = _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
+                            stop_row, stop_reset, periods, due, X, u, dx, z,
+                            f, work, f1, J, sc, rtol, atol, max_steps, counts,
+                            tinfo, F, Z, W, ynew, err, scale, fr, Q, yold,
+                            LUr, LUc, fc, piv_r, piv_c)
+    else:
+        status = _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
+                           stop_row, stop_reset, periods, due, X, u, dx, z, f,
+                           work, f1, J, sc, rtol, atol, max_steps, counts,
+                           tinfo, K, ynew, scale, err)
+    t = tinfo[0]
+    for i in range(n):
+        x[cidx[i]] = z[i]
+    info[0] = status
+    info[1] = t
+    info[2] = counts[0]
+    info[3] = counts[1]

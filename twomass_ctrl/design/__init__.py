@@ -1,0 +1,28 @@
+"""Designing controllers: rules, searches, analyses.
+
+* :mod:`.search`: the held-out design search of every family, on equal
+  terms (:func:`~.search.design_search`);
+* :mod:`.smc_tuning`: the SMC's own robust evaluation and search, and its
+  reaching check;
+* :mod:`.for_drive`: every family designed for a drive file
+  (:func:`~.for_drive.design_for_drive`);
+* :mod:`.analysis`: frequency-domain analysis of the baselines' loops.
+
+In 0.2 this package was one module, ``twomass_ctrl.design``: its names are
+still found here, with a ``FutureWarning`` naming
+``twomass_ctrl.design.search``, until 0.4.
+"""
+
+from .._compat import moved_warning
+from . import search
+
+_SEARCH = ("DESIGN_SCENARIOS", "DESIGN_K_S", "DESIGN_T_MAX", "FAMILIES",
+           "T_SKIP", "DesignResult", "objective", "design_search",
+           "TV_BUDGET", "SETTLE_FRACTION", "LIMIT_WINDOW", "DEFAULT_BUDGET")
+
+
+def __getattr__(name):
+    if name in _SEARCH:
+        moved_warning(f"design.{name}", f"design.search.{name}")
+        return getattr(search, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
