@@ -68,3 +68,17 @@ def test_reaching_condition_fails_when_k_m_is_too_small():
 def test_bad_search_budget():
     with pytest.raises(ValueError, match="budget = -1 must be"):
         tuning.search(budget=-1)
+
+
+def test_every_smc_search_walks_one_space_with_its_remedies():
+    from twomass_ctrl.design import search as design
+    assert design._SMC_SPACE is tuning.SEARCH_SPACE
+    # the remedies of the piecewise limit cycle bound every search
+    assert tuning.SEARCH_SPACE["k_m0"][0] >= 500.0
+    assert tuning.SEARCH_SPACE["k_o2"][0] >= 2000.0
+    # the paper's start (k_m0 = 0, k_o2 = 100) is clipped into the space,
+    # without a log(0)
+    with np.errstate(divide="raise"):
+        r = tuning.search(budget=0, K_s_values=(30.0,), horizon=0.05)
+    assert r.gains["k_m0"] == pytest.approx(500.0)
+    assert r.gains["k_o2"] == pytest.approx(2000.0) == r.gains["k_o3"]

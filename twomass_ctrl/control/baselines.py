@@ -166,8 +166,10 @@ PID_SPECS = {
 }
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def pid_law(e_l, e_m, T_ff, integral, x_f, Kp, Kd, Tf, T_max):
+def pid_law(e_l, e_m, T_ff, integral, x_f, Kp, Kd, Tf, T_max):  # noqa: PLR0913
     """PID torque: ``sat(T_ff - Kp e_l + I - Kd (e_m - x_f)/Tf)``.
 
     ``integral`` (``I``) is the integral torque and ``x_f`` the derivative filter state;
@@ -177,28 +179,36 @@ def pid_law(e_l, e_m, T_ff, integral, x_f, Kp, Kd, Tf, T_max):
     return min(T_max, max(-T_max, u)), u
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _pid_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max):
+def _pid_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max):  # noqa: PLR0913
     y[0], _ = pid_law(u[0], u[1], u[2], x[0], x[1], Kp, Kd, Tf, T_max)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _pid_update(t, x, u, dx, Kp, Ki, Kd, Tf, Tt, T_max):
+def _pid_update(t, x, u, dx, Kp, Ki, Kd, Tf, Tt, T_max):  # noqa: PLR0913
     T_m, raw = pid_law(u[0], u[1], u[2], x[0], x[1], Kp, Kd, Tf, T_max)
     dx[0] = -Ki * u[0] + (T_m - raw) / Tt         # back-calculation
     dx[1] = (u[1] - x[1]) / Tf                    # Kd s/(Tf s + 1) filter
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _pid_step(t, x, u, xn, Kp, Ki, Kd, Tf, Tt, T_max, Ts):
+def _pid_step(t, x, u, xn, Kp, Ki, Kd, Tf, Tt, T_max, Ts):  # noqa: PLR0913
     r = carray(stack_empty(2), (2,))
     _pid_update(t, x, u, r, Kp, Ki, Kd, Tf, Tt, T_max)
     xn[0] = x[0] + Ts * r[0]                  # Euler: the integral
     xn[1] = lowpass_step(x[1], r[1], Tf, Ts)  # exact: the D filter
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _pid_sampled_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max, Ts):
+def _pid_sampled_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max, Ts):  # noqa: PLR0913
     _pid_output(t, x, u, y, Kp, Ki, Kd, Tf, Tt, T_max)
 
 
@@ -782,7 +792,9 @@ def _baseline_loop(plant_block, controller_blocks, outputs, name,
     return mark_sampled(loop)
 
 
-def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,  # noqa: PLR0913
              T_max: float = math.inf, nominal: Mapping | None = None,
              plant_block=None, Ts: float | None = None, delay: int = 0,
              drive: DriveSpec | None = None, name: str = "pid_loop"

@@ -51,8 +51,10 @@ def injection(s, k, gamma):
     return k * math.atan(gamma * s)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,
+def smpe_rates(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n, b1n,  # noqa: PLR0913
                k_o1, gamma_1, tau_1):
     """SMPE, Eq. (29): rates of ``(omega_l_hat, v1)``; ``delta_l_hat = v1``.
 
@@ -71,14 +73,18 @@ def smd_rates(eta, v, u, k_o, gamma, tau):
     return w, (-v + w) / tau
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _smpe_update(t, x, u, dx, a1n, a2n, b1n, k_o, gamma, tau):
+def _smpe_update(t, x, u, dx, a1n, a2n, b1n, k_o, gamma, tau):  # noqa: PLR0913
     dx[0], dx[1] = smpe_rates(x[0], x[1], u[0], u[1], u[2], a1n, a2n, b1n,
                               k_o, gamma, tau)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _smpe_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau):
+def _smpe_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau):  # noqa: PLR0913
     y[0] = x[1]
 
 
@@ -92,8 +98,10 @@ def _smd_output(t, x, u, y, k_o, gamma, tau):
     y[0] = x[1]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _smpe_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+def _smpe_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):  # noqa: PLR0913
     r = carray(stack_empty(2), (2,))
     _smpe_update(t, x, u, r, a1n, a2n, b1n, k_o, gamma, tau)
     xn[0] = x[0] + Ts * r[0]                   # Euler: the observer
@@ -111,8 +119,10 @@ def implicit_injection(s, k_o, H):
     return -implicit_switching(s, k_o * 0.5 * math.pi, H)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def smpe_implicit_step(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n,
+def smpe_implicit_step(omega_l_hat, v1, theta_l, omega_l, theta_m, a1n, a2n,  # noqa: PLR0913
                        b1n, k_o1, tau_1, Ts):
     """One implicit step of Eq. (29): ``(omega_l_hat+, v1+, eta1)``.
 
@@ -139,8 +149,10 @@ def smd_implicit_step(eta, v, u, k_o, tau, Ts):
     return eta + Ts * w, lowpass_step(v, (w - v) / tau, tau, Ts), w
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _smpe_implicit_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+def _smpe_implicit_step(t, x, u, xn, a1n, a2n, b1n, k_o, gamma, tau, Ts):  # noqa: PLR0913
     xn[0], xn[1], _ = smpe_implicit_step(x[0], x[1], u[0], u[1], u[2], a1n,
                                          a2n, b1n, k_o, tau, Ts)
 
@@ -150,8 +162,10 @@ def _smd_implicit_step(t, x, u, xn, k_o, gamma, tau, Ts):
     xn[0], xn[1], _ = smd_implicit_step(x[0], x[1], u[0], k_o, tau, Ts)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _smpe_sampled_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau, Ts):
+def _smpe_sampled_output(t, x, u, y, a1n, a2n, b1n, k_o, gamma, tau, Ts):  # noqa: PLR0913
     y[0] = x[1]
 
 

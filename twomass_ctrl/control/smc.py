@@ -119,8 +119,10 @@ def implicit_switching(s, k, H):
     return -min(k, max(-k, s / H))
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _upper_terms(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l,
+def _upper_terms(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l,  # noqa: PLR0913
                  omega_l, delta_l_hat, a1n, a2n, lambda_l):
     """Eq. (12), (13) and (15): ``(u_ln, s_l, e_l, e_l_dot)``."""
     e_l = theta_l - theta_ref                                 # Eq. (13)
@@ -139,8 +141,10 @@ def _virtual_control(u_ln, u_ls, b1n, theta_l, twist_max):
     return min(theta_l + twist_max, max(theta_l - twist_max, u_l))
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
+def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,  # noqa: PLR0913
               delta_l_hat, a1n, a2n, b1n, k_l, lambda_l, twist_max):
     """Upper-subsystem SMC, Eq. (12)-(16).
 
@@ -156,8 +160,10 @@ def upper_law(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l, omega_l,
     return u_l, s_l, e_l, e_l_dot
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def upper_law_implicit(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l,
+def upper_law_implicit(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l,  # noqa: PLR0913
                        omega_l, delta_l_hat, a1n, a2n, b1n, k_l, lambda_l,
                        twist_max, H):
     """Upper SMC with the reaching term of Eq. (16) taken implicitly over
@@ -173,8 +179,10 @@ def upper_law_implicit(theta_ref, theta_ref_dot, theta_ref_ddot, theta_l,
     return u_l, s_l, e_l, e_l_dot
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _lower_terms(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
+def _lower_terms(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,  # noqa: PLR0913
                  c3n, lambda_m, k_m0, k_m1, k_m3):
     """Eq. (20), (21), (23) and the switching gain: ``(u_mn, k_m, s_m,
     e_m)``."""
@@ -195,8 +203,10 @@ def _motor_torque(u_mn, u_ms, b2n, T_max):
     return min(T_max, max(-T_max, T_m))
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
+def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,  # noqa: PLR0913
               c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, kind, T_max):
     """Lower-subsystem SMC, Eq. (20)-(28), with ``lambda_2 = lambda_m``.
 
@@ -210,8 +220,10 @@ def lower_law(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot, c1n, c2n,
     return _motor_torque(u_mn, u_ms, b2n, T_max), s_m, e_m
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def lower_law_implicit(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot,
+def lower_law_implicit(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot,  # noqa: PLR0913
                        c1n, c2n, c3n, b2n, lambda_m, k_m0, k_m1, k_m3, T_max,
                        H):
     """Lower SMC with Eq. (24)'s ``-k_m sgn(s_m)`` taken implicitly
@@ -225,31 +237,39 @@ def lower_law_implicit(theta_l, theta_m, omega_m, u_l, u_l_dot, u_l_ddot,
     return _motor_torque(u_mn, u_ms, b2n, T_max), s_m, e_m
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _upper_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l, twist_max):
+def _upper_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l, twist_max):  # noqa: PLR0913
     y[0], y[1], y[2], y[3] = upper_law(u[0], u[1], u[2], u[3], u[4], u[5],
                                        a1n, a2n, b1n, k_l, lambda_l,
                                        twist_max)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _lower_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1,
+def _lower_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1,  # noqa: PLR0913
                   k_m3, T_max, kind):
     y[0], y[1], y[2] = lower_law(u[0], u[1], u[2], u[3], u[4], u[5],
                                  c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0,
                                  k_m1, k_m3, int(kind), T_max)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _upper_implicit_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l,
+def _upper_implicit_output(t, x, u, y, a1n, a2n, b1n, k_l, lambda_l,  # noqa: PLR0913
                            twist_max, H):
     y[0], y[1], y[2], y[3] = upper_law_implicit(
         u[0], u[1], u[2], u[3], u[4], u[5], a1n, a2n, b1n, k_l, lambda_l,
         twist_max, H)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _lower_implicit_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m,
+def _lower_implicit_output(t, x, u, y, c1n, c2n, c3n, b2n, lambda_m, q_m,  # noqa: PLR0913
                            k_m0, k_m1, k_m3, T_max, kind, H):
     # q_m and kind (the smoothing) have no part in the implicit sign
     y[0], y[1], y[2] = lower_law_implicit(u[0], u[1], u[2], u[3], u[4], u[5],
@@ -305,8 +325,10 @@ def _upper_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, k_l, lambda_l,
     return a1n, a2n, b1n, k_l, lambda_l, twist_max
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _lower_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, lambda_m, q_m, k_m0,
+def _lower_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, lambda_m, q_m, k_m0,  # noqa: PLR0913
                      k_m1, k_m3, T_max):
     """The lower law's arguments: Eq. (9)'s nominal coefficients and the
     gains."""
@@ -315,7 +337,8 @@ def _lower_arguments(K_s_n, J_m_n, J_l_n, B_m_n, B_l_n, lambda_m, q_m, k_m0,
     return c1n, c2n, c3n, b2n, lambda_m, q_m, k_m0, k_m1, k_m3, T_max
 
 
-def _block(kernels, derive_jit, gain_keys, params, constants, name, inputs,
+# PLR0913: the named parts of one block: kernel, params, ranges, signals, name
+def _block(kernels, derive_jit, gain_keys, params, constants, name, inputs,  # noqa: PLR0913
            outputs, discretization, horizon):
     """A law's block: ``kernels`` the continuous (explicit) output and the
     implicit one, which its ``discrete(Ts)`` gives when sampled."""

@@ -215,7 +215,9 @@ def trajectory_limits(gains="tuned", T_max=None, share=0.5,
             "s_max": share * g["k_o3"] * math.pi / 2 * b1n}
 
 
-def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,  # noqa: PLR0913
              smoothing: str = "atan", plant_block=None, upper=None,
              lower=None, estimator=None, differentiators=None,
              perturbation=None, Ts: float | None = None, delay: int = 0,

@@ -164,8 +164,10 @@ def eso_gains(w):
         w2 * w
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def eso_rates(x, theta_l, omega_l, theta_m, omega_m, T_m, w_ol, w_om,
+def eso_rates(x, theta_l, omega_l, theta_m, omega_m, T_m, w_ol, w_om,  # noqa: PLR0913
               K_s, J_l, B_l, J_m, B_m):
     """Time derivatives of the two observers' states (module notes), in
     :data:`STATEFB_STATES` order; ``T_m`` the torque the block commands.
@@ -187,8 +189,10 @@ def eso_rates(x, theta_l, omega_l, theta_m, omega_m, T_m, w_ol, w_om,
             w_om * x[6] + m2 * e_m, m3 / w_om * e_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,
+def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,  # noqa: PLR0913
                 theta_ref_dot, theta_m_ff, omega_m_ff, T_m_ff, a0, a1, a2,
                 b0, K_thl, K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max):
     """State feedback about the motor trajectory that carries the estimated
@@ -203,8 +207,10 @@ def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,
     return min(T_max, max(-T_max, u)), T_L
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l, J_m,
+def _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l, J_m,  # noqa: PLR0913
                 B_m):
     # the law on the observers' scaled states (eso_rates)
     return statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], u[8],
@@ -212,15 +218,19 @@ def _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l, J_m,
                        K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfb_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
                 K_s, J_l, B_l, J_m, B_m):
     y[0], y[1] = _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max,
                              K_s, J_l, J_m, B_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfb_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
                 K_s, J_l, B_l, J_m, B_m):
     T_m, _ = _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s,
                          J_l, J_m, B_m)
@@ -235,8 +245,10 @@ def discrete_bandwidth(w, Ts):
     return -math.expm1(-w * Ts) / Ts
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfb_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
               K_s, J_l, B_l, J_m, B_m, Ts):
     r = carray(stack_empty(7), (7,))
     _sfb_update(t, x, u, r, K_thl, K_oml, K_thm, K_omm,
@@ -246,8 +258,10 @@ def _sfb_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
         xn[i] = x[i] + Ts * r[i]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,
+def _sfb_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,  # noqa: PLR0913
                         T_max, K_s, J_l, B_l, J_m, B_m, Ts):
     # the states are scaled by the discrete bandwidths (_sfb_step)
     _sfb_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm,
@@ -255,8 +269,10 @@ def _sfb_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,
                 T_max, K_s, J_l, B_l, J_m, B_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfb_arguments(K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, omega_ol_sfb,
+def _sfb_arguments(K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, omega_ol_sfb,  # noqa: PLR0913
                    omega_om_sfb, T_max, K_s_n, J_l_n, B_l_n, J_m_n, B_m_n):
     """The state feedback law's arguments: its params, by position."""
     return (K_thl_sfb, K_oml_sfb, K_thm_sfb, K_omm_sfb, omega_ol_sfb,
@@ -308,8 +324,10 @@ def angle_eso_gains(w, beta, order):
     return l1, c2 - beta * l1, c3, c4, c5
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def angle_eso_rates(x, theta_l, theta_m, T_m, w_ol, w_om, K_s, J_l, B_l,
+def angle_eso_rates(x, theta_l, theta_m, T_m, w_ol, w_om, K_s, J_l, B_l,  # noqa: PLR0913
                     J_m, B_m):
     """Time derivatives of the angle-fed observers' states
     (:data:`STATEFB_ANGLE_STATES`): the module notes' observers with the
@@ -331,8 +349,10 @@ def angle_eso_rates(x, theta_l, theta_m, T_m, w_ol, w_om, K_s, J_l, B_l,
             w_om * x[8] + m3 * e_m, m4 / w_om * e_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l,
+def _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l,  # noqa: PLR0913
                 J_m, B_m):
     # the law on the observers' angles, speeds and scaled perturbations
     return statefb_law(x[0], x[1], x[5], x[6], u[4], u[5], u[6], u[7], u[8],
@@ -340,15 +360,19 @@ def _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l,
                        K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfa_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfa_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
                 K_s, J_l, B_l, J_m, B_m):
     y[0], y[1] = _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max,
                              K_s, J_l, J_m, B_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfa_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfa_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
                 K_s, J_l, B_l, J_m, B_m):
     T_m, _ = _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s,
                          J_l, J_m, B_m)
@@ -357,8 +381,10 @@ def _sfa_update(t, x, u, dx, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
                               J_m, B_m)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfa_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
+def _sfa_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,  # noqa: PLR0913
               K_s, J_l, B_l, J_m, B_m, Ts):
     # forward Euler with the discrete bandwidths: every error pole at
     # exp(-omega Ts), as for the speed-fed observers (the chain's
@@ -371,8 +397,10 @@ def _sfa_step(t, x, u, xn, K_thl, K_oml, K_thm, K_omm, w_ol, w_om, T_max,
         xn[i] = x[i] + Ts * r[i]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _sfa_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,
+def _sfa_sampled_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm, w_ol, w_om,  # noqa: PLR0913
                         T_max, K_s, J_l, B_l, J_m, B_m, Ts):
     _sfa_output(t, x, u, y, K_thl, K_oml, K_thm, K_omm,
                 discrete_bandwidth(w_ol, Ts), discrete_bandwidth(w_om, Ts),

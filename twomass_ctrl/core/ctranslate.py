@@ -378,7 +378,8 @@ class _Body:
         self.fail(t, "this assignment target")
 
     # -------------------------------------------------------- expressions
-    def expr(self, e) -> str:
+    # C901: one case per kind of Python expression the translator accepts
+    def expr(self, e) -> str:  # noqa: C901
         tr = self.tr
         if isinstance(e, ast.Constant):
             if isinstance(e.value, bool):

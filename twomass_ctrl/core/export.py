@@ -46,6 +46,7 @@ from .._version import __version__
 from .blocks import Kernel, jit, output_specs
 from .ctranslate import TranslationError, Translator
 from .engine.codegen import identifier as _c_name
+from .engine.program import sample_program
 from .engine.schedule import direct_inputs
 from .engine.structure import EngineError, LoopStructure
 from .files import atomic_write, check_file_target
@@ -267,7 +268,9 @@ def _check_target(path: Path) -> None:
                          "was written") from None
 
 
-def _generate(loop, s, sampled, period, prefix, real):
+# C901: the C file, section by section; to become printers of one sample
+# description (issue 23, item 2)
+def _generate(loop, s, sampled, period, prefix, real):  # noqa: C901
     leaves = s.leaves
     S = set(sampled)
     tr = Translator(prefix, real)
@@ -366,9 +369,11 @@ def _generate(loop, s, sampled, period, prefix, real):
         calls[a] = (tr.function(k.output, arrays + ("y",)),
                     tr.function(k.update, arrays + ("dx", "xn"))
                     if k.update is not None and leaf.n_discrete else None)
-    direct = [leaves[a].direct_inputs if a in S else direct_inputs(leaves[a])
-              for a in range(len(leaves))]
-    order = [a for a in s.evaluation_order(direct) if a in S]
+    # the C printer of the sample program: the sampled blocks alone, the
+    # others' signals being the controller's inputs
+    program = sample_program(s, sampled,
+                             [direct_inputs(leaf) for leaf in leaves],
+                             evaluate=S)
 
     def arg_list(a):
         return ", ".join(srcs[a])
@@ -403,6 +408,7 @@ def _generate(loop, s, sampled, period, prefix, real):
     body.append(f"    {R} XN[{nmax}] = {{0}};  /* a block's next state */")
     body.append(f"    {R} YK[{ymax}] = {{0}};  /* a block's output y_k */")
     body.append("    (void)XN;  /* unused where no block has a state */")
+    body.append("    (void)YK;  /* unused where no block has a delay */")
     body.append("    int i;")
     for a, (fn, keys, n) in derives.items():
         b = _c_name(leaves[a].name)
@@ -415,49 +421,53 @@ def _generate(loop, s, sampled, period, prefix, real):
                     f"{outs});")
     body.append("    /* phase 1: the outputs this sample applies, in signal "
                 "order */")
-    for a in order:
-        leaf, b = leaves[a], _c_name(leaves[a].name)
+    for op in program.outputs:
+        a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
         out_fn, _ = calls[a]
-        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
+        nd, ny, d = leaf.n_discrete, leaf.n_held, op.delay
         x0 = x_off[a]
         if d:
             lo = x0 + nd + d * ny
             body.append(f"    for (i = 0; i < {ny}; i++) Y_{b}[i] = "
                         f"s->x[{lo} + i];  /* {leaf.name}: y[k-{d}] */")
         else:
-            for i in leaf.direct_inputs:
+            for i in op.reads:
                 body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
                             f"{leaf.name}.{leaf.input_labels[i]} */")
             body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
                         f"{leaf.ninputs}, Y_{b}, {ny}"
                         f"{', ' + arg_list(a) if srcs[a] else ''});")
     body.append("    /* phase 2: each block reads all its inputs and steps */")
-    for a in sampled:
-        leaf, b = leaves[a], _c_name(leaves[a].name)
+    for op in program.steps:
+        a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
         out_fn, upd_fn = calls[a]
-        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
+        nd, ny, d = op.n_discrete, op.n_held, op.delay
         x0 = x_off[a]
         body.append(f"    /* {leaf.name}: {leaf.rule_doc or leaf.rule} */")
-        for i in range(leaf.ninputs):
+        for i in range(op.n_inputs):
             body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
                         f"{leaf.name}.{leaf.input_labels[i]} */")
         extra = f", {arg_list(a)}" if srcs[a] else ""
-        body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
-                    f"{leaf.ninputs}, YK, {ny}{extra});")
-        if upd_fn is not None:
+        if d:
+            body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
+                        f"{op.n_inputs}, YK, {ny}{extra});")
+        if op.rule is not None and upd_fn is not None:
             body.append(f"    {upd_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
-                        f"{leaf.ninputs}, XN, {nd}{extra});")
-            if leaf.rule == "euler":
+                        f"{op.n_inputs}, XN, {nd}{extra});")
+            if op.rule == "euler":
                 body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
-                            f"+= {lit(leaf.Ts)} * XN[i];  /* explicit Euler"
+                            f"+= {lit(op.Ts)} * XN[i];  /* explicit Euler"
                             " */")
             else:
                 body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
                             "= XN[i];  /* the step map */")
         held = x0 + nd
         if d == 0:
+            # y_k is phase 1's: the law reads only the inputs it feeds
+            # through, set to these values there, and the state before
+            # this step (one call of the law a sample)
             body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
-                        "YK[i];  /* held output */")
+                        f"Y_{b}[i];  /* held output */")
         else:
             body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
                         f"s->x[{held + d * ny} + i];  /* y[k-{d}] applied */")

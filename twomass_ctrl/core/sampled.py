@@ -153,7 +153,9 @@ class SampledSystem(ct.NonlinearIOSystem):
     otherwise; the first sample is at the start of the run.
     """
 
-    def __init__(self, kernel, Ts, *, rule="discrete", delay=0, params,
+    # PLR0913: python-control's nlsys keywords, and the sample period, delay
+    # and rule
+    def __init__(self, kernel, Ts, *, rule="discrete", delay=0, params,  # noqa: PLR0913
                  param_specs, inputs, outputs, states=(), name=None,
                  python=None, rule_doc=""):
         self.Ts = check_period(Ts)

@@ -58,7 +58,7 @@ from ..paper import K_S_CHECKS, K_S_NOMINAL
 from ..run.metrics import load_error, rms, total_variation
 from ..run.scenarios import Scenario
 from ..run.simulate import simulate_batch
-from .smc_tuning import _full, es_minimise
+from .smc_tuning import SEARCH_SPACE, _full, es_minimise
 
 __all__ = ["DESIGN_SCENARIOS", "DESIGN_K_S", "DESIGN_T_MAX", "FAMILIES", "T_SKIP",
            "DesignResult", "objective", "design_search", "TV_BUDGET",
@@ -227,23 +227,9 @@ def _cached_loop(key, make):
     return _LOOPS[key]
 
 
-#: The SMC's searched gains. The bounds carry the two remedies of the
-#: piecewise limit cycle: SMD headroom (``k_o2 >= 2000``: the output bound
-#: ``k_o pi/2`` of both SMDs well above the |u_l'| of a smooth motion,
-#: so a step's jump of ``u_l`` is followed in milliseconds instead of
-#: being rate-limited into a cycle) and a switching-gain floor (``k_m0 >=
-#: 500 rad/s^2``: with ``k_m0 = 0`` the gain vanishes near the origin and,
-#: as ``u_mn`` has no term in ``e_m``, the motor stalls short of ``u_l``
-#: after a step).
-_SMC_SPACE = {
-    "k_l": (1.0, 80.0), "lambda_l": (10.0, 120.0),
-    "lambda_m": (10.0, 250.0), "q_m": (1.0, 600.0),
-    "k_m0": (500.0, 6000.0), "k_m1": (450.0, 4000.0),
-    "k_o1": (100.0, 6000.0), "gamma_1": (10.0, 300.0),
-    "tau_1": (2e-5, 2e-3),
-    "k_o2": (2000.0, 8000.0), "gamma_2": (10.0, 300.0),
-    "tau_2": (2e-5, 2e-3),
-}
+#: The SMC's searched gains: the one SMC search space
+#: (:data:`twomass_ctrl.design.smc_tuning.SEARCH_SPACE`, with its remedies).
+_SMC_SPACE = SEARCH_SPACE
 
 #: Start of the SMC search: the tuned preset
 #: (:data:`twomass_ctrl.control.smc_loop.GAIN_PRESETS`, the one home of its numbers:

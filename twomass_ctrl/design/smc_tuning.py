@@ -42,14 +42,25 @@ from ..run.simulate import simulate_batch
 __all__ = ["SEARCH_SPACE", "ROBUST_GRID", "Evaluation", "SearchResult",
            "evaluate", "search", "es_minimise", "ReachingReport", "reaching_check"]
 
-#: Searched gains: (low, high), log-uniform; tied keys follow their leader.
+#: The SMC's searched gains, the one space of every SMC search (this
+#: module's :func:`search` and :func:`twomass_ctrl.design.search.design_search`):
+#: (low, high), log-uniform; tied keys follow their leader (:data:`TIES`).
+#: The bounds carry the two remedies of the piecewise limit cycle: SMD
+#: headroom (``k_o2 >= 2000``: the output bound ``k_o pi/2`` of both SMDs
+#: well above the |u_l'| of a smooth motion, so a step's jump of ``u_l``
+#: is followed in milliseconds instead of being rate-limited into a
+#: cycle) and a switching-gain floor (``k_m0 >= 500 rad/s^2``: with
+#: ``k_m0 = 0`` the gain vanishes near the origin and, as ``u_mn`` has no
+#: term in ``e_m``, the motor stalls short of ``u_l`` after a step).
+#: ``k_m1`` stays above the paper's coefficient (``K_M_COEFFICIENT``).
+#: A start outside (the paper's ``k_m0 = 0``) is clipped into it.
 SEARCH_SPACE = {
     "k_l": (1.0, 80.0), "lambda_l": (10.0, 120.0),
-    "lambda_m": (10.0, 250.0), "q_m": (10.0, 600.0),
-    "k_m1": (K_M_COEFFICIENT, 4000.0),
+    "lambda_m": (10.0, 250.0), "q_m": (1.0, 600.0),
+    "k_m0": (500.0, 6000.0), "k_m1": (K_M_COEFFICIENT, 4000.0),
     "k_o1": (100.0, 6000.0), "gamma_1": (10.0, 300.0),
     "tau_1": (2e-5, 2e-3),
-    "k_o2": (100.0, 6000.0), "gamma_2": (10.0, 300.0),
+    "k_o2": (2000.0, 8000.0), "gamma_2": (10.0, 300.0),
     "tau_2": (2e-5, 2e-3),
 }
 TIES = {"k_m3": "k_m1", "k_o3": "k_o2", "gamma_3": "gamma_2",
@@ -152,7 +163,9 @@ class SearchResult:
                           default=float)
 
 
-def search(budget=100, seed=0, start="paper", K_s_values=ROBUST_GRID,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def search(budget=100, seed=0, start="paper", K_s_values=ROBUST_GRID,  # noqa: PLR0913
            horizon=2.0, band=TRACKING_BAND, T_max=math.inf, sigma=0.5,
            progress=None):
     """Seeded (1+1)-ES minimising the worst-case settling time.
@@ -206,7 +219,7 @@ def es_minimise(objective, start, bounds, budget, seed=0, sigma=0.5,
     objective : callable
         ``objective(log_values) -> (value, record)``; smaller is better.
     start : sequence of float
-        Starting values (> 0), clipped into ``bounds``.
+        Starting values (>= 0), clipped into ``bounds``.
     bounds : sequence of (low, high)
         Log-uniform bounds (> 0) of each value.
     budget : int
@@ -230,9 +243,12 @@ def es_minimise(objective, start, bounds, budget, seed=0, sigma=0.5,
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 0:
         raise ValueError(f"budget = {budget!r} must be an integer >= 0")
     rng = np.random.default_rng(seed)
-    lo = np.log([b[0] for b in bounds])
-    hi = np.log([b[1] for b in bounds])
-    x = np.clip(np.log(np.asarray(start, dtype=float)), lo, hi)
+    low = np.array([b[0] for b in bounds], dtype=float)
+    high = np.array([b[1] for b in bounds], dtype=float)
+    lo, hi = np.log(low), np.log(high)
+    # clipped before the logarithm: a start of 0 (the paper's k_m0) is the
+    # bound itself, not log(0)
+    x = np.log(np.clip(np.asarray(start, dtype=float), low, high))
     best, rec = objective(x)
     history = [best]
     for i in range(budget):

@@ -109,8 +109,10 @@ def torque_rate(T_cmd, T_a, T_max, slew_rate, tau):
 
 
 # --------------------------------------------------------------- kernels
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _encoder_output(t, x, u, y, counts, noise_std, seed, channel, Ts):
+def _encoder_output(t, x, u, y, counts, noise_std, seed, channel, Ts):  # noqa: PLR0913
     theta = u[0]
     if noise_std > 0:
         k = math.floor(t / Ts + 0.5)

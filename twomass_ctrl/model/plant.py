@@ -76,8 +76,10 @@ def mass_accelerations(T_sp, F_l, F_m, T_m, T_L, J_m, J_l):
             (T_m - T_sp - F_m) / J_m)                # Eq. (1)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,
+def two_mass_accelerations(theta_l, omega_l, theta_m, omega_m, T_m, T_L,  # noqa: PLR0913
                            K_s, J_m, J_l, B_m, B_l):
     """Load and motor angular accelerations of Eq. (1)-(2) (linear shaft,
     viscous friction only).
@@ -212,16 +214,20 @@ def flatness_matrix(K_s: float, J_m: float, J_l: float, B_m: float,
     return np.vstack([theta_m, omega_m, T_sp, T_m])
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _plant_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l):
+def _plant_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l):  # noqa: PLR0913
     dx[0] = x[1]
     dx[2] = x[3]
     dx[1], dx[3] = two_mass_accelerations(x[0], x[1], x[2], x[3], u[0], u[1],
                                           K_s, J_m, J_l, B_m, B_l)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _plant_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l):
+def _plant_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l):  # noqa: PLR0913
     # element by element: an array-to-array copy checks for overlap and
     # cost 20x this kernel's arithmetic
     for i in range(4):
@@ -248,8 +254,10 @@ _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
                        param_names=tuple(PLANT_PARAMS), feedthrough=False)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _drive_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,
+def _drive_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,  # noqa: PLR0913
                   F_c_l, F_s_l, w_s_l, w_eps, b_bl):
     T_sp = K_s * backlash_twist(x[2] - x[0], b_bl)
     dx[0] = x[1]
@@ -260,8 +268,10 @@ def _drive_update(t, x, u, dx, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,
         J_m, J_l)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def _drive_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,
+def _drive_output(t, x, u, y, K_s, J_m, J_l, B_m, B_l, F_c_m, F_s_m, w_s_m,  # noqa: PLR0913
                   F_c_l, F_s_l, w_s_l, w_eps, b_bl):
     for i in range(4):
         y[i] = x[i]

@@ -135,8 +135,10 @@ REFERENCE_STEPS = 16
 _SINE, _STAIRCASE, _TRAJECTORY = 0.0, 1.0, 2.0
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @inline_jit
-def _reference_output(t, x, u, y, ref_amplitude, ref_frequency,
+def _reference_output(t, x, u, y, ref_amplitude, ref_frequency,  # noqa: PLR0913
                       ref_rise_time, ref_shape, ref_steps, times, levels,
                       rises):
     """Every reference in one kernel, chosen by ``ref_shape``: the sine

@@ -450,7 +450,8 @@ def _section(data, text, path, section):
     return {k: out.get(k, f.default) for k, f in fields.items()}
 
 
-def drive_file_text(text: str, path: str = "<text>") -> DriveFile:
+# C901: one check per table of the drive file
+def drive_file_text(text: str, path: str = "<text>") -> DriveFile:  # noqa: C901
     """A drive file from its TOML text (:func:`load_drive_file`)."""
     try:
         data = tomllib.loads(text)

@@ -52,7 +52,9 @@ def precompile(loops, scenarios=("ks22",), *, workers=None,
                        progress=progress)
 
 
-def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,  # noqa: PLR0913
              engine: str = "auto", params: dict | None = None, x0=None,
              rtol: float = DEFAULT_RTOL, atol: float | dict = DEFAULT_ATOL,
              method: str = DEFAULT_METHOD, max_steps: int | None = None
@@ -131,7 +133,9 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,
     return resp
 
 
-def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def simulate_batch(loop: ct.InputOutputSystem, scenario: Scenario | str,  # noqa: PLR0913
                    params_list, *, workers: int | None = None,
                    rtol: float = DEFAULT_RTOL, atol: float | dict = DEFAULT_ATOL,
                    method: str = DEFAULT_METHOD, errors: str = "raise",

@@ -19,7 +19,9 @@ from .report import compare
 __all__ = ["report_for_drive"]
 
 
-def report_for_drive(drive_file, *, design=None, extra=None,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def report_for_drive(drive_file, *, design=None, extra=None,  # noqa: PLR0913
                      budget=DRIVE_BUDGET, seeds=DRIVE_SEEDS, workers=None,
                      client=None, progress=False, engine="auto", ideal=None):
     """The comparison on a drive: every family designed for it

@@ -265,11 +265,14 @@ class Comparison:
                 + ideal_head + "</tr>" + "".join(rows) + "</table></div>"
                 + stress)
 
-    def records(self):
+    # C901: one record per run kind; to split with the report (issue 23, item
+    # 5)
+    def records(self):  # noqa: C901
         """Every number of the report as flat records (CSV/JSON rows)."""
         rows = []
 
-        def row(table, c, scen, metric, value, K_s=None, diverged_at=None,
+        # PLR0913: one metrics row's fields
+        def row(table, c, scen, metric, value, K_s=None, diverged_at=None,  # noqa: PLR0913
                 limit=None, passed=None, unit=None):
             rows.append({"table": table, "controller": c, "scenario": scen,
                          "K_s": K_s, "metric": metric, "value": value,
@@ -894,7 +897,11 @@ def _versions():
             "python": platform.python_version()}
 
 
-def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,
+# C901: the comparison's steps in order; to split with the report (issue 23,
+# item 5)
+# PLR0913: the comparison's steps in order; to split with the report (issue 23,
+# item 5)
+def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noqa: C901, PLR0913
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
             progress=True, sweep_n=DEFAULT_SWEEP_N, drive=REPORT_DRIVE,
             frequency=True, requirements=None, stress=None,

@@ -199,7 +199,9 @@ def _row(resp, t_steady):
             "HF T_m": high_frequency_fraction(t[sel], o["T_m"][sel])}
 
 
-def implementation_study(controllers=STUDY_CONTROLLERS,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def implementation_study(controllers=STUDY_CONTROLLERS,  # noqa: PLR0913
                          Ts_values=DEFAULT_TS, effects=None, *,
                          scenario="ks22", t_final=2.0, t_steady=1.0,
                          T_max=DEFAULT_T_MAX, workers=None,

@@ -420,7 +420,8 @@ def _run_chunk(payload, token, items, trace_signals=()):
 
 
 # -------------------------------------------------------------------- store
-def _definition(loops, fingerprints, scenario, space, n, sampler, seed,
+# PLR0913: the fields of a sweep's definition, as sweep() takes them
+def _definition(loops, fingerprints, scenario, space, n, sampler, seed,  # noqa: PLR0913
                 metrics, solver):
     return {
         "twomass_ctrl": __version__,
@@ -686,7 +687,11 @@ def _chunks(items, size):
         yield items[i:i + size]
 
 
-def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,
+# C901: the checks of a sweep's options, then its run; to split with the sweeps
+# (issue 23, item 5)
+# PLR0913: the checks of a sweep's options, then its run; to split with the
+# sweeps (issue 23, item 5)
+def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901, PLR0913
           metrics=DEFAULT_METRICS, store=None, resume=False,
           executor="threads", workers=None, client=None, chunk_size=None,
           keep_worst=None, progress=True, rtol=None, atol=None,

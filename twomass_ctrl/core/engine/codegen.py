@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from numba import types as nbtypes
 
 from ..sampled import SampledSystem
+from .program import sample_program
 from .structure import EngineError, LoopStructure
 
 __all__ = ["TEMPLATE", "SAMPLE_TEMPLATE", "ENGINE_SIGNATURES", "KernelRef",
@@ -238,7 +239,8 @@ def _source_names(structure, terms, input_names):
     return " + ".join(names) or "0"
 
 
-def generate(structure: LoopStructure, kernels, p_off) -> str:
+# C901: the generated module, section by section
+def generate(structure: LoopStructure, kernels, p_off) -> str:  # noqa: C901
     """Source of the compiled module of one loop.
 
     Parameters
@@ -382,8 +384,8 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
             f"{max([1] + [leaves[a].n_discrete for a in sampled])}",
             nu_alloc=max(1, s.MU.shape[1]),
             sample_body="\n".join(_sample_body(
-                s, sampled, direct, assign_inputs, call, y_slot, held,
-                p_off[-1])))
+                sample_program(s, sampled, direct), s.x_off, assign_inputs,
+                call, y_slot, held, p_off[-1])))
     sizes = (f"{s.x_off[-1]}, {s.u_off[-1]}, {s.y_off[-1]}, "
              f"{s.MU.shape[1]}, {p_off[-1] + len(sampled)}, "
              f"{s.NY.shape[0]}")
@@ -399,63 +401,51 @@ def _indent(lines):
     return ["    " + line for line in lines]
 
 
-def _sample_body(s, sampled, direct, assign_inputs, call, y_slot, held,
+def _sample_body(program, x_off, assign_inputs, call, y_slot, held,
                  ts_base):
-    """Lines of ``sample_into``: the two phases of
-    :mod:`twomass_ctrl.core.engine.schedule`, for every sampled leaf ``a``
-    (number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
-    leaves = s.leaves
-    direct_s = [leaves[a].direct_inputs if a in sampled else direct[a]
-                for a in range(len(leaves))]
-    order = s.evaluation_order(direct_s)
-    need = s.needed_for(sampled, direct_s) | set(sampled)
+    """Lines of ``sample_into``: the numba printer of the
+    :class:`~twomass_ctrl.core.engine.program.SampleProgram` (sampled leaf
+    number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
     lines = ["    # phase 1: the outputs the samples read, in signal order"]
-    for a in order:
-        if a not in need:
-            continue
-        name = _comment(leaves[a].name)
-        if a not in sampled:
-            lines += assign_inputs(a, direct_s[a])
+    for o in program.outputs:
+        a, name = o.leaf, _comment(o.name)
+        if not o.sampled:
+            lines += assign_inputs(a, o.reads)
             lines += call(a, "output", y_slot(a))
             continue
-        j, leaf = sampled.index(a), leaves[a]
-        xd = f"x[{s.x_off[a]}:{s.x_off[a] + leaf.n_discrete}]"
-        if leaf.delay:
-            due = [f"    {y_slot(a)} = {held(a, leaf.delay)}  # {name} "
-                   f"applies y[k-{leaf.delay}]"]
+        if o.delay:
+            due = [f"    {y_slot(a)} = {held(a, o.delay)}  # {name} "
+                   f"applies y[k-{o.delay}]"]
         else:
-            due = assign_inputs(a, direct_s[a]) + \
+            xd = f"x[{x_off[a]}:{x_off[a] + program.step(a).n_discrete}]"
+            due = assign_inputs(a, o.reads) + \
                 call(a, "output", y_slot(a), xd)
-        lines += [f"    if due[{j}]:  # {name} samples"] + _indent(due)
+        lines += [f"    if due[{o.due}]:  # {name} samples"] + _indent(due)
         lines += ["    else:", f"        {y_slot(a)} = {held(a)}  # {name} "
                   "holds"]
     lines.append("    # phase 2: each due block reads all its inputs and "
                  "steps")
-    for j, a in enumerate(sampled):
-        leaf = leaves[a]
-        nd, ny, d = leaf.n_discrete, leaf.n_held, leaf.delay
-        x0 = s.x_off[a]
+    for st in program.steps:
+        a, nd, ny, d = st.leaf, st.n_discrete, st.n_held, st.delay
+        x0 = x_off[a]
         xd = f"x[{x0}:{x0 + nd}]"
-        body = assign_inputs(a, range(leaf.ninputs))
+        body = assign_inputs(a, range(st.n_inputs))
         if d:
             body += call(a, "output", f"YK[0:{ny}]", xd)
-        if nd:
+        if st.rule == "euler":
             body += call(a, "update", f"XK[0:{nd}]", xd)
-            if leaf.rule == "euler":
-                body += [f"    for i in range({nd}):  # explicit Euler",
-                         f"        x[{x0} + i] += p[{ts_base + j}] * XK[i]"]
-            else:
-                body.append(f"    {xd} = XK[0:{nd}]  # the step map")
+            body += [f"    for i in range({nd}):  # explicit Euler",
+                     f"        x[{x0} + i] += p[{ts_base + st.due}] * XK[i]"]
+        elif st.rule == "discrete":
+            body += call(a, "update", f"XK[0:{nd}]", xd)
+            body.append(f"    {xd} = XK[0:{nd}]  # the step map")
         if d == 0:
-            # y_k is what phase 1 gave: the output reads only the inputs
-            # it feeds through, which phase 1 set to these values, and
-            # the state before this step (one call of the law, not two)
             body.append(f"    {held(a)} = {y_slot(a)}  # held output")
         else:
             body.append(f"    {held(a)} = {held(a, d)}  # y[k-{d}] applied")
             for i in range(d, 1, -1):
                 body.append(f"    {held(a, i)} = {held(a, i - 1)}")
             body.append(f"    {held(a, 1)} = YK[0:{ny}]  # y[k] stored")
-        lines += [f"    if due[{j}]:  # {_comment(leaf.name)}: Ts = "
-                  f"p[{ts_base + j}]"] + _indent(body)
+        lines += [f"    if due[{st.due}]:  # {_comment(st.name)}: Ts = "
+                  f"p[{ts_base + st.due}]"] + _indent(body)
     return lines

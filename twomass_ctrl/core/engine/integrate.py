@@ -299,7 +299,8 @@ class _StepWatch:
         return _solver_failure(*self.reason, when)
 
 
-def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
+# PLR0913: one run's settings, handed on from run()
+def _python_segment(system, a, b, grid, x, params, method, rtol, atol,  # noqa: PLR0913
                     max_steps):
     t_eval = np.unique(np.concatenate(([a], grid, [b])))
 
@@ -333,7 +334,8 @@ def _python_segment(system, a, b, grid, x, params, method, rtol, atol,
     return X, Y, Xall[:, -1]
 
 
-def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
+# PLR0913: one run's settings, handed on from run()
+def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                     stop_reset, method, rtol, atol, max_steps):
     """The python engine's sampled-data run: scipy's ``solve_ivp`` on the
     continuous states between samples, python-control's interconnect for
@@ -407,7 +409,8 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,
     return X, Y
 
 
-def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,
+# PLR0913: one run's settings, handed on from run()
+def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,  # noqa: PLR0913
                       max_steps):
     if flat.nstates == 0:
         # nothing to integrate (CyRK aborts on an empty state)
@@ -706,7 +709,9 @@ def _runner(loop, scenario, engine):
         return per_loop.setdefault(key, runner)
 
 
-def run(loop, scenario, *, engine="auto", params=None, x0=None,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def run(loop, scenario, *, engine="auto", params=None, x0=None,  # noqa: PLR0913
         rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
         max_steps=None):
     """Run a loop on a scenario object (see the module notes).
@@ -719,7 +724,9 @@ def run(loop, scenario, *, engine="auto", params=None, x0=None,
                                            method, max_steps)
 
 
-def run_batch(loop, scenario, params_list, *, workers=None,
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def run_batch(loop, scenario, params_list, *, workers=None,  # noqa: PLR0913
               rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, method=DEFAULT_METHOD,
               errors="raise", max_steps=None):
     """Many parameter sets of one loop on the compiled engine, on threads.

@@ -25,6 +25,7 @@ from ..blocks import BlockSystem
 from ..lti import feedthrough_inputs
 from ..sampled import SampledSystem
 from . import ctlapi
+from .program import SampleProgram, sample_program
 
 __all__ = ["SamplePlan", "direct_inputs", "sample_plan", "stops",
            "python_sample"]
@@ -79,14 +80,16 @@ class SamplePlan:
         The shortest period (s).
     periods : ndarray of int64
         Each sampled block's period in base periods.
-    order : tuple of int
-        Leaves in sample-instant evaluation order.
+    program : SampleProgram
+        What one sample instant does, every leaf evaluated
+        (:func:`twomass_ctrl.core.engine.program.sample_program`; the
+        python engine's executor is :func:`python_sample`).
     """
 
     leaves: tuple
     base: float
     periods: np.ndarray
-    order: tuple
+    program: SampleProgram
 
 
 def sample_plan(structure):
@@ -116,10 +119,11 @@ def sample_plan(structure):
                 f"(Ts = {base:g} s): block {structure.leaves[a].name!r} has "
                 f"Ts = {T:g} s; sampled blocks: {names}")
         periods.append(m)
-    order = structure.evaluation_order(
-        [direct_inputs(leaf, sampling=True) for leaf in structure.leaves])
+    program = sample_program(
+        structure, leaves, [direct_inputs(leaf) for leaf in structure.leaves],
+        evaluate=range(len(structure.leaves)))
     return SamplePlan(tuple(leaves), float(base),
-                      np.array(periods, dtype=np.int64), tuple(order))
+                      np.array(periods, dtype=np.int64), program)
 
 
 #: The most samples one sampled run may take (its stop arrays hold 32
@@ -208,14 +212,19 @@ def python_sample(structure, plan, t, x, tick, u=None):
         return x[s.x_off[a]:s.x_off[a + 1]]
     def params(leaf):
         return ctlapi.current_params(leaf)
-    for a in plan.order:
-        leaf = leaves[a]
+    # the python printer of the sample program: each operation executed by
+    # the block's own python (python-control's output, a sampled block's
+    # applied output and its sample)
+    for op in plan.program.outputs:
+        a, leaf = op.leaf, leaves[op.leaf]
         if a in due:
             y = leaf.applied_output(t, states(a), inputs(a), params(leaf))
         else:
             y = ctlapi.out(leaf, t, states(a), inputs(a))
         Y[s.y_off[a]:s.y_off[a + 1]] = np.asarray(y, dtype=float).ravel()
-    for a in sorted(due):
-        x[s.x_off[a]:s.x_off[a + 1]] = leaves[a].sample(
-            t, states(a), inputs(a), params(leaves[a]))
+    for op in plan.program.steps:
+        a = op.leaf
+        if a in due:
+            x[s.x_off[a]:s.x_off[a + 1]] = leaves[a].sample(
+                t, states(a), inputs(a), params(leaves[a]))
     return x

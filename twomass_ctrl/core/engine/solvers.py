@@ -97,7 +97,8 @@ class Solution:
         return status_message(self.status)
 
 
-def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,
+# PLR0913: CyRK's C entry, argument for argument
+def solve(rhs_address: int, t_start: float, t_end: float, y0, args, *,  # noqa: PLR0913
           method: str, rtol: float, atol: float, t_eval, max_steps: int = 0,
           max_ram_mb: int = 2000, max_step: float = math.inf,
           first_step: float = 0.0, return_args: bool = False) -> Solution:

@@ -197,8 +197,10 @@ def _call_sample(typingctx, address, t, x, p, due):
     return sig, codegen
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):
+def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):  # noqa: PLR0913
     """:func:`_f` into row ``row`` of ``out`` (a row view would cost a
     reference count per call, as much as the mathematics)."""
     for i in range(cidx.size):
@@ -208,8 +210,10 @@ def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):
         out[row, i] = dx[cidx[i]]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _f(rhs, t, z, x, cidx, u, p, dx, out):
+def _f(rhs, t, z, x, cidx, u, p, dx, out):  # noqa: PLR0913
     """dz/dt of the continuous states ``z`` (the others held in ``x``);
     ``rhs`` is the address of the loop's ``rhs_c``."""
     for i in range(cidx.size):
@@ -219,8 +223,10 @@ def _f(rhs, t, z, x, cidx, u, p, dx, out):
         out[i] = dx[cidx[i]]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
+def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,  # noqa: PLR0913
                   dx, work, f1, scale):
     """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, I.II.4)."""
     n = z.size
@@ -245,8 +251,10 @@ def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,
     return min(100 * h0, h1, length)
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
+def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):  # noqa: PLR0913
     """Forward-difference Jacobian of the continuous part."""
     n = z.size
     for i in range(n):
@@ -261,8 +269,10 @@ def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):
         work[j] = z[j]
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
            stop_reset, periods, due, X, u, dx, z, f, work, f1, scale, J, sc,
            rtol, atol, counts, order):
     """What happens at stop ``k``: the due samples, the recorded state, and
@@ -303,8 +313,12 @@ def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
     return OK
 
 
+# C901: one compiled integrator loop (numba: split, its state would travel
+# through still more arguments)
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: C901, PLR0913
                stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc,
                rtol, atol, max_steps, counts, tinfo, F, Z, W, ynew, err,
                scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c):
@@ -546,8 +560,12 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     return min(1.0, multiplier) * error_norm ** -0.25
 
 
+# C901: one compiled integrator loop (numba: split, its state would travel
+# through still more arguments)
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @nonrt
-def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
+def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: C901, PLR0913
               stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc, rtol,
               atol, max_steps, counts, tinfo, K, ynew, scale, err):
     """A whole run on Dormand-Prince 5(4): at each stop :func:`_begin`,
@@ -629,8 +647,10 @@ def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
     return OK
 
 
+# PLR0913: a numba kernel takes the block's arguments positionally (the
+# engine's call convention)
 @jit
-def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,
+def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                 stop_reset, periods, method, rtol, atol, max_steps, X,
                 info):
     """Walk a sampled-data run through its stops, all in compiled code.
