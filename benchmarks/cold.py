@@ -49,8 +49,8 @@ t3 = time.perf_counter()
 print(t1 - t0, t3 - t2)
 """
 _CONTINUOUS = "loop = tm.smc_loop()"
-_SAMPLED = ("from twomass_ctrl.model.drive import DriveSpec\n"
-            "loop = tm.smc_loop('tuned', drive=DriveSpec(Ts=1e-4, "
+# tm.DriveSpec: the front door of every version (the child runs either tree)
+_SAMPLED = ("loop = tm.smc_loop('tuned', drive=tm.DriveSpec(Ts=1e-4, "
             "T_max=100.0))")
 
 
