@@ -44,10 +44,10 @@ __all__ = ["SEARCH_SPACE", "ROBUST_GRID", "Evaluation", "SearchResult",
 
 #: The SMC's searched gains, the one space of every SMC search (this
 #: module's :func:`search` and :func:`twomass_ctrl.design.search.design_search`):
-#: (low, high), log-uniform; tied keys follow their leader (:data:`TIES`).
+#: (low, high), log-uniform; tied keys follow their leader (``TIES``).
 #: The bounds carry the two remedies of the piecewise limit cycle: SMD
 #: headroom (``k_o2 >= 2000``: the output bound ``k_o pi/2`` of both SMDs
-#: well above the |u_l'| of a smooth motion, so a step's jump of ``u_l``
+#: well above the ``|u_l'|`` of a smooth motion, so a step's jump of ``u_l``
 #: is followed in milliseconds instead of being rate-limited into a
 #: cycle) and a switching-gain floor (``k_m0 >= 500 rad/s^2``: with
 #: ``k_m0 = 0`` the gain vanishes near the origin and, as ``u_mn`` has no

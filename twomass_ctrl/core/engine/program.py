@@ -7,9 +7,9 @@ executor (:func:`twomass_ctrl.core.engine.schedule.python_sample`), the
 numba emitter (the generated ``sample_into``,
 :mod:`twomass_ctrl.core.engine.codegen`) and the C emitter
 (:func:`twomass_ctrl.core.export.export_c`'s ``prefix_step``). A new
-discretisation is a new :attr:`Step.rule` here and one case in each
-printer; the tests hold every printer to the program and keep a golden
-text of each for a small sampled loop (``tests/data/``).
+discretisation is a new ``rule`` of a :class:`Step` here and one case in
+each printer; the tests hold every printer to the program and keep a
+golden text of each for a small sampled loop (``tests/data/``).
 
 Phase 1, :class:`Output`, in signal order: each evaluated block gives the
 output this sample applies. A continuous or static block evaluates its
