@@ -39,12 +39,13 @@ CHILD = textwrap.dedent("""
         return _tqdm(*a, **k)
     tqdm.auto.tqdm = spy
     import twomass_ctrl as tm
-    from twomass_ctrl import baselines as bl
+    from twomass_ctrl.control import pid, rrc
+    from twomass_ctrl.control.linear import ROBUST_K_S
     mode, out = sys.argv[1], sys.argv[2]
     if mode == "old":
-        bl._pid_rule({}, tuple(bl.ROBUST_K_S))        # as every run did
+        pid._pid_rule({}, tuple(ROBUST_K_S))        # as every run did
         import math
-        bl._rrc_rule(math.sqrt(5), None, {}, tuple(bl.ROBUST_K_S))
+        rrc._rrc_rule(math.sqrt(5), None, {}, tuple(ROBUST_K_S))
         res = tm.compare(["smc", "smc-tuned", "pid", "rrc"],
                          frequency=False, progress=True)
     else:

@@ -27,7 +27,7 @@ import time
 _CHILD = """
 import json, resource, sys, time
 import twomass_ctrl as tm
-from twomass_ctrl import sweeps as sw
+from twomass_ctrl.studies import sweeps as sw
 n, client = int(sys.argv[1]), (sys.argv[2] if len(sys.argv) > 2 else None)
 space = {**sw.default_space(), "ref_amplitude": sw.Uniform(0.5, 1.5)}
 loop = tm.smc_loop()

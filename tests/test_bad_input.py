@@ -845,7 +845,7 @@ def test_linearising_a_sampled_loop_gives_its_discrete_model():
 _TOO_LARGE = """
 import resource
 resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
-from twomass_ctrl import sweeps
+from twomass_ctrl.studies import sweeps
 for space, n, sampler in (
         ({f"p{i}": sweeps.Grid(tuple(range(10))) for i in range(30)}, None,
          "grid"),

@@ -10,6 +10,7 @@ import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.control import baselines as bl
+from twomass_ctrl.control import pid, rrc
 from twomass_ctrl.control import statefb as sf
 from twomass_ctrl.control.smc_loop import GAIN_PRESETS
 from twomass_ctrl.design import search as ds
@@ -214,12 +215,12 @@ def test_statefb_design_refuses_bad_bandwidths():
 # ------------------------------------------------------- shipped designs
 def test_robust_designs_are_the_rules_numbers():
     # the defaults are shipped as numbers; the rules give them again
-    Kp, Ki, Kd, deg = bl.ROBUST_PID
-    d = bl._pid_rule({}, tuple(bl.ROBUST_K_S))
+    Kp, Ki, Kd, deg = pid.ROBUST_PID
+    d = pid._pid_rule({}, tuple(bl.ROBUST_K_S))
     assert (d.Kp, d.Ki, d.Kd, d.worst_degree) == pytest.approx(
         (Kp, Ki, Kd, deg), rel=1e-9)
-    r = bl._rrc_rule(math.sqrt(5), None, {}, tuple(bl.ROBUST_K_S))
-    assert (r.K_pos, r.worst_degree) == pytest.approx(bl.ROBUST_RRC,
+    r = rrc._rrc_rule(math.sqrt(5), None, {}, tuple(bl.ROBUST_K_S))
+    assert (r.K_pos, r.worst_degree) == pytest.approx(rrc.ROBUST_RRC,
                                                       rel=1e-9)
     assert isinstance(bl.tune_pid().Kp, float)      # prints as a number
 
@@ -286,7 +287,7 @@ def test_bandwidth_rules_are_local_maxima_under_their_constraints():
 
 
 def test_pid_bandwidth_rule_gives_the_shipped_numbers():
-    got = bl._pid_bandwidth_rule({}, GRID)
+    got = pid._pid_bandwidth_rule({}, GRID)
     assert got == pytest.approx(bl.PID_BANDWIDTH, rel=1e-6)
 
 

@@ -130,7 +130,7 @@ def test_resume_after_a_killed_process_gives_the_uninterrupted_table(
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(f"""
         import twomass_ctrl as tm
-        from twomass_ctrl import sweeps as sw
+        from twomass_ctrl.studies import sweeps as sw
         sw.sweep(tm.smc_loop(), tm.scenario("ks22", t_final=1.0),
                  {{"K_s": sw.Uniform(21.0, 39.0)}}, {n},
                  store={str(tmp_path / 'store')!r}, progress=False,
@@ -318,7 +318,7 @@ def test_killed_in_the_middle_of_a_part_write_then_resume(tmp_path):
     script = textwrap.dedent(f"""
         import os, signal
         import twomass_ctrl as tm
-        from twomass_ctrl import sweeps as sw
+        from twomass_ctrl.studies import sweeps as sw
         real, calls = os.fsync, []
 
         def fsync(fd):

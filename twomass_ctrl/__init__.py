@@ -23,10 +23,11 @@ import importlib as _importlib
 
 from . import _compat, control, core, design, model, paper, run, studies
 from ._version import __version__ as __version__
-from .control.baselines import pid_loop, rrc_loop
 from .control.discrete_smc import smc_discrete_loop
 from .control.estimators import smd, smpe
+from .control.pid import pid_loop
 from .control.registry import CONTROLLERS, build_loop
+from .control.rrc import rrc_loop
 from .control.smc import lower_smc, upper_smc
 from .control.smc_loop import smc_gains, smc_loop
 from .control.statefb import statefb_loop

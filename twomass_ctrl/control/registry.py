@@ -10,15 +10,9 @@ from __future__ import annotations
 
 from ..core.export import sil_loop
 from ..model.drive import DriveSpec
-from .baselines import (
-    pid_fast_design,
-    pid_loop,
-    pid_searched_design,
-    rrc_fast_design,
-    rrc_loop,
-    rrc_searched_design,
-)
 from .discrete_smc import smc_discrete_loop
+from .pid import pid_fast_design, pid_loop, pid_searched_design
+from .rrc import rrc_fast_design, rrc_loop, rrc_searched_design
 from .smc_loop import smc_loop
 from .statefb import statefb_loop
 

@@ -3,7 +3,7 @@ load compensation: the strongest linear rival of the SMC.
 
 It reads what the SMC reads (``theta_l``, ``omega_l``, ``theta_m``,
 ``omega_m``), uses the same nominal model and the same flatness
-feedforward as the baselines (:func:`twomass_ctrl.control.baselines.feedforward_block`),
+feedforward as the baselines (:func:`twomass_ctrl.control.linear.feedforward_block`),
 and, like the SMC's perturbation estimator (SMPE) and differentiators,
 estimates the load-side perturbation *and its derivatives* and feeds them
 through the plant's inverse. An expert's linear design, so that the
@@ -100,7 +100,7 @@ from ..core.blocks import (
 from ..model.drive import DriveSpec, resolve_drive, torque_limit
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
 from ..paper import k_s_grid
-from .baselines import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
+from .linear import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
 
 __all__ = ["STATEFB_SPECS", "StateFBDesign", "design_statefb",
            "statefb_law", "statefb_block", "statefb_controller_ss",
@@ -678,7 +678,7 @@ def statefb_loop(design: StateFBDesign | None = None, *,
     -------
     control.InterconnectedSystem
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
-        :data:`twomass_ctrl.control.baselines.BASELINE_OUTPUTS` and ``T_L_hat``.
+        :data:`twomass_ctrl.control.linear.BASELINE_OUTPUTS` and ``T_L_hat``.
     """
     d = design if design is not None else statefb_design(nominal)
     spec = resolve_drive(Ts, delay, drive)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from ..control.baselines import pid_blocks, rrc_blocks, tune_pid, tune_rrc
+from ..control.pid import pid_blocks, tune_pid
+from ..control.rrc import rrc_blocks, tune_rrc
 from ..model.plant import linear_plant, resonance_frequencies
 from ..paper import K_S_CHECKS, K_S_NOMINAL
 

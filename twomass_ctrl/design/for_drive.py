@@ -6,8 +6,8 @@ nominal model, drive and duty, on equal terms:
 
 * **the start is the family's rule for the user's plant**: the PID's and
   the RRC's tuning rules on the nominal model over the file's stiffness
-  range (:func:`~twomass_ctrl.control.baselines.tune_pid`,
-  :func:`~twomass_ctrl.control.baselines.tune_rrc`); the state feedback's
+  range (:func:`~twomass_ctrl.control.pid.tune_pid`,
+  :func:`~twomass_ctrl.control.rrc.tune_rrc`); the state feedback's
   bandwidths from the plant's resonance and the drive's sample period
   (:func:`statefb_rule`); the SMC's tuned preset on a continuous drive and
   the discrete SMC's rule
@@ -63,16 +63,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.baselines import (
-    pid_design,
-    pid_loop,
-    rrc_design,
-    rrc_loop,
-    tune_pid,
-    tune_rrc,
-)
 from ..control.discrete_smc import smc_discrete_design
+from ..control.pid import pid_design, pid_loop, tune_pid
 from ..control.registry import build_loop
+from ..control.rrc import rrc_design, rrc_loop, tune_rrc
 from ..control.smc_loop import smc_gains, smc_loop
 from ..control.statefb import design_statefb, statefb_loop
 from ..core.cachedir import cache_dir, private_dir, write_private

@@ -48,7 +48,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.baselines import pid_loop, rrc_design, rrc_loop, tune_pid, tune_rrc
+from ..control.pid import pid_loop, tune_pid
+from ..control.rrc import rrc_design, rrc_loop, tune_rrc
 from ..control.smc_loop import GAIN_PRESETS, smc_loop
 from ..control.statefb import design_statefb, statefb_loop
 from ..core.engine import SimulationError

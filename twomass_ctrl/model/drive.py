@@ -9,8 +9,8 @@ a block of its own (:func:`encoder`, :func:`speed_estimator`,
 :func:`implement` wires them around any controller's blocks, so the SMC
 and the baselines run on the same drive. The loop factories
 (:func:`twomass_ctrl.control.smc_loop.smc_loop`,
-:func:`twomass_ctrl.control.baselines.pid_loop`,
-:func:`twomass_ctrl.control.baselines.rrc_loop`) take ``Ts=``, ``delay=``
+:func:`twomass_ctrl.control.pid.pid_loop`,
+:func:`twomass_ctrl.control.rrc.rrc_loop`) take ``Ts=``, ``delay=``
 and ``drive=``.
 
 The encoders are static blocks that the sampled controller reads at its
@@ -610,7 +610,7 @@ def torque_limit(T_max=math.inf, drive: DriveSpec | None = None):
     limit.
 
     The one home of this rule: :func:`~twomass_ctrl.control.smc_loop.smc_loop`,
-    :func:`~twomass_ctrl.control.baselines.pid_loop` and
+    :func:`~twomass_ctrl.control.pid.pid_loop` and
     :func:`~twomass_ctrl.control.statefb.statefb_loop` apply it to the drive they
     are given, so a controller never asks for more than the drive delivers
     and the PID's anti-windup sees the limit that saturates it
