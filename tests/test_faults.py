@@ -38,7 +38,9 @@ import twomass_ctrl as tm
 from twomass_ctrl.cli import main
 from twomass_ctrl.control import baselines
 from twomass_ctrl.core.engine import CacheWarning
+from twomass_ctrl.model.drive import implement
 from twomass_ctrl.model.plant import resonance_frequencies
+from twomass_ctrl.model.signals import REFERENCE_OUTPUTS
 
 TS = 1e-3
 
@@ -403,7 +405,7 @@ def _notch_loop():
     _, w_r = resonance_frequencies()
     blocks = baselines.pid_blocks(baselines.tune_pid())
     blocks[-1].set_outputs(["T_c"])               # the PID's torque
-    controller, _ = baselines.implement(blocks, tm.DriveSpec(Ts=TS))
+    controller, _ = implement(blocks, tm.DriveSpec(Ts=TS))
     notch = ct.c2d(ct.tf([1.0, 2 * 0.05 * w_r, w_r ** 2],
                          [1.0, 2 * 0.7 * w_r, w_r ** 2]), TS, "tustin",
                    prewarp_frequency=w_r)
@@ -411,7 +413,7 @@ def _notch_loop():
                   name="notch")
     lag = ct.tf([1.0], [2e-4, 1.0], inputs="T_n", outputs="T_m",
                 name="torque_lag")
-    inputs = baselines.REFERENCE_OUTPUTS + ["T_L"]
+    inputs = REFERENCE_OUTPUTS + ["T_L"]
     outputs = ["theta_l", "T_c", "T_n", "T_m"]
     loop = ct.interconnect([tm.plant(), *controller, tm.sampled(notch, TS),
                             lag], inplist=inputs, inputs=inputs,

@@ -99,6 +99,21 @@ def test_a_module_imports_only_its_floor_and_those_below(name):
                 f"{where}: core imports only core"
 
 
+def test_the_package_import_makes_every_layer_module_an_attribute():
+    # tm.control.baselines, tm.studies.study, ...: reachable after
+    # ``import twomass_ctrl`` alone, as a notebook reaches them
+    import subprocess
+    import sys
+    # (core.fmi2 holds the FMI headers, data for export_fmu, no code)
+    names = sorted(n for n in MODULES if n not in ("__init__", "__main__",
+                                                   "cli", "core.fmi2"))
+    code = ("import sys, twomass_ctrl; print(' '.join(n for n in sys.argv[1:]"
+            " if 'twomass_ctrl.' + n not in sys.modules))")
+    res = subprocess.run([sys.executable, "-c", code, *names],
+                         capture_output=True, text=True, check=True)
+    assert res.stdout.split() == []
+
+
 def test_the_modules_import_no_circle():
     graph = graphlib.TopologicalSorter()
     for name in MODULES:
@@ -110,23 +125,64 @@ def test_the_modules_import_no_circle():
 
 
 # ------------------------------------------------------- the 0.2 paths
-@pytest.mark.parametrize("old, new", [
-    ("baselines", "control.baselines"), ("engine.simulate",
-                                         "core.engine.integrate"),
-    ("engine.lti", "core.lti"), ("drive_design", "design.for_drive"),
-    ("sweeps", "studies.sweeps")])
-def test_a_0_2_module_path_gives_the_module_with_a_warning(old, new):
-    import importlib
+_OLD_PATH = """
+import importlib, json, sys, warnings
+import twomass_ctrl as tm
+from twomass_ctrl._compat import MOVED
+out = {}
+for old, new in MOVED.items():
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        module = importlib.import_module("twomass_ctrl." + old)
+    target = importlib.import_module("twomass_ctrl." + new)
+    same = (module.flatten is target.flatten if old == "engine"
+            else module is target)
+    warned = [str(w.message) for w in seen
+              if issubclass(w.category, FutureWarning)]
+    out[old] = [same, warned[:1], module.__spec__.name]
+out["plant is the function"] = callable(tm.plant)
+from twomass_ctrl.engine import simulate, sampling
+out["renamed submodules"] = [simulate is tm.core.engine.integrate,
+                             sampling is tm.core.engine.schedule,
+                             not hasattr(tm.core.engine, "simulate")]
+print(json.dumps(out))
+"""
+
+
+def test_every_0_2_module_path_gives_its_module_with_a_warning():
+    # in a fresh process, every old path imported once: the same module
+    # object as the new path (the old engine package: a package whose
+    # names are the new one's), one FutureWarning naming the new path;
+    # first on sys.meta_path, so core/engine/cache.py is never run a
+    # second time as twomass_ctrl.engine.cache
+    import json
+    import subprocess
     import sys
 
+    from twomass_ctrl._compat import MOVED, SHADOWED
+    res = subprocess.run([sys.executable, "-c", _OLD_PATH],
+                         capture_output=True, text=True, check=True)
+    out = json.loads(res.stdout)
+    assert out.pop("plant is the function")
+    assert out.pop("renamed submodules") == [True, True, True]
+    for old, new in MOVED.items():
+        same, warned, spec = out[old]
+        assert same, old
+        if old in SHADOWED:
+            continue                  # registered at import, without one
+        assert warned == [f"twomass_ctrl.{old} is now twomass_ctrl.{new}; "
+                          "the old path goes in 0.4"], old
+        assert spec == (f"twomass_ctrl.{old}" if old == "engine"
+                        else f"twomass_ctrl.{new}")
+
+
+def test_a_0_2_module_attribute_warns_at_the_users_line():
     import twomass_ctrl as tm
-    sys.modules.pop(f"twomass_ctrl.{old}", None)
-    with pytest.warns(FutureWarning, match=f"twomass_ctrl.{old} is now "
-                      f"twomass_ctrl.{new}"):
-        module = importlib.import_module(f"twomass_ctrl.{old}")
-    assert module is importlib.import_module(f"twomass_ctrl.{new}")
-    assert module.__spec__.name == f"twomass_ctrl.{new}"
-    assert getattr(tm, old.split(".")[0]).__name__.startswith("twomass_ctrl")
+    with pytest.warns(FutureWarning, match="twomass_ctrl.baselines is now "
+                      "twomass_ctrl.control.baselines") as seen:
+        module = tm.baselines
+    assert module is tm.control.baselines
+    assert seen[0].filename == __file__
 
 
 def test_the_old_plant_path_leaves_the_plant_function_in_place():

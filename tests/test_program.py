@@ -19,7 +19,7 @@ import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import BlockSystem, Kernel, jit
 from twomass_ctrl.core.engine import LoopStructure, flatten
 from twomass_ctrl.core.engine import schedule as schedule_module
-from twomass_ctrl.core.engine.program import Output, Step, sample_program
+from twomass_ctrl.core.engine.program import Output, Step
 from twomass_ctrl.core.engine.schedule import python_sample, sample_plan
 from twomass_ctrl.core.export import export_c
 
@@ -92,13 +92,14 @@ def test_the_program_of_a_small_sampled_loop(loop):
     _golden("tiny_sampled.program.txt", "\n".join(program.describe()) + "\n")
 
 
-def test_the_c_printer_sees_only_the_sampled_blocks(loop):
-    s = LoopStructure.of(loop)
-    sampled = [a for a, leaf in enumerate(s.leaves)
-               if isinstance(leaf, tm.core.sampled.SampledSystem)]
-    program = sample_program(s, sampled, [() for _ in s.leaves],
-                             evaluate=set(sampled))
-    assert [op.name for op in program.outputs] == ["integ", "lag", "gain"]
+def test_the_c_printer_sees_only_the_sampled_blocks(loop, tmp_path):
+    # phase 1 of the C step evaluates the sampled blocks alone: the plant
+    # is outside the controller, its signals the step's inputs
+    c = export_c(loop, TS, tmp_path, prefix="tiny").source.read_text()
+    phase1 = c[c.index("/* phase 1"):c.index("/* phase 2")]
+    assert "plant" not in phase1 and "in->T_L" in phase1
+    called = re.findall(r"(?:Y_(\w+)\[i\] = s->x|, Y_(\w+), )", phase1)
+    assert [a or b for a, b in called] == ["integ", "lag", "gain"]
 
 
 # -------------------------------------------------------------- printers
@@ -134,7 +135,7 @@ def test_the_c_printer_follows_the_program(loop, tmp_path):
     assert "= Y_integ[i];  /* held output */" in step
     assert "= Y_lag[i];  /* held output */" in step
     assert "= YK[i];  /* y[k] stored */" in step
-    assert step.count("tiny_integ_output(") == 0
+    assert "_integ_output(" not in step       # the law once, in phase 1
     _golden("tiny_sampled.c.txt", c)
 
 

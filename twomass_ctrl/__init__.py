@@ -20,14 +20,14 @@ through its layer (``tm.core.blocks.Kernel``, ``tm.model.plant.NOMINAL_PARAMS``)
 """
 
 import importlib as _importlib
+import warnings as _warnings
 
 from . import _compat, control, core, design, model, paper, run, studies
 from ._version import __version__ as __version__
+from .control.baselines import pid_loop, rrc_loop
 from .control.discrete_smc import smc_discrete_loop
 from .control.estimators import smd, smpe
-from .control.pid import pid_loop
 from .control.registry import CONTROLLERS, build_loop
-from .control.rrc import rrc_loop
 from .control.smc import lower_smc, upper_smc
 from .control.smc_loop import smc_gains, smc_loop
 from .control.statefb import statefb_loop
@@ -53,6 +53,8 @@ from .run.drivefile import load_drive_file
 from .run.plotting import plot_response
 from .run.scenarios import Scenario, scenario, scenario_names
 from .run.simulate import precompile, simulate, simulate_batch
+from .studies import reproduce as _reproduce  # noqa: F401  (tm.studies.*)
+from .studies import study as _study  # noqa: F401
 from .studies.drive_report import report_for_drive
 from .studies.report import compare
 from .studies.sweeps import SweepResult, sweep
@@ -103,6 +105,10 @@ def __getattr__(name):
         _compat.moved_warning(name, f"{where}.{name}")
         return getattr(_importlib.import_module(f"{__name__}.{where}"), name)
     if name in _compat.MOVED:
-        return _importlib.import_module(f"{__name__}.{name}")
+        # warned here, so that the warning names the user's line
+        _compat.moved_warning(name, _compat.MOVED[name])
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore", FutureWarning)
+            return _importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 

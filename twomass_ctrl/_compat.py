@@ -15,6 +15,7 @@ import importlib
 import importlib.abc
 import importlib.machinery
 import sys
+import types
 import warnings
 
 #: Old module path (below ``twomass_ctrl.``) -> new one.
@@ -67,32 +68,65 @@ _PACKAGE = __name__.rpartition(".")[0]
 
 
 def moved_warning(old: str, new: str) -> None:
-    """Warn that ``old`` (a path below the package) is now ``new``."""
+    """Warn that ``old`` (a path below the package) is now ``new``, at the
+    line of the caller's caller (importlib's frames are skipped)."""
     warnings.warn(f"{_PACKAGE}.{old} is now {_PACKAGE}.{new}; the old path "
                   "goes in 0.4", FutureWarning, stacklevel=3)
 
 
+#: Old packages whose submodules were renamed on the way: the old path is
+#: a package of its own, whose attributes are the new package's, but for
+#: the renamed submodules, found under their old names.
+_PACKAGES = {old for old in MOVED if any(k.startswith(old + ".")
+                                         for k in MOVED)}
+
+
+def _old_package(old: str) -> types.ModuleType:
+    """The module at an old package path (``engine``)."""
+    new = importlib.import_module(f"{_PACKAGE}.{MOVED[old]}")
+    module = types.ModuleType(f"{_PACKAGE}.{old}", new.__doc__)
+    module.__path__ = []                     # a package: its submodules
+    module.__all__ = list(getattr(new, "__all__", ()))
+
+    def __getattr__(name):
+        if f"{old}.{name}" in MOVED:
+            return importlib.import_module(f"{_PACKAGE}.{old}.{name}")
+        return getattr(new, name)
+    module.__getattr__ = __getattr__
+    return module
+
+
 class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Finds an old path and loads it as the module at its new one."""
+    """Finds an old path and loads it as the module at its new one.
+
+    First on ``sys.meta_path``: an old path such as ``engine.cache`` is
+    also a file below the new package (``core/engine/cache.py``), which the
+    path finder would otherwise load a second time under the old name.
+    """
 
     def find_spec(self, fullname, path=None, target=None):
         old = fullname[len(_PACKAGE) + 1:] \
             if fullname.startswith(_PACKAGE + ".") else None
         if old not in MOVED:
             return None
-        return importlib.machinery.ModuleSpec(fullname, self)
+        return importlib.machinery.ModuleSpec(fullname, self,
+                                              is_package=old in _PACKAGES)
 
     def create_module(self, spec):
         old = spec.name[len(_PACKAGE) + 1:]
         moved_warning(old, MOVED[old])
+        if old in _PACKAGES:
+            return _old_package(old)
         module = importlib.import_module(f"{_PACKAGE}.{MOVED[old]}")
         spec.loader_state = module.__spec__
         return module
 
     def exec_module(self, module):
-        # the import machinery gave the module the old path's spec: the
-        # module keeps its own (its name, file and reloads are the new path's)
-        module.__spec__ = module.__spec__.loader_state
+        # the import machinery gave the module the old path's spec: a moved
+        # module keeps its own (its name, file and reloads are the new
+        # path's)
+        if module.__spec__.loader_state is not None:
+            module.__spec__ = module.__spec__.loader_state
 
 
 #: Old module paths whose name is also a function of the front door
@@ -108,4 +142,4 @@ def install() -> None:
         sys.modules.setdefault(f"{_PACKAGE}.{old}", importlib.import_module(
             f"{_PACKAGE}.{MOVED[old]}"))
     if not any(isinstance(f, _Alias) for f in sys.meta_path):
-        sys.meta_path.append(_Alias())
+        sys.meta_path.insert(0, _Alias())

@@ -104,7 +104,8 @@ def _sampled_set(loop):
         raise ValueError(
             f"controller = {loop!r}: give the loop, not its name, e.g. "
             f"tm.build_loop({loop!r}, drive=tm.DriveSpec(Ts=...)) (the "
-            "command line, twomass-ctrl export, still takes names)")
+            "command line, twomass-ctrl export-c and export-fmu, still takes "
+            "names)")
     if not isinstance(loop, ct.InputOutputSystem):
         raise ValueError(f"controller = {loop!r} must be a loop (an "
                          "interconnect with sampled controller blocks)")
@@ -268,8 +269,8 @@ def _check_target(path: Path) -> None:
                          "was written") from None
 
 
-# C901: the C file, section by section; to become printers of one sample
-# description (issue 23, item 2)
+# C901: the C file, section by section (the declarations, the parameters'
+# defaults, the sample program's C printer, the header)
 def _generate(loop, s, sampled, period, prefix, real):  # noqa: C901
     leaves = s.leaves
     S = set(sampled)

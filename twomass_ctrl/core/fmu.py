@@ -20,7 +20,7 @@ block, OpenModelica, fmpy, ...):
 * ``sources/``: the :func:`~twomass_ctrl.core.export.export_c` pair (the C is
   not written twice: the FMU calls ``<prefix>_step``), the FMI wrapper
   ``<prefix>_fmi2.c`` and the three FMI 2.0 headers (2-Clause BSD,
-  Modelica Association, vendored in ``twomass_ctrl/fmi2/``), listed in
+  Modelica Association, vendored in ``twomass_ctrl/core/fmi2/``), listed in
   ``<SourceFiles>`` so that any tool can rebuild the binary.
 
 **doStep semantics.** The controller samples at ``t_k = k Ts`` (``k`` an

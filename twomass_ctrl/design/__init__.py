@@ -16,13 +16,10 @@ still found here, with a ``FutureWarning`` naming
 from .._compat import moved_warning
 from . import search
 
-_SEARCH = ("DESIGN_SCENARIOS", "DESIGN_K_S", "DESIGN_T_MAX", "FAMILIES",
-           "T_SKIP", "DesignResult", "objective", "design_search",
-           "TV_BUDGET", "SETTLE_FRACTION", "LIMIT_WINDOW", "DEFAULT_BUDGET")
-
 
 def __getattr__(name):
-    if name in _SEARCH:
+    # every public name of the 0.2 module, now design.search's
+    if not name.startswith("_") and hasattr(search, name):
         moved_warning(f"design.{name}", f"design.search.{name}")
         return getattr(search, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

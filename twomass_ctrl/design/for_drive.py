@@ -83,7 +83,7 @@ from ..run.requirements import requirement_list, steps_of
 from ..run.scenarios import Scenario
 from ..run.simulate import precompile, simulate_batch
 from .search import DESIGN_T_MAX
-from .smc_tuning import TIES, es_minimise
+from .smc_tuning import SEARCH_SPACE, TIES, es_minimise
 
 __all__ = ["DRIVE_FAMILIES", "DRIVE_BUDGET", "DRIVE_SEEDS", "SEARCH_DECADES",
            "DriveDesign", "FamilyDesign", "design_for_drive",
@@ -210,10 +210,9 @@ def _smc_rule(df):
     return dict(d.gains), d
 
 
-#: The SMC's searched gains (the others keep the rule's values; Remark 4's
-#: ties are kept).
-_SMC_KEYS = ("k_l", "lambda_l", "lambda_m", "q_m", "k_m0", "k_m1", "k_o1",
-             "gamma_1", "tau_1", "k_o2", "gamma_2", "tau_2")
+#: The SMC's searched gains: the one SMC search space's (the others keep
+#: the rule's values; Remark 4's ties are kept).
+_SMC_KEYS = tuple(SEARCH_SPACE)
 
 
 def family_start(family: str, df: DriveFile) -> dict:

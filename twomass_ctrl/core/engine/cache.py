@@ -22,7 +22,7 @@ or data file, see the private ``twomass_ctrl.core.cachedir``): its ``cfunc``
 entries load while the module is imported, so an import that fails inside
 numba's cache removes that module's cache files (and no other's), warns
 and imports it once more, compiling anew; its jit functions load later,
-and ``_cachedir.guard_cache`` turns a damaged entry of one into a miss.
+and ``cachedir.guard_cache`` turns a damaged entry of one into a miss.
 """
 
 from __future__ import annotations

@@ -53,14 +53,12 @@ def _probe_feedthrough(leaf) -> tuple:
         return tuple(range(leaf.ninputs))
 
 
-def direct_inputs(leaf, sampling: bool = False) -> tuple:
-    """Local indices of the inputs a leaf's output reads directly.
-
-    ``sampling``: at a sample instant, where a sampled block's output is
-    ``y_k`` (its kernel's feedthrough); between samples it reads none.
-    """
+def direct_inputs(leaf) -> tuple:
+    """Local indices of the inputs a leaf's output reads directly, between
+    samples (a sampled block reads none: it holds its output; at a sample
+    it reads ``leaf.direct_inputs``, which the sample program takes)."""
     if isinstance(leaf, SampledSystem):
-        return leaf.direct_inputs if sampling else ()
+        return ()
     if isinstance(leaf, BlockSystem):
         return leaf.kernel.direct_inputs(leaf.ninputs)
     if isinstance(leaf, ct.StateSpace):
