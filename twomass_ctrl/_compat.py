@@ -137,7 +137,7 @@ SHADOWED = ("plant",)
 
 
 def install() -> None:
-    """Put the finder of old paths last on ``sys.meta_path`` (once)."""
+    """Put the finder of old paths first on ``sys.meta_path`` (once)."""
     for old in SHADOWED:
         sys.modules.setdefault(f"{_PACKAGE}.{old}", importlib.import_module(
             f"{_PACKAGE}.{MOVED[old]}"))
