@@ -97,7 +97,7 @@ class Comparison:
         ``controller -> [(K_s, value or None, diverged_at or None)]``.
     sweep : SweepResult or None
         The robustness sweep (:func:`twomass_ctrl.studies.sweeps.sweep` over
-        :func:`~twomass_ctrl.studies.sweeps.default_space`), if one was run.
+        :func:`~twomass_ctrl.studies.sweep_space.default_space`), if one was run.
     settings : dict
         Everything needed to reproduce the runs.
     wall_time : float
@@ -932,7 +932,7 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
         Show a tqdm progress bar.
     sweep_n : int, optional
         Parameter sets of the robustness sweep (Latin hypercube over
-        :func:`~twomass_ctrl.studies.sweeps.default_space`: K_s, J_l, B_m, B_l,
+        :func:`~twomass_ctrl.studies.sweep_space.default_space`: K_s, J_l, B_m, B_l,
         load amplitude; every controller on each); 0 skips it.
     drive : DriveSpec or None, optional
         The drive every controller runs on, the same for all (default

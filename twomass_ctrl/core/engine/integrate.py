@@ -49,7 +49,7 @@ from .structure import (
 __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
            "DEFAULT_ATOL", "DIVERGENCE_LIMIT", "run", "run_batch",
            "closed_loop", "choose_engine", "check_solver", "check_memory",
-           "atol_vector"]
+           "atol_vector", "loop_runner"]
 
 #: Default solver of both engines. The loop is stiff: the 1 ms filters, the
 #: observers' injection slopes (k_o gamma up to 7500 1/s) and the lower
@@ -685,8 +685,10 @@ _RUNNERS = weakref.WeakKeyDictionary()
 _RUNNERS_LOCK = threading.Lock()
 
 
-def _runner(loop, scenario, engine):
-    """The closed (and flattened) loop for ``(loop, sources, engine)``.
+def loop_runner(loop, scenario, engine):
+    """The closed (and flattened) loop for ``(loop, sources, engine)``, as
+    a callable ``(scenario, params, x0, rtol, atol, ...)`` that
+    :func:`run` calls (and a sweep's workers, many times each).
 
     Kept per loop object (weakly) so repeated runs skip the interconnect
     and code generation; the key includes the loop's params, so editing
@@ -720,7 +722,7 @@ def run(loop, scenario, *, engine="auto", params=None, x0=None,  # noqa: PLR0913
     accepts a scenario's name.
     """
     check_solver(rtol, atol, method, max_steps)
-    return _runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
+    return loop_runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
                                            method, max_steps)
 
 
@@ -744,7 +746,7 @@ def run_batch(loop, scenario, params_list, *, workers=None,  # noqa: PLR0913
             isinstance(workers, (int, np.integer)) and
             not isinstance(workers, bool) and workers > 0):
         raise ValueError(f"workers = {workers!r} must be an integer > 0")
-    runner = _runner(loop, scenario, "compiled")
+    runner = loop_runner(loop, scenario, "compiled")
     checked = []
     for i, params in enumerate(params_list):
         try:
