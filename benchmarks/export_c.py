@@ -19,7 +19,8 @@ import tempfile
 from pathlib import Path
 
 from twomass_ctrl.control.registry import build_loop
-from twomass_ctrl.core.export import C_FLAGS, export_c
+from twomass_ctrl.core.export import export_c
+from twomass_ctrl.core.sil import C_FLAGS
 from twomass_ctrl.model.drive import DriveSpec
 
 DRIVER = r"""

@@ -13,8 +13,9 @@ import pytest
 import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import BlockSystem, Kernel, ParamSpec
 from twomass_ctrl.core.engine.structure import LoopStructure
-from twomass_ctrl.core.export import CController, build_shared, export_c, sil_loop
+from twomass_ctrl.core.export import export_c
 from twomass_ctrl.core.sampled import SampledSystem
+from twomass_ctrl.core.sil import CController, build_shared, sil_loop
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None and shutil.which("gcc") is None,

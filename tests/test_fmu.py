@@ -15,9 +15,10 @@ import pytest
 import twomass_ctrl as tm
 from twomass_ctrl._version import __version__
 from twomass_ctrl.core.engine.structure import LoopStructure
-from twomass_ctrl.core.export import C_FLAGS, CController, export_c, sil_loop
+from twomass_ctrl.core.export import export_c
 from twomass_ctrl.core.fmu import export_fmu, fmu_loop
 from twomass_ctrl.core.sampled import SampledSystem
+from twomass_ctrl.core.sil import C_FLAGS, CController, sil_loop
 
 pytestmark = pytest.mark.skipif(
     shutil.which("cc") is None and shutil.which("gcc") is None,

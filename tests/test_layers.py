@@ -135,7 +135,9 @@ for old, new in MOVED.items():
         warnings.simplefilter("always")
         module = importlib.import_module("twomass_ctrl." + old)
     target = importlib.import_module("twomass_ctrl." + new)
-    same = (module.flatten is target.flatten if old == "engine"
+    same = (module.flatten is target.flatten if old == "engine" else
+            module.sil_loop is tm.core.sil.sil_loop and
+            module.export_c is target.export_c if old == "export"
             else module is target)
     warned = [str(w.message) for w in seen
               if issubclass(w.category, FutureWarning)]
@@ -172,7 +174,7 @@ def test_every_0_2_module_path_gives_its_module_with_a_warning():
             continue                  # registered at import, without one
         assert warned == [f"twomass_ctrl.{old} is now twomass_ctrl.{new}; "
                           "the old path goes in 0.4"], old
-        assert spec == (f"twomass_ctrl.{old}" if old == "engine"
+        assert spec == (f"twomass_ctrl.{old}" if old in ("engine", "export")
                         else f"twomass_ctrl.{new}")
 
 

@@ -33,9 +33,10 @@ from .control.smc_loop import smc_gains, smc_loop
 from .control.statefb import statefb_loop
 from .core.engine.discrete import linearize
 from .core.engine.integrate import SimulationError
-from .core.export import export_c, sil_loop
+from .core.export import export_c
 from .core.fmu import export_fmu, fmu_loop
 from .core.sampled import sampled
+from .core.sil import sil_loop
 from .design.for_drive import design_for_drive
 from .model.drive import DriveSpec, actuator, encoder, speed_estimator
 from .model.plant import (

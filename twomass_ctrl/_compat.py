@@ -79,19 +79,29 @@ def moved_warning(old: str, new: str) -> None:
 #: the renamed submodules, found under their old names.
 _PACKAGES = {old for old in MOVED if any(k.startswith(old + ".")
                                          for k in MOVED)}
+#: Old modules split in two: the old path is a module of its own, whose
+#: attributes are found in the new module, then in the others named here.
+SPLIT = {"export": ("core.sil",)}
 
 
-def _old_package(old: str) -> types.ModuleType:
-    """The module at an old package path (``engine``)."""
-    new = importlib.import_module(f"{_PACKAGE}.{MOVED[old]}")
-    module = types.ModuleType(f"{_PACKAGE}.{old}", new.__doc__)
-    module.__path__ = []                     # a package: its submodules
-    module.__all__ = list(getattr(new, "__all__", ()))
+def _proxy(old: str) -> types.ModuleType:
+    """The module at an old path that is a renamed package (``engine``) or
+    a split module (``export``)."""
+    homes = [importlib.import_module(f"{_PACKAGE}.{m}")
+             for m in (MOVED[old], *SPLIT.get(old, ()))]
+    module = types.ModuleType(f"{_PACKAGE}.{old}", homes[0].__doc__)
+    if old in _PACKAGES:
+        module.__path__ = []                 # a package: its submodules
+    module.__all__ = [n for h in homes for n in getattr(h, "__all__", ())]
 
     def __getattr__(name):
         if f"{old}.{name}" in MOVED:
             return importlib.import_module(f"{_PACKAGE}.{old}.{name}")
-        return getattr(new, name)
+        for home in homes:
+            if hasattr(home, name):
+                return getattr(home, name)
+        raise AttributeError(f"module {module.__name__!r} has no attribute "
+                             f"{name!r}")
     module.__getattr__ = __getattr__
     return module
 
@@ -115,8 +125,8 @@ class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def create_module(self, spec):
         old = spec.name[len(_PACKAGE) + 1:]
         moved_warning(old, MOVED[old])
-        if old in _PACKAGES:
-            return _old_package(old)
+        if old in _PACKAGES or old in SPLIT:
+            return _proxy(old)
         module = importlib.import_module(f"{_PACKAGE}.{MOVED[old]}")
         spec.loader_state = module.__spec__
         return module

@@ -23,9 +23,10 @@ from .core.engine import (
     EngineError,
     SimulationError,
 )
-from .core.export import build_shared, export_c
+from .core.export import export_c
 from .core.files import atomic_write, check_file_target, check_output_folder
 from .core.fmu import export_fmu
+from .core.sil import build_shared
 from .design.for_drive import (
     DRIVE_BUDGET,
     DRIVE_FAMILIES,

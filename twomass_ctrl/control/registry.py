@@ -8,7 +8,7 @@ controller does not use is refused rather than ignored.
 
 from __future__ import annotations
 
-from ..core.export import sil_loop
+from ..core.sil import sil_loop
 from ..model.drive import DriveSpec
 from .discrete_smc import smc_discrete_loop
 from .pid import pid_fast_design, pid_loop, pid_searched_design

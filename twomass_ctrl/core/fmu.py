@@ -14,7 +14,7 @@ block, OpenModelica, fmpy, ...):
   ``DefaultExperiment stepSize``, a ``guid`` derived from the hash of the
   sources, and ``generationTool`` with the toolbox version;
 * ``binaries/<platform>/<modelIdentifier>.so``: compiled here with the
-  system's ``cc`` and the flags of :data:`twomass_ctrl.core.export.C_FLAGS`
+  system's ``cc`` and the flags of :data:`twomass_ctrl.core.sil.C_FLAGS`
   (plus ``-shared -fPIC``; ``linux64`` on 64-bit Linux, ``darwin64`` and
   a ``.dylib`` on macOS);
 * ``sources/``: the :func:`~twomass_ctrl.core.export.export_c` pair (the C is
@@ -51,7 +51,7 @@ parameter, a step that does not start where the last one ended) return
 ``logStatusError``).
 
 :func:`fmu_loop` puts the FMU back into the loop in place of the sampled
-blocks (as :func:`~twomass_ctrl.core.export.sil_loop` does with the C), driven
+blocks (as :func:`~twomass_ctrl.core.sil.sil_loop` does with the C), driven
 by fmpy's ``FMU2Slave``: the FMU stepped against the toolbox's plant
 gives the software-in-the-loop run to the bit. fmpy is needed there only
 (``pip install twomass_ctrl[fmu]``); :func:`export_fmu` needs a C
@@ -86,9 +86,10 @@ from .._version import __version__
 from .blocks import output_specs
 from .engine.codegen import identifier as _c_name
 from .engine.structure import EngineError
-from .export import C_FLAGS, _sampled_set, export_c
+from .export import _sampled_set, export_c
 from .files import atomic_write, check_file_target
 from .sampled import SampledSystem
+from .sil import C_FLAGS
 
 __all__ = ["export_fmu", "fmu_loop", "FMUExport", "FMUVariable",
            "SIGNAL_UNITS"]
