@@ -218,3 +218,33 @@ def test_the_front_door_is_small_and_every_name_is_there():
     # every loop factory alike
     assert {"smc_loop", "pid_loop", "rrc_loop", "statefb_loop",
             "smc_discrete_loop", "build_loop"} <= set(tm.__all__)
+
+
+def test_the_faces_keep_the_0_2_modules_names():
+    # the names 0.2 code reached on the modules that were split; a face
+    # module gathers them from its parts
+    import twomass_ctrl as tm
+    faces = {tm.control.baselines: ("ROBUST_PID", "ROBUST_RRC", "PID_SPECS",
+                                    "FF_OUTPUTS", "pid_loop", "tune_rrc"),
+             tm.studies.sweeps: ("MAX_RUNS", "Uniform", "SweepResult",
+                                 "read_store", "sweep"),
+             tm.studies.report: ("FREQUENCY_COLUMNS", "SUMMARY_METRICS",
+                                 "Comparison", "compare")}
+    for face, names in faces.items():
+        assert [n for n in names if not hasattr(face, n)] == [], face
+
+
+def test_an_old_package_alias_lists_and_warns_like_a_module():
+    import importlib
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        engine = importlib.import_module("twomass_ctrl.engine")
+        export = importlib.import_module("twomass_ctrl.export")
+    assert {"flatten", "run", "closed_loop"} <= set(dir(engine))
+    assert {"export_c", "sil_loop", "CController"} <= set(dir(export))
+    with pytest.warns(FutureWarning, match="engine.sampling is now "
+                      "twomass_ctrl.core.engine.schedule") as seen:
+        from twomass_ctrl.engine import sampling
+    assert sampling.__name__ == "twomass_ctrl.core.engine.schedule"
+    assert seen[0].filename == __file__

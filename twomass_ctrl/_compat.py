@@ -96,13 +96,20 @@ def _proxy(old: str) -> types.ModuleType:
 
     def __getattr__(name):
         if f"{old}.{name}" in MOVED:
-            return importlib.import_module(f"{_PACKAGE}.{old}.{name}")
+            # warned here, at the user's line, not inside importlib
+            moved_warning(f"{old}.{name}", MOVED[f"{old}.{name}"])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FutureWarning)
+                return importlib.import_module(f"{_PACKAGE}.{old}.{name}")
         for home in homes:
             if hasattr(home, name):
                 return getattr(home, name)
         raise AttributeError(f"module {module.__name__!r} has no attribute "
                              f"{name!r}")
-    module.__getattr__ = __getattr__
+
+    def __dir__():
+        return sorted({*module.__dict__, *(n for h in homes for n in dir(h))})
+    module.__getattr__, module.__dir__ = __getattr__, __dir__
     return module
 
 

@@ -6,8 +6,9 @@
   SMC's gain presets;
 * :mod:`.discrete_smc`: the implicit (backward-Euler) sliding-mode laws for
   a sampled drive;
-* :mod:`.baselines`: the PID and the resonance-ratio control, their design
-  rules and loops;
+* :mod:`.pid`, :mod:`.rrc`: the PID and the resonance-ratio control, their
+  design rules and loops; :mod:`.linear`: what they share;
+  :mod:`.baselines`: the face of the three;
 * :mod:`.statefb`: full-state feedback with extended-state observers;
 * :mod:`.registry`: every controller by name (:func:`~.registry.build_loop`).
 """

@@ -1,10 +1,10 @@
 """The linear baselines' common parts: the nominal model, the flatness
 feedforward, the loop builder and the design rules' shared measures.
 
-Linear baselines: PID position control and resonance-ratio control (RRC).
-
-Both are designed on the *nominal* linear plant (Table 2, K_s = 30) by the
-rules stated below, built from python-control blocks (``ss``, summing
+The PID (:mod:`~twomass_ctrl.control.pid`) and the RRC
+(:mod:`~twomass_ctrl.control.rrc`) are designed on the *nominal* linear
+plant (Table 2, K_s = 30) by the rules their modules state, built from
+python-control blocks (``ss``, summing
 junctions; an ``nlsys`` only for the PID's torque saturation) around the same
 plant block as the SMC, and driven by the same reference and load torque.
 

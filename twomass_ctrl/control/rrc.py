@@ -271,6 +271,8 @@ def rrc_design(H, K_P, K_I, K_pos, g=None, nominal=None,
     return dataclasses.replace(d, worst_degree=float(worst),
                                nominal_poles=np.linalg.eigvals(
                                    _rrc_closed_A(d, n["K_s"], nominal)))
+
+
 #: Values of ``rrc-searched``: the same search (``--family rrc``); observer
 #: bandwidth by the rule (``10 omega_r``).
 RRC_SEARCHED = {"H": 2.3048191605281776, "K_P": 0.8814187903365648,
@@ -318,6 +320,8 @@ def _rrc_bandwidth_rule(nominal, K_s_grid):
     H = 1.0 + math.exp(best.x[0])
     K_P, K_I, K_pos = (float(v) for v in np.exp(best.x[1:]))
     return float(H), K_P, K_I, K_pos, -float(best.fun)
+
+
 #: The RRC bandwidth rule's result (``H, K_P, K_I, K_pos, omega_B``).
 #: ``rrc-fast``.
 RRC_BANDWIDTH = (1.3810920305683918, 1.1929801044997452, 2.378823950283352,

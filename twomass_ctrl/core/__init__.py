@@ -11,8 +11,9 @@ imports). One job a module:
   :func:`~.sampled.sampled`, a block run at a sample period;
 * :mod:`.engine`: a loop's structure, its generated compiled code, the
   integrators and the sample schedule;
-* :mod:`.ctranslate`, :mod:`.export`, :mod:`.fmu`: a sampled controller as
-  C, as a shared library in the loop (software in the loop), as an FMU;
+* :mod:`.ctranslate`, :mod:`.export`, :mod:`.sil`, :mod:`.fmu`: a sampled
+  controller's kernels as C, the controller as a C pair, compiled and run
+  in the loop (software in the loop), as an FMU;
 * :mod:`.cachedir`, :mod:`.files`: the cache folder, whole-or-nothing
   writes.
 """

@@ -16,10 +16,17 @@ still found here, with a ``FutureWarning`` naming
 from .._compat import moved_warning
 from . import search
 
+#: The public names of the 0.2 module ``twomass_ctrl.design``.
+_OLD_NAMES = ("DESIGN_T_MAX", "DESIGN_K_S", "TV_BUDGET", "LIMIT_WINDOW",
+              "SETTLE_FRACTION", "T_SKIP", "DEFAULT_BUDGET", "DESIGN_STEPS",
+              "DESIGN_SCENARIOS", "run_score", "objective", "Family",
+              "STATEFB_START", "SMC_START", "FAMILIES", "DesignResult",
+              "design_search")
+
 
 def __getattr__(name):
-    # every public name of the 0.2 module, now design.search's
-    if not name.startswith("_") and hasattr(search, name):
+    # a name of the 0.2 module, now design.search's
+    if name in _OLD_NAMES:
         moved_warning(f"design.{name}", f"design.search.{name}")
         return getattr(search, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -40,6 +40,7 @@ from ..run.scenarios import Scenario, as_scenario, scenario, scenario_names
 from ..run.simulate import precompile, simulate, simulate_batch
 from .report_figures import ComparisonFigures
 from .report_html import (
+    FREQUENCY_COLUMNS,
     FREQUENCY_K_S,
     ROBUST_METRIC,
     STAR_MARGIN,
@@ -54,8 +55,7 @@ from .sweeps import default_space
 from .sweeps import sweep as run_sweep
 
 __all__ = ["DEFAULT_SCENARIOS", "DEFAULT_STRESS", "DEFAULT_ROBUST_K_S",
-           "Comparison",
-           "compare", "REPORT_FILES"]
+           "Comparison", "compare", "REPORT_FILES", "FREQUENCY_COLUMNS"]
 
 #: The paper's runs and the staircase twice: through the trajectory
 #: generator (judged, a settling window after each step) and as ideal
@@ -78,6 +78,11 @@ SWEEP_METRICS = ("RMS e_l", "max|e_l| t>=2s", "peak|T_m|")
 @dataclass
 class Comparison(ComparisonHTML, ComparisonFigures):
     """Result of :func:`compare`.
+
+    Its HTML (``to_html``, the notebook's ``_repr_html_``) is
+    :class:`~.report_html.ComparisonHTML`'s, its figures (``plot``,
+    ``plot_frequency``, ``plot_robustness``)
+    :class:`~.report_figures.ComparisonFigures`'.
 
     Attributes
     ----------

@@ -38,7 +38,6 @@ ROBUST_METRIC = "max|e_l| t>=2s"
 SWEEP_QUANTILES = (50, 90, 99)
 
 
-
 def _fmt(v):
     if v is None:
         return ""

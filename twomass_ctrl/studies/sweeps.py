@@ -9,19 +9,9 @@ lacks. Execution is in-process threads (the compiled engine releases the
 GIL), worker processes, or a ``dask.distributed`` cluster; the same sweep
 gives the same table on each.
 
-The store is a folder of Parquet files (``part-<first run>-<label>.parquet``, one per
-finished chunk, each written whole and renamed into place) beside a
-``sweep.json`` that records the sweep's definition. Parquet because the
-result is a table of typed columns, appended by files, read by pandas,
-pyarrow and dask alike; zarr's chunked n-d arrays fit fields, not records.
-A store made by another definition is refused (the differing keys named),
-so two sweeps are never mixed.
-
-A run that diverges, fails in the solver or whose parameters are out of
-range is a row with ``status`` ``'diverged'``, ``'failed'`` or
-``'invalid'``, its failure time and message, and no metric values (NaN
-there means "no value", never a measured number; every analysis method
-leaves those rows out and counts them).
+The store (:mod:`~twomass_ctrl.studies.sweep_store`) is a folder of
+Parquet files beside the sweep's definition; a failed run is a row with
+its status and no metric values (:mod:`~twomass_ctrl.studies.sweep_result`).
 
 Each worker builds the compiled loop once (from the disk cache of generated
 modules and numba's cache on *its* machine: a dask worker on another host
@@ -30,8 +20,8 @@ compiles on its first chunk, then reuses its own cache).
 The sweep is four modules: :mod:`~twomass_ctrl.studies.sweep_space` (the
 distributions and samplers), :mod:`~twomass_ctrl.studies.sweep_store` (the
 store), :mod:`~twomass_ctrl.studies.sweep_result` (the table and its
-analyses) and this one (the runs and their executors), whose names it
-gathers.
+analyses) and this one (the runs and their executors), which gathers the
+others' names.
 """
 
 from __future__ import annotations
@@ -57,6 +47,7 @@ from ..run.metrics import METRICS, load_error
 from ..run.scenarios import as_scenario
 from .sweep_result import SweepResult
 from .sweep_space import (
+    MAX_RUNS,
     SAMPLERS,
     Choice,
     Grid,
@@ -72,7 +63,7 @@ from .sweep_store import _definition, _param_hash, _Store, read_store
 
 __all__ = ["Uniform", "LogUniform", "Normal", "Choice", "Grid", "SAMPLERS",
            "samples", "sweep", "SweepResult", "parse_distribution",
-           "default_space", "read_store"]
+           "default_space", "read_store", "MAX_RUNS"]
 
 
 #: Metrics a sweep keeps when none are named.
@@ -165,10 +156,8 @@ def _chunks(items, size):
         yield items[i:i + size]
 
 
-# C901: the checks of a sweep's options, then its run; to split with the sweeps
-# (issue 23, item 5)
-# PLR0913: the checks of a sweep's options, then its run; to split with the
-# sweeps (issue 23, item 5)
+# C901, PLR0913: a sweep's options, each named, checked in turn before its
+# run (the space, store, result and executors are modules of their own)
 def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901, PLR0913
           metrics=DEFAULT_METRICS, store=None, resume=False,
           executor="threads", workers=None, client=None, chunk_size=None,

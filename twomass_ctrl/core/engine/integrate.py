@@ -722,8 +722,8 @@ def run(loop, scenario, *, engine="auto", params=None, x0=None,  # noqa: PLR0913
     accepts a scenario's name.
     """
     check_solver(rtol, atol, method, max_steps)
-    return loop_runner(loop, scenario, engine)(scenario, params, x0, rtol, atol,
-                                           method, max_steps)
+    return loop_runner(loop, scenario, engine)(scenario, params, x0, rtol,
+                                               atol, method, max_steps)
 
 
 # PLR0913: keyword options of a public entry point, each named and defaulted
