@@ -61,6 +61,13 @@ def loop():
     return _tiny_sampled_loop()
 
 
+@pytest.fixture(scope="module")
+def c_source(loop, tmp_path_factory):
+    """The exported C of the small loop."""
+    folder = tmp_path_factory.mktemp("c")
+    return export_c(loop, TS, folder, prefix="tiny").source.read_text()
+
+
 def _golden(name, text):
     path = DATA / name
     if os.environ.get("TWOMASS_REGENERATE"):
@@ -92,10 +99,10 @@ def test_the_program_of_a_small_sampled_loop(loop):
     _golden("tiny_sampled.program.txt", "\n".join(program.describe()) + "\n")
 
 
-def test_the_c_printer_sees_only_the_sampled_blocks(loop, tmp_path):
+def test_the_c_printer_sees_only_the_sampled_blocks(c_source):
     # phase 1 of the C step evaluates the sampled blocks alone: the plant
     # is outside the controller, its signals the step's inputs
-    c = export_c(loop, TS, tmp_path, prefix="tiny").source.read_text()
+    c = c_source
     phase1 = c[c.index("/* phase 1"):c.index("/* phase 2")]
     assert "plant" not in phase1 and "in->T_L" in phase1
     called = re.findall(r"(?:Y_(\w+)\[i\] = s->x|, Y_(\w+), )", phase1)
@@ -123,10 +130,9 @@ def test_the_numba_printer_follows_the_program(loop):
     _golden("tiny_sampled_generated.py.txt", source)
 
 
-def test_the_c_printer_follows_the_program(loop, tmp_path):
+def test_the_c_printer_follows_the_program(loop, c_source):
     s, program = _program(loop)
-    ex = export_c(loop, TS, tmp_path, prefix="tiny")
-    c = ex.source.read_text()
+    c = c_source
     step = c[c.index("/* phase 2"):c.index("/* the applied outputs")]
     blocks = re.findall(r"/\* (\w+): ", step)
     assert blocks == [st.name for st in program.steps]

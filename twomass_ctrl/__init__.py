@@ -20,7 +20,6 @@ through its layer (``tm.core.blocks.Kernel``, ``tm.model.plant.NOMINAL_PARAMS``)
 """
 
 import importlib as _importlib
-import warnings as _warnings
 
 from . import _compat, control, core, design, model, paper, run, studies
 from ._version import __version__ as __version__
@@ -106,10 +105,6 @@ def __getattr__(name):
         _compat.moved_warning(name, f"{where}.{name}")
         return getattr(_importlib.import_module(f"{__name__}.{where}"), name)
     if name in _compat.MOVED:
-        # warned here, so that the warning names the user's line
-        _compat.moved_warning(name, _compat.MOVED[name])
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore", FutureWarning)
-            return _importlib.import_module(f"{__name__}.{name}")
+        return _compat.import_moved(name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 

@@ -67,11 +67,21 @@ MOVED = {
 _PACKAGE = __name__.rpartition(".")[0]
 
 
-def moved_warning(old: str, new: str) -> None:
+def moved_warning(old: str, new: str, stacklevel: int = 3) -> None:
     """Warn that ``old`` (a path below the package) is now ``new``, at the
     line of the caller's caller (importlib's frames are skipped)."""
     warnings.warn(f"{_PACKAGE}.{old} is now {_PACKAGE}.{new}; the old path "
-                  "goes in 0.4", FutureWarning, stacklevel=3)
+                  "goes in 0.4", FutureWarning, stacklevel=stacklevel)
+
+
+def import_moved(old: str):
+    """The module at the old path ``old``, reached as an attribute (a
+    module ``__getattr__``): warned once, at the line of the code that
+    reached for it, not again inside the import machinery."""
+    moved_warning(old, MOVED[old], stacklevel=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        return importlib.import_module(f"{_PACKAGE}.{old}")
 
 
 #: Old packages whose submodules were renamed on the way: the old path is
@@ -96,11 +106,7 @@ def _proxy(old: str) -> types.ModuleType:
 
     def __getattr__(name):
         if f"{old}.{name}" in MOVED:
-            # warned here, at the user's line, not inside importlib
-            moved_warning(f"{old}.{name}", MOVED[f"{old}.{name}"])
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FutureWarning)
-                return importlib.import_module(f"{_PACKAGE}.{old}.{name}")
+            return import_moved(f"{old}.{name}")
         for home in homes:
             if hasattr(home, name):
                 return getattr(home, name)
