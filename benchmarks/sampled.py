@@ -135,7 +135,7 @@ def main(argv=None):
         print(f"{gains:7} {'continuous, compiled (CyRK Radau)':34} "
               f"{cont * 1e3:8.1f} ms {1.0:7.2f}")
         for Ts in (1e-4, 1e-3):
-            loop = tm.smc_loop(gains, Ts=Ts)
+            loop = tm.smc_loop(gains, drive=tm.DriveSpec(Ts=Ts))
             for method in ("Radau", "RK45"):
                 t = best(loop, sc, args.repeat, engine="compiled",
                          method=method)

@@ -113,7 +113,8 @@ def main(out=None):
 
     import twomass_ctrl as tm
     with tempfile.TemporaryDirectory() as tmp:
-        fx = tm.export_fmu(tm.pid_loop(Ts=TS), TS, Path(tmp) / "pid.fmu")
+        fx = tm.export_fmu(tm.pid_loop(drive=tm.DriveSpec(Ts=TS)), TS,
+                           Path(tmp) / "pid.fmu")
         print(f"{fx.path.name}: {len(fx.names('input'))} inputs, "
               f"{len(fx.names('output'))} outputs, "
               f"{len(fx.names('parameter'))} parameters")

@@ -872,4 +872,5 @@ def test_a_sampled_run_with_more_samples_than_memory_is_refused():
     for Ts in (1e-9, 1e-300):
         with pytest.raises(ValueError, match=r"sampled every Ts = 1e-0?(9|300)"
                            r" s takes .* samples, more than MAX_SAMPLES"):
-            tm.simulate(tm.pid_loop(Ts=Ts), tm.scenario("ks22", t_final=0.5))
+            tm.simulate(tm.pid_loop(drive=tm.DriveSpec(Ts=Ts)),
+                        tm.scenario("ks22", t_final=0.5))

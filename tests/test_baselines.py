@@ -245,7 +245,7 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     res = {}
     for label, Tt in (("aw", pid_design.Tt), ("none", 1e6)):
         d = dataclasses.replace(pid_design, Tt=Tt)
-        r = tm.simulate(bl.pid_loop(d, T_max=2.0), sc)
+        r = tm.simulate(bl.pid_loop(d, drive=tm.DriveSpec(T_max=2.0)), sc)
         T, e, T_m = r.time, r.outputs["e_l"], r.outputs["T_m"]
         assert np.abs(T_m).max() <= 2.0 + 1e-12 and np.abs(T_m).max() > 1.99
         res[label] = (iae(T, e), [np.abs(e[(T > a - 0.3) & (T < a)]).max()
@@ -261,7 +261,10 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     (lambda: bl.tune_rrc(g=-5.0), r"g = -5.0"),
     (lambda: bl.pid_block({**bl.tune_pid().params(), "Kp_pid": -1.0}),
      r"'Kp_pid' = -1 is out of range"),
-    (lambda: bl.pid_loop(T_max=0.0), r"'T_max' = 0 is out of range"),
+    (lambda: bl.pid_block({**bl.tune_pid().params(), "T_max": 0.0}),
+     r"'T_max' = 0 is out of range"),
+    (lambda: bl.pid_loop(drive=tm.DriveSpec(T_max=0.0)),
+     r"T_max = 0.0 must lie in \(0, inf\]"),
     (lambda: analysis.loop_transfer("lqr"), r"controller='lqr'"),
 ])
 def test_bad_design_inputs(call, match):

@@ -54,7 +54,8 @@ def _replay(loop, scenario, real="double", tmp=None):
 
 @pytest.mark.parametrize("name", ["ks22", "ks26", "ks36", "piecewise"])
 def test_the_c_smc_equals_the_sampled_smc_at_every_sample(name, tmp_path):
-    C, X, _ = _replay(tm.smc_loop("paper", Ts=TS), tm.scenario(name),
+    C, X, _ = _replay(tm.smc_loop("paper", drive=tm.DriveSpec(Ts=TS)),
+                      tm.scenario(name),
                       tmp=tmp_path)
     scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
     assert np.abs(C - X).max() <= 1e-12 * scale.max()
@@ -152,13 +153,13 @@ def my_output(t, x, u, y, k):
 def test_the_c_controller_runs_in_the_loop(tmp_path):
     # compiled: the generated loop calls the C step by its address, and the
     # run is the sampled loop's, to the bit
-    loop = tm.smc_loop("tuned", Ts=1e-4)
+    loop = tm.smc_loop("tuned", drive=tm.DriveSpec(Ts=1e-4))
     sc = dataclasses.replace(tm.scenario("ks22"), t_final=1.0)
     ref = tm.simulate(loop, sc, engine="compiled")
     res = tm.simulate(sil_loop(loop), sc, engine="compiled")
     np.testing.assert_array_equal(ref.outputs, res.outputs)
     # float, through ctypes on the python engine
-    loop = tm.pid_loop(Ts=TS, delay=1)
+    loop = tm.pid_loop(drive=tm.DriveSpec(Ts=TS, delay=1))
     sc = dataclasses.replace(tm.scenario("ks22"), t_final=0.3)
     ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-9, atol=1e-11)
     ex = export_c(loop, out_dir=tmp_path, prefix="pidf", real="float")
@@ -172,7 +173,7 @@ def test_the_c_controller_runs_in_the_loop(tmp_path):
 
 def test_a_c_block_refuses_to_travel_to_another_process():
     import pickle
-    block = next(b for b in sil_loop(tm.pid_loop(Ts=TS)).syslist
+    block = next(b for b in sil_loop(tm.pid_loop(drive=tm.DriveSpec(Ts=TS))).syslist
                  if b.name == "c_controller")
     with pytest.raises(TypeError, match="loaded in this process"):
         pickle.dumps(block)
@@ -185,13 +186,13 @@ def test_bad_exports_name_the_culprit(tmp_path):
     with pytest.raises(ValueError, match=r"give the loop, not its name, "
                        r"e.g. tm.build_loop\('smc'"):
         export_c("smc", 1e-3, out_dir=tmp_path)
-    pid = tm.pid_loop(Ts=1e-3)
+    pid = tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3))
     with pytest.raises(ValueError, match="prefix = '1abc' is not a C"):
         export_c(pid, 1e-3, tmp_path, prefix="1abc")
     with pytest.raises(ValueError, match="real = 'half'"):
         export_c(pid, 1e-3, tmp_path, real="half")
     with pytest.raises(ValueError, match="is not the loop's sample period"):
-        export_c(tm.pid_loop(Ts=1e-3), 2e-3, tmp_path)
+        export_c(tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3)), 2e-3, tmp_path)
     blocker = tmp_path / "file"
     blocker.write_text("x")
     with pytest.raises(ValueError, match="out_dir"):

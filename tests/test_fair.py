@@ -241,7 +241,7 @@ def test_frequency_response_is_python_controls():
 
 @pytest.mark.parametrize("name", ["pid-fast", "rrc-fast"])
 def test_state_controllers_are_the_loops_linearised(name):
-    # the hand-solved controllers of the rules are the blocks' algebra
+    # the rules' state controllers are the loops linearised
     loop = tm.build_loop(name)
     if name == "pid-fast":
         d = bl.pid_fast_design()
@@ -430,7 +430,13 @@ def test_every_factory_takes_its_limit_from_the_drive():
     for make in (tm.pid_loop, tm.statefb_loop, tm.smc_loop):
         assert make(drive=drive).params["T_max"] == 50.0
         assert make().params["T_max"] in (math.inf, 100.0)
-    assert tm.pid_loop(T_max=30.0, drive=drive).params["T_max"] == 30.0
+    # the 0.2 keyword T_max= still says a smaller limit, with a
+    # FutureWarning that shows the drive to give instead
+    with pytest.warns(FutureWarning, match=r"pid_loop\(T_max=30.0\) is "
+                      r"now pid_loop\(drive=twomass_ctrl.DriveSpec\("
+                      r"T_max=30.0, \.\.\.\)\)"):
+        old = tm.pid_loop(T_max=30.0, drive=drive)
+    assert old.params["T_max"] == 30.0 and old.drive.T_max == 30.0
     # the PID winds up against the drive's 50 N m, not an infinite limit:
     # the same run as the registry's loop, and another than without it
     sc = tm.scenario("piecewise", t_final=1.0)

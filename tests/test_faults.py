@@ -90,7 +90,7 @@ def _listing(root):
 
 @pytest.fixture(scope="module")
 def pid_ctl():
-    return tm.pid_loop(Ts=TS)
+    return tm.pid_loop(drive=tm.DriveSpec(Ts=TS))
 
 
 # ------------------------------------------------------- export_c's out_dir

@@ -38,7 +38,7 @@ def fmus(tmp_path_factory):
     each exported once, with the export_c pair of the same loop for
     comparison."""
     out = {}
-    for key, loop in (("pid", tm.pid_loop(Ts=TS)),
+    for key, loop in (("pid", tm.pid_loop(drive=tm.DriveSpec(Ts=TS))),
                       ("smc", tm.build_loop("smc-tuned",
                                             drive=tm.DriveSpec(Ts=TS)))):
         folder = tmp_path_factory.mktemp(key)
@@ -170,7 +170,8 @@ def test_the_same_sources_give_the_same_fmu(fmus, tmp_path):
     assert again.guid == fx.guid
     assert again.path.read_bytes() == fx.path.read_bytes()
     # the default modelIdentifier: the file name, made a C identifier
-    other = export_fmu(tm.pid_loop(Ts=2 * TS), path=tmp_path / "2 pid-v.fmu")
+    other = export_fmu(tm.pid_loop(drive=tm.DriveSpec(Ts=2 * TS)),
+                       path=tmp_path / "2 pid-v.fmu")
     assert other.model_identifier == "_2_pid_v" and other.guid != fx.guid
     assert "binaries/linux64/_2_pid_v.so" in zipfile.ZipFile(
         other.path).namelist()
@@ -302,9 +303,9 @@ def test_bad_exports_name_the_culprit(tmp_path, monkeypatch):
         export_fmu(tm.smc_loop(), path=tmp_path / "a.fmu")
     with pytest.raises(ValueError, match="give the loop, not its name"):
         export_fmu("pid", TS, path=tmp_path / "a.fmu")
-    pid = tm.pid_loop(Ts=TS)
+    pid = tm.pid_loop(drive=tm.DriveSpec(Ts=TS))
     with pytest.raises(ValueError, match="is not the loop's sample period"):
-        export_fmu(tm.pid_loop(Ts=1e-3), 2e-3, tmp_path / "a.fmu")
+        export_fmu(tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3)), 2e-3, tmp_path / "a.fmu")
     with pytest.raises(ValueError, match="prefix = '1abc' is not a C"):
         export_fmu(pid, TS, tmp_path / "a.fmu", prefix="1abc")
     with pytest.raises(ValueError, match="names an FMI header"):
@@ -374,13 +375,14 @@ def test_fmu_loop_refuses_an_fmu_of_another_loop(fmus, monkeypatch):
     with pytest.raises(ValueError, match="lacks the outputs"):
         fmu_loop(smc, pid.path)
     with pytest.raises(ValueError, match="samples at stepSize"):
-        fmu_loop(tm.pid_loop(Ts=2 * TS), pid.path)
+        fmu_loop(tm.pid_loop(drive=tm.DriveSpec(Ts=2 * TS)), pid.path)
     with pytest.raises(ValueError, match="no sampled controller"):
         fmu_loop(tm.pid_loop(), pid.path)
     with pytest.raises(ValueError, match="'nope' is no parameter"):
-        fmu_loop(tm.pid_loop(Ts=TS), pid.path, parameters={"nope": 1.0})
+        fmu_loop(tm.pid_loop(drive=tm.DriveSpec(Ts=TS)), pid.path,
+                 parameters={"nope": 1.0})
     # parameters are set at every start: a 2 N m torque limit holds
-    ctl = next(b for b in fmu_loop(tm.pid_loop(Ts=TS), pid.path,
+    ctl = next(b for b in fmu_loop(tm.pid_loop(drive=tm.DriveSpec(Ts=TS)), pid.path,
                                    parameters={"T_max": 2.0}).syslist
                if b.name == "fmu_controller").fmu_controller
     u = np.zeros(len(ctl.in_vrs))
@@ -399,7 +401,7 @@ def test_fmu_loop_refuses_an_fmu_of_another_loop(fmus, monkeypatch):
         return real_import(name, *args, **kwargs)
     monkeypatch.setattr(builtins, "__import__", no_fmpy)
     with pytest.raises(ImportError, match="pip install fmpy"):
-        fmu_loop(tm.pid_loop(Ts=TS), pid.path)
+        fmu_loop(tm.pid_loop(drive=tm.DriveSpec(Ts=TS)), pid.path)
 
 
 def test_the_cli_exports_an_fmu_and_refuses_mistakes(tmp_path, capsys):

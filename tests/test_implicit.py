@@ -150,7 +150,7 @@ def test_implicit_loop_converges_at_first_order():
     successive differences of theta_l over the first 0.5 s halve (first
     order: each law is one backward-Euler step)."""
     sc = tm.scenario("ks22", t_final=0.5)
-    runs = [tm.simulate(tm.smc_loop("tuned", Ts=Ts,
+    runs = [tm.simulate(tm.smc_loop("tuned", drive=tm.DriveSpec(Ts=Ts),
                                     discretization="implicit"), sc)
             for Ts in (8e-5, 4e-5, 2e-5)]
     th = [r.outputs["theta_l"] for r in runs]

@@ -113,7 +113,7 @@ def test_a_sampled_block_linearises_to_what_it_samples(delay):
 def test_the_pid_drive_model_predicts_the_sampled_run():
     """The discrete model's free response equals the sampled simulation's
     plant states at every sample (the loop is linear: rounding only)."""
-    loop = tm.pid_loop(Ts=TS)
+    loop = tm.pid_loop(drive=tm.DriveSpec(Ts=TS))
     lin = ct.linearize(loop, 0, 0)           # the method python-control calls
     np.testing.assert_array_equal(lin.A, tm.linearize(loop, 0, 0).A)
     assert lin.dt == TS and lin.state_labels == loop.state_labels

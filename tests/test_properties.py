@@ -314,7 +314,7 @@ def test_a_delay_no_drive_has_is_refused_at_once(tmp_path):
         with pytest.raises(ValueError, match=match):
             tm.DriveSpec(Ts=1e-3, delay=bad)
         with pytest.raises(ValueError, match=match):
-            tm.pid_loop(Ts=1e-3, delay=bad)
+            tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3, delay=bad))
         with pytest.raises(ValueError, match=match):
             tm.sampled(tm.actuator(), 1e-3, delay=bad)
     err = io.StringIO()

@@ -188,11 +188,12 @@ def test_the_sampled_loop_tends_to_the_continuous_one_at_first_order():
     ref = out(tm.simulate(tm.smc_loop("paper"), sc, engine="compiled",
                           rtol=1e-9, atol=1e-11), "theta_l")
     # (at Ts = 4e-4 the paper's gains lose the load: 0.58 rad)
-    errs = [float(np.abs(out(tm.simulate(tm.smc_loop("paper", Ts=Ts), sc,
-                                         engine="compiled", rtol=1e-9,
-                                         atol=1e-11), "theta_l")
+    loops = [tm.smc_loop("paper", drive=tm.DriveSpec(Ts=Ts))
+             for Ts in (2e-4, 1e-4, 5e-5)]
+    errs = [float(np.abs(out(tm.simulate(loop, sc, engine="compiled",
+                                         rtol=1e-9, atol=1e-11), "theta_l")
                          - ref).max())
-            for Ts in (2e-4, 1e-4, 5e-5)]
+            for loop in loops]
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     assert errs[2] < 3e-4
     assert all(1.6 < r < 2.5 for r in ratios), (errs, ratios)
@@ -246,7 +247,7 @@ def test_bad_sampling_names_the_argument():
     with pytest.raises(ValueError, match="dt = 0.002, not the sample period"):
         tm.sampled(_lead(2e-3), 1e-3)
     with pytest.raises(ValueError, match="Ts = 0"):
-        tm.smc_loop(Ts=0)
+        tm.smc_loop(drive=tm.DriveSpec(Ts=0))
     with pytest.raises(ValueError, match="already sampled"):
         tm.sampled(tm.sampled(_lead(TS), TS), TS)
     fast = tm.sampled(ct.summing_junction(["theta_ref", "-theta_l"], "e",
@@ -289,7 +290,7 @@ def test_seeded_noise_is_the_same_on_both_engines():
 
 def test_a_flattened_sampled_loop_runs_on_the_python_engine():
     sc = short(t_final=0.05)
-    loop = tm.smc_loop("tuned", Ts=5e-4, delay=1)
+    loop = tm.smc_loop("tuned", drive=tm.DriveSpec(Ts=5e-4, delay=1))
     flat = flatten(tm.core.engine.closed_loop(loop, sc))
     a = tm.simulate(loop, sc, engine="compiled")
     b = tm.simulate(flat, sc, engine="python", rtol=1e-9, atol=1e-11)

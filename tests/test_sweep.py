@@ -289,7 +289,8 @@ def test_a_loop_with_the_same_name_and_params_is_another_sweep(tmp_path):
     """The sweep's in-process runners and its store are keyed on what the
     loop computes (here the sample period, which neither the name nor the
     params hold), not on its name and params."""
-    fast, slow = tm.pid_loop(Ts=1e-3), tm.pid_loop(Ts=4e-3)
+    fast = tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3))
+    slow = tm.pid_loop(drive=tm.DriveSpec(Ts=4e-3))
     assert fast.name == slow.name and fast.params == slow.params
     space = {"K_s": sw.Grid((22.0, 36.0))}
     kw = dict(sampler="grid", metrics=["IAE"], progress=False)

@@ -38,7 +38,6 @@ from ..model.plant import (
     NOMINAL_PARAMS,
     NOMINAL_SPECS,
     flatness_matrix,
-    plant,
 )
 from ..model.signals import REFERENCE_OUTPUTS
 from ..paper import k_s_grid
@@ -129,17 +128,18 @@ def _maximise_bandwidth(cost, starts):
     return best
 
 
-def _baseline_loop(plant_block, controller_blocks, outputs, name,
-                   drive=None):
-    """Plant (default :func:`plant`) and controller blocks, implemented on
-    ``drive`` (:func:`twomass_ctrl.model.drive.implement`) and closed; inputs the
+def _baseline_loop(options, controller_blocks, outputs):
+    """The plant of ``options`` (:class:`~twomass_ctrl.control.options.LoopOptions`)
+    and the controller blocks, implemented on its drive
+    (:func:`twomass_ctrl.model.drive.implement`) and closed; inputs the
     reference and its derivatives and ``T_L``."""
+    drive = options.drive
     controller, notes = implement(controller_blocks, drive)
-    blocks = [plant_block if plant_block is not None else plant(),
-              *controller]
+    blocks = [options.plant(), *controller]
     inputs = REFERENCE_OUTPUTS + ["T_L"]
     loop = ct.interconnect(blocks, inplist=inputs, inputs=inputs,
                            outlist=output_specs(blocks, outputs),
-                           outputs=outputs, check_unused=False, name=name)
+                           outputs=outputs, check_unused=False,
+                           name=options.name)
     loop.drive, loop.implementation_notes = drive, notes
     return mark_sampled(loop)

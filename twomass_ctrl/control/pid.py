@@ -38,7 +38,6 @@ from ..core.blocks import (
     stack_empty,
 )
 from ..core.sampled import lowpass_step
-from ..model.drive import DriveSpec, resolve_drive, torque_limit
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -54,6 +53,7 @@ from .linear import (
     feedforward_block,
     stability_degree,
 )
+from .options import LoopOptions, loop_factory
 
 __all__ = ["pid_law", "pid_block", "PIDDesign", "pid_controller_ss",
            "tune_pid", "PID_SEARCHED", "pid_searched_design", "pid_design",
@@ -377,13 +377,9 @@ def pid_blocks(design, *, nominal=None, feedforward=True, T_max=math.inf):
     ]
 
 
-# PLR0913: keyword options of a public entry point, each named and defaulted
-# (python-control's style)
-def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,  # noqa: PLR0913
-             T_max: float = math.inf, nominal: Mapping | None = None,
-             plant_block=None, Ts: float | None = None, delay: int = 0,
-             drive: DriveSpec | None = None, name: str = "pid_loop"
-             ) -> ct.InterconnectedSystem:
+@loop_factory("pid_loop", old_T_max=True)
+def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,
+             options: LoopOptions) -> ct.InterconnectedSystem:
     """PID position loop around the two-mass plant.
 
     Parameters
@@ -392,31 +388,21 @@ def pid_loop(design: PIDDesign | None = None, *, feedforward: bool = True,  # no
         Default :func:`tune_pid` on the nominal model.
     feedforward : bool, optional
         Flatness feedforward (two-degree-of-freedom) on, or rigid only.
-    T_max : float, optional
-        Motor torque limit in N m (default none; the drive's actuator limit
-        where that is smaller, :func:`twomass_ctrl.model.drive.torque_limit`);
-        a finite limit activates the anti-windup.
-    nominal : dict, optional
-        Nominal model (``*_n`` keys) used by design and feedforward.
-    plant_block : IO system, optional
-        Replacement plant (same signal names).
-    Ts, delay, drive : optional
-        The implementation, as for
-        :func:`twomass_ctrl.control.smc_loop.smc_loop` (the PID
-        sampled with its own discrete update: forward-Euler integral,
-        exact derivative filter; the feedforward and error junctions at
-        the samples). Default: continuous time.
-    name : str, optional
-        System name.
 
     Returns
     -------
     control.InterconnectedSystem
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
         :data:`~.BASELINE_OUTPUTS`.
+
+    Notes
+    -----
+    On a sampled drive the PID steps with its own discrete update
+    (forward-Euler integral, exact derivative filter; the feedforward and
+    error junctions at the samples). A finite torque limit of the drive
+    activates the anti-windup (back-calculation, ``T_t = sqrt(T_i T_d)``).
     """
-    d = design if design is not None else tune_pid(nominal)
-    spec = resolve_drive(Ts, delay, drive)
-    return _baseline_loop(plant_block, pid_blocks(
-        d, nominal=nominal, feedforward=feedforward,
-        T_max=torque_limit(T_max, spec)), BASELINE_OUTPUTS, name, spec)
+    d = design if design is not None else tune_pid(options.nominal)
+    return _baseline_loop(options, pid_blocks(
+        d, nominal=options.nominal, feedforward=feedforward,
+        T_max=options.torque_limit()), BASELINE_OUTPUTS)

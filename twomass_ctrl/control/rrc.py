@@ -36,7 +36,6 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
-from ..model.drive import DriveSpec, resolve_drive
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -53,6 +52,7 @@ from .linear import (
     feedforward_block,
     stability_degree,
 )
+from .options import LoopOptions, loop_factory
 
 __all__ = ["RRCDesign", "rrc_speed_poles", "rrc_blocks", "tune_rrc",
            "rrc_design", "RRC_SEARCHED", "rrc_searched_design",
@@ -121,12 +121,9 @@ def _check_H_g(H, g):
                          "number > 0 rad/s")
 
 
-def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
-    """The RRC loop's blocks, all but the plant (for analysis by hand)."""
-    n = _nominal(nominal)
-    d = design
-    K_pos = d.K_pos if K_pos is None else K_pos
-    g, J_m = d.g, n["J_m"]
+def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m):
+    """The RRC's feedback blocks: position P, I-P speed, disturbance
+    observer and torque feedback (``T_m = T_ref + (1 - K) T_sp_hat``)."""
     dob = ct.ss([[-g]], [[g, g * g * J_m]], [[1.0]], [[0.0, -g * J_m]],
                 inputs=["T_m", "omega_m"], outputs=["T_sp_hat"],
                 states=["z"], name="dob")
@@ -135,10 +132,24 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
                      outputs=["omega_ref"], name="position")
     # I-P: T_ref = K_I int(omega_ref - omega_m) - K_P (omega_m - omega_m_ff)
     #              + T_ref_ff
-    speed = ct.ss([[0.0]], [[1.0, -1.0, 0.0, 0.0]], [[d.K_I]],
-                  [[0.0, -d.K_P, d.K_P, 1.0]],
+    speed = ct.ss([[0.0]], [[1.0, -1.0, 0.0, 0.0]], [[K_I]],
+                  [[0.0, -K_P, K_P, 1.0]],
                   inputs=["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"],
                   outputs=["T_ref"], states=["w_int"], name="speed")
+    torque = ct.ss([], [], [], [[1.0, 1.0 - K]],
+                   inputs=["T_ref", "T_sp_hat"], outputs=["T_m"],
+                   name="rrc_torque")
+    return position, speed, dob, torque
+
+
+def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
+    """The RRC loop's blocks, all but the plant (for analysis by hand)."""
+    n = _nominal(nominal)
+    d = design
+    K_pos = d.K_pos if K_pos is None else K_pos
+    g = d.g
+    position, speed, dob, torque = _rrc_feedback(d.K, d.K_P, d.K_I, K_pos, g,
+                                                 n["J_m"])
     # the observer's answer to the nominal signals, so T_m = T_m_ff exactly
     # on the nominal trajectory: its estimate obeys T_sp_hat' = g (T_m -
     # J_m omega_m' - T_sp_hat), and on the trajectory T_m - J_m omega_m' =
@@ -155,9 +166,6 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
     else:
         ff_torque = ct.ss([], [], [], [[0.0]], inputs=["T_m_ff"],
                           outputs=["T_ref_ff"], name="rrc_ff")
-    torque = ct.ss([], [], [], [[1.0, 1.0 - d.K]],
-                   inputs=["T_ref", "T_sp_hat"], outputs=["T_m"],
-                   name="rrc_torque")
     return [feedforward_block(nominal, feedforward), position, speed,
             ff_torque, dob, *extra, torque,
             ct.summing_junction(["theta_l", "-theta_ref"], "e_l",
@@ -287,23 +295,25 @@ def rrc_searched_design(nominal=None) -> RRCDesign:
 
 def rrc_state_controller(H, K_P, K_I, K_pos, g=None, nominal=None
                          ) -> ct.StateSpace:
-    """The RRC's blocks (:func:`rrc_blocks`) solved for ``T_m`` at rest.
+    """The RRC's feedback blocks (those of :func:`rrc_blocks`) closed and
+    read from the plant states at rest: ``T_m`` from ``(theta_l,
+    omega_l, theta_m, omega_m)``, states ``(w_int, z)``.
 
-    With ``K = (H^2 - 1)/R`` and the observer's own ``T_m`` input closed:
-    states ``(z, w_int)``, ``z' = -g K z + g K_I w + (K g^2 J_m - g K_P)
-    omega_m``, ``w' = -K_pos theta_l - omega_m``, ``T_m = (1 - K) z + K_I
-    w - (K_P + (1 - K) g J_m) omega_m``. The tests check it against
-    :func:`twomass_ctrl.model.frequency.controller_lti` of the RRC loop.
+    The blocks' own algebra (``control.interconnect`` of the LTI blocks,
+    the observer's ``T_m`` input closed), with ``K = (H^2 - 1)/R``; the
+    tests check it against :func:`twomass_ctrl.model.frequency.controller_lti`
+    of the RRC loop.
     """
     n = _nominal(nominal)
-    g = _rrc_g(g, n)
-    J_m = n["J_m"]
-    K = _rrc_K(H, n)
-    return ct.ss([[-g * K, g * K_I], [0.0, 0.0]],
-                 [[0.0, 0.0, 0.0, K * g * g * J_m - g * K_P],
-                  [-K_pos, 0.0, 0.0, -1.0]],
-                 [[1.0 - K, K_I]], [[0.0, 0.0, 0.0, -K_P - (1 - K) * g * J_m]],
-                 inputs=STATES, outputs=["T_m"], states=["z", "w_int"])
+    blocks = _rrc_feedback(_rrc_K(H, n), K_P, K_I, K_pos, _rrc_g(g, n),
+                           n["J_m"])
+    # at rest: the reference, its feedforward and T_ref_ff are zero
+    closed = ct.interconnect(blocks, inputs=["theta_l", "omega_m"],
+                             outputs=["T_m"], check_unused=False)
+    read = np.zeros((2, 4))
+    read[0, STATES.index("theta_l")] = read[1, STATES.index("omega_m")] = 1.0
+    return ct.ss(closed.A, closed.B @ read, closed.C, closed.D @ read,
+                 inputs=STATES, outputs=["T_m"], states=["w_int", "z"])
 
 
 def _rrc_bandwidth_rule(nominal, K_s_grid):
@@ -343,11 +353,9 @@ def rrc_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> RRCDesign:
     return rrc_design(H, K_P, K_I, K_pos, nominal=nominal, K_s_grid=grid)
 
 
+@loop_factory("rrc_loop")
 def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
-             nominal: Mapping | None = None, plant_block=None,
-             Ts: float | None = None, delay: int = 0,
-             drive: DriveSpec | None = None,
-             name: str = "rrc_loop", **design_kwargs
+             options: LoopOptions, **design_kwargs
              ) -> ct.InterconnectedSystem:
     """Resonance-ratio-control loop around the two-mass plant.
 
@@ -357,16 +365,6 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         Default :func:`tune_rrc` with ``design_kwargs`` (``H``, ``g``).
     feedforward : bool, optional
         Flatness feedforward on, or rigid (velocity) feedforward only.
-    nominal : dict, optional
-        Nominal model (``*_n`` keys).
-    plant_block : IO system, optional
-        Replacement plant.
-    Ts, delay, drive : optional
-        The implementation, as for :func:`twomass_ctrl.control.smc_loop.smc_loop` (every
-        RRC block is LTI: exact zero-order-hold discretisation). Default:
-        continuous time.
-    name : str, optional
-        System name.
 
     Returns
     -------
@@ -375,11 +373,17 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         :data:`~.BASELINE_OUTPUTS` and ``T_sp_hat``; ``loop.design`` holds
         the :class:`RRCDesign` (its gains are the LTI blocks' matrices,
         not params, so this is where a report reads them).
+
+    Notes
+    -----
+    Every RRC block is LTI; on a sampled drive each is discretised exactly
+    (zero-order hold). The RRC has no anti-windup: the drive's torque
+    limit saturates its command at the actuator.
     """
-    d = design if design is not None else tune_rrc(nominal=nominal,
+    d = design if design is not None else tune_rrc(nominal=options.nominal,
                                                    **design_kwargs)
-    loop = _baseline_loop(plant_block, rrc_blocks(
-        d, nominal=nominal, feedforward=feedforward),
-        BASELINE_OUTPUTS + ["T_sp_hat"], name, resolve_drive(Ts, delay, drive))
+    loop = _baseline_loop(options, rrc_blocks(
+        d, nominal=options.nominal, feedforward=feedforward),
+        BASELINE_OUTPUTS + ["T_sp_hat"])
     loop.design = d
     return loop

@@ -19,19 +19,15 @@ from ..core.blocks import check_params, output_specs
 from ..core.engine.discrete import mark_sampled
 from ..model.drive import (
     DEFAULT_T_MAX,
-    DriveSpec,
     implement,
-    resolve_drive,
-    torque_limit,
 )
 from ..model.plant import (
     NOMINAL_PARAMS,
-    NOMINAL_SPECS,
     nominal_coefficients,
     perturbation_block,
-    plant,
 )
 from .estimators import ESTIMATOR_GAINS, ESTIMATOR_SPECS, smd, smpe
+from .options import LoopOptions, loop_factory
 from .smc import (
     SMC_GAINS,
     SMC_SPECS,
@@ -217,12 +213,11 @@ def trajectory_limits(gains="tuned", T_max=None, share=0.5,
 
 # PLR0913: keyword options of a public entry point, each named and defaulted
 # (python-control's style)
-def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None,  # noqa: PLR0913
-             smoothing: str = "atan", plant_block=None, upper=None,
-             lower=None, estimator=None, differentiators=None,
-             perturbation=None, Ts: float | None = None, delay: int = 0,
-             drive: DriveSpec | None = None, name: str = "smc_loop",
-             discretization: str = "explicit", horizon: float | None = None
+@loop_factory("smc_loop")
+def smc_loop(gains: str | Mapping = "paper", *, smoothing: str = "atan",  # noqa: PLR0913
+             upper=None, lower=None, estimator=None, differentiators=None,
+             perturbation=None, discretization: str = "explicit",
+             horizon: float | None = None, options: LoopOptions
              ) -> ct.InterconnectedSystem:
     """The paper's back-stepping SMC loop around the two-mass plant.
 
@@ -230,33 +225,16 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None, 
     ----------
     gains : str or dict, optional
         Gain preset name or overrides (see :func:`smc_gains`).
-    nominal : dict, optional
-        The controller's nominal model, ``*_n`` keys (default Table 2).
     smoothing : {'atan', 'tanh', 'sat', 'sign'}, optional
         Replacement of sgn(s_m) in the lower block.
-    plant_block, upper, lower, estimator, perturbation : IO system, optional
-        Replacements of the plant, the upper and lower SMC, the SMPE and the
+    upper, lower, estimator, perturbation : IO system, optional
+        Replacements of the upper and lower SMC, the SMPE and the
         true-perturbation probe. A replacement must use the same signal names
         (see :data:`SMC_OUTPUTS`); anything python-control can interconnect
         works, e.g. a block that outputs a constant ``delta_l_hat = 0``.
     differentiators : list of IO systems, optional
         Replacement of the two SMDs: systems that together produce
         ``u_l_dot_hat`` and ``u_l_ddot_hat`` from ``u_l``.
-    Ts : float, optional
-        Sample period (s) of the controller (every block but the plant and
-        the probe): each block is sampled with :func:`twomass_ctrl.core.sampled.sampled`
-        (the SMPE and SMDs by their own discrete update, the SMC laws at
-        the samples). Default None: continuous time, the loop of the
-        paper, unchanged.
-    delay : int, optional
-        Computation delay in samples, on the torque command.
-    drive : DriveSpec, optional
-        The whole implementation (sensors, actuator; ``Ts``/``delay``
-        given override its own): :func:`twomass_ctrl.model.drive.implement`.
-        Its torque limit also bounds the lower SMC's own ``T_max``
-        (:func:`twomass_ctrl.model.drive.torque_limit`).
-    name : str, optional
-        System name.
     discretization : {'explicit', 'implicit'}, optional
         How the sliding-mode blocks step on a sampled drive: ``'explicit'``
         (the default: the laws held over the period, explicit Euler of the
@@ -295,17 +273,14 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None, 
     ['theta_ref', 'theta_ref_dot', 'theta_ref_ddot', 'T_L']
     """
     g = smc_gains(gains)
-    nom = dict(NOMINAL_PARAMS)
-    if nominal:
-        nom.update(check_params(nominal, NOMINAL_SPECS,
-                                where="nominal model"))
-    spec = resolve_drive(Ts, delay, drive)
-    g["T_max"] = torque_limit(g["T_max"], spec)
+    nom = {**NOMINAL_PARAMS, **(options.nominal or {})}
+    spec = options.drive
+    g["T_max"] = options.torque_limit(g["T_max"])
     how = {"discretization": check_discretization(discretization)}
     law = {**how, "horizon": implicit_horizon(spec.delay if spec else 0)
            if horizon is None else horizon}
     blocks = [
-        plant_block if plant_block is not None else plant(),
+        options.plant(),
         upper if upper is not None else upper_smc(
             {**nom, **_pick(g, ("k_l", "lambda_l", "twist_max"))}, **law),
         lower if lower is not None else lower_smc(
@@ -328,7 +303,7 @@ def smc_loop(gains: str | Mapping = "paper", *, nominal: Mapping | None = None, 
               else perturbation_block(nom)]
     loop = ct.interconnect(blocks, inplist=LOOP_INPUTS, inputs=LOOP_INPUTS,
                            outlist=output_specs(blocks, SMC_OUTPUTS),
-                           outputs=SMC_OUTPUTS, name=name,
+                           outputs=SMC_OUTPUTS, name=options.name,
                            check_unused=spec is None or spec.ideal)
     loop.drive, loop.implementation_notes = spec, notes
     return mark_sampled(loop)

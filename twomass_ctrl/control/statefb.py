@@ -81,7 +81,6 @@ below a quarter of the loop's rate ``1/((delay + 1) Ts)``).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import control as ct
@@ -97,10 +96,10 @@ from ..core.blocks import (
     positive,
     stack_empty,
 )
-from ..model.drive import DriveSpec, resolve_drive, torque_limit
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
 from ..paper import k_s_grid
 from .linear import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
+from .options import LoopOptions, loop_factory
 
 __all__ = ["STATEFB_SPECS", "StateFBDesign", "design_statefb",
            "statefb_law", "statefb_block", "statefb_controller_ss",
@@ -650,38 +649,28 @@ def statefb_blocks(design, *, nominal=None, T_max=math.inf):
                           observer=design.observer)]
 
 
+@loop_factory("statefb_loop", old_T_max=True)
 def statefb_loop(design: StateFBDesign | None = None, *,
-                 T_max: float = math.inf, nominal: Mapping | None = None,
-                 plant_block=None, Ts: float | None = None, delay: int = 0,
-                 drive: DriveSpec | None = None, name: str = "statefb_loop"
-                 ) -> ct.InterconnectedSystem:
+                 options: LoopOptions) -> ct.InterconnectedSystem:
     """Full-state feedback with its observers around the two-mass plant.
 
     Parameters
     ----------
     design : StateFBDesign, optional
         Default :func:`statefb_design` (the shipped bandwidths).
-    T_max : float, optional
-        Motor torque limit in N m (default none; the drive's actuator limit
-        where that is smaller, :func:`twomass_ctrl.model.drive.torque_limit`);
-        the motor observer reads the saturated torque, so no windup.
-    nominal : dict, optional
-        Nominal model (``*_n`` keys) of design, observers and feedforward.
-    plant_block : IO system, optional
-        Replacement plant (same signal names).
-    Ts, delay, drive : optional
-        The implementation, as for :func:`twomass_ctrl.control.smc_loop.smc_loop`.
-    name : str, optional
-        System name.
 
     Returns
     -------
     control.InterconnectedSystem
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
         :data:`twomass_ctrl.control.linear.BASELINE_OUTPUTS` and ``T_L_hat``.
+
+    Notes
+    -----
+    The feedback limits its command to the drive's torque limit, and the
+    motor observer reads the saturated torque, so it does not wind up.
     """
-    d = design if design is not None else statefb_design(nominal)
-    spec = resolve_drive(Ts, delay, drive)
-    return _baseline_loop(plant_block, statefb_blocks(
-        d, nominal=nominal, T_max=torque_limit(T_max, spec)),
-        BASELINE_OUTPUTS + ["T_L_hat"], name, spec)
+    d = design if design is not None else statefb_design(options.nominal)
+    return _baseline_loop(options, statefb_blocks(
+        d, nominal=options.nominal, T_max=options.torque_limit()),
+        BASELINE_OUTPUTS + ["T_L_hat"])

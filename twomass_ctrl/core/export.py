@@ -100,8 +100,9 @@ def _sampled_set(loop):
                if isinstance(leaf, SampledSystem)]
     if not sampled:
         raise ValueError(f"{loop.name!r} has no sampled controller block: "
-                         "build it with Ts= (or tm.sampled) before "
-                         "exporting")
+                         "build it on a sampled drive, drive=tm."
+                         "DriveSpec(Ts=...) (or sample its blocks with "
+                         "tm.sampled), before exporting")
     periods = {s.leaves[a].Ts for a in sampled}
     if len(periods) > 1:
         raise ValueError(f"{loop.name!r} has sampled blocks at several "

@@ -271,12 +271,11 @@ def family_loop(family: str, df: DriveFile, values=None):
     _check_family(family)
     values = family_start(family, df) if values is None else dict(values)
     drive, nom, pb = df.drive, df.nominal, df.plant_block()
-    T_max = drive.T_max
     params = family_params(family, df, values)
     if family == "pid":
         base = pid_design(values["Kp_pid"], values["Ki_pid"],
                           values["Kd_pid"], nominal=nom, K_s_grid=())
-        return pid_loop(base, T_max=T_max, nominal=nom, plant_block=pb,
+        return pid_loop(base, nominal=nom, plant_block=pb,
                         drive=drive), params
     if family == "rrc":
         d = rrc_design(**values, nominal=nom, K_s_grid=())
@@ -284,7 +283,7 @@ def family_loop(family: str, df: DriveFile, values=None):
     if family == "statefb":
         d = design_statefb(**values, nominal=nom, K_s_grid=(),
                            Ts=drive.Ts, observer=statefb_observer(df))
-        return statefb_loop(d, T_max=T_max, nominal=nom, plant_block=pb,
+        return statefb_loop(d, nominal=nom, plant_block=pb,
                             drive=drive), params
     _, ddesign = _smc_rule(df)
     if ddesign is None:

@@ -53,7 +53,7 @@ from ..control.rrc import rrc_design, rrc_loop, tune_rrc
 from ..control.smc_loop import GAIN_PRESETS, smc_loop
 from ..control.statefb import design_statefb, statefb_loop
 from ..core.engine import SimulationError
-from ..model.drive import DEFAULT_T_MAX
+from ..model.drive import DEFAULT_T_MAX, DriveSpec
 from ..model.signals import sine_load_torque, sine_reference, staircase_reference
 from ..paper import K_S_CHECKS, K_S_NOMINAL
 from ..run.metrics import load_error, rms, total_variation
@@ -247,7 +247,8 @@ def _pid_start():
 
 def _pid_build(values, T_max):
     Kp, Ki, Kd = (values[k] for k in ("Kp_pid", "Ki_pid", "Kd_pid"))
-    loop = _cached_loop(("pid", T_max), lambda: pid_loop(T_max=T_max))
+    loop = _cached_loop(("pid", T_max), lambda: pid_loop(
+        drive=DriveSpec(T_max=T_max)))
     return loop, {**values, "Tt_pid": math.sqrt(Kd / Ki)}
 
 
@@ -266,7 +267,7 @@ def _sfb_start():
 
 def _sfb_build(values, T_max):
     loop = _cached_loop(("statefb", T_max), lambda: statefb_loop(
-        T_max=T_max))
+        drive=DriveSpec(T_max=T_max)))
     return loop, design_statefb(**values, K_s_grid=()).params(T_max)
 
 

@@ -10,8 +10,9 @@ a block of its own (:func:`encoder`, :func:`speed_estimator`,
 and the baselines run on the same drive. The loop factories
 (:func:`twomass_ctrl.control.smc_loop.smc_loop`,
 :func:`twomass_ctrl.control.pid.pid_loop`,
-:func:`twomass_ctrl.control.rrc.rrc_loop`) take ``Ts=``, ``delay=``
-and ``drive=``.
+:func:`twomass_ctrl.control.rrc.rrc_loop`,
+:func:`twomass_ctrl.control.statefb.statefb_loop`) take ``drive=``, the one
+home of the sample period, the delay and the torque limit.
 
 The encoders are static blocks that the sampled controller reads at its
 samples only (so the solver never integrates across a quantisation step);
@@ -21,6 +22,7 @@ a drive with encoders therefore needs a sample period.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -624,14 +626,14 @@ def torque_limit(T_max=math.inf, drive: DriveSpec | None = None):
 
 
 def resolve_drive(Ts=None, delay=0, drive=None) -> DriveSpec | None:
-    """The loop factories' ``Ts``, ``delay`` and ``drive`` as one spec
-    (``Ts``/``delay`` given override the spec's)."""
+    """``Ts``, ``delay`` and ``drive`` as one spec (``Ts``/``delay`` given
+    override the spec's): what the loop factories' 0.2 keywords ``Ts=``
+    and ``delay=`` mean (:mod:`twomass_ctrl.control.options`)."""
     if drive is not None and not isinstance(drive, DriveSpec):
         raise ValueError(f"drive = {drive!r} must be a twomass_ctrl."
                          "DriveSpec (or None)")
     if Ts is None and delay == 0:
         return drive
-    import dataclasses
     base = drive or DriveSpec()
     return dataclasses.replace(
         base, Ts=base.Ts if Ts is None else Ts,

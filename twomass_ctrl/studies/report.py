@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import control as ct
+from tqdm.auto import tqdm
 
 from ..control.registry import CONTROLLERS, DEFAULT_CONTROLLERS, build_loop
 from ..control.smc_loop import GAIN_PRESETS, smc_loop
@@ -354,11 +355,9 @@ def _analysed_loop(loop, spec):
         "encoders' quantisation left out (no small-signal slope)")
 
 
-# C901: the comparison's steps in order; to split with the report (issue 23,
-# item 5)
-# PLR0913: the comparison's steps in order; to split with the report (issue 23,
-# item 5)
-def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noqa: C901, PLR0913
+# PLR0913: keyword options of a public entry point, each named and defaulted
+# (python-control's style)
+def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noqa: PLR0913
             robust_K_s=DEFAULT_ROBUST_K_S, t_final=None, engine="auto",
             progress=True, sweep_n=DEFAULT_SWEEP_N, drive=REPORT_DRIVE,
             frequency=True, requirements=None, stress=None,
@@ -415,76 +414,27 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
     -------
     Comparison
     """
-    from tqdm.auto import tqdm
     loops, descriptions = _controller_loops(controllers)
     controllers = list(loops)
     if not controllers:
         raise ValueError("give at least one controller")
     scenario_objects = _scenario_objects(scenarios)
     scenarios = list(scenario_objects)
-    if requirements is None:
-        requirements = PAPER_REQUIREMENTS
-    if not isinstance(requirements, Requirements):
-        raise ValueError(f"requirements = {requirements!r} must be a "
-                         "twomass_ctrl.run.requirements.Requirements")
-    stress = tuple(s for s in DEFAULT_STRESS if s in scenarios) \
-        if stress is None else tuple(stress)
-    for s in stress:
-        if s not in scenarios:
-            raise ValueError(f"stress scenario {s!r} is not compared; "
-                             f"compared: {', '.join(scenarios)}")
-    if isinstance(robust_K_s, (str, bytes)) or not hasattr(robust_K_s,
-                                                             "__iter__"):
-        raise ValueError(f"robust_K_s = {robust_K_s!r} must be a sequence of "
-                         "stiffnesses (N m/rad), e.g. [21, 30, 39], or []")
-    ks = list(robust_K_s)
-    for i, k in enumerate(ks):
-        if not (is_number(k) and math.isfinite(k) and k > 0):
-            raise ValueError(f"robust_K_s[{i}] = {k!r} must be a finite "
-                             "number > 0 N m/rad")
-    ks = [float(k) for k in ks]
-    if t_final is not None and not (is_number(t_final) and
-                                    math.isfinite(t_final)):
-        raise ValueError(f"t_final = {t_final!r} must be a number of "
-                         "seconds >= 2 (or None: each scenario's own)")
-    over = {} if t_final is None else {"t_final": t_final}
-    if t_final is not None and t_final < 2.0:
-        raise ValueError(f"t_final = {t_final:g} s: the metrics (max |e_l| "
-                         "over t >= 2 s) need a horizon of at least 2 s")
+    requirements = _check_requirements(requirements)
+    stress = _check_stress(stress, scenarios)
+    ks = _check_K_s(robust_K_s)
+    over = _check_t_final(t_final)
     if isinstance(sweep_n, bool) or not isinstance(sweep_n, int) or \
             sweep_n < 0:
         raise ValueError(f"sweep_n = {sweep_n!r} must be an integer >= 0")
-    if drive is not None and not isinstance(drive, DriveSpec):
-        raise ValueError(f"drive = {drive!r} must be a twomass_ctrl.DriveSpec "
-                         "or None")
-    for c, spec in loops.items():
-        if drive is not None and not isinstance(spec, str) and \
-                not _same_drive(getattr(spec, "drive", None), drive):
-            raise ValueError(
-                f"controller {c!r}: the loop was built for drive "
-                f"{_describe(getattr(spec, 'drive', None))}, the comparison "
-                f"runs every controller on {drive.describe()}; build it "
-                "with drive=<the comparison's DriveSpec>, or pass drive=None "
-                "to compare loops as built")
+    _check_drives(loops, drive)
     start = time.perf_counter()
-    bar = tqdm(total=len(controllers), desc="designs", disable=not progress,
-               unit="loop")
-    built = {}
-    for c, spec in loops.items():
-        bar.set_postfix_str(c)
-        built[c] = build_loop(spec, drive=drive) if isinstance(spec, str) \
-            else spec
-        bar.update()
-    bar.close()
-    names = loops
-    loops = built
-    if t_final is not None:
-        scenario_objects = {k: dataclasses.replace(v, t_final=t_final)
-                            for k, v in scenario_objects.items()}
+    names, loops = loops, _built_loops(loops, drive, progress)
+    scenario_objects = {k: dataclasses.replace(v, **over)
+                        for k, v in scenario_objects.items()}
     # the robustness pass's scenario (its runs vary K_s)
-    robust_sc = as_scenario(robust_scenario or "ks22")
-    if over:
-        robust_sc = dataclasses.replace(robust_sc, **over)
+    robust_sc = dataclasses.replace(as_scenario(robust_scenario or "ks22"),
+                                    **over)
     if engine != "python":
         # every loop's code at once, over the CPUs (one module per
         # structure: the pid variants share theirs)
@@ -492,49 +442,14 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
                    + ([robust_sc] if ks else []), progress=progress)
     bar = tqdm(total=len(controllers) * (len(scenarios) + bool(ks)),
                desc="runs", disable=not progress, unit="run")
-    runs, metrics, undefined = {}, {}, {}
-    for c in controllers:
-        for s in scenarios:
-            bar.set_postfix_str(f"{c} on {s}")
-            r = simulate(loops[c], scenario_objects[s], engine=engine)
-            runs[(c, s)] = r
-            metrics[(c, s)], why = _metric_values(r)
-            undefined.update({f"{m} of {c} on {s}": w
-                              for m, w in why.items()})
-            bar.update()
-    robustness = {}
-    if ks:
-        for c in controllers:
-            bar.set_postfix_str(f"{c}: {len(ks)} stiffnesses")
-            res = simulate_batch(loops[c], robust_sc, [{"K_s": k} for k in ks],
-                                 errors="return")
-            robustness[c] = [
-                (k, None, r.time) if isinstance(r, SimulationError) else
-                (k, _metric_values(r, ("max|e_l| t>=2s",))[0][
-                    "max|e_l| t>=2s"], None)
-                for k, r in zip(ks, res)]
-            bar.update()
+    runs, metrics, undefined = _scenario_runs(
+        loops, {s: scenario_objects[s] for s in scenarios}, engine, bar)
+    robustness = _robustness_runs(loops, robust_sc, ks, bar)
     bar.close()
-    freq, freq_notes = {}, {}
-    if frequency:
-        for c in tqdm(controllers, desc="frequency", disable=not progress,
-                      unit="loop"):
-            loop, note = _analysed_loop(loops[c], names[c])
-            if note:
-                freq_notes[c] = note
-            try:
-                freq[c] = loop_frequency(loop, FREQUENCY_K_S)
-            except ValueError as err:
-                freq_notes[c] = f"not analysed: {err}"
-    sweep_res, sweep_settings = None, None
-    if sweep_n:
-        space = default_space()
-        sweep_res = run_sweep(loops, scenario("ks22", **over), space,
-                              sweep_n, sampler="lhs", seed=0,
-                              metrics=list(SWEEP_METRICS), progress=progress)
-        sweep_settings = {"n": sweep_n, "sampler": "lhs", "seed": 0,
-                          "space": {k: d.spec() for k, d in space.items()},
-                          "metrics": list(SWEEP_METRICS)}
+    freq, freq_notes = (_frequency_pass(loops, names, progress) if frequency
+                        else ({}, {}))
+    sweep_res, sweep_settings = _sweep_pass(loops, scenario("ks22", **over),
+                                            sweep_n, progress)
     settings = {
         "drive": None if drive is None else {
             "description": drive.describe(), **dataclasses.asdict(drive)},
@@ -563,6 +478,152 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
                               for c in controllers},
                       drive=drive, frequency=freq, frequency_notes=freq_notes,
                       requirement_values=requirements, stress=stress)
+
+
+def _check_requirements(requirements):
+    """The requirements to judge by (default the paper's), checked."""
+    if requirements is None:
+        return PAPER_REQUIREMENTS
+    if not isinstance(requirements, Requirements):
+        raise ValueError(f"requirements = {requirements!r} must be a "
+                         "twomass_ctrl.run.requirements.Requirements")
+    return requirements
+
+
+def _check_stress(stress, scenarios):
+    """The stress scenarios (default those of :data:`DEFAULT_STRESS`
+    compared), each one of the compared scenarios."""
+    if stress is None:
+        return tuple(s for s in DEFAULT_STRESS if s in scenarios)
+    for s in stress:
+        if s not in scenarios:
+            raise ValueError(f"stress scenario {s!r} is not compared; "
+                             f"compared: {', '.join(scenarios)}")
+    return tuple(stress)
+
+
+def _check_K_s(robust_K_s):
+    """The robustness pass's stiffnesses as floats, each finite and > 0."""
+    if isinstance(robust_K_s, (str, bytes)) or not hasattr(robust_K_s,
+                                                             "__iter__"):
+        raise ValueError(f"robust_K_s = {robust_K_s!r} must be a sequence of "
+                         "stiffnesses (N m/rad), e.g. [21, 30, 39], or []")
+    ks = list(robust_K_s)
+    for i, k in enumerate(ks):
+        if not (is_number(k) and math.isfinite(k) and k > 0):
+            raise ValueError(f"robust_K_s[{i}] = {k!r} must be a finite "
+                             "number > 0 N m/rad")
+    return [float(k) for k in ks]
+
+
+def _check_t_final(t_final):
+    """The scenarios' override of a horizon override (``{}`` for each
+    scenario's own); at least the metrics' 2 s."""
+    if t_final is None:
+        return {}
+    if not (is_number(t_final) and math.isfinite(t_final)):
+        raise ValueError(f"t_final = {t_final!r} must be a number of "
+                         "seconds >= 2 (or None: each scenario's own)")
+    if t_final < 2.0:
+        raise ValueError(f"t_final = {t_final:g} s: the metrics (max |e_l| "
+                         "over t >= 2 s) need a horizon of at least 2 s")
+    return {"t_final": t_final}
+
+
+def _check_drives(loops, drive):
+    """Refuse a user's loop built for another drive than the comparison's
+    (unequal terms), or a drive that is not a DriveSpec."""
+    if drive is not None and not isinstance(drive, DriveSpec):
+        raise ValueError(f"drive = {drive!r} must be a twomass_ctrl.DriveSpec "
+                         "or None")
+    for c, spec in loops.items():
+        if drive is not None and not isinstance(spec, str) and \
+                not _same_drive(getattr(spec, "drive", None), drive):
+            raise ValueError(
+                f"controller {c!r}: the loop was built for drive "
+                f"{_describe(getattr(spec, 'drive', None))}, the comparison "
+                f"runs every controller on {drive.describe()}; build it "
+                "with drive=<the comparison's DriveSpec>, or pass drive=None "
+                "to compare loops as built")
+
+
+def _built_loops(loops, drive, progress):
+    """``{label: loop}``: each name built on ``drive``, each loop as given."""
+    bar = tqdm(total=len(loops), desc="designs", disable=not progress,
+               unit="loop")
+    built = {}
+    for c, spec in loops.items():
+        bar.set_postfix_str(c)
+        built[c] = build_loop(spec, drive=drive) if isinstance(spec, str) \
+            else spec
+        bar.update()
+    bar.close()
+    return built
+
+
+def _scenario_runs(loops, scenario_objects, engine, bar):
+    """``(runs, metrics, undefined)`` of every loop on every scenario, keyed
+    ``(controller, scenario)``; ``undefined`` says why a metric is nan."""
+    runs, metrics, undefined = {}, {}, {}
+    for c, loop in loops.items():
+        for s, sc in scenario_objects.items():
+            bar.set_postfix_str(f"{c} on {s}")
+            r = simulate(loop, sc, engine=engine)
+            runs[(c, s)] = r
+            metrics[(c, s)], why = _metric_values(r)
+            undefined.update({f"{m} of {c} on {s}": w
+                              for m, w in why.items()})
+            bar.update()
+    return runs, metrics, undefined
+
+
+def _robustness_runs(loops, robust_sc, ks, bar):
+    """``{controller: [(K_s, max|e_l| t>=2s or None, time of failure or
+    None)]}``: each loop on ``robust_sc`` at each stiffness."""
+    robustness = {}
+    if not ks:
+        return robustness
+    for c, loop in loops.items():
+        bar.set_postfix_str(f"{c}: {len(ks)} stiffnesses")
+        res = simulate_batch(loop, robust_sc, [{"K_s": k} for k in ks],
+                             errors="return")
+        robustness[c] = [
+            (k, None, r.time) if isinstance(r, SimulationError) else
+            (k, _metric_values(r, ("max|e_l| t>=2s",))[0][
+                "max|e_l| t>=2s"], None)
+            for k, r in zip(ks, res)]
+        bar.update()
+    return robustness
+
+
+def _frequency_pass(loops, names, progress):
+    """``(frequency, notes)``: each loop's frequency analysis over
+    :data:`FREQUENCY_K_S`, and a note where it was analysed otherwise or
+    not at all."""
+    freq, notes = {}, {}
+    for c in tqdm(list(loops), desc="frequency", disable=not progress,
+                  unit="loop"):
+        loop, note = _analysed_loop(loops[c], names[c])
+        if note:
+            notes[c] = note
+        try:
+            freq[c] = loop_frequency(loop, FREQUENCY_K_S)
+        except ValueError as err:
+            notes[c] = f"not analysed: {err}"
+    return freq, notes
+
+
+def _sweep_pass(loops, sweep_scenario, sweep_n, progress):
+    """``(SweepResult, settings)`` of the robustness sweep, or ``(None,
+    None)`` for ``sweep_n = 0``."""
+    if not sweep_n:
+        return None, None
+    space = default_space()
+    res = run_sweep(loops, sweep_scenario, space, sweep_n, sampler="lhs",
+                    seed=0, metrics=list(SWEEP_METRICS), progress=progress)
+    return res, {"n": sweep_n, "sampler": "lhs", "seed": 0,
+                 "space": {k: d.spec() for k, d in space.items()},
+                 "metrics": list(SWEEP_METRICS)}
 
 
 def _metric_values(r, names=None):

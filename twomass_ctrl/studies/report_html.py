@@ -14,6 +14,7 @@ import io
 import math
 import platform
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .._version import __version__
@@ -109,6 +110,19 @@ def _versions():
             "numpy": np.__version__, "scipy": scipy.__version__,
             "numba": numba.__version__, "CyRK": cyrk,
             "python": platform.python_version()}
+
+
+
+#: The report page's style sheet.
+_STYLE = ("body{font-family:sans-serif;max-width:1200px;margin:auto;"
+          "padding:1em}table{border-collapse:collapse;margin:0.5em 0}"
+          "td,th{border:1px solid #bbb;padding:3px 6px;"
+          "text-align:right;white-space:nowrap;font-size:13px}"
+          "td.best{background:#e3f4e3}td.pass{background:#e3f4e3}"
+          "td.fail{background:#fbe4e4}td.pass,td.fail{text-align:left}"
+          "div.wide{max-width:100%;overflow-x:auto}"
+          "img{max-width:100%}pre{background:#f6f6f6;padding:1em;"
+          "overflow-x:auto}")
 
 
 class ComparisonHTML:
@@ -310,75 +324,28 @@ class ComparisonHTML:
 
     def to_html(self):
         """The whole report as one self-contained HTML page."""
-        import matplotlib.pyplot as plt
+        sections = self._verdict_sections() + self._figure_sections() + [
+            ("metrics", "Metrics", "<ul>" + "".join(
+                f"<li><b>{html.escape(m)}</b>{_unit(u)}: "
+                f"{html.escape(d)}</li>"
+                for m, (_, u, d) in METRICS.items()) + "</ul>"),
+            ("settings", "Settings", self._settings_html())]
+        body = "\n".join(f"<h2 id='{k}'>{html.escape(t)}</h2>{b}"
+                         for k, t, b in sections)
+        return ("<!DOCTYPE html><html><head><meta charset='utf-8'>"
+                "<meta name='viewport' content='width=device-width'>"
+                "<title>twomass_ctrl comparison report</title>"
+                f"<style>{_STYLE}</style></head><body>"
+                + self._page_head(sections) + body + "</body></html>\n")
 
-        sections = []
-
-        def section(key, title, body):
-            sections.append((key, title, body))
+    def _page_head(self, sections):
+        """The title, the drive, the runs' count and time, the contents."""
         drive = (self.drive.describe() if self.drive is not None else
                  "each loop as built (not checked equal)")
-        section("recommendation", "Recommendation", self._ranking_html())
-        section("conclusion", "Conclusion", "<ul>" + "".join(
-            f"<li>{html.escape(line)}</li>" for line in self.conclusion())
-            + "</ul>")
-        if self.ideal is not None:
-            section("ideal", "The ideal world", "<p>The same controller "
-                    "families, plant, duty and requirements on "
-                    f"{html.escape(self.ideal.drive.describe())}, each "
-                    "family designed for that drive "
-                    f"({html.escape(self.settings.get('ideal designs', ''))}"
-                    "):</p>" + self.ideal._requirements_html() + "<ul>"
-                    + "".join(f"<li>{html.escape(line)}</li>"
-                              for line in self.ideal.conclusion()) + "</ul>")
-        section("requirements", "Requirements",
-                "<p>Pass/fail per controller and scenario (values measured "
-                "from the runs; units: tracking rad, smooth and off limit "
-                "fractions, shaft N m).</p>" + self._requirements_html())
-        section("summary", "Summary per scenario",
-                "<p>Smaller is better; &#9733; marks the best value in its "
-                "column among the controllers that meet every requirement "
-                "on the scenario, where it is more than "
-                f"{STAR_MARGIN:.0%} better than the next (a near tie, or a "
-                "scenario nobody passes, marks nothing).</p>"
-                + self._summary_html())
-        parts = []
-        for s in self.scenarios:
-            fig = self.plot(s)
-            parts.append(f"<h3 id='run-{_anchor(s)}'>{html.escape(s)}</h3>"
-                         + self._scenario_table(s)
-                         + _img(fig, f"{s}: theta_l, |e_l|, T_m, T_sp"))
-            plt.close(fig)
-        section("scenarios", "Per scenario", "".join(parts))
-        if self.frequency:
-            fig = self.plot_frequency()
-            section("frequency", "Frequency domain", self._frequency_html()
-                    + _img(fig, "disturbance rejection, sensitivity, poles"))
-            plt.close(fig)
-        if self.robustness:
-            fig = self.plot_robustness()
-            section("robustness", "Robustness", self._robust_table()
-                    + _img(fig, "robustness"))
-            plt.close(fig)
-        if self.sweep is not None:
-            fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
-            self.sweep.plot_cdf(self.sweep.metrics[0], ax=ax)
-            ax.set_title(f"{self.sweep.metrics[0]} over the sweep "
-                         "(empirical CDF)", fontsize=10)
-            section("sweep", "Robustness sweep", self._sweep_html()
-                    + _img(fig, "sweep CDF"))
-            plt.close(fig)
-        cplt = plant_bode(self.plant_params)
-        cplt.figure.set_size_inches(8, 6)
-        section("plant", "Plant", _img(cplt.figure, "Bode plot of the plant"))
-        plt.close(cplt.figure)
-        section("metrics", "Metrics", "<ul>" + "".join(
-            f"<li><b>{html.escape(m)}</b>{_unit(u)}: {html.escape(d)}</li>"
-            for m, (_, u, d) in METRICS.items()) + "</ul>")
-        section("settings", "Settings", self._settings_html())
         toc = "".join(f"<li><a href='#{k}'>{html.escape(t)}</a></li>"
                       for k, t, _ in sections)
-        head = (f"<h1>twomass_ctrl: which controller for "
+        ideal = self.ideal
+        return (f"<h1>twomass_ctrl: which controller for "
                 f"{html.escape(self.title) if self.title else 'this drive'}"
                 f"?</h1>"
                 f"<p><b>Drive</b> (every controller alike): "
@@ -386,27 +353,80 @@ class ComparisonHTML:
                 f"<p>{len(self.runs)} runs and "
                 f"{sum(len(v) for v in self.robustness.values())} "
                 f"robustness runs in {self.wall_time:.1f} s"
-                + (f"; the ideal drive's column {len(self.ideal.runs)} and "
-                   f"{sum(len(v) for v in self.ideal.robustness.values())}"
-                   f" in {self.ideal.wall_time:.1f} s"
-                   if self.ideal is not None else "") + ".</p>"
+                + (f"; the ideal drive's column {len(ideal.runs)} and "
+                   f"{sum(len(v) for v in ideal.robustness.values())}"
+                   f" in {ideal.wall_time:.1f} s"
+                   if ideal is not None else "") + ".</p>"
                 f"<nav><b>Contents</b><ol>{toc}</ol></nav>")
-        body = "\n".join(f"<h2 id='{k}'>{html.escape(t)}</h2>{b}"
-                         for k, t, b in sections)
-        style = ("body{font-family:sans-serif;max-width:1200px;margin:auto;"
-                 "padding:1em}table{border-collapse:collapse;margin:0.5em 0}"
-                 "td,th{border:1px solid #bbb;padding:3px 6px;"
-                 "text-align:right;white-space:nowrap;font-size:13px}"
-                 "td.best{background:#e3f4e3}td.pass{background:#e3f4e3}"
-                 "td.fail{background:#fbe4e4}td.pass,td.fail{text-align:left}"
-                 "div.wide{max-width:100%;overflow-x:auto}"
-                 "img{max-width:100%}pre{background:#f6f6f6;padding:1em;"
-                 "overflow-x:auto}")
-        return ("<!DOCTYPE html><html><head><meta charset='utf-8'>"
-                "<meta name='viewport' content='width=device-width'>"
-                "<title>twomass_ctrl comparison report</title>"
-                f"<style>{style}</style></head><body>"
-                + head + body + "</body></html>\n")
+
+    def _verdict_sections(self):
+        """``[(anchor, title, html)]``: the recommendation, the conclusion,
+        the ideal world's, the requirements and the summary."""
+        sections = [
+            ("recommendation", "Recommendation", self._ranking_html()),
+            ("conclusion", "Conclusion", "<ul>" + "".join(
+                f"<li>{html.escape(line)}</li>" for line in self.conclusion())
+             + "</ul>")]
+        if self.ideal is not None:
+            sections.append((
+                "ideal", "The ideal world", "<p>The same controller "
+                "families, plant, duty and requirements on "
+                f"{html.escape(self.ideal.drive.describe())}, each "
+                "family designed for that drive "
+                f"({html.escape(self.settings.get('ideal designs', ''))}"
+                "):</p>" + self.ideal._requirements_html() + "<ul>"
+                + "".join(f"<li>{html.escape(line)}</li>"
+                          for line in self.ideal.conclusion()) + "</ul>"))
+        sections.append((
+            "requirements", "Requirements",
+            "<p>Pass/fail per controller and scenario (values measured "
+            "from the runs; units: tracking rad, smooth and off limit "
+            "fractions, shaft N m).</p>" + self._requirements_html()))
+        sections.append((
+            "summary", "Summary per scenario",
+            "<p>Smaller is better; &#9733; marks the best value in its "
+            "column among the controllers that meet every requirement "
+            "on the scenario, where it is more than "
+            f"{STAR_MARGIN:.0%} better than the next (a near tie, or a "
+            "scenario nobody passes, marks nothing).</p>"
+            + self._summary_html()))
+        return sections
+
+    def _figure_sections(self):
+        """``[(anchor, title, html)]``: the sections with figures (each
+        figure drawn, embedded and closed): per scenario, frequency,
+        robustness, sweep, plant."""
+        def embedded(fig, alt):
+            out = _img(fig, alt)
+            plt.close(fig)
+            return out
+
+        sections = [("scenarios", "Per scenario", "".join(
+            f"<h3 id='run-{_anchor(s)}'>{html.escape(s)}</h3>"
+            + self._scenario_table(s)
+            + embedded(self.plot(s), f"{s}: theta_l, |e_l|, T_m, T_sp")
+            for s in self.scenarios))]
+        if self.frequency:
+            sections.append(("frequency", "Frequency domain",
+                             self._frequency_html() + embedded(
+                                 self.plot_frequency(), "disturbance "
+                                 "rejection, sensitivity, poles")))
+        if self.robustness:
+            sections.append(("robustness", "Robustness",
+                             self._robust_table() + embedded(
+                                 self.plot_robustness(), "robustness")))
+        if self.sweep is not None:
+            fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+            self.sweep.plot_cdf(self.sweep.metrics[0], ax=ax)
+            ax.set_title(f"{self.sweep.metrics[0]} over the sweep "
+                         "(empirical CDF)", fontsize=10)
+            sections.append(("sweep", "Robustness sweep", self._sweep_html()
+                             + embedded(fig, "sweep CDF")))
+        cplt = plant_bode(self.plant_params)
+        cplt.figure.set_size_inches(8, 6)
+        sections.append(("plant", "Plant", embedded(
+            cplt.figure, "Bode plot of the plant")))
+        return sections
 
     def _settings_html(self):
         st = self.settings

@@ -160,7 +160,7 @@ def linearize(sys, x0=None, u0=0.0, t=0.0, params=None, eps=1e-6,
     --------
     >>> import numpy as np
     >>> import twomass_ctrl as tm
-    >>> lin = tm.linearize(tm.pid_loop(Ts=1e-3))
+    >>> lin = tm.linearize(tm.pid_loop(drive=tm.DriveSpec(Ts=1e-3)))
     >>> lin.dt, lin.input_labels[:1]
     (0.001, ['theta_ref'])
     >>> bool(np.all(np.abs(lin.poles()) < 1))
