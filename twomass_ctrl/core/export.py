@@ -256,61 +256,92 @@ def _check_target(path: Path) -> None:
                          "was written") from None
 
 
-# C901: the C file, section by section (the declarations, the parameters'
-# defaults, the sample program's C printer, the header)
-def _generate(loop, s, sampled, period, prefix, real):  # noqa: C901
-    leaves = s.leaves
-    S = set(sampled)
-    tr = Translator(prefix, real)
-    R = f"{prefix}_real"
-    lit = tr.literal
-    # ---- external inputs: every term of a sampled block's input that
-    # comes from outside the sampled set
-    inputs, in_index = [], {}
 
-    def source_name(kind, j):
+def _generate(loop, s, sampled, period, prefix, real):
+    """``(header, source, meta)`` of the C controller: :class:`_CFile`."""
+    c = _CFile(loop, s, sampled, period, prefix, real)
+    return c.header(), c.source(), c.meta()
+
+
+class _CFile:
+    """The C file of a loop's sampled blocks, section by section: the
+    controller's inputs (:meth:`_collect_inputs`), each block's states,
+    parameters, outputs and translated functions (:meth:`_collect_block`),
+    the step (the declarations, then the sample program's two phases, then
+    the applied outputs: :meth:`_step_body`), the header and the source."""
+
+    def __init__(self, loop, s, sampled, period, prefix, real):
+        self.loop, self.s, self.sampled = loop, s, sampled
+        self.period, self.prefix, self.real = period, prefix, real
+        self.leaves = s.leaves
+        self.S = set(sampled)
+        self.tr = Translator(prefix, real)
+        self.R = f"{prefix}_real"
+        self.lit = self.tr.literal
+        self.inputs, self.in_index = [], {}
+        self.states, self.params, self.values = [], [], []
+        self.outputs, self.notes = [], []
+        self.seen = {}
+        self.x_off, self.srcs, self.calls, self.derives = {}, {}, {}, {}
+        self.run_params = {**{k: v for a in sampled
+                              for k, v in self.leaves[a].params.items()},
+                           **dict(loop.params)}
+        self._collect_inputs()
+        for a in sampled:
+            self._collect_block(a)
+        # the C printer of the sample program: the sampled blocks alone,
+        # the others' signals being the controller's inputs
+        self.program = sample_program(
+            s, sampled, [direct_inputs(leaf) for leaf in self.leaves],
+            evaluate=self.S)
+        self.body = self._step_body()
+
+    def _source_name(self, kind, j):
+        s = self.s
         if kind == "u":
             return _c_name(s.system.input_labels[j])
         k, i = s.locate("output", j)
-        return _c_name(leaves[k].output_labels[i])
-    for a in sampled:
-        for r in range(s.u_off[a], s.u_off[a + 1]):
-            for kind, j, _ in s.input_terms(r):
-                if kind == "Y" and s.locate("output", j)[0] in S:
-                    continue
-                key = (kind, j)
-                if key not in in_index:
-                    name = source_name(kind, j)
-                    while name in {n for n, _ in inputs}:
-                        name += "_"
-                    in_index[key] = len(inputs)
-                    inputs.append((name, None))
-    # ---- states, params, outputs
-    states, params, values, outputs, notes = [], [], [], [], []
-    seen = {}
-    x_off, srcs, calls, derives = {}, {}, {}, {}
-    run_params = {**{k: v for a in sampled
-                     for k, v in leaves[a].params.items()},
-                  **dict(loop.params)}
+        return _c_name(self.leaves[k].output_labels[i])
 
-    def member(name, value, size, note):
+    def _collect_inputs(self):
+        """The external inputs: every term of a sampled block's input that
+        comes from outside the sampled set."""
+        s, inputs, in_index = self.s, self.inputs, self.in_index
+        for a in self.sampled:
+            for r in range(s.u_off[a], s.u_off[a + 1]):
+                for kind, j, _ in s.input_terms(r):
+                    if kind == "Y" and s.locate("output", j)[0] in self.S:
+                        continue
+                    key = (kind, j)
+                    if key not in in_index:
+                        name = self._source_name(kind, j)
+                        while name in {n for n, _ in inputs}:
+                            name += "_"
+                        in_index[key] = len(inputs)
+                        inputs.append((name, None))
+
+    def _member(self, name, value, size, note):
         """One params member (shared by name), its default and comment."""
-        if name in seen:
+        if name in self.seen:
             return
         v = np.atleast_1d(np.asarray(value, dtype=float))
-        seen[name] = len(params)
+        self.seen[name] = len(self.params)
         # arrays keep one slot at least (ISO C has no empty arrays); the
         # call passes their true length
-        params.append((name, None if size is None else max(v.size, 1)))
-        values.extend(v.tolist() if v.size else [0.0])
-        notes.append(note)
+        self.params.append((name, None if size is None else max(v.size, 1)))
+        self.values.extend(v.tolist() if v.size else [0.0])
+        self.notes.append(note)
 
-    for a in sampled:
-        leaf = leaves[a]
+    def _collect_block(self, a):
+        """Block ``a``'s states, its parameters (the toolbox's keys, or
+        its arguments derived in Python) and constants, its outputs and
+        its translated output and update functions."""
+        leaf, run_params, member = self.leaves[a], self.run_params, \
+            self._member
         bname = _c_name(leaf.name)
-        x_off[a] = len(states)
+        self.x_off[a] = len(self.states)
         for label in leaf.state_labels:
-            states.append((f"{bname}_{_c_name(label)}", None))
+            self.states.append((f"{bname}_{_c_name(label)}", None))
         k = leaf.kernel
         args = k.arguments(run_params)
         specs = getattr(leaf, "param_specs", {})
@@ -324,9 +355,9 @@ def _generate(loop, s, sampled, period, prefix, real):  # noqa: C901
                 member(_c_name(key), run_params[key], None,
                        f"{spec.doc} ({spec.unit})" if spec and spec.unit
                        else spec.doc if spec else key)
-            fn = tr.function(k.derive_jit)
-            derives[a] = (fn, [_c_name(key) for key in k.param_names],
-                          len(derived))
+            fn = self.tr.function(k.derive_jit)
+            self.derives[a] = (fn, [_c_name(key) for key in k.param_names],
+                               len(derived))
             for i, n in enumerate(derived):
                 src[n] = f"D_{bname}[{i}]"
         elif k.derive is None:
@@ -350,207 +381,253 @@ def _generate(loop, s, sampled, period, prefix, real):  # noqa: C901
                    f"{leaf.name}: fixed by the design ({n})")
             src[n] = f"p->{name}" if sizes[n] is None else \
                 f"p->{name}, {sizes[n]}"
-        srcs[a] = [src[n] for n in k.arg_names]
+        self.srcs[a] = [src[n] for n in k.arg_names]
         for label in leaf.output_labels:
-            outputs.append((f"{bname}_{_c_name(label)}", None))
+            self.outputs.append((f"{bname}_{_c_name(label)}", None))
         arrays = _HEAD + tuple(n for n, sz in k.layout() if sz is not None)
-        calls[a] = (tr.function(k.output, arrays + ("y",)),
-                    tr.function(k.update, arrays + ("dx", "xn"))
-                    if k.update is not None and leaf.n_discrete else None)
-    # the C printer of the sample program: the sampled blocks alone, the
-    # others' signals being the controller's inputs
-    program = sample_program(s, sampled,
-                             [direct_inputs(leaf) for leaf in leaves],
-                             evaluate=S)
+        self.calls[a] = (self.tr.function(k.output, arrays + ("y",)),
+                         self.tr.function(k.update, arrays + ("dx", "xn"))
+                         if k.update is not None and leaf.n_discrete
+                         else None)
 
-    def arg_list(a):
-        return ", ".join(srcs[a])
+    def _arg_list(self, a):
+        return ", ".join(self.srcs[a])
 
-    def y_of(a):                      # held outputs of block a in the state
-        leaf = leaves[a]
-        return x_off[a] + leaf.n_discrete
-
-    def u_expr(a, i):
+    def _u_expr(self, a, i):
+        """Input ``i`` of block ``a`` in C: its terms, each another sampled
+        block's output of this sample or an external input."""
+        s, leaves = self.s, self.leaves
         r = s.u_off[a] + i
         terms = []
         for kind, j, g in s.input_terms(r):
-            if kind == "Y" and s.locate("output", j)[0] in S:
+            if kind == "Y" and s.locate("output", j)[0] in self.S:
                 b, m = s.locate("output", j)
                 src = f"Y_{_c_name(leaves[b].name)}[{m}]"
             else:
-                src = f"in->{inputs[in_index[(kind, j)]][0]}"
-            terms.append(src if g == 1.0 else f"{lit(g)} * {src}")
-        return " + ".join(terms) or lit(0.0)
+                src = f"in->{self.inputs[self.in_index[(kind, j)]][0]}"
+            terms.append(src if g == 1.0 else f"{self.lit(g)} * {src}")
+        return " + ".join(terms) or self.lit(0.0)
 
-    body = []
-    for a in sampled:
-        leaf = leaves[a]
-        body.append(f"    {R} Y_{_c_name(leaf.name)}[{max(leaf.n_held, 1)}]"
-                    f" = {{0}};  /* {leaf.name}'s outputs at this sample */")
-        body.append(f"    {R} U_{_c_name(leaf.name)}[{max(leaf.ninputs, 1)}]"
-                    " = {0};")
-        body.append(f"    (void)Y_{_c_name(leaf.name)};  /* read only if "
-                    "another block reads it */")
-    nmax = max([1] + [leaves[a].n_discrete for a in sampled])
-    ymax = max([1] + [leaves[a].n_held for a in sampled])
-    body.append(f"    {R} XN[{nmax}] = {{0}};  /* a block's next state */")
-    body.append(f"    {R} YK[{ymax}] = {{0}};  /* a block's output y_k */")
-    body.append("    (void)XN;  /* unused where no block has a state */")
-    body.append("    (void)YK;  /* unused where no block has a delay */")
-    body.append("    int i;")
-    for a, (fn, keys, n) in derives.items():
-        b = _c_name(leaves[a].name)
-        body.append(f"    {R} D_{b}[{n}];  /* {leaves[a].name}'s arguments, "
-                    f"from its params ({fn.name}) */")
-    for a, (fn, keys, n) in derives.items():
-        b = _c_name(leaves[a].name)
-        outs = ", ".join(f"&D_{b}[{i}]" for i in range(n))
-        body.append(f"    {fn.c_name}({', '.join('p->' + k for k in keys)}, "
-                    f"{outs});")
-    body.append("    /* phase 1: the outputs this sample applies, in signal "
-                "order */")
-    for op in program.outputs:
-        a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
-        out_fn, _ = calls[a]
-        nd, ny, d = leaf.n_discrete, leaf.n_held, op.delay
-        x0 = x_off[a]
-        if d:
-            lo = x0 + nd + d * ny
-            body.append(f"    for (i = 0; i < {ny}; i++) Y_{b}[i] = "
-                        f"s->x[{lo} + i];  /* {leaf.name}: y[k-{d}] */")
-        else:
-            for i in op.reads:
-                body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
-                            f"{leaf.name}.{leaf.input_labels[i]} */")
-            body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
-                        f"{leaf.ninputs}, Y_{b}, {ny}"
-                        f"{', ' + arg_list(a) if srcs[a] else ''});")
-    body.append("    /* phase 2: each block reads all its inputs and steps */")
-    for op in program.steps:
-        a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
-        out_fn, upd_fn = calls[a]
-        nd, ny, d = op.n_discrete, op.n_held, op.delay
-        x0 = x_off[a]
-        body.append(f"    /* {leaf.name}: {leaf.rule_doc or leaf.rule} */")
-        for i in range(op.n_inputs):
-            body.append(f"    U_{b}[{i}] = {u_expr(a, i)};  /* "
-                        f"{leaf.name}.{leaf.input_labels[i]} */")
-        extra = f", {arg_list(a)}" if srcs[a] else ""
-        if d:
-            body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
-                        f"{op.n_inputs}, YK, {ny}{extra});")
-        if op.rule is not None and upd_fn is not None:
-            body.append(f"    {upd_fn.c_name}(t, s->x + {x0}, {nd}, U_{b}, "
-                        f"{op.n_inputs}, XN, {nd}{extra});")
-            if op.rule == "euler":
-                body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
-                            f"+= {lit(op.Ts)} * XN[i];  /* explicit Euler"
-                            " */")
+    def _step_body(self):
+        """The lines of ``prefix_step``: declarations, the derived
+        arguments, the two phases, the applied outputs."""
+        return (self._declarations() + self._phase_outputs()
+                + self._phase_steps() + self._applied())
+
+    def _declarations(self):
+        R, leaves, sampled = self.R, self.leaves, self.sampled
+        body = []
+        for a in sampled:
+            leaf = leaves[a]
+            body.append(f"    {R} Y_{_c_name(leaf.name)}"
+                        f"[{max(leaf.n_held, 1)}]"
+                        f" = {{0}};  /* {leaf.name}'s outputs at this "
+                        "sample */")
+            body.append(f"    {R} U_{_c_name(leaf.name)}"
+                        f"[{max(leaf.ninputs, 1)}] = {{0}};")
+            body.append(f"    (void)Y_{_c_name(leaf.name)};  /* read only "
+                        "if another block reads it */")
+        nmax = max([1] + [leaves[a].n_discrete for a in sampled])
+        ymax = max([1] + [leaves[a].n_held for a in sampled])
+        body.append(f"    {R} XN[{nmax}] = {{0}};  /* a block's next state */")
+        body.append(f"    {R} YK[{ymax}] = {{0}};  /* a block's output y_k */")
+        body.append("    (void)XN;  /* unused where no block has a state */")
+        body.append("    (void)YK;  /* unused where no block has a delay */")
+        body.append("    int i;")
+        for a, (fn, keys, n) in self.derives.items():
+            b = _c_name(leaves[a].name)
+            body.append(f"    {R} D_{b}[{n}];  /* {leaves[a].name}'s "
+                        f"arguments, from its params ({fn.name}) */")
+        for a, (fn, keys, n) in self.derives.items():
+            b = _c_name(leaves[a].name)
+            outs = ", ".join(f"&D_{b}[{i}]" for i in range(n))
+            body.append(f"    {fn.c_name}({', '.join('p->' + k for k in keys)}"
+                        f", {outs});")
+        return body
+
+    def _phase_outputs(self):
+        """Phase 1: the outputs this sample applies, in signal order (a
+        delayed block's from its delay line)."""
+        leaves = self.leaves
+        body = ["    /* phase 1: the outputs this sample applies, in signal "
+                "order */"]
+        for op in self.program.outputs:
+            a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
+            out_fn, _ = self.calls[a]
+            nd, ny, d = leaf.n_discrete, leaf.n_held, op.delay
+            x0 = self.x_off[a]
+            if d:
+                lo = x0 + nd + d * ny
+                body.append(f"    for (i = 0; i < {ny}; i++) Y_{b}[i] = "
+                            f"s->x[{lo} + i];  /* {leaf.name}: y[k-{d}] */")
             else:
-                body.append(f"    for (i = 0; i < {nd}; i++) s->x[{x0} + i] "
-                            "= XN[i];  /* the step map */")
-        held = x0 + nd
+                for i in op.reads:
+                    body.append(f"    U_{b}[{i}] = {self._u_expr(a, i)};  "
+                                f"/* {leaf.name}.{leaf.input_labels[i]} */")
+                body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, "
+                            f"U_{b}, {leaf.ninputs}, Y_{b}, {ny}"
+                            f"{', ' + self._arg_list(a) if self.srcs[a] else ''});")
+        return body
+
+    def _phase_steps(self):
+        """Phase 2: each due block reads all its inputs, steps (explicit
+        Euler or its step map), and holds its output or shifts its delay
+        line."""
+        leaves, lit = self.leaves, self.lit
+        body = ["    /* phase 2: each block reads all its inputs and "
+                "steps */"]
+        for op in self.program.steps:
+            a, leaf, b = op.leaf, leaves[op.leaf], _c_name(op.name)
+            out_fn, upd_fn = self.calls[a]
+            nd, ny, d = op.n_discrete, op.n_held, op.delay
+            x0 = self.x_off[a]
+            body.append(f"    /* {leaf.name}: {leaf.rule_doc or leaf.rule} */")
+            for i in range(op.n_inputs):
+                body.append(f"    U_{b}[{i}] = {self._u_expr(a, i)};  /* "
+                            f"{leaf.name}.{leaf.input_labels[i]} */")
+            extra = f", {self._arg_list(a)}" if self.srcs[a] else ""
+            if d:
+                body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, "
+                            f"U_{b}, {op.n_inputs}, YK, {ny}{extra});")
+            if op.rule is not None and upd_fn is not None:
+                body.append(f"    {upd_fn.c_name}(t, s->x + {x0}, {nd}, "
+                            f"U_{b}, {op.n_inputs}, XN, {nd}{extra});")
+                if op.rule == "euler":
+                    body.append(f"    for (i = 0; i < {nd}; i++) "
+                                f"s->x[{x0} + i] += {lit(op.Ts)} * XN[i];  "
+                                "/* explicit Euler */")
+                else:
+                    body.append(f"    for (i = 0; i < {nd}; i++) "
+                                f"s->x[{x0} + i] = XN[i];  /* the step map "
+                                "*/")
+            body += self._hold(x0 + nd, ny, d, b)
+        return body
+
+    @staticmethod
+    def _hold(held, ny, d, b):
+        """The held output: phase 1's ``y_k`` without delay (the law reads
+        only the inputs it feeds through, set to these values there, and
+        the state before this step: one call of the law a sample), else
+        the delay line shifted by one sample."""
         if d == 0:
-            # y_k is phase 1's: the law reads only the inputs it feeds
-            # through, set to these values there, and the state before
-            # this step (one call of the law a sample)
-            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
-                        f"Y_{b}[i];  /* held output */")
-        else:
-            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
-                        f"s->x[{held + d * ny} + i];  /* y[k-{d}] applied */")
-            for k in range(d, 1, -1):
-                body.append(f"    for (i = 0; i < {ny}; i++) "
-                            f"s->x[{held + k * ny} + i] = "
-                            f"s->x[{held + (k - 1) * ny} + i];")
-            body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held + ny} + "
-                        "i] = YK[i];  /* y[k] stored */")
-    body.append("    /* the applied outputs */")
-    for a in sampled:
-        leaf, b = leaves[a], _c_name(leaves[a].name)
-        held = x_off[a] + leaf.n_discrete
-        for i, label in enumerate(leaf.output_labels):
-            body.append(f"    out->{b}_{_c_name(label)} = s->x[{held + i}];")
-    body.append("    s->k += 1;")
+            return [f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
+                    f"Y_{b}[i];  /* held output */"]
+        body = [f"    for (i = 0; i < {ny}; i++) s->x[{held} + i] = "
+                f"s->x[{held + d * ny} + i];  /* y[k-{d}] applied */"]
+        for k in range(d, 1, -1):
+            body.append(f"    for (i = 0; i < {ny}; i++) "
+                        f"s->x[{held + k * ny} + i] = "
+                        f"s->x[{held + (k - 1) * ny} + i];")
+        body.append(f"    for (i = 0; i < {ny}; i++) s->x[{held + ny} + "
+                    "i] = YK[i];  /* y[k] stored */")
+        return body
 
-    nx = len(states)
-    guard = f"{prefix.upper()}_H"
-    equations = [f"/*   {f.name}: {f.doc}".replace("*/", "* /")[:200] + " */"
-                 for f in tr.order if f.doc]
+    def _applied(self):
+        """The applied outputs, read from the held states."""
+        body = ["    /* the applied outputs */"]
+        for a in self.sampled:
+            leaf, b = self.leaves[a], _c_name(self.leaves[a].name)
+            held = self.x_off[a] + leaf.n_discrete
+            for i, label in enumerate(leaf.output_labels):
+                body.append(f"    out->{b}_{_c_name(label)} = "
+                            f"s->x[{held + i}];")
+        body.append("    s->k += 1;")
+        return body
 
-    def members(items, what):
+    def _members(self, items, what):
         out = []
         for name, size in items:
             dim = "" if size is None else f"[{size}]"
-            out.append(f"    {R} {name}{dim};  /* {what} */")
-        return out or [f"    {R} unused_;  /* none */"]
-    state_doc = [f"/*   x[{i}]: {name} */" for i, (name, _) in
-                 enumerate(states)]
-    header = "\n".join([
-        f"/* {prefix}.h: a sampled controller exported by twomass_ctrl "
-        f"{__version__} */",
-        f"/* loop {loop.name!r}, sample period Ts = {period!r} s, reals: "
-        f"{real} */",
-        "/* blocks: " + ", ".join(leaves[a].name for a in sampled) + " */",
-        "/* the equations, translated from the kernels' Python (each C",
-        "   function is its Python function's translation): */",
-        *equations,
-        f"#ifndef {guard}", f"#define {guard}", "",
-        f"typedef {real} {R};", "",
-        f"#define {prefix.upper()}_TS {lit(period)}",
-        f"#define {prefix.upper()}_NX {nx}", "",
-        "/* the controller's state: every block's discrete states, held",
-        "   outputs and delayed outputs, as the toolbox simulates them */",
-        *state_doc,
-        "typedef struct {",
-        f"    {R} x[{max(nx, 1)}];",
-        "    long k;  /* samples taken */",
-        f"}} {prefix}_state;", "",
-        "/* parameters: the toolbox's param keys (units in the comments),",
-        "   shared by the blocks that read them, and each block's fixed",
-        "   design constants; prefix_step derives the kernels' arguments",
-        "   from them (e.g. a1n = -K_s_n/J_l_n) as the toolbox does */",
-        "typedef struct {", *[line.replace("kernel argument", note)
-                              for line, note in zip(
-                                  members(params, "kernel argument"),
-                                  notes)],
-        f"}} {prefix}_params;", "",
-        "typedef struct {", *members(inputs, "read at the sample"),
-        f"}} {prefix}_inputs;", "",
-        "typedef struct {", *members(outputs, "applied until the next "
-                                     "sample"),
-        f"}} {prefix}_outputs;", "",
-        f"void {prefix}_params_default({prefix}_params *p);",
-        f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p);",
-        f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
-        f"const {prefix}_inputs *in, {prefix}_outputs *out);", "",
-        f"#endif  /* {guard} */", ""])
-    defaults = []
-    k = 0
-    for name, size in params:
-        if size is None:
-            defaults.append(f"    p->{name} = {lit(values[k])};")
-            k += 1
-        else:
-            for i in range(size):
-                defaults.append(f"    p->{name}[{i}] = {lit(values[k])};")
+            out.append(f"    {self.R} {name}{dim};  /* {what} */")
+        return out or [f"    {self.R} unused_;  /* none */"]
+
+    def header(self):
+        """The header's text: the equations' list, the state, params,
+        inputs and outputs structs, the three functions."""
+        prefix, R, lit, members = self.prefix, self.R, self.lit, self._members
+        nx = len(self.states)
+        guard = f"{prefix.upper()}_H"
+        equations = [f"/*   {f.name}: {f.doc}".replace("*/", "* /")[:200]
+                     + " */" for f in self.tr.order if f.doc]
+        state_doc = [f"/*   x[{i}]: {name} */" for i, (name, _) in
+                     enumerate(self.states)]
+        return "\n".join([
+            f"/* {prefix}.h: a sampled controller exported by twomass_ctrl "
+            f"{__version__} */",
+            f"/* loop {self.loop.name!r}, sample period Ts = "
+            f"{self.period!r} s, reals: {self.real} */",
+            "/* blocks: " + ", ".join(self.leaves[a].name
+                                      for a in self.sampled) + " */",
+            "/* the equations, translated from the kernels' Python (each C",
+            "   function is its Python function's translation): */",
+            *equations,
+            f"#ifndef {guard}", f"#define {guard}", "",
+            f"typedef {self.real} {R};", "",
+            f"#define {prefix.upper()}_TS {lit(self.period)}",
+            f"#define {prefix.upper()}_NX {nx}", "",
+            "/* the controller's state: every block's discrete states, held",
+            "   outputs and delayed outputs, as the toolbox simulates them */",
+            *state_doc,
+            "typedef struct {",
+            f"    {R} x[{max(nx, 1)}];",
+            "    long k;  /* samples taken */",
+            f"}} {prefix}_state;", "",
+            "/* parameters: the toolbox's param keys (units in the comments),",
+            "   shared by the blocks that read them, and each block's fixed",
+            "   design constants; prefix_step derives the kernels' arguments",
+            "   from them (e.g. a1n = -K_s_n/J_l_n) as the toolbox does */",
+            "typedef struct {", *[line.replace("kernel argument", note)
+                                  for line, note in zip(
+                                      members(self.params, "kernel argument"),
+                                      self.notes)],
+            f"}} {prefix}_params;", "",
+            "typedef struct {", *members(self.inputs, "read at the sample"),
+            f"}} {prefix}_inputs;", "",
+            "typedef struct {", *members(self.outputs, "applied until the "
+                                         "next sample"),
+            f"}} {prefix}_outputs;", "",
+            f"void {prefix}_params_default({prefix}_params *p);",
+            f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p);",
+            f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
+            f"const {prefix}_inputs *in, {prefix}_outputs *out);", "",
+            f"#endif  /* {guard} */", ""])
+
+    def source(self):
+        """The source's text: the translated functions, the parameters'
+        defaults, ``init`` and ``step``."""
+        prefix, R, lit = self.prefix, self.R, self.lit
+        defaults = []
+        k = 0
+        for name, size in self.params:
+            if size is None:
+                defaults.append(f"    p->{name} = {lit(self.values[k])};")
                 k += 1
-    source = "\n".join([
-        f"/* {prefix}.c: generated by twomass_ctrl {__version__}; do not "
-        "edit. Ts = " + repr(period) + " s. */",
-        f'#include "{prefix}.h"', "#include <math.h>", "",
-        tr.source(),
-        f"void {prefix}_params_default({prefix}_params *p)", "{",
-        *(defaults or ["    (void)p;"]), "}", "",
-        f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p)",
-        "{", "    int i;", "    (void)p;",
-        f"    for (i = 0; i < {max(nx, 1)}; i++) s->x[i] = {lit(0.0)};",
-        "    s->k = 0;", "}", "",
-        f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
-        f"const {prefix}_inputs *in, {prefix}_outputs *out)", "{",
-        f"    const {R} t = ({R})s->k * {prefix.upper()}_TS;",
-        *body, "}", ""])
-    meta = {"states": states, "params": params, "inputs": inputs,
-            "outputs": outputs, "param_values": np.array(values),
-            "blocks": [leaves[a].name for a in sampled]}
-    return header, source, meta
+            else:
+                for i in range(size):
+                    defaults.append(f"    p->{name}[{i}] = "
+                                    f"{lit(self.values[k])};")
+                    k += 1
+        nx = len(self.states)
+        return "\n".join([
+            f"/* {prefix}.c: generated by twomass_ctrl {__version__}; do not "
+            "edit. Ts = " + repr(self.period) + " s. */",
+            f'#include "{prefix}.h"', "#include <math.h>", "",
+            self.tr.source(),
+            f"void {prefix}_params_default({prefix}_params *p)", "{",
+            *(defaults or ["    (void)p;"]), "}", "",
+            f"void {prefix}_init({prefix}_state *s, const {prefix}_params *p)",
+            "{", "    int i;", "    (void)p;",
+            f"    for (i = 0; i < {max(nx, 1)}; i++) s->x[i] = {lit(0.0)};",
+            "    s->k = 0;", "}", "",
+            f"void {prefix}_step({prefix}_state *s, const {prefix}_params *p, "
+            f"const {prefix}_inputs *in, {prefix}_outputs *out)", "{",
+            f"    const {R} t = ({R})s->k * {prefix.upper()}_TS;",
+            *self.body, "}", ""])
+
+    def meta(self):
+        """What the Python side needs of the file: the members' names and
+        the parameters' defaults."""
+        return {"states": self.states, "params": self.params,
+                "inputs": self.inputs, "outputs": self.outputs,
+                "param_values": np.array(self.values),
+                "blocks": [self.leaves[a].name for a in self.sampled]}

@@ -450,7 +450,22 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
                         else ({}, {}))
     sweep_res, sweep_settings = _sweep_pass(loops, scenario("ks22", **over),
                                             sweep_n, progress)
-    settings = {
+    settings = _settings(drive, descriptions, scenario_objects, t_final, ks,
+                         robust_sc, engine, loops, sweep_settings, undefined)
+    return Comparison(controllers, scenarios, runs, metrics, robustness,
+                      settings, time.perf_counter() - start, sweep_res,
+                      scenario_objects=scenario_objects,
+                      drives={c: getattr(loops[c], "drive", None)
+                              for c in controllers},
+                      drive=drive, frequency=freq, frequency_notes=freq_notes,
+                      requirement_values=requirements, stress=stress)
+
+
+# PLR0913: the settings' parts, each its own key of the report's JSON
+def _settings(drive, descriptions, scenario_objects, t_final, ks,  # noqa: PLR0913
+              robust_sc, engine, loops, sweep_settings, undefined):
+    """The comparison's settings, as the report's JSON keeps them."""
+    return {
         "drive": None if drive is None else {
             "description": drive.describe(), **dataclasses.asdict(drive)},
         "controllers": descriptions,
@@ -462,7 +477,7 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
         "robust scenario": robust_sc.name, "engine": engine,
         "solver": {"method": DEFAULT_METHOD, "rtol": DEFAULT_RTOL,
                    "atol": DEFAULT_ATOL},
-        "gains": {c: _loop_gains(loops[c]) for c in controllers},
+        "gains": {c: _loop_gains(loop) for c, loop in loops.items()},
         "nominal": dict(NOMINAL_PARAMS),
         "presets": {k: dict(v) for k, v in GAIN_PRESETS.items()},
         "sweep": sweep_settings,
@@ -471,13 +486,6 @@ def compare(controllers=DEFAULT_CONTROLLERS, scenarios=DEFAULT_SCENARIOS,  # noq
         "undefined metrics": undefined,
         "versions": _versions(),
     }
-    return Comparison(controllers, scenarios, runs, metrics, robustness,
-                      settings, time.perf_counter() - start, sweep_res,
-                      scenario_objects=scenario_objects,
-                      drives={c: getattr(loops[c], "drive", None)
-                              for c in controllers},
-                      drive=drive, frequency=freq, frequency_notes=freq_notes,
-                      requirement_values=requirements, stress=stress)
 
 
 def _check_requirements(requirements):

@@ -197,12 +197,35 @@ def _call_sample(typingctx, address, t, x, p, due):
     return sig, codegen
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
+# The run's arrays travel in five tuples, each unpacked where it is used
+# (numba passes a tuple's arrays as it passes them one by one):
+#
+# * ``ev = (rhs, x, cidx, u, p, dx)``: what evaluates the right-hand side
+#   (the address of the loop's ``rhs_c``, the full state, the continuous
+#   states' indices, the held-at-zero inputs, the parameters, the full dx);
+# * ``stops = (stop_t, stop_tick, stop_row, stop_reset, periods, due, X,
+#   sample)``: the run's stops (:func:`run_sampled`), the due flags, the
+#   recorded states and the address of the loop's ``sample_c``;
+# * ``st = (z, f, work, f1, scale, J, sc, counts, tinfo)``: the
+#   integrator's state (continuous states, their derivative, scratch,
+#   tolerance scale, Jacobian, the solver's scalars ``sc``, step and
+#   evaluation counts, the time of the last stop begun);
+# * ``tol = (rtol, atol, newton_tol)``;
+# * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
+#   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's.
+#
+# The step functions are inlined by numba into the one stop loop
+# (:func:`_run`): as calls, with these arrays as their arguments, they
+# made the paper loop at Ts = 1e-4 1.4x slower.
+inline_nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False,
+                    inline="always")
+
+
 @nonrt
-def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):  # noqa: PLR0913
+def _f_row(ev, t, z, out, row):
     """:func:`_f` into row ``row`` of ``out`` (a row view would cost a
     reference count per call, as much as the mathematics)."""
+    rhs, x, cidx, u, p, dx = ev
     for i in range(cidx.size):
         x[cidx[i]] = z[i]
     _call_rhs(rhs, dx, t, x, p)
@@ -210,12 +233,11 @@ def _f_row(rhs, t, z, x, cidx, u, p, dx, out, row):  # noqa: PLR0913
         out[row, i] = dx[cidx[i]]
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
 @nonrt
-def _f(rhs, t, z, x, cidx, u, p, dx, out):  # noqa: PLR0913
+def _f(ev, t, z, out):
     """dz/dt of the continuous states ``z`` (the others held in ``x``);
     ``rhs`` is the address of the loop's ``rhs_c``."""
+    rhs, x, cidx, u, p, dx = ev
     for i in range(cidx.size):
         x[cidx[i]] = z[i]
     _call_rhs(rhs, dx, t, x, p)
@@ -223,12 +245,12 @@ def _f(rhs, t, z, x, cidx, u, p, dx, out):  # noqa: PLR0913
         out[i] = dx[cidx[i]]
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
 @nonrt
-def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,  # noqa: PLR0913
-                  dx, work, f1, scale):
-    """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, I.II.4)."""
+def _initial_step(ev, t0, t_bound, order, st, tol):
+    """scipy's ``select_initial_step`` (Hairer, Norsett and Wanner, I.II.4)
+    from ``z`` and its derivative ``f``."""
+    z, f0, work, f1, scale = st[0], st[1], st[2], st[3], st[4]
+    rtol, atol = tol[0], tol[1]
     n = z.size
     length = abs(t_bound - t0)
     if n == 0 or length == 0.0:
@@ -240,7 +262,7 @@ def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,  # 
     h0 = min(h0, length)
     for i in range(n):
         work[i] = z[i] + h0 * f0[i]
-    _f(rhs, t0 + h0, work, x, cidx, u, p, dx, f1)
+    _f(ev, t0 + h0, work, f1)
     for i in range(n):
         work[i] = f1[i] - f0[i]
     d2 = _rms(work, scale) / h0
@@ -251,11 +273,12 @@ def _initial_step(rhs, t0, z, f0, t_bound, order, rtol, atol, x, cidx, u, p,  # 
     return min(100 * h0, h1, length)
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
 @nonrt
-def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):  # noqa: PLR0913
-    """Forward-difference Jacobian of the continuous part."""
+def _jacobian(ev, t, st, tol):
+    """Forward-difference Jacobian ``J`` of the continuous part at ``z``
+    (whose derivative is ``f``)."""
+    z, f, work, f1, J = st[0], st[1], st[2], st[3], st[5]
+    rtol, atol = tol[0], tol[1]
     n = z.size
     for i in range(n):
         work[i] = z[i]
@@ -263,23 +286,22 @@ def _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1, J):  # noqa
         d = math.sqrt(EPS) * max(abs(z[j]), atol[j] / rtol)
         work[j] = z[j] + d
         d = work[j] - z[j]                 # the increment actually taken
-        _f(rhs, t, work, x, cidx, u, p, dx, f1)
+        _f(ev, t, work, f1)
         for i in range(n):
             J[i, j] = (f1[i] - f[i]) / d
         work[j] = z[j]
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
 @nonrt
-def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
-           stop_reset, periods, due, X, u, dx, z, f, work, f1, scale, J, sc,
-           rtol, atol, counts, order):
+def _begin(k, ev, stops, st, tol, order):
     """What happens at stop ``k``: the due samples, the recorded state, and
     for the interval that follows a fresh derivative (the held inputs may
     have jumped: the Jacobian is marked stale, refreshed if Newton stalls)
     and, after a source breakpoint, a fresh first step. Returns
     ``DIVERGED``, -1 (nothing to integrate) or ``OK``."""
+    stop_t, stop_tick, stop_row, stop_reset, periods, due, X, sample = stops
+    x, cidx, p = ev[1], ev[2], ev[4]
+    z, sc, counts = st[0], st[6], st[7]
     n = cidx.size
     t = stop_t[k]
     for i in range(n):
@@ -296,16 +318,14 @@ def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR
             X[stop_row[k], i] = x[i]
     if k == stop_t.size - 1 or n == 0:
         return -1
-    _f(rhs, t, z, x, cidx, u, p, dx, f)
+    _f(ev, t, z, st[1])
     counts[1] += 1
     if stop_reset[k] == 1 or math.isnan(sc[0]):
-        sc[0] = _initial_step(rhs, t, z, f, stop_t[k + 1], order, rtol,
-                              atol, x, cidx, u, p, dx, work, f1, scale)
+        sc[0] = _initial_step(ev, t, stop_t[k + 1], order, st, tol)
         sc[1], sc[2] = np.nan, np.nan
         sc[6] = 0.0
         if order == 3:                      # Radau
-            _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx, work, f1,
-                      J)
+            _jacobian(ev, t, st, tol)
             counts[1] += n
             sc[3], sc[4] = 1.0, 0.0
     elif stop_tick[k] >= 0:
@@ -313,25 +333,188 @@ def _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR
     return OK
 
 
-# C901: one compiled integrator loop (numba: split, its state would travel
-# through still more arguments)
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
 @nonrt
-def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: C901, PLR0913
-               stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc,
-               rtol, atol, max_steps, counts, tinfo, F, Z, W, ynew, err,
-               scale, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c):
-    """A whole run on Radau IIA (5): at each stop :func:`_begin`, then
-    scipy's ``Radau._step_impl`` in a loop to the next stop. The stop loop
-    is written out here and in :func:`_rk45_run` rather than shared: a call
-    per interval with three dozen array arguments made the paper loop at
-    Ts = 1e-4 10 % slower (measured with ``benchmarks/sampled.py``).
-    ``sc`` holds the solver's scalars: step, previous step, previous error
-    norm (nan: none), whether ``J`` is current, whether the LUs are valid,
-    the step they were factored for, whether the last step's collocation
-    polynomial (``Q``, from ``yold`` at ``sc[7]`` over ``sc[8]``) may seed
-    Newton. Returns a status code.
+def _run(method, ev, stops, st, tol, max_steps, rw, kw):
+    """A whole run: at each stop :func:`_begin`, then steps of ``method``
+    (:data:`METHODS`: :func:`_radau_step` or :func:`_rk45_step`) to the
+    next stop. Returns a status code; ``tinfo[0]`` (``st[8]``) is the
+    last stop begun."""
+    stop_t = stops[0]
+    z, counts, tinfo = st[0], st[7], st[8]
+    n = z.size
+    for k in range(stop_t.size):
+        t = stop_t[k]
+        tinfo[0] = t
+        status = _begin(k, ev, stops, st, tol, 3 if method == 0 else 4)
+        if status == DIVERGED:
+            return DIVERGED
+        if status < 0:
+            continue
+        t_bound = stop_t[k + 1]
+        while t < t_bound:
+            if max_steps > 0 and counts[0] >= max_steps:
+                return STEP_LIMIT
+            if method == 0:
+                status, t = _radau_step(ev, t, t_bound, st, tol, rw)
+            else:
+                status, t = _rk45_step(ev, t, t_bound, st, tol, kw)
+            if status != OK:
+                return status
+            counts[0] += 1
+            for i in range(n):
+                if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    return DIVERGED
+    return OK
+
+
+@inline_nonrt
+def _radau_factor(h, st, rw):
+    """The real and complex LUs of ``mu/h I - J``, refactored when the
+    step taken changes (the interval ends differ in their last bits: the
+    same h). False if one is singular."""
+    J, sc = st[5], st[6]
+    LUr, LUc, piv_r, piv_c = rw[8], rw[9], rw[11], rw[12]
+    n = J.shape[0]
+    if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
+        mr, mc = MU_REAL / h, MU_COMPLEX / h
+        for i in range(n):
+            for j in range(n):
+                LUr[i, j] = -J[i, j]
+                LUc[i, j] = -J[i, j]
+            LUr[i, i] += mr
+            LUc[i, i] += mc
+        ok = _lu_factor(LUr, piv_r) and _lu_factor(LUc, piv_c)
+        if not ok:
+            return False
+        sc[4] = 1.0
+        sc[5] = h
+    return True
+
+
+# C901: one simplified-Newton solve as scipy writes it (numba: split, its
+# state would travel through still more arguments)
+@inline_nonrt
+def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
+    """scipy's ``solve_collocation_system``, seeded by the last step's
+    polynomial: ``(converged, iterations, rate)`` of the simplified Newton
+    iteration on ``Z`` (``W`` its transform). As Hairer's RADAU5, the
+    previous solve's rate (``sc[9]``) seeds the convergence test of the
+    first iteration."""
+    z, work, scale, sc, counts = st[0], st[2], st[4], st[6], st[7]
+    F, Z, W, fr, Q, yold = rw[0], rw[1], rw[2], rw[5], rw[6], rw[7]
+    LUr, LUc, fc, piv_r, piv_c = rw[8], rw[9], rw[10], rw[11], rw[12]
+    newton_tol = tol[2]
+    n = z.size
+    mr, mc = MU_REAL / h, MU_COMPLEX / h
+    for k in range(3):
+        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
+        for i in range(n):
+            Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
+                Q[1, i] + xk * Q[2, i])) - z[i]) \
+                if sc[6] == 1.0 else 0.0
+    for k in range(3):
+        for i in range(n):
+            W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
+                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
+    dw_old = np.nan
+    rate = np.nan
+    faccon = max(sc[9], EPS) ** 0.8
+    converged = False
+    k_it = 0
+    for k_it in range(NEWTON_MAXITER):
+        finite = True
+        for s in range(3):
+            for i in range(n):
+                work[i] = z[i] + Z[s, i]
+            _f_row(ev, t + RADAU_C[s] * h, work, F, s)
+            counts[1] += 1
+            for i in range(n):
+                if not math.isfinite(F[s, i]):
+                    finite = False
+        if not finite:
+            break
+        for i in range(n):
+            fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
+                     RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
+                     - mr * W[0, i])
+            fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
+                     TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
+                     - mc * (W[1, i] + 1j * W[2, i]))
+        _lu_solve(LUr, piv_r, fr)
+        _lu_solve(LUc, piv_c, fc)
+        acc = 0.0
+        for i in range(n):
+            acc += (fr[i] / scale[i]) ** 2 + \
+                (fc[i].real / scale[i]) ** 2 + \
+                (fc[i].imag / scale[i]) ** 2
+        dw = math.sqrt(acc / (3 * n))
+        if not math.isnan(dw_old):
+            rate = dw / dw_old
+        if not math.isnan(rate) and (
+                rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
+                (1 - rate) * dw > newton_tol):
+            break
+        for i in range(n):
+            W[0, i] += fr[i]
+            W[1, i] += fc[i].real
+            W[2, i] += fc[i].imag
+        for s in range(3):
+            for i in range(n):
+                Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
+                           RADAU_T[s, 1] * W[1, i] +
+                           RADAU_T[s, 2] * W[2, i])
+        if not math.isnan(rate):
+            faccon = rate / (1 - rate)
+        if dw == 0 or faccon * dw < newton_tol:
+            converged = True
+            break
+        dw_old = dw
+    sc[9] = faccon
+    return converged, k_it + 1, rate
+
+
+@inline_nonrt
+def _radau_error(ev, t, h, rejected, st, tol, rw):
+    """The embedded third-order error estimate's norm (scipy's, smoothed by
+    the real LU; after a rejected step, once more from ``z + err``), and
+    the new state ``ynew``."""
+    z, f, work, f1, scale, counts = st[0], st[1], st[2], st[3], st[4], st[7]
+    rtol, atol = tol[0], tol[1]
+    Z, ynew, err, LUr, piv_r = rw[1], rw[3], rw[4], rw[8], rw[11]
+    n = z.size
+    for i in range(n):
+        ynew[i] = z[i] + Z[2, i]
+        err[i] = f[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] * RADAU_E[1]
+                         + Z[2, i] * RADAU_E[2]) / h
+    _lu_solve(LUr, piv_r, err)
+    for i in range(n):
+        scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
+    error_norm = _rms(err, scale)
+    if rejected and error_norm > 1:
+        for i in range(n):
+            work[i] = z[i] + err[i]
+        _f(ev, t, work, f1)
+        counts[1] += 1
+        for i in range(n):
+            err[i] = f1[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] *
+                              RADAU_E[1] + Z[2, i] * RADAU_E[2]) / h
+        _lu_solve(LUr, piv_r, err)
+        error_norm = _rms(err, scale)
+    return error_norm
+
+
+# C901: one step with its rejections as scipy writes it (numba: split, its
+# state would travel through still more arguments)
+@inline_nonrt
+def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
+    """One accepted step of Radau IIA (5) from ``t`` toward ``t_bound``:
+    scipy's ``Radau._step_impl``. Returns ``(status, t_new)``.
+
+    ``sc`` (``st[6]``) holds the solver's scalars: step, previous step,
+    previous error norm (nan: none), whether ``J`` is current, whether the
+    LUs are valid, the step they were factored for, whether the last step's
+    collocation polynomial (``Q``, from ``yold`` at ``sc[7]`` over
+    ``sc[8]``) may seed Newton, and Newton's last rate term (``sc[9]``).
 
     Three departures from scipy, all for the sampled regime where every
     step ends on a sample instant: the LUs are refactored when the step
@@ -343,208 +526,90 @@ def _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: C9
     as converged by the previous solve's contraction rate, where scipy
     always takes a second (on the plant, which is linear between samples
     without friction, one iteration is exact)."""
+    z, f, scale, sc, counts = st[0], st[1], st[4], st[6], st[7]
+    Z, ynew, Q, yold = rw[1], rw[3], rw[6], rw[7]
+    rtol, atol = tol[0], tol[1]
     n = z.size
-    newton_tol = max(10 * EPS / rtol, min(0.03, rtol ** 0.5))
-    for k in range(stop_t.size):
-        t = stop_t[k]
-        tinfo[0] = t
-        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
-                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
-                    scale, J, sc, rtol, atol, counts, 3)
-        if st == DIVERGED:
-            return DIVERGED
-        if st < 0:
-            continue
-        t_bound = stop_t[k + 1]
-        while t < t_bound:
-            if max_steps > 0 and counts[0] >= max_steps:
-                return STEP_LIMIT
-            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-            h_abs = sc[0]
-            h_abs_old, err_old = sc[1], sc[2]
-            if h_abs < min_step:
-                h_abs = min_step
-                h_abs_old, err_old = np.nan, np.nan
-            rejected = False
-            accepted = False
-            n_iter = 0
-            rate = np.nan
-            error_norm = 0.0
-            h = 0.0
-            t_new = t
-            while not accepted:
-                if h_abs < min_step:
-                    return STEP_TOO_SMALL
-                t_new = t + h_abs
-                if t_new > t_bound:
-                    t_new = t_bound
-                h = t_new - t
-                h_abs = abs(h)
-                for i in range(n):
-                    scale[i] = atol[i] + abs(z[i]) * rtol
-                converged = False
-                while not converged:
-                    # the interval ends differ in their last bits: the same h
-                    if sc[4] == 0.0 or abs(h - sc[5]) > 1e-9 * h:
-                        mr, mc = MU_REAL / h, MU_COMPLEX / h
-                        for i in range(n):
-                            for j in range(n):
-                                LUr[i, j] = -J[i, j]
-                                LUc[i, j] = -J[i, j]
-                            LUr[i, i] += mr
-                            LUc[i, i] += mc
-                        ok = _lu_factor(LUr, piv_r) and _lu_factor(LUc, piv_c)
-                        if not ok:
-                            return SINGULAR
-                        sc[4] = 1.0
-                        sc[5] = h
-                    # solve_collocation_system, seeded by the last polynomial
-                    mr, mc = MU_REAL / h, MU_COMPLEX / h
-                    for k in range(3):
-                        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
-                        for i in range(n):
-                            Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
-                                Q[1, i] + xk * Q[2, i])) - z[i]) \
-                                if sc[6] == 1.0 else 0.0
-                    for k in range(3):
-                        for i in range(n):
-                            W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
-                                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
-                    dw_old = np.nan
-                    rate = np.nan
-                    # Hairer's RADAU5: the previous solve's rate seeds the
-                    # convergence test of the first iteration
-                    faccon = max(sc[9], EPS) ** 0.8
-                    converged = False
-                    k_it = 0
-                    for k_it in range(NEWTON_MAXITER):
-                        finite = True
-                        for s in range(3):
-                            for i in range(n):
-                                work[i] = z[i] + Z[s, i]
-                            _f_row(rhs, t + RADAU_C[s] * h, work, x, cidx, u, p,
-                                   dx, F, s)
-                            counts[1] += 1
-                            for i in range(n):
-                                if not math.isfinite(F[s, i]):
-                                    finite = False
-                        if not finite:
-                            break
-                        for i in range(n):
-                            fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
-                                     RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
-                                     - mr * W[0, i])
-                            fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
-                                     TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
-                                     - mc * (W[1, i] + 1j * W[2, i]))
-                        _lu_solve(LUr, piv_r, fr)
-                        _lu_solve(LUc, piv_c, fc)
-                        acc = 0.0
-                        for i in range(n):
-                            acc += (fr[i] / scale[i]) ** 2 + \
-                                (fc[i].real / scale[i]) ** 2 + \
-                                (fc[i].imag / scale[i]) ** 2
-                        dw = math.sqrt(acc / (3 * n))
-                        if not math.isnan(dw_old):
-                            rate = dw / dw_old
-                        if not math.isnan(rate) and (
-                                rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
-                                (1 - rate) * dw > newton_tol):
-                            break
-                        for i in range(n):
-                            W[0, i] += fr[i]
-                            W[1, i] += fc[i].real
-                            W[2, i] += fc[i].imag
-                        for s in range(3):
-                            for i in range(n):
-                                Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
-                                           RADAU_T[s, 1] * W[1, i] +
-                                           RADAU_T[s, 2] * W[2, i])
-                        if not math.isnan(rate):
-                            faccon = rate / (1 - rate)
-                        if dw == 0 or faccon * dw < newton_tol:
-                            converged = True
-                            break
-                        dw_old = dw
-                    n_iter = k_it + 1
-                    sc[9] = faccon
-                    if not converged:
-                        if sc[3] == 1.0:
-                            break
-                        _jacobian(rhs, t, z, f, rtol, atol, x, cidx, u, p, dx,
-                                  work, f1, J)
-                        counts[1] += n
-                        sc[3] = 1.0
-                        sc[4] = 0.0
-                if not converged:
-                    h_abs *= 0.5
-                    sc[4] = 0.0
-                    continue
-                for i in range(n):
-                    ynew[i] = z[i] + Z[2, i]
-                    err[i] = f[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] * RADAU_E[1]
-                                     + Z[2, i] * RADAU_E[2]) / h
-                _lu_solve(LUr, piv_r, err)
-                for i in range(n):
-                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
-                error_norm = _rms(err, scale)
-                safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
-                                                           n_iter)
-                if rejected and error_norm > 1:
-                    for i in range(n):
-                        work[i] = z[i] + err[i]
-                    _f(rhs, t, work, x, cidx, u, p, dx, f1)
-                    counts[1] += 1
-                    for i in range(n):
-                        err[i] = f1[i] + (Z[0, i] * RADAU_E[0] + Z[1, i] *
-                                          RADAU_E[1] + Z[2, i] * RADAU_E[2]) / h
-                    _lu_solve(LUr, piv_r, err)
-                    error_norm = _rms(err, scale)
-                if error_norm > 1:
-                    factor = _predict_factor(h_abs, h_abs_old, error_norm,
-                                             err_old)
-                    h_abs *= max(MIN_FACTOR, safety * factor)
-                    sc[4] = 0.0
-                    rejected = True
-                else:
-                    accepted = True
-            recompute_jac = n_iter > 2 and rate > 1e-3
-            factor = _predict_factor(h_abs, h_abs_old, error_norm, err_old)
-            factor = min(MAX_FACTOR, safety * factor)
-            if not recompute_jac and factor < 1.2:
-                factor = 1.0
-            elif recompute_jac:
-                sc[4] = 0.0
-            for i in range(n):
-                yold[i] = z[i]
-                for q in range(3):
-                    Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
-                               + Z[2, i] * RADAU_P[2, q])
-            sc[6], sc[7], sc[8] = 1.0, t, h
-            for i in range(n):
-                z[i] = ynew[i]
-            # at the interval's end the next stop computes it afresh
-            if t_new < t_bound or recompute_jac:
-                _f(rhs, t_new, z, x, cidx, u, p, dx, f)
-                counts[1] += 1
-            if recompute_jac:
-                _jacobian(rhs, t_new, z, f, rtol, atol, x, cidx, u, p, dx, work,
-                          f1, J)
+    min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+    h_abs = sc[0]
+    h_abs_old, err_old = sc[1], sc[2]
+    if h_abs < min_step:
+        h_abs = min_step
+        h_abs_old, err_old = np.nan, np.nan
+    rejected = False
+    accepted = False
+    n_iter = 0
+    rate = np.nan
+    error_norm = 0.0
+    safety = 0.0
+    h = 0.0
+    t_new = t
+    while not accepted:
+        if h_abs < min_step:
+            return STEP_TOO_SMALL, t
+        t_new = t + h_abs
+        if t_new > t_bound:
+            t_new = t_bound
+        h = t_new - t
+        h_abs = abs(h)
+        for i in range(n):
+            scale[i] = atol[i] + abs(z[i]) * rtol
+        converged = False
+        while not converged:
+            if not _radau_factor(h, st, rw):
+                return SINGULAR, t
+            converged, n_iter, rate = _radau_newton(ev, t, h, st, tol, rw)
+            if not converged:
+                if sc[3] == 1.0:
+                    break
+                _jacobian(ev, t, st, tol)
                 counts[1] += n
                 sc[3] = 1.0
-            else:
-                sc[3] = 0.0
-            sc[1] = h_abs
-            sc[2] = error_norm
-            sc[0] = h_abs * factor
-            t = t_new
-            counts[0] += 1
-            for i in range(n):
-                if not abs(z[i]) <= DIVERGENCE_LIMIT:
-                    return DIVERGED
-    return OK
-
-
+                sc[4] = 0.0
+        if not converged:
+            h_abs *= 0.5
+            sc[4] = 0.0
+            continue
+        error_norm = _radau_error(ev, t, h, rejected, st, tol, rw)
+        safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER +
+                                                   n_iter)
+        if error_norm > 1:
+            factor = _predict_factor(h_abs, h_abs_old, error_norm,
+                                     err_old)
+            h_abs *= max(MIN_FACTOR, safety * factor)
+            sc[4] = 0.0
+            rejected = True
+        else:
+            accepted = True
+    recompute_jac = n_iter > 2 and rate > 1e-3
+    factor = _predict_factor(h_abs, h_abs_old, error_norm, err_old)
+    factor = min(MAX_FACTOR, safety * factor)
+    if not recompute_jac and factor < 1.2:
+        factor = 1.0
+    elif recompute_jac:
+        sc[4] = 0.0
+    for i in range(n):
+        yold[i] = z[i]
+        for q in range(3):
+            Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
+                       + Z[2, i] * RADAU_P[2, q])
+    sc[6], sc[7], sc[8] = 1.0, t, h
+    for i in range(n):
+        z[i] = ynew[i]
+    # at the interval's end the next stop computes it afresh
+    if t_new < t_bound or recompute_jac:
+        _f(ev, t_new, z, f)
+        counts[1] += 1
+    if recompute_jac:
+        _jacobian(ev, t_new, st, tol)
+        counts[1] += n
+        sc[3] = 1.0
+    else:
+        sc[3] = 0.0
+    sc[1] = h_abs
+    sc[2] = error_norm
+    sc[0] = h_abs * factor
+    return OK, t_new
 
 
 @nonrt
@@ -560,91 +625,71 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
     return min(1.0, multiplier) * error_norm ** -0.25
 
 
-# C901: one compiled integrator loop (numba: split, its state would travel
-# through still more arguments)
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
-@nonrt
-def _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,  # noqa: C901, PLR0913
-              stop_reset, periods, due, X, u, dx, z, f, work, f1, J, sc, rtol,
-              atol, max_steps, counts, tinfo, K, ynew, scale, err):
-    """A whole run on Dormand-Prince 5(4): at each stop :func:`_begin`,
-    then scipy's ``RungeKutta._step_impl`` in a loop to the next stop
-    (``sc[0]``: the step)."""
+# C901: one step with its rejections as scipy writes it (numba: split, its
+# state would travel through still more arguments)
+@inline_nonrt
+def _rk45_step(ev, t, t_bound, st, tol, kw):  # noqa: C901
+    """One accepted step of Dormand-Prince 5(4) from ``t`` toward
+    ``t_bound``: scipy's ``RungeKutta._step_impl`` (``sc[0]``: the step).
+    Returns ``(status, t_new)``."""
+    z, f, work, scale, sc, counts = st[0], st[1], st[2], st[4], st[6], st[7]
+    K, ynew, err = kw
+    rtol, atol = tol[0], tol[1]
     n = z.size
     exponent = -1.0 / 5.0
-    for k in range(stop_t.size):
-        t = stop_t[k]
-        tinfo[0] = t
-        st = _begin(k, rhs, sample, x, p, cidx, stop_t, stop_tick, stop_row,
-                    stop_reset, periods, due, X, u, dx, z, f, work, f1,
-                    scale, J, sc, rtol, atol, counts, 4)
-        if st == DIVERGED:
-            return DIVERGED
-        if st < 0:
-            continue
-        t_bound = stop_t[k + 1]
-        while t < t_bound:
-            if max_steps > 0 and counts[0] >= max_steps:
-                return STEP_LIMIT
-            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-            h_abs = max(sc[0], min_step)
-            accepted = False
-            rejected = False
-            t_new = t
-            while not accepted:
-                if h_abs < min_step:
-                    return STEP_TOO_SMALL
-                t_new = t + h_abs
-                if t_new > t_bound:
-                    t_new = t_bound
-                h = t_new - t
-                h_abs = abs(h)
-                for i in range(n):
-                    K[0, i] = f[i]
-                for s in range(1, 6):
-                    for i in range(n):
-                        acc = 0.0
-                        for q in range(s):
-                            acc += K[q, i] * DP_A[s, q]
-                        work[i] = z[i] + acc * h
-                    _f_row(rhs, t + DP_C[s] * h, work, x, cidx, u, p, dx, K, s)
-                for i in range(n):
-                    acc = 0.0
-                    for q in range(6):
-                        acc += K[q, i] * DP_B[q]
-                    ynew[i] = z[i] + h * acc
-                _f_row(rhs, t + h, ynew, x, cidx, u, p, dx, K, 6)
-                counts[1] += 6
-                for i in range(n):
-                    scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
-                    acc = 0.0
-                    for q in range(7):
-                        acc += K[q, i] * DP_E[q]
-                    err[i] = acc * h
-                error_norm = _rms(err, scale)
-                if error_norm < 1:
-                    if error_norm == 0:
-                        factor = MAX_FACTOR
-                    else:
-                        factor = min(MAX_FACTOR, SAFETY * error_norm ** exponent)
-                    if rejected:
-                        factor = min(1.0, factor)
-                    h_abs *= factor
-                    accepted = True
-                else:
-                    h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** exponent)
-                    rejected = True
+    min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+    h_abs = max(sc[0], min_step)
+    accepted = False
+    rejected = False
+    t_new = t
+    while not accepted:
+        if h_abs < min_step:
+            return STEP_TOO_SMALL, t
+        t_new = t + h_abs
+        if t_new > t_bound:
+            t_new = t_bound
+        h = t_new - t
+        h_abs = abs(h)
+        for i in range(n):
+            K[0, i] = f[i]
+        for s in range(1, 6):
             for i in range(n):
-                z[i] = ynew[i]
-                f[i] = K[6, i]
-            sc[0] = h_abs
-            t = t_new
-            counts[0] += 1
-            for i in range(n):
-                if not abs(z[i]) <= DIVERGENCE_LIMIT:
-                    return DIVERGED
-    return OK
+                acc = 0.0
+                for q in range(s):
+                    acc += K[q, i] * DP_A[s, q]
+                work[i] = z[i] + acc * h
+            _f_row(ev, t + DP_C[s] * h, work, K, s)
+        for i in range(n):
+            acc = 0.0
+            for q in range(6):
+                acc += K[q, i] * DP_B[q]
+            ynew[i] = z[i] + h * acc
+        _f_row(ev, t + h, ynew, K, 6)
+        counts[1] += 6
+        for i in range(n):
+            scale[i] = atol[i] + max(abs(z[i]), abs(ynew[i])) * rtol
+            acc = 0.0
+            for q in range(7):
+                acc += K[q, i] * DP_E[q]
+            err[i] = acc * h
+        error_norm = _rms(err, scale)
+        if error_norm < 1:
+            if error_norm == 0:
+                factor = MAX_FACTOR
+            else:
+                factor = min(MAX_FACTOR, SAFETY * error_norm ** exponent)
+            if rejected:
+                factor = min(1.0, factor)
+            h_abs *= factor
+            accepted = True
+        else:
+            h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** exponent)
+            rejected = True
+    for i in range(n):
+        z[i] = ynew[i]
+        f[i] = K[6, i]
+    sc[0] = h_abs
+    return OK, t_new
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the
@@ -721,17 +766,14 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     counts = np.zeros(2, np.int64)
     tinfo = np.zeros(1)
     tinfo[0] = stop_t[0]
-    if method == 0:
-        status = _radau_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
-                            stop_row, stop_reset, periods, due, X, u, dx, z,
-                            f, work, f1, J, sc, rtol, atol, max_steps, counts,
-                            tinfo, F, Z, W, ynew, err, scale, fr, Q, yold,
-                            LUr, LUc, fc, piv_r, piv_c)
-    else:
-        status = _rk45_run(rhs, sample, x, p, cidx, stop_t, stop_tick,
-                           stop_row, stop_reset, periods, due, X, u, dx, z, f,
-                           work, f1, J, sc, rtol, atol, max_steps, counts,
-                           tinfo, K, ynew, scale, err)
+    ev = (rhs, x, cidx, u, p, dx)
+    stops = (stop_t, stop_tick, stop_row, stop_reset, periods, due, X,
+             sample)
+    st = (z, f, work, f1, scale, J, sc, counts, tinfo)
+    tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)))
+    status = _run(method, ev, stops, st, tol, max_steps,
+                  (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r,
+                   piv_c), (K, ynew, err))
     t = tinfo[0]
     for i in range(n):
         x[cidx[i]] = z[i]
