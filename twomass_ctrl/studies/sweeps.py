@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import multiprocessing
 import os
 import time
 from concurrent.futures import (
@@ -39,7 +40,9 @@ from concurrent.futures import (
 )
 from pathlib import Path
 
+import cloudpickle
 import numpy as np
+from tqdm.auto import tqdm
 
 from ..core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, SimulationError
 from ..core.engine.integrate import check_solver, loop_runner
@@ -100,7 +103,6 @@ def _run_chunk(payload, token, items, trace_signals=()):
     state = _WORKER_RUNNERS.get(token)
     if state is None:
         if isinstance(payload, bytes):
-            import cloudpickle
             payload = cloudpickle.loads(payload)
         loops, scenario, metrics, solver = payload
         fns = _metric_functions(metrics)
@@ -156,9 +158,9 @@ def _chunks(items, size):
         yield items[i:i + size]
 
 
-# C901, PLR0913: a sweep's options, each named, checked in turn before its
+# PLR0913: a sweep's options, each named, checked in turn before its
 # run (the space, store, result and executors are modules of their own)
-def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901, PLR0913
+def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: PLR0913
           metrics=DEFAULT_METRICS, store=None, resume=False,
           executor="threads", workers=None, client=None, chunk_size=None,
           keep_worst=None, progress=True, rtol=None, atol=None,
@@ -228,6 +230,69 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901
               "max_steps": max_steps}
     check_solver(solver["rtol"], solver["atol"], solver["method"],
                  solver["max_steps"])
+    _check_execution(workers, chunk_size, executor, client)
+    metrics = list(metrics)
+    if not metrics:
+        raise ValueError("give at least one metric")
+    fns = _metric_functions(metrics)
+    sets = samples(space, n, sampler, seed)
+    fingerprints = _fingerprints(loops, scenario, space)
+    _check_keep_worst(keep_worst, fns)
+    definition = _definition(loops, fingerprints, scenario, space,
+                             len(sets), sampler, seed, metrics, solver)
+    st, done = _stored(store, resume, definition, sets)
+    items = [(i, c, p) for i, p in enumerate(sets) for c in loops
+             if (i, c) not in done]
+    n_workers = workers or os.cpu_count() or 1
+    chunks = _plan(loops, items, n_workers, chunk_size)
+    token = hashlib.sha256(json.dumps(definition, sort_keys=True,
+                                      default=str).encode()).hexdigest()
+    trace_signals = ("e_l", "T_m") if keep_worst else ()
+    payload = (loops, scenario, metrics, solver)
+    rows = list(done.values())
+    traces = {}
+    bar = tqdm(total=len(items), disable=not progress, unit="run",
+               desc="sweep", smoothing=0.1)
+
+    def take(chunk_rows):
+        for r in chunk_rows:
+            tr = r.pop("_trace", None)
+            if tr is not None:
+                traces[(r["run"], r["controller"])] = (
+                    r.get(keep_worst[0]), tr)
+        if keep_worst:
+            # keep only the k worst traces in memory
+            best = sorted(traces.items(), key=lambda kv: -(
+                kv[1][0] if kv[1][0] == kv[1][0] else math.inf))[
+                    :keep_worst[1]]
+            traces.clear()
+            traces.update(best)
+        if st is not None:
+            st.write(chunk_rows)
+        rows.extend(chunk_rows)
+        bar.update(len(chunk_rows))
+
+    try:
+        _execute(client, executor, n_workers, payload, token, chunks,
+                 trace_signals, take)
+    except KeyboardInterrupt:
+        bar.close()
+        where = f" in {store}" if store is not None else ""
+        raise KeyboardInterrupt(
+            f"sweep interrupted: {len(rows)} runs finished{where}; "
+            + ("run it again with resume=True (--resume) to finish it"
+               if store is not None else "give a store to be able to "
+               "resume")) from None
+    bar.close()
+    return SweepResult(
+        sorted(rows, key=lambda r: (r["run"], list(loops).index(
+            r["controller"]))), list(space), list(fns),
+        {k: v[1] for k, v in traces.items()},
+        time.perf_counter() - start, Path(store) if store else None)
+
+
+def _check_execution(workers, chunk_size, executor, client):
+    """The executor, its workers, the chunk size and the dask client."""
     for key, v in (("workers", workers), ("chunk_size", chunk_size)):
         if v is not None and (isinstance(v, bool) or not isinstance(
                 v, (int, np.integer)) or v <= 0):
@@ -240,12 +305,12 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901
             client, "submit"):
         raise ValueError(f"client = {client!r} must be a dask.distributed "
                          "Client, a scheduler address or 'local'")
-    metrics = list(metrics)
-    if not metrics:
-        raise ValueError("give at least one metric")
-    fns = _metric_functions(metrics)
-    sets = samples(space, n, sampler, seed)
-    # every parameter must exist in every loop (closed with the scenario)
+
+
+def _fingerprints(loops, scenario, space):
+    """``{controller: fingerprint}`` of each loop's compiled code, every
+    parameter of ``space`` checked to exist in every loop (closed with the
+    scenario)."""
     fingerprints = {}
     for c, lp in loops.items():
         runner = loop_runner(lp, scenario, "compiled")
@@ -256,32 +321,36 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901
             raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for "
                              f"controller {c!r}; known: "
                              f"{', '.join(sorted(known))}")
-    if keep_worst is not None:
-        if not (isinstance(keep_worst, (tuple, list)) and
-                len(keep_worst) == 2):
-            raise ValueError(f"keep_worst = {keep_worst!r} must be a "
-                             "(metric, count) pair")
-        k_metric, k_count = keep_worst
-        if isinstance(k_count, bool) or not isinstance(
-                k_count, (int, np.integer)) or k_count < 0:
-            raise ValueError(f"keep_worst = {keep_worst!r}: the count must "
-                             "be an integer >= 0")
-        if k_metric not in fns:
-            raise ValueError(f"keep_worst metric {k_metric!r} is not among "
-                             f"the sweep's metrics {list(fns)}")
-    definition = _definition(loops, fingerprints, scenario, space,
-                             len(sets), sampler, seed, metrics, solver)
-    st = None
-    done = {}
-    if store is not None:
-        st = _Store(store, definition)
-        st.open(resume)
-        for r in st.read():
-            done[(r["run"], r["controller"])] = r
-    elif resume:
-        raise ValueError("resume=True needs a store")
-    items = [(i, c, p) for i, p in enumerate(sets) for c in loops
-             if (i, c) not in done]
+    return fingerprints
+
+
+def _check_keep_worst(keep_worst, fns):
+    """``keep_worst``: None, or a (metric of the sweep, count >= 0) pair."""
+    if keep_worst is None:
+        return
+    if not (isinstance(keep_worst, (tuple, list)) and len(keep_worst) == 2):
+        raise ValueError(f"keep_worst = {keep_worst!r} must be a "
+                         "(metric, count) pair")
+    k_metric, k_count = keep_worst
+    if isinstance(k_count, bool) or not isinstance(
+            k_count, (int, np.integer)) or k_count < 0:
+        raise ValueError(f"keep_worst = {keep_worst!r}: the count must "
+                         "be an integer >= 0")
+    if k_metric not in fns:
+        raise ValueError(f"keep_worst metric {k_metric!r} is not among "
+                         f"the sweep's metrics {list(fns)}")
+
+
+def _stored(store, resume, definition, sets):
+    """``(store, {(run, controller): row})``: the opened store (None for
+    none) and the rows it already holds, each proven to be this sweep's."""
+    if store is None:
+        if resume:
+            raise ValueError("resume=True needs a store")
+        return None, {}
+    st = _Store(store, definition)
+    st.open(resume)
+    done = {(r["run"], r["controller"]): r for r in st.read()}
     # a stored row whose parameters differ from this sweep's would be a
     # mix of sweeps: the definition check makes it impossible, the hash
     # proves it
@@ -289,75 +358,40 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: C901
         if i >= len(sets) or r["param_hash"] != _param_hash(sets[i]):
             raise ValueError(f"store {store}: run {i} holds other parameters"
                              " than this sweep's; refusing to mix")
-    n_workers = workers or os.cpu_count() or 1
+    return st, done
+
+
+def _plan(loops, items, n_workers, chunk_size):
+    """The runs to do in chunks of one controller each (so a part file's
+    rows are alike), about 4 per worker and at most 500 runs each unless
+    ``chunk_size`` says."""
     size = chunk_size or max(1, min(500, math.ceil(
         len(items) / (4 * n_workers)) if items else 1))
-    # chunks of one controller each keep a part file's rows alike
     chunks = []
     for c in loops:
         mine = [it for it in items if it[1] == c]
         chunks.extend(_chunks(mine, size))
-    token = hashlib.sha256(json.dumps(definition, sort_keys=True,
-                                      default=str).encode()).hexdigest()
-    trace_signals = ("e_l", "T_m") if keep_worst else ()
-    payload = (loops, scenario, metrics, solver)
-    rows = list(done.values())
-    traces = {}
+    return chunks
 
-    from tqdm.auto import tqdm
-    bar = tqdm(total=len(items), disable=not progress, unit="run",
-               desc="sweep", smoothing=0.1)
 
-    def take(chunk_rows):
-        for r in chunk_rows:
-            tr = r.pop("_trace", None)
-            if tr is not None:
-                traces[(r["run"], r["controller"])] = (r.get(k_metric), tr)
-        if keep_worst:
-            # keep only the k worst traces in memory
-            best = sorted(traces.items(), key=lambda kv: -(
-                kv[1][0] if kv[1][0] == kv[1][0] else math.inf))[:k_count]
-            traces.clear()
-            traces.update(best)
-        if st is not None:
-            st.write(chunk_rows)
-        rows.extend(chunk_rows)
-        bar.update(len(chunk_rows))
-
-    try:
-        if client is not None or executor == "dask":
-            _run_dask(client, n_workers, payload, token, chunks,
-                      trace_signals, take)
-        elif executor == "processes":
-            import cloudpickle
-            blob = cloudpickle.dumps(payload)
-            import multiprocessing
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(n_workers, mp_context=ctx) as pool:
-                _drain(pool, [(blob, token, ch, trace_signals)
-                              for ch in chunks], take)
-        elif executor == "threads":
-            with ThreadPoolExecutor(n_workers) as pool:
-                _drain(pool, [(payload, token, ch, trace_signals)
-                              for ch in chunks], take)
-        else:
-            raise ValueError(f"executor = {executor!r}; choose 'threads', "
-                             "'processes' or 'dask'")
-    except KeyboardInterrupt:
-        bar.close()
-        where = f" in {store}" if store is not None else ""
-        raise KeyboardInterrupt(
-            f"sweep interrupted: {len(rows)} runs finished{where}; "
-            + ("run it again with resume=True (--resume) to finish it"
-               if store is not None else "give a store to be able to "
-               "resume")) from None
-    bar.close()
-    result = SweepResult(
-        sorted(rows, key=lambda r: (r["run"], list(loops).index(
-            r["controller"]))), list(space), list(fns),
-        {k: v[1] for k, v in traces.items()},
-        time.perf_counter() - start, Path(store) if store else None)
-    return result
+# PLR0913: the run's parts, each handed to the executor's workers
+def _execute(client, executor, n_workers, payload, token, chunks,  # noqa: PLR0913
+             trace_signals, take):
+    """Run the chunks on the executor (dask when a client is given),
+    handing each chunk's rows to ``take`` as it finishes."""
+    if client is not None or executor == "dask":
+        _run_dask(client, n_workers, payload, token, chunks,
+                  trace_signals, take)
+    elif executor == "processes":
+        blob = cloudpickle.dumps(payload)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(n_workers, mp_context=ctx) as pool:
+            _drain(pool, [(blob, token, ch, trace_signals)
+                          for ch in chunks], take)
+    else:
+        with ThreadPoolExecutor(n_workers) as pool:
+            _drain(pool, [(payload, token, ch, trace_signals)
+                          for ch in chunks], take)
 
 
 def _drain(pool, jobs, take):
@@ -397,7 +431,6 @@ def _run_dask(client, n_workers, payload, token, chunks, trace_signals,
         except (OSError, TimeoutError) as err:
             raise ValueError(f"scheduler {client!r} cannot be reached: "
                              f"{err}") from None
-    import cloudpickle
     blob = cloudpickle.dumps(payload)
     try:
         futures = [client.submit(_run_chunk, blob, token, ch, trace_signals,

@@ -239,8 +239,7 @@ def _source_names(structure, terms, input_names):
     return " + ".join(names) or "0"
 
 
-# C901: the generated module, section by section
-def generate(structure: LoopStructure, kernels, p_off) -> str:  # noqa: C901
+def generate(structure: LoopStructure, kernels, p_off) -> str:
     """Source of the compiled module of one loop.
 
     Parameters
@@ -257,53 +256,74 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:  # noqa: C901
     str
         Deterministic for a given loop structure (the disk cache's key).
     """
-    s, leaves = structure, structure.leaves
-    n = len(leaves)
-    in_names = list(s.system.input_labels)
-    sampled = [a for a in range(n) if isinstance(leaves[a], SampledSystem)]
-    # between samples a sampled block's output is its held state
-    direct = [() if a in sampled else k.direct_inputs(leaves[a].ninputs)
-              for a, k in enumerate(kernels)]
-    order = s.evaluation_order(direct)
+    return _Module(structure, kernels, p_off).text()
 
-    # one alias per imported function, named after its block
-    locals_ = {}
-    for a in range(n):
-        base = identifier(leaves[a].name)
-        while base in locals_.values() or keyword.iskeyword(base):
-            base += f"_{a}"
-        locals_[a] = base
-    imports, alias = {}, {}
-    for a, k in enumerate(kernels):
-        for role, fn in (("output", k.output), ("update", k.update)):
-            if fn is None:
-                continue
-            ref = KernelRef.of(fn, leaves[a].name)
-            name = f"{locals_[a]}_{role}"
-            alias[(a, role)] = name
-            imports.setdefault(ref.module, []).append(f"{ref.name} as {name}")
-    import_lines = []
-    for mod, items in sorted(imports.items()):
-        import_lines.append(f"from {mod} import (")
-        import_lines += [f"    {item}," for item in items]
-        import_lines.append(")")
 
-    def args(a):
+class _Module:
+    """The generated module of one loop, section by section: the imports
+    (one alias per kernel function, named after its block), the
+    right-hand side, the outputs, the block table and the sample code."""
+
+    def __init__(self, structure, kernels, p_off):
+        s = self.s = structure
+        leaves = self.leaves = structure.leaves
+        self.kernels, self.p_off = kernels, p_off
+        self.n = n = len(leaves)
+        self.in_names = list(s.system.input_labels)
+        self.sampled = [a for a in range(n)
+                        if isinstance(leaves[a], SampledSystem)]
+        # between samples a sampled block's output is its held state
+        self.direct = [() if a in self.sampled
+                       else k.direct_inputs(leaves[a].ninputs)
+                       for a, k in enumerate(kernels)]
+        self.order = s.evaluation_order(self.direct)
+        self.alias, self.import_lines = self._imports()
+
+    def _imports(self):
+        """``({(leaf, role): alias}, lines)``: one alias per imported
+        function, named after its block."""
+        leaves = self.leaves
+        locals_ = {}
+        for a in range(self.n):
+            base = identifier(leaves[a].name)
+            while base in locals_.values() or keyword.iskeyword(base):
+                base += f"_{a}"
+            locals_[a] = base
+        imports, alias = {}, {}
+        for a, k in enumerate(self.kernels):
+            for role, fn in (("output", k.output), ("update", k.update)):
+                if fn is None:
+                    continue
+                ref = KernelRef.of(fn, leaves[a].name)
+                name = f"{locals_[a]}_{role}"
+                alias[(a, role)] = name
+                imports.setdefault(ref.module, []).append(
+                    f"{ref.name} as {name}")
+        lines = []
+        for mod, items in sorted(imports.items()):
+            lines.append(f"from {mod} import (")
+            lines += [f"    {item}," for item in items]
+            lines.append(")")
+        return alias, lines
+
+    def args(self, a):
         """Parameter arguments of leaf ``a``, by name, with their slots."""
-        out, off = [], p_off[a]
-        for name, size in kernels[a].layout():
+        out, off = [], self.p_off[a]
+        for name, size in self.kernels[a].layout():
             slot = f"p[{off}]" if size is None else \
                 f"p[{off}:{off + size}]"
             out.append((name, slot))
             off += 1 if size is None else size
         return out
 
-    def call(a, role, target, x=None):
+    def call(self, a, role, target, x=None):
+        """The call of leaf ``a``'s ``role`` function into ``target``."""
+        s = self.s
         x = x or f"x[{s.x_off[a]}:{s.x_off[a + 1]}]"
         U = f"U[{s.u_off[a]}:{s.u_off[a + 1]}]"
-        head = f"    {alias[(a, role)]}(t, {x}, {U}, {target}"
-        lines = [f"    # {_comment(leaves[a].name)}.{role}"]
-        params = args(a)
+        head = f"    {self.alias[(a, role)]}(t, {x}, {U}, {target}"
+        lines = [f"    # {_comment(self.leaves[a].name)}.{role}"]
+        params = self.args(a)
         if not params:
             return lines + [head + ")"]
         lines.append(head + ",")
@@ -312,9 +332,11 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:  # noqa: C901
             lines.append(f"        {slot}{end}  # {_comment(name)}")
         return lines
 
-    def assign_inputs(a, which):
+    def assign_inputs(self, a, which):
+        """Leaf ``a``'s inputs ``which`` from their sources, commented."""
+        s, in_names = self.s, self.in_names
         lines = []
-        leaf = leaves[a]
+        leaf = self.leaves[a]
         for i in which:
             r = s.u_off[a] + i
             terms = s.input_terms(r)
@@ -324,77 +346,99 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:  # noqa: C901
                 f"{_comment(_source_names(s, terms, in_names))}")
         return lines
 
-    def y_slot(a):
-        return f"Y[{s.y_off[a]}:{s.y_off[a + 1]}]"
+    def y_slot(self, a):
+        return f"Y[{self.s.y_off[a]}:{self.s.y_off[a + 1]}]"
 
-    def held(a, which=0):
+    def held(self, a, which=0):
         """x slice of sampled leaf a's held outputs (0) or buffer i."""
-        leaf = leaves[a]
-        lo = s.x_off[a] + leaf.n_discrete + which * leaf.n_held
+        leaf = self.leaves[a]
+        lo = self.s.x_off[a] + leaf.n_discrete + which * leaf.n_held
         return f"x[{lo}:{lo + leaf.n_held}]"
 
-    def evaluate(blocks):
+    def evaluate(self, blocks):
+        """The outputs of ``blocks``, in evaluation order (a sampled
+        block's held)."""
         lines = []
-        for a in order:
-            if a in blocks and a in sampled:
-                lines.append(f"    {y_slot(a)} = {held(a)}  # "
-                             f"{_comment(leaves[a].name)} holds")
+        for a in self.order:
+            if a in blocks and a in self.sampled:
+                lines.append(f"    {self.y_slot(a)} = {self.held(a)}  # "
+                             f"{_comment(self.leaves[a].name)} holds")
             elif a in blocks:
-                lines += assign_inputs(a, direct[a])
-                lines += call(a, "output", y_slot(a))
+                lines += self.assign_inputs(a, self.direct[a])
+                lines += self.call(a, "output", self.y_slot(a))
         return lines
 
-    updated = [a for a, k in enumerate(kernels) if k.update is not None
-               and a not in sampled]
-    need_rhs = s.needed_for(updated, direct)
-    rhs = evaluate(need_rhs)
-    for a in updated:
-        rest = [i for i in range(leaves[a].ninputs) if i not in direct[a]]
-        rhs += assign_inputs(a, rest if a in need_rhs else
-                             range(leaves[a].ninputs))
-        rhs += call(a, "update", f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
-    for a in sampled:
-        if leaves[a].nstates:
-            rhs.append(f"    dx[{s.x_off[a]}:{s.x_off[a + 1]}] = 0.0  # "
-                       f"{_comment(leaves[a].name)} changes at samples only")
-    skipped = [leaves[a].name for a in range(n)
-               if a not in need_rhs and a not in updated and a not in sampled]
-    if skipped:
-        rhs.insert(0, "    # not evaluated here (no derivative reads them): "
-                   + _comment(", ".join(skipped)))
+    def rhs_lines(self):
+        """``rhs_into``'s body: only the blocks a derivative needs."""
+        s, leaves, direct, sampled = self.s, self.leaves, self.direct, \
+            self.sampled
+        updated = [a for a, k in enumerate(self.kernels)
+                   if k.update is not None and a not in sampled]
+        need_rhs = s.needed_for(updated, direct)
+        rhs = self.evaluate(need_rhs)
+        for a in updated:
+            rest = [i for i in range(leaves[a].ninputs) if i not in direct[a]]
+            rhs += self.assign_inputs(a, rest if a in need_rhs else
+                                      range(leaves[a].ninputs))
+            rhs += self.call(a, "update",
+                             f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
+        for a in sampled:
+            if leaves[a].nstates:
+                rhs.append(f"    dx[{s.x_off[a]}:{s.x_off[a + 1]}] = 0.0  # "
+                           f"{_comment(leaves[a].name)} changes at samples "
+                           "only")
+        skipped = [leaves[a].name for a in range(self.n)
+                   if a not in need_rhs and a not in updated
+                   and a not in sampled]
+        if skipped:
+            rhs.insert(0, "    # not evaluated here (no derivative reads "
+                       "them): " + _comment(", ".join(skipped)))
+        return rhs
 
-    out_rows = range(s.NY.shape[0])
-    need_out = s.needed_for_outputs(direct)
-    outs = evaluate(need_out)
-    for r in out_rows:
-        terms = s.output_terms(r)
-        outs.append(f"    y[{r}] = {_gain_expr(terms, in_names)}  # "
-                    f"{_comment(s.system.output_labels[r])} <- "
-                    f"{_comment(_source_names(s, terms, in_names))}")
+    def output_lines(self):
+        """``outputs_into``'s body: the blocks the outputs need, then each
+        output row."""
+        s, in_names = self.s, self.in_names
+        outs = self.evaluate(s.needed_for_outputs(self.direct))
+        for r in range(s.NY.shape[0]):
+            terms = s.output_terms(r)
+            outs.append(f"    y[{r}] = {_gain_expr(terms, in_names)}  # "
+                        f"{_comment(s.system.output_labels[r])} <- "
+                        f"{_comment(_source_names(s, terms, in_names))}")
+        return outs
 
-    table = [f"#   {_comment(leaves[a].name)}: x[{s.x_off[a]}:"
-             f"{s.x_off[a + 1]}], U[{s.u_off[a]}:{s.u_off[a + 1]}], "
-             f"Y[{s.y_off[a]}:{s.y_off[a + 1]}], p[{p_off[a]}:"
-             f"{p_off[a + 1]}]" for a in range(n)]
-    sample_code = ""
-    if sampled:
-        sample_code = SAMPLE_TEMPLATE.substitute(
+    def sample_code(self):
+        """The sampled-data part (:data:`SAMPLE_TEMPLATE`), or nothing."""
+        s, leaves, sampled = self.s, self.leaves, self.sampled
+        if not sampled:
+            return ""
+        return SAMPLE_TEMPLATE.substitute(
             ssizes=f"{len(sampled)}, "
             f"{max([1] + [leaves[a].n_held for a in sampled])}, "
             f"{max([1] + [leaves[a].n_discrete for a in sampled])}",
             nu_alloc=max(1, s.MU.shape[1]),
             sample_body="\n".join(_sample_body(
-                sample_program(s, sampled, direct), s.x_off, assign_inputs,
-                call, y_slot, held, p_off[-1])))
-    sizes = (f"{s.x_off[-1]}, {s.u_off[-1]}, {s.y_off[-1]}, "
-             f"{s.MU.shape[1]}, {p_off[-1] + len(sampled)}, "
-             f"{s.NY.shape[0]}")
-    return TEMPLATE.substitute(
-        loop=_comment(repr(s.system.name)), block_table="\n".join(table),
-        imports="\n".join(import_lines), sizes=sizes,
-        nu_alloc=max(1, s.MU.shape[1]),
-        rhs_body="\n".join(rhs), outputs_body="\n".join(outs),
-        sample_code=sample_code)
+                sample_program(s, sampled, self.direct), s.x_off,
+                self.assign_inputs, self.call, self.y_slot, self.held,
+                self.p_off[-1])))
+
+    def text(self):
+        """The whole module: :data:`TEMPLATE` filled in."""
+        s, leaves, p_off = self.s, self.leaves, self.p_off
+        table = [f"#   {_comment(leaves[a].name)}: x[{s.x_off[a]}:"
+                 f"{s.x_off[a + 1]}], U[{s.u_off[a]}:{s.u_off[a + 1]}], "
+                 f"Y[{s.y_off[a]}:{s.y_off[a + 1]}], p[{p_off[a]}:"
+                 f"{p_off[a + 1]}]" for a in range(self.n)]
+        sizes = (f"{s.x_off[-1]}, {s.u_off[-1]}, {s.y_off[-1]}, "
+                 f"{s.MU.shape[1]}, {p_off[-1] + len(self.sampled)}, "
+                 f"{s.NY.shape[0]}")
+        return TEMPLATE.substitute(
+            loop=_comment(repr(s.system.name)), block_table="\n".join(table),
+            imports="\n".join(self.import_lines), sizes=sizes,
+            nu_alloc=max(1, s.MU.shape[1]),
+            rhs_body="\n".join(self.rhs_lines()),
+            outputs_body="\n".join(self.output_lines()),
+            sample_code=self.sample_code())
 
 
 def _indent(lines):
