@@ -193,7 +193,6 @@ def _add_run_options(p):
                    "input_output_response; 'compiled': the flattened loop "
                    "under CyRK; 'auto' (default): compiled when possible")
 
-
 def _parser():
     parser = argparse.ArgumentParser(
         prog="twomass-ctrl",
@@ -203,6 +202,21 @@ def _parser():
     parser.add_argument("--version", action="version",
                         version=f"twomass-ctrl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_simulate_command(sub)
+    _add_report_command(sub)
+    _add_reproduce_command(sub)
+    _add_tune_command(sub)
+    _add_design_command(sub)
+    _add_drive_file_command(sub)
+    _add_sweep_command(sub)
+    _add_reaching_command(sub)
+    _add_export_c_command(sub)
+    _add_export_fmu_command(sub)
+    return parser
+
+
+def _add_simulate_command(sub):
+    """The ``simulate`` command's options."""
     p = sub.add_parser("simulate", help="simulate one scenario, write a CSV",
                        description="Simulate one scenario and write every "
                        "signal of the loop as CSV (one row per time point, "
@@ -228,6 +242,10 @@ def _parser():
                    help="exit 0 even when the run loses the load or lives "
                    "at the torque limit (by default the CSV is written, "
                    "the warning printed and the exit status is 3)")
+
+
+def _add_report_command(sub):
+    """The ``report`` command's options."""
     p = sub.add_parser(
         "report", help="baseline-vs-SMC comparison report (the main job)",
         description="Run every controller on every scenario and over a "
@@ -276,6 +294,10 @@ def _parser():
                    "evaluations per family and seed (default 40)")
     _add_search_options(p)
     _add_drive_options(p, T_max=DEFAULT_T_MAX)
+
+
+def _add_reproduce_command(sub):
+    """The ``reproduce`` command's options."""
     p = sub.add_parser(
         "reproduce", help="the paper's Figs. 4-16 and its claims, measured",
         description="Simulate the paper's scenarios with Table 3's gains, "
@@ -289,6 +311,10 @@ def _parser():
     p.add_argument("--sign-horizon", type=_positive_float, default=0.5,
                    metavar="SECONDS", help="horizon of the arctan-vs-bare-"
                    "sign torque comparison (default 0.5 s)")
+
+
+def _add_tune_command(sub):
+    """The ``tune`` command's options."""
     p = sub.add_parser(
         "tune", help="worst-case gain search over the K_s range",
         description="Seeded (1+1)-ES on the SMC gains minimising the worst "
@@ -306,6 +332,10 @@ def _parser():
                    metavar="SECONDS", help="simulated time per candidate")
     p.add_argument("--json", metavar="FILE",
                    help="write the result (gains, evaluation, history)")
+
+
+def _add_design_command(sub):
+    """The ``design`` command's options."""
     p = sub.add_parser(
         "design", help="equal-effort design search on the held-out "
         "objective", description="Search one controller family's design "
@@ -338,12 +368,20 @@ def _parser():
                    help="with --drive: also write the design into DIR "
                    "under the name the cache files it by (how the shipped "
                    "drives' designs are made)")
+
+
+def _add_drive_file_command(sub):
+    """The ``drive-file`` command's options."""
     p = sub.add_parser(
         "drive-file", help="print a shipped drive file (a start for yours)",
         description="Print one of the drive files that ship with the "
         "toolbox (twomass_ctrl.run.drivefile), e.g. twomass-ctrl drive-file "
         "conveyor_1khz > my.toml; without a name, list them.")
     p.add_argument("name", nargs="?", help="a shipped drive's name")
+
+
+def _add_sweep_command(sub):
+    """The ``sweep`` command's options."""
     p = sub.add_parser(
         "sweep", help="Monte Carlo / grid sweep: metrics only, resumable",
         description="Run controllers over sampled parameter sets, keep "
@@ -384,6 +422,10 @@ def _parser():
                    "LocalCluster of --workers processes")
     p.add_argument("--t-final", type=_positive_float, metavar="SECONDS",
                    help="horizon of every run (default the scenario's)")
+
+
+def _add_reaching_command(sub):
+    """The ``reaching`` command's options."""
     p = sub.add_parser(
         "reaching", help="check the reaching condition Eq. (27) along runs",
         description="Simulate a gain preset over K_s values and report "
@@ -392,6 +434,10 @@ def _parser():
     p.add_argument("--K-s", dest="K_s", default="21,30,39", metavar="LIST",
                    help="comma-separated true stiffnesses (default "
                    "21,30,39)")
+
+
+def _add_export_c_command(sub):
+    """The ``export-c`` command's options."""
     p = sub.add_parser(
         "export-c", help="export the sampled controller as portable C99",
         description="Write PREFIX.h and PREFIX.c in --out: one sample of "
@@ -406,6 +452,10 @@ def _parser():
     p.add_argument("--compile", action="store_true",
                    help="also compile it with cc (-std=c99 -Wall -Wextra "
                    "-Werror -pedantic) into PREFIX.so")
+
+
+def _add_export_fmu_command(sub):
+    """The ``export-fmu`` command's options."""
     p = sub.add_parser(
         "export-fmu", help="export the sampled controller as an FMI 2.0 "
         "co-simulation FMU",
@@ -424,7 +474,7 @@ def _parser():
                    "default: the file name, other characters as _)")
     p.add_argument("--model-name", default=None, metavar="NAME",
                    help="modelName (default: the controller's name)")
-    return parser
+
 
 
 def _export_options(p):

@@ -266,7 +266,11 @@ def _signal_unit(name):
 
 
 def _variables(loop, s, sampled, ex) -> list:
-    """The FMU's variables of an export: inputs, outputs, parameters."""
+    """The FMU's variables of an export: inputs, outputs, parameters.
+
+    Length: one FMI variable per input, output and parameter of the export,
+    each with its unit and description.
+    """
     leaves = s.leaves
     out = []
 
@@ -400,6 +404,10 @@ def _semantics(Ts: float) -> str:
 
 def _model_description(md_name, identifier, Ts, variables, c_files,
                        guid) -> str:
+    """The model description XML of an export.
+
+    Length: the XML document element by element, in the order FMI 2.0 gives it.
+    """
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": md_name, "guid": guid,
         "description": f"{md_name}: a sampled controller exported by "
@@ -1321,8 +1329,40 @@ def _release(controller, folder):
     shutil.rmtree(folder, ignore_errors=True)
 
 
+def _fmu_description(fmpy, fmu_path, loop, period):
+    """The model description of the FMU that is to replace ``loop``'s
+    sampled blocks (sampled at ``period``), refused unless it is FMI 2.0
+    co-simulation, can save its state and samples at ``period``."""
+    if not fmu_path.is_file():
+        raise ValueError(f"fmu_path = {str(fmu_path)!r} is not a file")
+    try:
+        md = fmpy.read_model_description(str(fmu_path))
+    except Exception as err:
+        raise ValueError(f"{fmu_path} is not a readable FMU: {err}") \
+            from None
+    cs = md.coSimulation
+    if md.fmiVersion != "2.0" or cs is None:
+        raise ValueError(f"{fmu_path}: fmu_loop takes an FMI 2.0 "
+                         "co-simulation FMU (this one: FMI "
+                         f"{md.fmiVersion}, co-simulation "
+                         f"{'yes' if cs else 'no'})")
+    if not (cs.canGetAndSetFMUstate and cs.canSerializeFMUstate):
+        raise ValueError(f"{fmu_path}: fmu_loop keeps the FMU's state in the "
+                         "loop, so the FMU must get, set and serialise its "
+                         "state (canGetAndSetFMUstate, canSerializeFMUstate)")
+    step = md.defaultExperiment.stepSize if md.defaultExperiment else None
+    if step is not None and not np.isclose(float(step), period, rtol=1e-9,
+                                           atol=0):
+        raise ValueError(f"{fmu_path} samples at stepSize = {step} s, the "
+                         f"loop {loop.name!r} at Ts = {period:g} s")
+    return md
+
+
 def fmu_loop(loop, fmu_path, name=None, parameters=None):
     """The loop with its sampled controller replaced by an FMU.
+
+    Length: each of the FMU's variables matched to the loop's signals, every
+    mismatch refused with its own message.
 
     The FMU (one of :func:`export_fmu` for this loop, or any FMI 2.0
     co-simulation FMU with the same variable names that can serialise its
@@ -1361,28 +1401,7 @@ def fmu_loop(loop, fmu_path, name=None, parameters=None):
     fmpy = _fmpy()
     s, sampled, period = _sampled_set(loop)
     fmu_path = Path(fmu_path)
-    if not fmu_path.is_file():
-        raise ValueError(f"fmu_path = {str(fmu_path)!r} is not a file")
-    try:
-        md = fmpy.read_model_description(str(fmu_path))
-    except Exception as err:
-        raise ValueError(f"{fmu_path} is not a readable FMU: {err}") \
-            from None
-    cs = md.coSimulation
-    if md.fmiVersion != "2.0" or cs is None:
-        raise ValueError(f"{fmu_path}: fmu_loop takes an FMI 2.0 "
-                         "co-simulation FMU (this one: FMI "
-                         f"{md.fmiVersion}, co-simulation "
-                         f"{'yes' if cs else 'no'})")
-    if not (cs.canGetAndSetFMUstate and cs.canSerializeFMUstate):
-        raise ValueError(f"{fmu_path}: fmu_loop keeps the FMU's state in the "
-                         "loop, so the FMU must get, set and serialise its "
-                         "state (canGetAndSetFMUstate, canSerializeFMUstate)")
-    step = md.defaultExperiment.stepSize if md.defaultExperiment else None
-    if step is not None and not np.isclose(float(step), period, rtol=1e-9,
-                                           atol=0):
-        raise ValueError(f"{fmu_path} samples at stepSize = {step} s, the "
-                         f"loop {loop.name!r} at Ts = {period:g} s")
+    md = _fmu_description(fmpy, fmu_path, loop, period)
     by_name = {v.name: v for v in md.modelVariables}
     leaves = s.leaves
     members = [(f"{_c_name(leaves[a].name)}_{_c_name(lab)}", lab)

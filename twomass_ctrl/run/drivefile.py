@@ -452,7 +452,11 @@ def _section(data, text, path, section):
 
 # C901: one check per table of the drive file
 def drive_file_text(text: str, path: str = "<text>") -> DriveFile:  # noqa: C901
-    """A drive file from its TOML text (:func:`load_drive_file`)."""
+    """A drive file from its TOML text (:func:`load_drive_file`).
+
+    Length: the file's sections in order, each field read and checked with its
+    place in the file.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -369,6 +369,9 @@ def eq19_ratio(r, t_end=0.5):
 def claims(runs, torque_runs=None, long_runs=None):
     """Each quantitative claim of Section V against the runs.
 
+    Length: one ``row`` per claim of Section V, in the paper's order, each with
+    its definition beside it.
+
     Parameters
     ----------
     runs : dict

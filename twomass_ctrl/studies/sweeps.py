@@ -167,6 +167,10 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: PLR0
           method=None, max_steps=200_000) -> SweepResult:
     """Run a loop (or several) over sampled parameter sets, metrics only.
 
+    Length: the sweep's steps in order (each check, the store, the plan and the
+    executors are functions of their own); ``take`` collects each finished
+    chunk's rows, traces and store writes.
+
     Parameters
     ----------
     loop : IO system or dict of str to IO system

@@ -340,7 +340,11 @@ def _python_sampled(closed, cidx, sample, x, T, stop_t, stop_tick, stop_row,  # 
     """The python engine's sampled-data run: scipy's ``solve_ivp`` on the
     continuous states between samples, python-control's interconnect for
     the right-hand side and the outputs (:mod:`.ctlapi`), the samples
-    by :func:`~.schedule.python_sample`. Returns ``(X, Y)`` on ``T``."""
+    by :func:`~.schedule.python_sample`. Returns ``(X, Y)`` on ``T``.
+
+    Length: scipy's ``solve_ivp`` between the stops, the samples at them and
+    the outputs on the grid, in one loop as the compiled stepper walks it.
+    """
     import scipy.integrate
     x = np.array(x, dtype=float)
     u0 = np.zeros(closed.ninputs)
@@ -542,6 +546,48 @@ class _Runner:
 
 
     # ------------------------------------------------------ sampled data
+    def _compiled_sampled(self, T, x, params, solver, stop_arrays):
+        """:meth:`_sampled` on the compiled engine: the whole run in
+        :func:`~.stepper.run_sampled`, then the outputs on ``T``.
+        ``solver`` is ``(method, rtol, atol, max_steps)``."""
+        method, rtol, atol, max_steps = solver
+        stop_t, stop_tick, stop_row, stop_reset = stop_arrays
+        plan = self.plan
+        if method not in SAMPLED_METHODS:
+            raise ValueError(
+                f"method={method!r} is not available for a sampled-data "
+                f"loop on the compiled engine; choose "
+                f"{' or '.join(SAMPLED_METHODS)}, or engine='python'")
+        flat = self.flat
+        p = flat.pack({**flat.params, **params})
+        X = np.zeros((T.size, flat.nstates))
+        info = np.zeros(4)
+        run_sampled(flat.module.rhs_c.address,
+                    flat.module.sample_c.address, x.copy(), p, 0,
+                    flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
+                    plan.periods, SAMPLED_METHODS[method], float(rtol),
+                    np.ascontiguousarray(np.broadcast_to(
+                        np.asarray(atol, dtype=float),
+                        (flat.nstates,))[flat.cidx]),
+                    int(max_steps or 0), X, info)
+        status, when = int(info[0]), float(info[1])
+        if status:
+            why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "
+                      "finite values",
+                   2: f"step limit reached (more than {max_steps} "
+                      "steps)",
+                   3: "step size collapsed",
+                   4: "singular Newton matrix"}[status]
+            raise SimulationError(f"simulation stopped after t = "
+                                  f"{when:.6g} s: {why}", when)
+        Y = flat.module.outputs_grid(T, X, p)
+        bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
+        if bad >= 0:
+            raise SimulationError(
+                f"simulation diverged at t = {T[bad]:.6g} s (an output "
+                "left finite values)", T[bad])
+        return X.T, Y.T
+
     def _sampled(self, T, x, params, method, rtol, atol, max_steps):
         """States and outputs on ``T`` of a loop with sampled blocks."""
         plan = self.plan
@@ -553,40 +599,8 @@ class _Runner:
             self._stops = cached
         stop_t, stop_tick, stop_row, stop_reset = cached[1]
         if self.engine == "compiled":
-            if method not in SAMPLED_METHODS:
-                raise ValueError(
-                    f"method={method!r} is not available for a sampled-data "
-                    f"loop on the compiled engine; choose "
-                    f"{' or '.join(SAMPLED_METHODS)}, or engine='python'")
-            flat = self.flat
-            p = flat.pack({**flat.params, **params})
-            X = np.zeros((T.size, flat.nstates))
-            info = np.zeros(4)
-            run_sampled(flat.module.rhs_c.address,
-                        flat.module.sample_c.address, x.copy(), p, 0,
-                        flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
-                        plan.periods, SAMPLED_METHODS[method], float(rtol),
-                        np.ascontiguousarray(np.broadcast_to(
-                            np.asarray(atol, dtype=float),
-                            (flat.nstates,))[flat.cidx]),
-                        int(max_steps or 0), X, info)
-            status, when = int(info[0]), float(info[1])
-            if status:
-                why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "
-                          "finite values",
-                       2: f"step limit reached (more than {max_steps} "
-                          "steps)",
-                       3: "step size collapsed",
-                       4: "singular Newton matrix"}[status]
-                raise SimulationError(f"simulation stopped after t = "
-                                      f"{when:.6g} s: {why}", when)
-            Y = flat.module.outputs_grid(T, X, p)
-            bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
-            if bad >= 0:
-                raise SimulationError(
-                    f"simulation diverged at t = {T[bad]:.6g} s (an output "
-                    "left finite values)", T[bad])
-            return X.T, Y.T
+            return self._compiled_sampled(
+                T, x, params, (method, rtol, atol, max_steps), cached[1])
         closed = self.closed
         if isinstance(closed, FlatSystem):
             p = closed.pack({**closed.params, **params})

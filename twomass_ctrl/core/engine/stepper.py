@@ -399,7 +399,11 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     polynomial: ``(converged, iterations, rate)`` of the simplified Newton
     iteration on ``Z`` (``W`` its transform). As Hairer's RADAU5, the
     previous solve's rate (``sc[9]``) seeds the convergence test of the
-    first iteration."""
+    first iteration.
+
+    Length: scipy's ``solve_collocation_system`` line for line (the stopping
+    rules and the transformed update belong together).
+    """
     z, work, scale, sc, counts = st[0], st[2], st[4], st[6], st[7]
     F, Z, W, fr, Q, yold = rw[0], rw[1], rw[2], rw[5], rw[6], rw[7]
     LUr, LUc, fc, piv_r, piv_c = rw[8], rw[9], rw[10], rw[11], rw[12]
@@ -509,6 +513,10 @@ def _radau_error(ev, t, h, rejected, st, tol, rw):
 def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
     """One accepted step of Radau IIA (5) from ``t`` toward ``t_bound``:
     scipy's ``Radau._step_impl``. Returns ``(status, t_new)``.
+
+    Length: scipy's ``Radau._step_impl`` step for step, so that it reads beside
+    scipy's source; its LU refactor, Newton solve and error estimate are
+    functions of their own.
 
     ``sc`` (``st[6]``) holds the solver's scalars: step, previous step,
     previous error norm (nan: none), whether ``J`` is current, whether the

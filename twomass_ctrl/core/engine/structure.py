@@ -237,6 +237,9 @@ def unconnected_inputs(structure: LoopStructure) -> list:
 def close_loop(loop, *sources, name=None):
     """Attach source blocks to a loop's external inputs, in one level.
 
+    Length: the loop's connections, inputs and outputs rewired in one pass
+    each, as python-control's interconnect takes them.
+
     Parameters
     ----------
     loop : control.InputOutputSystem
