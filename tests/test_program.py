@@ -121,7 +121,10 @@ def test_the_numba_printer_follows_the_program(loop):
                      if op.sampled]
     gain = next(st for st in program.steps if st.name == "gain")
     buf = s.x_off[gain.leaf] + gain.n_held        # its delay line's y[k-1]
-    assert f"= x[{buf}:{buf + 1}]  # gain applies y[k-1]" in phase1
+    assert f"= x[{buf}]  # gain applies y[k-1]" in phase1
+    # copies element by element, no slice assignment (numba's general
+    # broadcasting would cost about half the module's compile time)
+    assert not re.search(r"^\s*\w+\[[^]]*:[^]]*\] = ", source, re.M)
     # phase 2: a step per sampled block, in order, each by its rule
     steps = re.findall(r"if due\[(\d)\]:  # (\w+): Ts", phase2)
     assert steps == [(str(st.due), st.name) for st in program.steps]

@@ -78,7 +78,8 @@ class LoopOptions:
     Raises
     ------
     ValueError
-        For a drive that is not a :class:`DriveSpec`, a nominal key or
+        For a drive that is not a
+        :class:`~twomass_ctrl.model.drive.DriveSpec`, a nominal key or
         value out of range, or a name that is not a string.
     """
 

@@ -50,7 +50,8 @@ def rhs_into(t, x, u, p, dx):
     """dx/dt: evaluates only the blocks whose outputs a derivative needs."""
     Y = carray(stack_empty(NY_LEAF), (NY_LEAF,))
     U = carray(stack_empty(NU_LEAF), (NU_LEAF,))
-    U[:] = 0.0
+    for i in range(NU_LEAF):
+        U[i] = 0.0
 $rhs_body
     return
 
@@ -60,7 +61,8 @@ def outputs_into(t, x, u, p, y):
     """The loop's outputs y at one time."""
     Y = carray(stack_empty(NY_LEAF), (NY_LEAF,))
     U = carray(stack_empty(NU_LEAF), (NU_LEAF,))
-    U[:] = 0.0
+    for i in range(NU_LEAF):
+        U[i] = 0.0
 $outputs_body
     return
 
@@ -102,7 +104,8 @@ ${sample_code}_SIG = types.void(types.CPointer(types.float64), types.float64,
 @cfunc(_SIG, cache=True, nogil=True, error_model="numpy")
 def rhs_c(dy, t, y, args):
     u = carray(stack_empty($nu_alloc), (NU_EXT,))
-    u[:] = 0.0
+    for i in range(NU_EXT):
+        u[i] = 0.0
     rhs_into(t, carray(y, (NX,)), u, carray(args, (NP,)), carray(dy, (NX,)))
 ''')
 
@@ -120,8 +123,10 @@ def sample_into(t, x, p, due):
     YK = carray(stack_empty(NYK), (NYK,))
     XK = carray(stack_empty(NXK), (NXK,))
     u = carray(stack_empty($nu_alloc), (NU_EXT,))
-    U[:] = 0.0
-    u[:] = 0.0
+    for i in range(NU_LEAF):
+        U[i] = 0.0
+    for i in range(NU_EXT):
+        u[i] = 0.0
 $sample_body
     return
 
@@ -349,11 +354,16 @@ class _Module:
     def y_slot(self, a):
         return f"Y[{self.s.y_off[a]}:{self.s.y_off[a + 1]}]"
 
+    def y_span(self, a):
+        """``('Y', first, size)``: leaf ``a``'s outputs in ``Y``."""
+        return "Y", self.s.y_off[a], self.s.y_off[a + 1] - self.s.y_off[a]
+
     def held(self, a, which=0):
-        """x slice of sampled leaf a's held outputs (0) or buffer i."""
+        """``('x', first, size)``: sampled leaf ``a``'s held outputs (0) or
+        its delay buffer ``which``."""
         leaf = self.leaves[a]
         lo = self.s.x_off[a] + leaf.n_discrete + which * leaf.n_held
-        return f"x[{lo}:{lo + leaf.n_held}]"
+        return "x", lo, leaf.n_held
 
     def evaluate(self, blocks):
         """The outputs of ``blocks``, in evaluation order (a sampled
@@ -361,8 +371,8 @@ class _Module:
         lines = []
         for a in self.order:
             if a in blocks and a in self.sampled:
-                lines.append(f"    {self.y_slot(a)} = {self.held(a)}  # "
-                             f"{_comment(self.leaves[a].name)} holds")
+                lines += _copy(self.y_span(a), self.held(a),
+                              f"{_comment(self.leaves[a].name)} holds")
             elif a in blocks:
                 lines += self.assign_inputs(a, self.direct[a])
                 lines += self.call(a, "output", self.y_slot(a))
@@ -384,9 +394,9 @@ class _Module:
                              f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
         for a in sampled:
             if leaves[a].nstates:
-                rhs.append(f"    dx[{s.x_off[a]}:{s.x_off[a + 1]}] = 0.0  # "
-                           f"{_comment(leaves[a].name)} changes at samples "
-                           "only")
+                rhs += _zero(("dx", s.x_off[a], s.x_off[a + 1] - s.x_off[a]),
+                            f"{_comment(leaves[a].name)} changes at samples "
+                            "only")
         skipped = [leaves[a].name for a in range(self.n)
                    if a not in need_rhs and a not in updated
                    and a not in sampled]
@@ -419,7 +429,7 @@ class _Module:
             nu_alloc=max(1, s.MU.shape[1]),
             sample_body="\n".join(_sample_body(
                 sample_program(s, sampled, self.direct), s.x_off,
-                self.assign_inputs, self.call, self.y_slot, self.held,
+                self.assign_inputs, self.call, self.y_span, self.held,
                 self.p_off[-1])))
 
     def text(self):
@@ -445,28 +455,60 @@ def _indent(lines):
     return ["    " + line for line in lines]
 
 
-def _sample_body(program, x_off, assign_inputs, call, y_slot, held,
+def _copy(dst, src, comment=""):
+    """Lines that copy ``src`` into ``dst``, each an ``(array, first,
+    size)`` span, element by element: a slice assignment would compile
+    numba's general broadcasting and overlap checks (about half a sampled
+    loop's compile time) for what is a copy of a few numbers."""
+    (d, lo, n), (a, src_lo, m) = dst, src
+    if n != m:
+        raise EngineError(f"copy of {m} values into {n}")
+    note = f"  # {comment}" if comment else ""
+    if n == 0:
+        return [f"    pass{note}"]
+    if n == 1:
+        return [f"    {d}[{lo}] = {a}[{src_lo}]{note}"]
+    return [f"    for i in range({n}):{note}",
+            f"        {d}[{lo} + i] = {a}[{src_lo} + i]"]
+
+
+def _zero(dst, comment=""):
+    """Lines that set the span ``dst`` (as :func:`copy`'s) to zero."""
+    d, lo, n = dst
+    note = f"  # {comment}" if comment else ""
+    if n == 0:
+        return [f"    pass{note}"]
+    if n == 1:
+        return [f"    {d}[{lo}] = 0.0{note}"]
+    return [f"    for i in range({n}):{note}", f"        {d}[{lo} + i] = 0.0"]
+
+
+def _sample_body(program, x_off, assign_inputs, call, y_span, held,
                  ts_base):
-    """Lines of ``sample_into``: the numba printer of the
+    """``sample_into``'s body: the numba printer of the loop's
     :class:`~twomass_ctrl.core.engine.program.SampleProgram` (sampled leaf
     number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
+    def slot(span):
+        arr, lo, n = span
+        return f"{arr}[{lo}:{lo + n}]"
+
     lines = ["    # phase 1: the outputs the samples read, in signal order"]
     for o in program.outputs:
         a, name = o.leaf, _comment(o.name)
         if not o.sampled:
             lines += assign_inputs(a, o.reads)
-            lines += call(a, "output", y_slot(a))
+            lines += call(a, "output", slot(y_span(a)))
             continue
         if o.delay:
-            due = [f"    {y_slot(a)} = {held(a, o.delay)}  # {name} "
-                   f"applies y[k-{o.delay}]"]
+            due = _copy(y_span(a), held(a, o.delay),
+                       f"{name} applies y[k-{o.delay}]")
         else:
             xd = f"x[{x_off[a]}:{x_off[a] + program.step(a).n_discrete}]"
             due = assign_inputs(a, o.reads) + \
-                call(a, "output", y_slot(a), xd)
+                call(a, "output", slot(y_span(a)), xd)
         lines += [f"    if due[{o.due}]:  # {name} samples"] + _indent(due)
-        lines += ["    else:", f"        {y_slot(a)} = {held(a)}  # {name} "
-                  "holds"]
+        lines += ["    else:"] + _indent(_copy(y_span(a), held(a),
+                                                f"{name} holds"))
     lines.append("    # phase 2: each due block reads all its inputs and "
                  "steps")
     for st in program.steps:
@@ -482,14 +524,14 @@ def _sample_body(program, x_off, assign_inputs, call, y_slot, held,
                      f"        x[{x0} + i] += p[{ts_base + st.due}] * XK[i]"]
         elif st.rule == "discrete":
             body += call(a, "update", f"XK[0:{nd}]", xd)
-            body.append(f"    {xd} = XK[0:{nd}]  # the step map")
+            body += _copy(("x", x0, nd), ("XK", 0, nd), "the step map")
         if d == 0:
-            body.append(f"    {held(a)} = {y_slot(a)}  # held output")
+            body += _copy(held(a), y_span(a), "held output")
         else:
-            body.append(f"    {held(a)} = {held(a, d)}  # y[k-{d}] applied")
+            body += _copy(held(a), held(a, d), f"y[k-{d}] applied")
             for i in range(d, 1, -1):
-                body.append(f"    {held(a, i)} = {held(a, i - 1)}")
-            body.append(f"    {held(a, 1)} = YK[0:{ny}]  # y[k] stored")
+                body += _copy(held(a, i), held(a, i - 1))
+            body += _copy(held(a, 1), ("YK", 0, ny), "y[k] stored")
         lines += [f"    if due[{st.due}]:  # {_comment(st.name)}: Ts = "
                   f"p[{ts_base + st.due}]"] + _indent(body)
     return lines
