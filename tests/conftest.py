@@ -1,4 +1,8 @@
-"""Shared fixtures: the paper loop and its compiled runs, computed once."""
+"""Shared fixtures: the paper loop and its compiled runs, computed once;
+and the golden-text check of the code printers."""
+
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +24,21 @@ def paper_runs(paper_loop):
             self[name] = tm.simulate(paper_loop, name)
             return self[name]
     return Runs()
+
+
+#: The golden files of the code printers' texts.
+DATA = Path(__file__).parent / "data"
+
+
+def assert_golden(name, text):
+    """``text`` equals the golden file ``tests/data/<name>`` (pydy's way: a
+    change of a printer is a diff a reviewer reads). With
+    ``TWOMASS_REGENERATE=1`` the file is written from ``text`` first, for
+    a change that is meant."""
+    path = DATA / name
+    if os.environ.get("TWOMASS_REGENERATE"):
+        path.write_text(text)
+    assert text == path.read_text(), f"{name} changed: see the diff"
 
 
 def assert_poles_equal(actual, desired, rtol, atol=1e-6):

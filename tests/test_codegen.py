@@ -7,6 +7,7 @@ from pathlib import Path
 
 import control as ct
 import pytest
+from conftest import assert_golden
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.engine import EngineError, flatten, solvers
@@ -32,10 +33,10 @@ def _tiny_loop():
 
 def test_generated_source_of_a_small_loop_is_the_expected_text():
     # pydy's way: the generated code is compared as text, so a change of
-    # the generator shows up as a diff a reviewer reads (regenerate the
-    # file from this loop when the change is meant)
+    # the generator shows up as a diff a reviewer reads (TWOMASS_REGENERATE=1
+    # rewrites the file from this loop when the change is meant)
     source = inspect.getsource(flatten(_tiny_loop()).module)
-    assert source == EXPECTED.read_text()
+    assert_golden(EXPECTED.name, source)
 
 
 def test_generated_lines_name_blocks_and_signals():

@@ -56,7 +56,7 @@ def test_options_refuse_bad_input_naming_it():
                        "twomass_ctrl.DriveSpec"):
         tm.pid_loop(drive=1e-3)
     with pytest.raises(ValueError, match="unknown parameter 'K_s' for "
-                       "nominal model.*did you mean|unknown parameter 'K_s'"):
+                       "nominal model; known parameters: "):
         tm.smc_loop(nominal={"K_s": 30.0})
     with pytest.raises(ValueError, match="'J_m_n'"):
         tm.rrc_loop(nominal={"J_m_n": -1.0})

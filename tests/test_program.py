@@ -7,13 +7,13 @@ a printer is a diff a reviewer reads; regenerate the files with
 change is meant)."""
 
 import inspect
-import os
 import re
 from pathlib import Path
 
 import control as ct
 import numpy as np
 import pytest
+from conftest import assert_golden
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import BlockSystem, Kernel, jit
@@ -68,13 +68,6 @@ def c_source(loop, tmp_path_factory):
     return export_c(loop, TS, folder, prefix="tiny").source.read_text()
 
 
-def _golden(name, text):
-    path = DATA / name
-    if os.environ.get("TWOMASS_REGENERATE"):
-        path.write_text(text)
-    assert text == path.read_text(), f"{name} changed: see the diff"
-
-
 def _program(loop):
     s = LoopStructure.of(loop)
     return s, sample_plan(s).program
@@ -96,7 +89,7 @@ def test_the_program_of_a_small_sampled_loop(loop):
     assert program.step(s.leaves.index(next(
         leaf for leaf in s.leaves if leaf.name == "gain"))) == Step(
         3, "gain", 2, 1, 0, 1, 1, None, TS)
-    _golden("tiny_sampled.program.txt", "\n".join(program.describe()) + "\n")
+    assert_golden("tiny_sampled.program.txt", "\n".join(program.describe()) + "\n")
 
 
 def test_the_c_printer_sees_only_the_sampled_blocks(c_source):
@@ -130,7 +123,7 @@ def test_the_numba_printer_follows_the_program(loop):
     assert steps == [(str(st.due), st.name) for st in program.steps]
     assert "# explicit Euler" in phase2 and "# the step map" in phase2
     assert "# y[k] stored" in phase2 and "# held output" in phase2
-    _golden("tiny_sampled_generated.py.txt", source)
+    assert_golden("tiny_sampled_generated.py.txt", source)
 
 
 def test_the_c_printer_follows_the_program(loop, c_source):
@@ -145,7 +138,7 @@ def test_the_c_printer_follows_the_program(loop, c_source):
     assert "= Y_lag[i];  /* held output */" in step
     assert "= YK[i];  /* y[k] stored */" in step
     assert "_integ_output(" not in step       # the law once, in phase 1
-    _golden("tiny_sampled.c.txt", c)
+    assert_golden("tiny_sampled.c.txt", c)
 
 
 def test_the_python_printer_executes_the_program(loop, monkeypatch):
