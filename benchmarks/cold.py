@@ -10,7 +10,11 @@ own ``TWOMASS_CTRL_CACHE`` and ``NUMBA_CACHE_DIR``), as on a new machine:
 2. ``tm.simulate`` of the tuned SMC on a drive sampled at 0.1 ms, in a
    fresh process of its own: the first sampled run (it compiles the
    sampled-data stepper too);
-3. ``twomass-ctrl report`` on its defaults (the reference drive with the
+3. the same sampled loop once more in a fresh process whose loop cache is
+   empty but whose numba cache is the one the run before filled: what a
+   new loop structure costs once the kernels and the stepper are compiled
+   (the generated module alone);
+4. ``twomass-ctrl report`` on its defaults (the reference drive with the
    ideal drive beside it): the whole command, and the runs as the report
    counts them (compiling included), then the same command once more on
    the warm caches.
@@ -58,15 +62,32 @@ def _env(tree: Path, cache: Path) -> dict:
     return {**tree_env(tree, cache), "MPLBACKEND": "Agg"}
 
 
+def _run_first(tree: Path, build: str, env: dict, cwd) -> tuple:
+    out = subprocess.run(
+        [sys.executable, "-W", "ignore", "-c", _FIRST.format(build=build)],
+        env=env, cwd=cwd, check=True, capture_output=True,
+        text=True).stdout.split()
+    return float(out[-2]), float(out[-1])
+
+
 def _first(tree: Path, build: str, tmp: Path) -> tuple:
     """(import, first simulate) seconds in a fresh process, empty caches."""
     with tempfile.TemporaryDirectory(dir=tmp) as cache:
-        out = subprocess.run(
-            [sys.executable, "-W", "ignore", "-c",
-             _FIRST.format(build=build)],
-            env=_env(tree, Path(cache)), cwd=cache, check=True,
-            capture_output=True, text=True).stdout.split()
-    return float(out[-2]), float(out[-1])
+        return _run_first(tree, build, _env(tree, Path(cache)), cache)
+
+
+def _module_only(tree: Path, build: str, tmp: Path) -> tuple:
+    """(first simulate with empty caches, first simulate of the same loop
+    in a fresh process with an empty loop cache and the numba cache the
+    first left): the second is the generated module's compile alone."""
+    with tempfile.TemporaryDirectory(dir=tmp) as cache:
+        env = _env(tree, Path(cache))
+        _, first = _run_first(tree, build, env, cache)
+        other = Path(cache) / "other"
+        other.mkdir()
+        _, module = _run_first(tree, build, {
+            **env, "TWOMASS_CTRL_CACHE": str(other)}, cache)
+    return first, module
 
 
 def _report(tree: Path, tmp: Path) -> tuple:
@@ -90,9 +111,10 @@ def _report(tree: Path, tmp: Path) -> tuple:
 
 def _measure(tree: Path, tmp: Path, report: bool) -> dict:
     imp, first = _first(tree, _CONTINUOUS, tmp)
-    _, sampled = _first(tree, _SAMPLED, tmp)
+    sampled, module = _module_only(tree, _SAMPLED, tmp)
     out = {"import": imp, "first simulate": first,
-           "first sampled simulate": sampled}
+           "first sampled simulate": sampled,
+           "sampled module, kernels cached": module}
     if report:
         wall, runs, warm = _report(tree, tmp)
         out.update({"report, cold": wall, "report's runs, cold": runs,
