@@ -74,7 +74,8 @@ def test_the_implicit_smc_exports_exactly(gains, tmp_path):
     assert np.all(np.abs(C - X) <= 1e-12 * scale)
 
 
-@pytest.mark.parametrize("controller", ["smc-tuned", "pid", "rrc"])
+@pytest.mark.parametrize("controller", ["smc-tuned", "pid", "rrc",
+                                        "statefb"])
 def test_every_controller_exports_exactly(controller, tmp_path):
     loop = tm.build_loop(controller, drive=tm.DriveSpec(Ts=TS, delay=1))
     C, X, ex = _replay(loop, tm.scenario("ks22"), tmp=tmp_path)

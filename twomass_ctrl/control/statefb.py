@@ -211,10 +211,13 @@ def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,  # noqa: PLR0913
 @jit
 def _sfb_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l, J_m,  # noqa: PLR0913
                 B_m):
-    # the law on the observers' scaled states (eso_rates)
-    return statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7], u[8],
-                       x[1], w_ol * x[2], w_ol * w_ol * x[3], x[5], K_thl,
-                       K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
+    # the law on the observers' scaled states (eso_rates); its results
+    # unpacked, so that the C translator takes it (export_c)
+    T_m, T_L = statefb_law(u[0], u[1], u[2], u[3], u[4], u[5], u[6], u[7],
+                           u[8], x[1], w_ol * x[2], w_ol * w_ol * x[3], x[5],
+                           K_thl, K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m,
+                           T_max)
+    return T_m, T_L
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the
@@ -354,9 +357,12 @@ def angle_eso_rates(x, theta_l, theta_m, T_m, w_ol, w_om, K_s, J_l, B_l,  # noqa
 def _sfa_torque(x, u, K_thl, K_oml, K_thm, K_omm, w_ol, T_max, K_s, J_l,  # noqa: PLR0913
                 J_m, B_m):
     # the law on the observers' angles, speeds and scaled perturbations
-    return statefb_law(x[0], x[1], x[5], x[6], u[4], u[5], u[6], u[7], u[8],
-                       x[2], w_ol * x[3], w_ol * w_ol * x[4], x[7], K_thl,
-                       K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m, T_max)
+    # (unpacked for the C translator, as in _sfb_torque)
+    T_m, T_L = statefb_law(x[0], x[1], x[5], x[6], u[4], u[5], u[6], u[7],
+                           u[8], x[2], w_ol * x[3], w_ol * w_ol * x[4], x[7],
+                           K_thl, K_oml, K_thm, K_omm, K_s, J_l, J_m, B_m,
+                           T_max)
+    return T_m, T_L
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the
