@@ -235,8 +235,8 @@ def _f_row(ev, t, z, out, row):
 
 @nonrt
 def _f(ev, t, z, out):
-    """dz/dt of the continuous states ``z`` (the others held in ``x``);
-    ``rhs`` is the address of the loop's ``rhs_c``."""
+    """dz/dt of the continuous states ``z`` (the others held in ``x``)
+    into ``out``; ``ev[0]`` is the address of the loop's ``rhs_c``."""
     rhs, x, cidx, u, p, dx = ev
     for i in range(cidx.size):
         x[cidx[i]] = z[i]
