@@ -408,6 +408,21 @@ class _CFile:
             terms.append(src if g == 1.0 else f"{self.lit(g)} * {src}")
         return " + ".join(terms) or self.lit(0.0)
 
+    def _assign(self, a, i):
+        """The line that sets block ``a``'s input ``i`` for its call."""
+        leaf = self.leaves[a]
+        return (f"    U_{_c_name(leaf.name)}[{i}] = {self._u_expr(a, i)};  "
+                f"/* {leaf.name}.{leaf.input_labels[i]} */")
+
+    def _call(self, fn, a, n_inputs, target, n_target):
+        """The line that calls block ``a``'s translated ``fn`` (output or
+        update) on its state and inputs, into ``target``."""
+        b = _c_name(self.leaves[a].name)
+        extra = f", {self._arg_list(a)}" if self.srcs[a] else ""
+        return (f"    {fn.c_name}(t, s->x + {self.x_off[a]}, "
+                f"{self.leaves[a].n_discrete}, U_{b}, {n_inputs}, {target}, "
+                f"{n_target}{extra});")
+
     def _step_body(self):
         """The lines of ``prefix_step``: declarations, the derived
         arguments, the two phases, the applied outputs."""
@@ -461,12 +476,8 @@ class _CFile:
                 body.append(f"    for (i = 0; i < {ny}; i++) Y_{b}[i] = "
                             f"s->x[{lo} + i];  /* {leaf.name}: y[k-{d}] */")
             else:
-                for i in op.reads:
-                    body.append(f"    U_{b}[{i}] = {self._u_expr(a, i)};  "
-                                f"/* {leaf.name}.{leaf.input_labels[i]} */")
-                body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, "
-                            f"U_{b}, {leaf.ninputs}, Y_{b}, {ny}"
-                            f"{', ' + self._arg_list(a) if self.srcs[a] else ''});")
+                body += [self._assign(a, i) for i in op.reads]
+                body.append(self._call(out_fn, a, leaf.ninputs, f"Y_{b}", ny))
         return body
 
     def _phase_steps(self):
@@ -482,16 +493,11 @@ class _CFile:
             nd, ny, d = op.n_discrete, op.n_held, op.delay
             x0 = self.x_off[a]
             body.append(f"    /* {leaf.name}: {leaf.rule_doc or leaf.rule} */")
-            for i in range(op.n_inputs):
-                body.append(f"    U_{b}[{i}] = {self._u_expr(a, i)};  /* "
-                            f"{leaf.name}.{leaf.input_labels[i]} */")
-            extra = f", {self._arg_list(a)}" if self.srcs[a] else ""
+            body += [self._assign(a, i) for i in range(op.n_inputs)]
             if d:
-                body.append(f"    {out_fn.c_name}(t, s->x + {x0}, {nd}, "
-                            f"U_{b}, {op.n_inputs}, YK, {ny}{extra});")
+                body.append(self._call(out_fn, a, op.n_inputs, "YK", ny))
             if op.rule is not None and upd_fn is not None:
-                body.append(f"    {upd_fn.c_name}(t, s->x + {x0}, {nd}, "
-                            f"U_{b}, {op.n_inputs}, XN, {nd}{extra});")
+                body.append(self._call(upd_fn, a, op.n_inputs, "XN", nd))
                 if op.rule == "euler":
                     body.append(f"    for (i = 0; i < {nd}; i++) "
                                 f"s->x[{x0} + i] += {lit(op.Ts)} * XN[i];  "

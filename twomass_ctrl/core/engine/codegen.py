@@ -351,9 +351,6 @@ class _Module:
                 f"{_comment(_source_names(s, terms, in_names))}")
         return lines
 
-    def y_slot(self, a):
-        return f"Y[{self.s.y_off[a]}:{self.s.y_off[a + 1]}]"
-
     def y_span(self, a):
         """``('Y', first, size)``: leaf ``a``'s outputs in ``Y``."""
         return "Y", self.s.y_off[a], self.s.y_off[a + 1] - self.s.y_off[a]
@@ -375,7 +372,7 @@ class _Module:
                               f"{_comment(self.leaves[a].name)} holds")
             elif a in blocks:
                 lines += self.assign_inputs(a, self.direct[a])
-                lines += self.call(a, "output", self.y_slot(a))
+                lines += self.call(a, "output", _slot(self.y_span(a)))
         return lines
 
     def rhs_lines(self):
@@ -455,6 +452,12 @@ def _indent(lines):
     return ["    " + line for line in lines]
 
 
+def _slot(span):
+    """An ``(array, first, size)`` span as the slice a kernel call takes."""
+    arr, lo, n = span
+    return f"{arr}[{lo}:{lo + n}]"
+
+
 def _copy(dst, src, comment=""):
     """Lines that copy ``src`` into ``dst``, each an ``(array, first,
     size)`` span, element by element: a slice assignment would compile
@@ -488,16 +491,12 @@ def _sample_body(program, x_off, assign_inputs, call, y_span, held,
     """``sample_into``'s body: the numba printer of the loop's
     :class:`~twomass_ctrl.core.engine.program.SampleProgram` (sampled leaf
     number ``j`` in ``due``; its period in ``p[ts_base + j]``)."""
-    def slot(span):
-        arr, lo, n = span
-        return f"{arr}[{lo}:{lo + n}]"
-
     lines = ["    # phase 1: the outputs the samples read, in signal order"]
     for o in program.outputs:
         a, name = o.leaf, _comment(o.name)
         if not o.sampled:
             lines += assign_inputs(a, o.reads)
-            lines += call(a, "output", slot(y_span(a)))
+            lines += call(a, "output", _slot(y_span(a)))
             continue
         if o.delay:
             due = _copy(y_span(a), held(a, o.delay),
@@ -505,7 +504,7 @@ def _sample_body(program, x_off, assign_inputs, call, y_span, held,
         else:
             xd = f"x[{x_off[a]}:{x_off[a] + program.step(a).n_discrete}]"
             due = assign_inputs(a, o.reads) + \
-                call(a, "output", slot(y_span(a)), xd)
+                call(a, "output", _slot(y_span(a)), xd)
         lines += [f"    if due[{o.due}]:  # {name} samples"] + _indent(due)
         lines += ["    else:"] + _indent(_copy(y_span(a), held(a),
                                                 f"{name} holds"))
