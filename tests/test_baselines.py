@@ -254,6 +254,46 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     assert all(x < y for x, y in zip(res["aw"][1], res["none"][1]))
 
 
+def test_rrc_limit_block_gives_the_clip_and_its_excess():
+    blk = bl.rrc_blocks(bl.tune_rrc(), T_max=3.0)[-2]
+    assert blk.name == "rrc_limit"
+    for raw, want in ((5.0, (3.0, -2.0)), (-7.5, (-3.0, 4.5)),
+                      (1.25, (1.25, 0.0))):
+        np.testing.assert_array_equal(blk.output(0.0, [], [raw]), want)
+    # no limit: the blocks are LTI, as before the limit was the RRC's
+    assert all(isinstance(b, ct.StateSpace) for b in bl.rrc_blocks(
+        bl.tune_rrc())[1:])
+
+
+def test_rrc_limit_that_never_binds_changes_nothing():
+    # ks22 needs 7.4 N m: a 100 N m limit leaves the excess exactly zero,
+    # so the run is the unlimited loop's to the bit
+    a = tm.simulate(bl.rrc_loop(), "ks22")
+    b = tm.simulate(bl.rrc_loop(drive=tm.DriveSpec(T_max=100.0)), "ks22")
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+
+
+@pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited: the torque")
+def test_rrc_anti_windup_keeps_the_limit_and_halves_the_error():
+    # rrc-searched on the trajectory-generated staircase at a 3 N m limit
+    # (it needs 26 N m): back-calculation at the default tracking time
+    # (3 T_i) against effectively none (T_t = 1e9 s). Measured IAE 1.38
+    # against 2.71 rad s
+    from twomass_ctrl.run.metrics import iae
+    d = bl.rrc_searched_design()
+    drive = tm.DriveSpec(T_max=3.0)
+    res = {}
+    for label, T_t in (("aw", None), ("none", 1e9)):
+        r = tm.simulate(bl.rrc_loop(d, drive=drive, T_t=T_t),
+                        "piecewise-limited")
+        T_m = np.abs(r.outputs["T_m"])
+        assert T_m.max() <= 3.0 and T_m.max() == pytest.approx(3.0)
+        res[label] = iae(r.time, r.outputs["e_l"])
+    assert res["aw"] < 0.6 * res["none"], res
+    assert tm.control.rrc.rrc_tracking_time(d) == pytest.approx(
+        3.0 * d.K_P / d.K_I)
+
+
 @pytest.mark.parametrize("call, match", [
     (lambda: bl.tune_rrc(H=1.0), r"resonance ratio H = 1.0 must be .* > 1"),
     (lambda: bl.tune_rrc(H=0.5), r"H = 0.5"),
@@ -266,6 +306,8 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     (lambda: bl.pid_loop(drive=tm.DriveSpec(T_max=0.0)),
      r"T_max = 0.0 must lie in \(0, inf\]"),
     (lambda: analysis.loop_transfer("lqr"), r"controller='lqr'"),
+    (lambda: bl.rrc_loop(drive=tm.DriveSpec(T_max=10.0), T_t=0.0),
+     r"RRC tracking time T_t = 0.0 must be a finite number > 0 s"),
 ])
 def test_bad_design_inputs(call, match):
     with pytest.raises(ValueError, match=match):

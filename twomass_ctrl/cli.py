@@ -147,7 +147,7 @@ def _add_drive_options(p, T_max=None):
     g.add_argument("--T-max", dest="T_max", type=_positive_float,
                    default=T_max, metavar="N_M",
                    help="actuator torque limit (every controller is told "
-                   "it: anti-windup, SMC saturation)" + (
+                   "it: saturation, anti-windup)" + (
                        "" if T_max is None else
                        f"; default {T_max:g} N m, see twomass_ctrl.model.drive."
                        "DEFAULT_T_MAX for the reasoning"))

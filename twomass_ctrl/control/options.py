@@ -42,11 +42,10 @@ LOOP_KEYWORDS_DOC = """\
     drive : DriveSpec, optional
         The implementation (:class:`twomass_ctrl.model.drive.DriveSpec`):
         sample period and delay, sensors, actuator. Default None: the
-        continuous loop with exact sensors and no torque limit. The SMC,
-        the PID and the state feedback limit their command to the drive's
-        ``T_max`` themselves, and the PID winds up against it
-        (:func:`twomass_ctrl.model.drive.torque_limit`); the RRC's LTI
-        blocks leave the limit to the drive's actuator.
+        continuous loop with exact sensors and no torque limit. Every
+        controller limits its command to the drive's ``T_max`` itself
+        (:func:`twomass_ctrl.model.drive.torque_limit`), and the PID's and
+        the RRC's integrals wind back against it (back-calculation).
     nominal : dict, optional
         The controller's nominal model (``*_n`` keys, default Table 2): its
         design, observers and feedforward.

@@ -38,6 +38,7 @@ from ..core.blocks import (
     stack_empty,
 )
 from ..core.sampled import lowpass_step
+from ..model.drive import saturate
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -83,7 +84,7 @@ def pid_law(e_l, e_m, T_ff, integral, x_f, Kp, Kd, Tf, T_max):  # noqa: PLR0913
     returns ``(T_m, T_m_unsaturated)``.
     """
     u = T_ff - Kp * e_l + integral - Kd * (e_m - x_f) / Tf
-    return min(T_max, max(-T_max, u)), u
+    return saturate(u, T_max), u
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the

@@ -76,10 +76,9 @@ def build_loop(controller, gains=None, feedforward=None, drive=None,
     drive : DriveSpec, optional
         The implementation (:class:`twomass_ctrl.model.drive.DriveSpec`), the same for
         every controller. A finite actuator limit ``T_max`` is also given
-        to the controllers that can use it: the PID's and the state
-        feedback's anti-windup and the SMC's own saturation (the smaller of
-        its preset's and the drive's); the RRC's LTI blocks have no use
-        for it.
+        to every controller, which limits its command itself: the PID's
+        and the RRC's anti-windup, the state feedback's and the SMC's
+        saturation (the smaller of its preset's and the drive's).
     plant_block : IO system, optional
         Replacement plant (e.g. :func:`twomass_ctrl.model.plant.plant` with friction
         and backlash), the same for every controller.

@@ -36,6 +36,8 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
+from ..core.blocks import BlockSystem, Kernel, ParamSpec, is_number, jit
+from ..model.drive import saturate
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -57,7 +59,7 @@ from .options import LoopOptions, loop_factory
 __all__ = ["RRCDesign", "rrc_speed_poles", "rrc_blocks", "tune_rrc",
            "rrc_design", "RRC_SEARCHED", "rrc_searched_design",
            "rrc_state_controller", "RRC_BANDWIDTH", "rrc_fast_design",
-           "rrc_loop"]
+           "rrc_tracking_time", "RRC_TRACKING_FACTOR", "rrc_loop"]
 
 
 #: The robust rule's result on the nominal model and :data:`~.ROBUST_K_S`
@@ -121,9 +123,14 @@ def _check_H_g(H, g):
                          "number > 0 rad/s")
 
 
-def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m):
+def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=0.0):
     """The RRC's feedback blocks: position P, I-P speed, disturbance
-    observer and torque feedback (``T_m = T_ref + (1 - K) T_sp_hat``)."""
+    observer and torque feedback (``T_m = T_ref + (1 - K) T_sp_hat``).
+
+    With ``aw > 0`` (``1/(K_I T_t)``, :func:`_rrc_limit`) the torque block
+    gives ``T_m_raw`` and the speed integral reads the limit's excess
+    ``T_m_excess``: back-calculation, ``w_int' = omega_ref - omega_m +
+    (sat(T_m_raw) - T_m_raw)/(K_I T_t)``."""
     dob = ct.ss([[-g]], [[g, g * g * J_m]], [[1.0]], [[0.0, -g * J_m]],
                 inputs=["T_m", "omega_m"], outputs=["T_sp_hat"],
                 states=["z"], name="dob")
@@ -132,24 +139,66 @@ def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m):
                      outputs=["omega_ref"], name="position")
     # I-P: T_ref = K_I int(omega_ref - omega_m) - K_P (omega_m - omega_m_ff)
     #              + T_ref_ff
-    speed = ct.ss([[0.0]], [[1.0, -1.0, 0.0, 0.0]], [[K_I]],
-                  [[0.0, -K_P, K_P, 1.0]],
-                  inputs=["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"],
-                  outputs=["T_ref"], states=["w_int"], name="speed")
+    inputs = ["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"]
+    B, D = [[1.0, -1.0, 0.0, 0.0]], [[0.0, -K_P, K_P, 1.0]]
+    if aw > 0:
+        inputs, B, D = inputs + ["T_m_excess"], [B[0] + [aw]], [D[0] + [0.0]]
+    speed = ct.ss([[0.0]], B, [[K_I]], D, inputs=inputs, outputs=["T_ref"],
+                  states=["w_int"], name="speed")
     torque = ct.ss([], [], [], [[1.0, 1.0 - K]],
-                   inputs=["T_ref", "T_sp_hat"], outputs=["T_m"],
+                   inputs=["T_ref", "T_sp_hat"],
+                   outputs=["T_m_raw" if aw > 0 else "T_m"],
                    name="rrc_torque")
     return position, speed, dob, torque
 
 
-def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
-    """The RRC loop's blocks, all but the plant (for analysis by hand)."""
+RRC_LIMIT_SPECS = {
+    "T_max": ParamSpec(0.0, math.inf, False, False, "N m",
+                       "RRC torque limit T_max"),
+}
+
+
+@jit
+def _rrc_limit_output(t, x, u, y, T_max):
+    y[0] = saturate(u[0], T_max)
+    y[1] = y[0] - u[0]
+
+
+def _rrc_limit(T_max):
+    """The RRC's own torque limit: ``T_m = sat(T_m_raw)`` and the excess
+    ``T_m_excess = T_m - T_m_raw`` that its back-calculation feeds to the
+    speed integral (:func:`_rrc_feedback`); the observer reads the limited
+    ``T_m``, the torque the motor is given."""
+    kernel = Kernel(output=_rrc_limit_output, param_names=("T_max",),
+                    feedthrough=True)
+    return BlockSystem(kernel, params={"T_max": T_max},
+                       param_specs=RRC_LIMIT_SPECS,
+                       inputs=["T_m_raw"], outputs=["T_m", "T_m_excess"],
+                       name="rrc_limit")
+
+
+def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
+               T_max=math.inf, T_t=None):
+    """The RRC loop's blocks, all but the plant (for analysis by hand).
+
+    A finite ``T_max`` adds the RRC's own limit with back-calculation
+    anti-windup of tracking time ``T_t`` (default
+    :func:`rrc_tracking_time`); with none the blocks are all LTI.
+    """
     n = _nominal(nominal)
     d = design
     K_pos = d.K_pos if K_pos is None else K_pos
     g = d.g
+    limited = math.isfinite(T_max)
+    if limited:
+        T_t = rrc_tracking_time(d) if T_t is None else T_t
+        if not (is_number(T_t) and math.isfinite(T_t) and T_t > 0):
+            raise ValueError(f"RRC tracking time T_t = {T_t!r} must be a "
+                             "finite number > 0 s")
+    aw = 1.0 / (d.K_I * T_t) if limited else 0.0
     position, speed, dob, torque = _rrc_feedback(d.K, d.K_P, d.K_I, K_pos, g,
-                                                 n["J_m"])
+                                                 n["J_m"], aw)
+    limit = [_rrc_limit(T_max)] if limited else []
     # the observer's answer to the nominal signals, so T_m = T_m_ff exactly
     # on the nominal trajectory: its estimate obeys T_sp_hat' = g (T_m -
     # J_m omega_m' - T_sp_hat), and on the trajectory T_m - J_m omega_m' =
@@ -167,9 +216,32 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None):
         ff_torque = ct.ss([], [], [], [[0.0]], inputs=["T_m_ff"],
                           outputs=["T_ref_ff"], name="rrc_ff")
     return [feedforward_block(nominal, feedforward), position, speed,
-            ff_torque, dob, *extra, torque,
+            ff_torque, dob, *extra, torque, *limit,
             ct.summing_junction(["theta_l", "-theta_ref"], "e_l",
                                 name="err_l")]
+
+
+#: The RRC's tracking time in integral times (:func:`rrc_tracking_time`).
+RRC_TRACKING_FACTOR = 3.0
+
+
+def rrc_tracking_time(design) -> float:
+    """The RRC's anti-windup tracking time ``T_t = 3 T_i``, three times
+    the speed loop's integral time ``T_i = K_P/K_I``.
+
+    Åström and Hägglund put a PI's ``T_t`` near ``T_i``. Here ``T_i``
+    itself lost up to 2x against no anti-windup on ``rrc-fast``, whose
+    ``T_i`` is 0.5 s. The factor 3 was chosen on the load error's
+    integral (IAE) of ``piecewise-limited`` and ``ks22`` under limits of
+    3 and 10 N m, for the ``rrc``, ``rrc-searched`` and ``rrc-fast``
+    designs: those are the runs where the limit binds. There ``3 T_i``
+    beat or matched no anti-windup in 9 of the 12 runs, by up to 2x
+    (``rrc-searched``, ``piecewise-limited`` at 3 N m: IAE 1.38 against
+    2.71 rad s). It lost 6 % in two runs and 30 % in one (``rrc-fast``
+    there: 1.71 against 1.32). A limit that never binds leaves every run
+    as it is (the excess is exactly zero).
+    """
+    return RRC_TRACKING_FACTOR * design.K_P / design.K_I
 
 
 def _rrc_closed_A(design, K_s, nominal, K_pos=None):
@@ -355,7 +427,8 @@ def rrc_fast_design(nominal=None, K_s_grid=ROBUST_K_S) -> RRCDesign:
 
 @loop_factory("rrc_loop")
 def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
-             options: LoopOptions, **design_kwargs
+             T_t: float | None = None, options: LoopOptions,
+             **design_kwargs
              ) -> ct.InterconnectedSystem:
     """Resonance-ratio-control loop around the two-mass plant.
 
@@ -365,6 +438,10 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         Default :func:`tune_rrc` with ``design_kwargs`` (``H``, ``g``).
     feedforward : bool, optional
         Flatness feedforward on, or rigid (velocity) feedforward only.
+    T_t : float, optional
+        Anti-windup tracking time in s, > 0 (default
+        :func:`rrc_tracking_time`); used where the drive limits the
+        torque.
 
     Returns
     -------
@@ -376,14 +453,19 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
 
     Notes
     -----
-    Every RRC block is LTI; on a sampled drive each is discretised exactly
-    (zero-order hold). The RRC has no anti-windup: the drive's torque
-    limit saturates its command at the actuator.
+    Where the drive limits the torque (a finite ``drive.T_max``,
+    :func:`twomass_ctrl.model.drive.torque_limit`), the RRC limits its
+    command itself. The speed integral then winds back by
+    back-calculation (:func:`rrc_blocks`), and the observer reads the
+    limited torque. Without a limit every block is LTI. On a sampled drive
+    the LTI blocks are discretised exactly (zero-order hold) and the limit
+    is evaluated at the samples.
     """
     d = design if design is not None else tune_rrc(nominal=options.nominal,
                                                    **design_kwargs)
     loop = _baseline_loop(options, rrc_blocks(
-        d, nominal=options.nominal, feedforward=feedforward),
+        d, nominal=options.nominal, feedforward=feedforward,
+        T_max=options.torque_limit(), T_t=T_t),
         BASELINE_OUTPUTS + ["T_sp_hat"])
     loop.design = d
     return loop

@@ -24,6 +24,7 @@ from ..core.blocks import (
     nonnegative,
     positive,
 )
+from ..model.drive import saturate
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 from ..paper import K_M_COEFFICIENT, TABLE3
 
@@ -200,7 +201,7 @@ def _motor_torque(u_mn, u_ms, b2n, T_max):
     """Eq. (22), clipped to ``+-T_max`` (an actuator limit, not in the
     paper)."""
     T_m = (u_mn + u_ms) / b2n                                 # Eq. (22)
-    return min(T_max, max(-T_max, T_m))
+    return saturate(T_m, T_max)
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the

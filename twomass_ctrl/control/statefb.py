@@ -96,6 +96,7 @@ from ..core.blocks import (
     positive,
     stack_empty,
 )
+from ..model.drive import saturate
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
 from ..paper import k_s_grid
 from .linear import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
@@ -203,7 +204,7 @@ def statefb_law(theta_l, omega_l, theta_m, omega_m, theta_ref,  # noqa: PLR0913
     u = (T_m_ff + T_L + (B_m * T_L1 + J_m * T_L2) / K_s - J_m * b0
          - K_thl * (theta_l - theta_ref) - K_oml * (omega_l - theta_ref_dot)
          - K_thm * (theta_m - theta_m_s) - K_omm * (omega_m - omega_m_s))
-    return min(T_max, max(-T_max, u)), T_L
+    return saturate(u, T_max), T_L
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the

@@ -105,8 +105,9 @@ DRIVE_SEEDS = (0, 1, 2)
 SEARCH_DECADES = 1.0
 #: Bumped when the objective or the families change (part of the cache key;
 #: 2: the state feedback's gain placed in z on a sampled drive; 3: its
-#: observers fed by the angles on a drive with encoders).
-_VERSION = 3
+#: observers fed by the angles on a drive with encoders; 4: the RRC limits
+#: its own command, with anti-windup).
+_VERSION = 4
 #: Weight of a failed requirement other than tracking in the objective.
 _PENALTY = 3.0
 

@@ -36,7 +36,8 @@ __all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "REFERENCE_DRIVE",
            "encoder",
            "speed_estimator", "actuator", "implement", "resolve_drive",
            "torque_limit",
-           "gaussian_noise", "quantise", "torque_rate", "speed_estimate"]
+           "gaussian_noise", "quantise", "saturate", "torque_rate",
+           "speed_estimate"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -100,12 +101,20 @@ def speed_estimate(theta, theta_prev, w_prev, primed, tau, Ts):
 
 
 @jit
+def saturate(T, T_max):
+    """``T`` limited to ``[-T_max, T_max]``: the torque limit, the one
+    home of the rule for every controller's own limit and the actuator's
+    (``T_max = inf``: no limit)."""
+    return min(T_max, max(-T_max, T))
+
+
+@jit
 def torque_rate(T_cmd, T_a, T_max, slew_rate, tau):
     """Rate of the delivered torque ``T_a`` of a torque (current) loop: a
     first-order lag ``tau`` towards the limited command ``sat(T_cmd,
     T_max)``, its rate limited to ``+-slew_rate`` (the inverter's voltage
     limit on di/dt)."""
-    target = min(T_max, max(-T_max, T_cmd))
+    target = saturate(T_cmd, T_max)
     rate = (target - T_a) / tau
     return min(slew_rate, max(-slew_rate, rate))
 
@@ -137,7 +146,7 @@ def _speed_step(t, x, u, xn, tau, Ts):
 
 @jit
 def _saturation_output(t, x, u, y, T_max, slew_rate, tau):
-    y[0] = min(T_max, max(-T_max, u[0]))
+    y[0] = saturate(u[0], T_max)
 
 
 @jit
