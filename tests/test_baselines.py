@@ -273,7 +273,7 @@ def test_rrc_limit_that_never_binds_changes_nothing():
     np.testing.assert_array_equal(a.outputs, b.outputs)
 
 
-@pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited: the torque")
+@pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited")
 def test_rrc_anti_windup_keeps_the_limit_and_halves_the_error():
     # rrc-searched on the trajectory-generated staircase at a 3 N m limit
     # (it needs 26 N m): back-calculation at the default tracking time

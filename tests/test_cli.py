@@ -78,16 +78,21 @@ def test_unwritable_csv_and_existing_file_kept(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.csv"]
 
 
-def test_entry_point_help():
-    res = subprocess.run([sys.executable, "-m", "twomass_ctrl", "simulate",
-                          "--help"], capture_output=True, text=True,
-                         check=True)
-    for opt in ("--scenario", "--K-s", "--t-final", "--gains", "--rtol",
-                "--atol", "--engine", "--controller", "--csv"):
-        assert opt in res.stdout
+def test_entry_point_help(capsys):
+    # the module's entry point in a process of its own: its exit status is
+    # main's (2 without a command), its usage lists the commands
     res = subprocess.run([sys.executable, "-m", "twomass_ctrl"],
                          capture_output=True, text=True)
     assert res.returncode == 2 and "simulate" in res.stdout
+    # a command's help, in this process (the same parser)
+    from twomass_ctrl.cli import main
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--scenario", "--K-s", "--t-final", "--gains", "--rtol",
+                "--atol", "--engine", "--controller", "--csv"):
+        assert opt in out
 
 
 def test_report_takes_modified_scenarios(tmp_path, capsys):

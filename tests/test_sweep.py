@@ -235,9 +235,13 @@ def test_threads_processes_and_a_local_cluster_give_the_same_table(
     (lambda lp: sw.parse_distribution("uniform:1"), "wrong number"),
     (lambda lp: sw.parse_distribution("triangle:1:2"), "give kind:number"),
 ])
-def test_bad_sweeps_are_refused_by_name(paper_loop, call, match):
+def test_bad_sweeps_are_refused_by_name(paper_loop, call, match,
+                                       monkeypatch):
     if "tcp://" in match or "reached" in match:
         pytest.importorskip("distributed")
+        # nothing listens on the discard port: a second is as good a
+        # wait for the refusal as the default's ten
+        monkeypatch.setattr(sw, "SCHEDULER_TIMEOUT", "1s")
     with pytest.raises(ValueError, match=match):
         call(paper_loop)
 

@@ -21,7 +21,10 @@ RRC (``rrc_loop``), after Hori, Iseki and Sugiura (IEEE TIE 46(2), 1999)
     ``T_sp_ff`` itself leaves a 1e-2 rad error). Both filters start at zero,
     as the observer does at rest. Observer bandwidth ``g``
     defaults to ``10 omega_r``; a slow observer (``g`` near ``omega_a``)
-    destroys the placement (see :func:`rrc_speed_poles`).
+    destroys the placement (see :func:`rrc_speed_poles`). On a drive with a
+    torque limit the RRC limits ``T_m`` itself and the speed integral winds
+    back by back-calculation, tracking time ``3 K_P/K_I``
+    (:func:`rrc_tracking_time`); the observer reads the limited torque.
 """
 
 from __future__ import annotations
@@ -153,7 +156,7 @@ def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=0.0):
 
 
 RRC_LIMIT_SPECS = {
-    "T_max": ParamSpec(0.0, math.inf, False, False, "N m",
+    "T_max": ParamSpec(0.0, math.inf, False, True, "N m",
                        "RRC torque limit T_max"),
 }
 
@@ -189,12 +192,12 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
     d = design
     K_pos = d.K_pos if K_pos is None else K_pos
     g = d.g
-    limited = math.isfinite(T_max)
-    if limited:
-        T_t = rrc_tracking_time(d) if T_t is None else T_t
-        if not (is_number(T_t) and math.isfinite(T_t) and T_t > 0):
-            raise ValueError(f"RRC tracking time T_t = {T_t!r} must be a "
-                             "finite number > 0 s")
+    if T_t is not None and not (is_number(T_t) and math.isfinite(T_t)
+                                and T_t > 0):
+        raise ValueError(f"RRC tracking time T_t = {T_t!r} must be a "
+                         "finite number > 0 s")
+    limited = is_number(T_max) and math.isfinite(T_max)
+    T_t = rrc_tracking_time(d) if T_t is None else T_t
     aw = 1.0 / (d.K_I * T_t) if limited else 0.0
     position, speed, dob, torque = _rrc_feedback(d.K, d.K_P, d.K_I, K_pos, g,
                                                  n["J_m"], aw)

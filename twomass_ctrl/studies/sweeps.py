@@ -71,6 +71,9 @@ __all__ = ["Uniform", "LogUniform", "Normal", "Choice", "Grid", "SAMPLERS",
 
 #: Metrics a sweep keeps when none are named.
 DEFAULT_METRICS = ("IAE", "RMS e_l", "peak|T_m|", "RMS T_sp")
+#: How long a sweep given a scheduler's address waits for it before it
+#: says the scheduler cannot be reached (dask's ``Client(timeout=...)``).
+SCHEDULER_TIMEOUT = "10s"
 
 
 # ------------------------------------------------------------------ workers
@@ -431,7 +434,7 @@ def _run_dask(client, n_workers, payload, token, chunks, trace_signals,
         own = client = Client(cluster)
     elif isinstance(client, str):
         try:
-            own = client = Client(client, timeout="10s")
+            own = client = Client(client, timeout=SCHEDULER_TIMEOUT)
         except (OSError, TimeoutError) as err:
             raise ValueError(f"scheduler {client!r} cannot be reached: "
                              f"{err}") from None
