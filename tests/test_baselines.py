@@ -254,9 +254,12 @@ def test_anti_windup_keeps_the_limit_and_recovers(pid_design):
     assert all(x < y for x, y in zip(res["aw"][1], res["none"][1]))
 
 
+def _named(blocks, name):
+    return next(b for b in blocks if b.name == name)
+
+
 def test_rrc_limit_block_gives_the_clip_and_its_excess():
-    blk = bl.rrc_blocks(bl.tune_rrc(), T_max=3.0)[-2]
-    assert blk.name == "rrc_limit"
+    blk = _named(bl.rrc_blocks(bl.tune_rrc(), T_max=3.0), "rrc_limit")
     for raw, want in ((5.0, (3.0, -2.0)), (-7.5, (-3.0, 4.5)),
                       (1.25, (1.25, 0.0))):
         np.testing.assert_array_equal(blk.output(0.0, [], [raw]), want)
@@ -273,8 +276,43 @@ def test_rrc_limit_that_never_binds_changes_nothing():
     np.testing.assert_array_equal(a.outputs, b.outputs)
 
 
-@pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited")
-def test_rrc_anti_windup_keeps_the_limit_and_halves_the_error():
+def test_rrc_limits_its_own_command_without_an_actuator():
+    # the RRC's blocks around the plant alone (no actuator to clip for
+    # it), on the staircase at a 3 N m limit: the command stays within
+    # the limit and the excess the integral winds back by is T_m - T_m_raw
+    from twomass_ctrl.core.blocks import output_specs
+    from twomass_ctrl.model.signals import REFERENCE_OUTPUTS
+    blocks = [tm.plant(), *bl.rrc_blocks(bl.rrc_searched_design(),
+                                         T_max=3.0)]
+    inputs, outs = REFERENCE_OUTPUTS + ["T_L"], ["T_m", "T_m_raw",
+                                                 "T_m_excess"]
+    loop = ct.interconnect(blocks, inplist=inputs, inputs=inputs,
+                           outlist=output_specs(blocks, outs), outputs=outs,
+                           check_unused=False, name="rrc_own_limit")
+    r = tm.simulate(loop, "piecewise-limited")
+    T_m, raw, excess = (r.outputs[k] for k in outs)
+    assert np.abs(T_m).max() == 3.0 and np.abs(raw).max() > 3.0
+    np.testing.assert_array_equal(excess, T_m - raw)
+    assert np.all(excess[np.abs(raw) <= 3.0] == 0.0)
+
+
+def test_rrc_limit_is_wired_on_a_sampled_delayed_drive():
+    # the limit gives the command (T_m_cmd, delayed a sample), the
+    # observer reads it and the speed integral reads the excess
+    loop = bl.rrc_loop(drive=tm.DriveSpec(Ts=2.5e-4, delay=1, T_max=3.0))
+    blocks = {b.name: b for b in loop.syslist}
+    limit = blocks["rrc_limit"]
+    assert limit.delay == 1
+    assert limit.output_labels == ["T_m_cmd", "T_m_excess"]
+    assert "T_m_cmd" in blocks["dob"].input_labels
+    assert "T_m_excess" in blocks["speed"].input_labels
+    assert blocks["rrc_torque"].delay == 0
+    assert blocks["rrc_torque"].output_labels == ["T_m_raw"]
+
+
+@pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited. the "
+                            "torque is at its 3 N m limit")
+def test_rrc_anti_windup_halves_the_error():
     # rrc-searched on the trajectory-generated staircase at a 3 N m limit
     # (it needs 26 N m): back-calculation at the default tracking time
     # (3 T_i) against effectively none (T_t = 1e9 s). Measured IAE 1.38
@@ -286,12 +324,9 @@ def test_rrc_anti_windup_keeps_the_limit_and_halves_the_error():
     for label, T_t in (("aw", None), ("none", 1e9)):
         r = tm.simulate(bl.rrc_loop(d, drive=drive, T_t=T_t),
                         "piecewise-limited")
-        T_m = np.abs(r.outputs["T_m"])
-        assert T_m.max() <= 3.0 and T_m.max() == pytest.approx(3.0)
         res[label] = iae(r.time, r.outputs["e_l"])
     assert res["aw"] < 0.6 * res["none"], res
-    assert tm.control.rrc.rrc_tracking_time(d) == pytest.approx(
-        3.0 * d.K_P / d.K_I)
+    assert bl.rrc_tracking_time(d) == pytest.approx(3.0 * d.K_P / d.K_I)
 
 
 @pytest.mark.parametrize("call, match", [
@@ -308,6 +343,12 @@ def test_rrc_anti_windup_keeps_the_limit_and_halves_the_error():
     (lambda: analysis.loop_transfer("lqr"), r"controller='lqr'"),
     (lambda: bl.rrc_loop(drive=tm.DriveSpec(T_max=10.0), T_t=0.0),
      r"RRC tracking time T_t = 0.0 must be a finite number > 0 s"),
+    (lambda: bl.rrc_loop(T_t=-1.0), r"T_t = -1.0 must be a finite number"),
+    (lambda: bl.rrc_loop(drive=tm.DriveSpec(T_max=10.0), T_t=1e308),
+     r"T_t = 1e\+308 s gives the anti-windup gain 1/\(K_I T_t\) = 0.0"),
+    (lambda: bl.rrc_blocks(bl.tune_rrc(), T_max=0.0),
+     r"RRC torque limit T_max = 0.0 must be a number in \(0, inf\] N m"),
+    (lambda: bl.rrc_blocks(bl.tune_rrc(), T_max="3"), r"T_max = '3'"),
 ])
 def test_bad_design_inputs(call, match):
     with pytest.raises(ValueError, match=match):

@@ -84,6 +84,19 @@ def test_every_controller_exports_exactly(controller, tmp_path):
     assert "#include <stdlib.h>" not in ex.source.read_text()
 
 
+def test_the_rrcs_own_limit_exports_exactly(tmp_path):
+    # the RRC on a drive whose 3 N m limit binds on the staircase (it
+    # needs 26 N m): its limit block, the anti-windup's excess and the
+    # shared clip are in the C, equal at every sample
+    loop = tm.rrc_loop(drive=tm.DriveSpec(Ts=TS, delay=1, T_max=3.0))
+    sc = tm.scenario("piecewise-limited")
+    assert np.abs(tm.simulate(loop, sc).outputs["T_m"]).max() == 3.0
+    C, X, ex = _replay(loop, sc, tmp=tmp_path)
+    scale = np.maximum(np.abs(X).max(axis=1, keepdims=True), 1e-300)
+    assert np.all(np.abs(C - X) <= 1e-12 * scale)
+    assert "saturate" in ex.source.read_text()
+
+
 def test_a_bounded_twist_exports_exactly(tmp_path):
     # the optional bound of the upper law (twist_max) is in the C too
     g = {**tm.smc_gains("tuned"), "twist_max": 1.0}

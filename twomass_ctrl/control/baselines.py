@@ -45,6 +45,7 @@ from .rrc import (
     ROBUST_RRC,
     RRC_BANDWIDTH,
     RRC_SEARCHED,
+    RRC_TRACKING_FACTOR,
     RRCDesign,
     rrc_blocks,
     rrc_design,
@@ -53,6 +54,7 @@ from .rrc import (
     rrc_searched_design,
     rrc_speed_poles,
     rrc_state_controller,
+    rrc_tracking_time,
     tune_rrc,
 )
 
@@ -64,4 +66,5 @@ __all__ = ["BASELINE_OUTPUTS", "ROBUST_K_S", "PIDDesign", "RRCDesign",
            "rrc_searched_design", "pid_fast_design", "rrc_fast_design",
            "PID_BANDWIDTH", "RRC_BANDWIDTH", "BANDWIDTH_MIN_DEGREE",
            "BANDWIDTH_OMEGA", "pid_state_controller", "rrc_state_controller",
-           "pid_design", "ROBUST_PID", "ROBUST_RRC", "PID_SPECS", "FF_OUTPUTS"]
+           "pid_design", "ROBUST_PID", "ROBUST_RRC", "PID_SPECS", "FF_OUTPUTS",
+           "rrc_tracking_time", "RRC_TRACKING_FACTOR"]

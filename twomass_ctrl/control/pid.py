@@ -30,7 +30,6 @@ from numba import carray
 from ..core.blocks import (
     BlockSystem,
     Kernel,
-    ParamSpec,
     check_params,
     jit,
     nonnegative,
@@ -38,7 +37,7 @@ from ..core.blocks import (
     stack_empty,
 )
 from ..core.sampled import lowpass_step
-from ..model.drive import saturate
+from ..model.drive import TORQUE_LIMIT_SPEC, saturate
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -69,8 +68,7 @@ PID_SPECS = {
     "Kd_pid": nonnegative("N m s/rad", "PID derivative gain Kd_pid"),
     "Tf_pid": positive("s", "PID derivative filter time constant Tf_pid"),
     "Tt_pid": positive("s", "PID anti-windup tracking time Tt_pid"),
-    "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
-                       "motor torque limit T_max (inf: none)"),
+    "T_max": TORQUE_LIMIT_SPEC,
 }
 
 

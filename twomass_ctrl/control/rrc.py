@@ -39,8 +39,8 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
-from ..core.blocks import BlockSystem, Kernel, ParamSpec, is_number, jit
-from ..model.drive import saturate
+from ..core.blocks import BlockSystem, Kernel, is_number, jit
+from ..model.drive import TORQUE_LIMIT_SPEC, saturate
 from ..model.plant import (
     STATES,
     linear_plant,
@@ -126,11 +126,11 @@ def _check_H_g(H, g):
                          "number > 0 rad/s")
 
 
-def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=0.0):
+def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=None):
     """The RRC's feedback blocks: position P, I-P speed, disturbance
     observer and torque feedback (``T_m = T_ref + (1 - K) T_sp_hat``).
 
-    With ``aw > 0`` (``1/(K_I T_t)``, :func:`_rrc_limit`) the torque block
+    With ``aw`` (``1/(K_I T_t)``, :func:`_rrc_limit`) the torque block
     gives ``T_m_raw`` and the speed integral reads the limit's excess
     ``T_m_excess``: back-calculation, ``w_int' = omega_ref - omega_m +
     (sat(T_m_raw) - T_m_raw)/(K_I T_t)``."""
@@ -144,21 +144,18 @@ def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=0.0):
     #              + T_ref_ff
     inputs = ["omega_ref", "omega_m", "omega_m_ff", "T_ref_ff"]
     B, D = [[1.0, -1.0, 0.0, 0.0]], [[0.0, -K_P, K_P, 1.0]]
-    if aw > 0:
+    if aw is not None:
         inputs, B, D = inputs + ["T_m_excess"], [B[0] + [aw]], [D[0] + [0.0]]
     speed = ct.ss([[0.0]], B, [[K_I]], D, inputs=inputs, outputs=["T_ref"],
                   states=["w_int"], name="speed")
     torque = ct.ss([], [], [], [[1.0, 1.0 - K]],
                    inputs=["T_ref", "T_sp_hat"],
-                   outputs=["T_m_raw" if aw > 0 else "T_m"],
+                   outputs=["T_m" if aw is None else "T_m_raw"],
                    name="rrc_torque")
     return position, speed, dob, torque
 
 
-RRC_LIMIT_SPECS = {
-    "T_max": ParamSpec(0.0, math.inf, False, True, "N m",
-                       "RRC torque limit T_max"),
-}
+RRC_LIMIT_SPECS = {"T_max": TORQUE_LIMIT_SPEC}
 
 
 @jit
@@ -196,12 +193,20 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
                                 and T_t > 0):
         raise ValueError(f"RRC tracking time T_t = {T_t!r} must be a "
                          "finite number > 0 s")
-    limited = is_number(T_max) and math.isfinite(T_max)
-    T_t = rrc_tracking_time(d) if T_t is None else T_t
-    aw = 1.0 / (d.K_I * T_t) if limited else 0.0
+    if not (is_number(T_max) and T_max > 0):
+        raise ValueError(f"RRC torque limit T_max = {T_max!r} must be a "
+                         "number in (0, inf] N m (inf: no limit)")
+    aw = None
+    if math.isfinite(T_max):
+        T_t = rrc_tracking_time(d) if T_t is None else T_t
+        aw = 1.0 / (d.K_I * T_t)
+        if not (math.isfinite(aw) and aw > 0):
+            raise ValueError(f"RRC tracking time T_t = {T_t!r} s gives the "
+                             f"anti-windup gain 1/(K_I T_t) = {aw!r}: it "
+                             "must be a finite number > 0")
     position, speed, dob, torque = _rrc_feedback(d.K, d.K_P, d.K_I, K_pos, g,
                                                  n["J_m"], aw)
-    limit = [_rrc_limit(T_max)] if limited else []
+    limit = [] if aw is None else [_rrc_limit(T_max)]
     # the observer's answer to the nominal signals, so T_m = T_m_ff exactly
     # on the nominal trajectory: its estimate obeys T_sp_hat' = g (T_m -
     # J_m omega_m' - T_sp_hat), and on the trajectory T_m - J_m omega_m' =

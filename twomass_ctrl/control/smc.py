@@ -24,7 +24,7 @@ from ..core.blocks import (
     nonnegative,
     positive,
 )
-from ..model.drive import saturate
+from ..model.drive import TORQUE_LIMIT_SPEC, saturate
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, model_coefficients
 from ..paper import K_M_COEFFICIENT, TABLE3
 
@@ -64,8 +64,7 @@ SMC_SPECS = {
                         "k_m1"),
     "k_m3": nonnegative("1/s^2", "theta_m coefficient of the switching gain "
                         "k_m3"),
-    "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
-                       "motor torque limit T_max (inf: none)"),
+    "T_max": TORQUE_LIMIT_SPEC,
     "twist_max": ParamSpec(0.0, math.inf, True, False, "rad",
                            "bound on the commanded twist u_l - theta_l "
                            "(inf: none)"),

@@ -96,7 +96,7 @@ from ..core.blocks import (
     positive,
     stack_empty,
 )
-from ..model.drive import saturate
+from ..model.drive import TORQUE_LIMIT_SPEC, saturate
 from ..model.plant import NOMINAL_PARAMS, NOMINAL_SPECS, linear_plant
 from ..paper import k_s_grid
 from .linear import BASELINE_OUTPUTS, _baseline_loop, feedforward_block
@@ -137,8 +137,7 @@ STATEFB_SPECS = {
                              "omega_ol_sfb"),
     "omega_om_sfb": positive("rad/s", "motor observer bandwidth "
                              "omega_om_sfb"),
-    "T_max": ParamSpec(0.0, math.inf, True, False, "N m",
-                       "motor torque limit T_max (inf: none)"),
+    "T_max": TORQUE_LIMIT_SPEC,
     **{k: NOMINAL_SPECS[k] for k in ("K_s_n", "J_l_n", "B_l_n", "J_m_n",
                                      "B_m_n")},
 }

@@ -124,7 +124,10 @@ SIGNAL_UNITS = {
     "theta_m_ff": "rad", "omega_m_ff": "rad/s", "T_sp_ff": "N m",
     "T_m_ff": "N m", "T_ff": "N m", "omega_ref": "rad/s", "T_ref": "N m",
     "T_ref_ff": "N m", "T_sp_hat": "N m", "T_sp_hat_ff": "N m",
-    "T_L_hat": "N m",
+    "T_L_hat": "N m", "T_m_raw": "N m", "T_m_excess": "N m",
+    # the drive (twomass_ctrl.model.drive.implement: the command before an
+    # actuator)
+    "T_m_cmd": "N m",
 }
 
 # SI base-unit exponents of the symbols the toolbox's unit strings use

@@ -258,7 +258,7 @@ def _rrc_start():
 
 
 def _rrc_build(values, T_max):
-    return rrc_loop(rrc_design(**values)), {}
+    return rrc_loop(rrc_design(**values), drive=DriveSpec(T_max=T_max)), {}
 
 
 def _sfb_start():

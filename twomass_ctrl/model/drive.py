@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.blocks import BlockSystem, Kernel, is_number, jit
+from ..core.blocks import BlockSystem, Kernel, ParamSpec, is_number, jit
 from ..core.sampled import SampledSystem, check_delay, check_period, lowpass_step
 from ..core.sampled import sampled as sample_block
 
@@ -36,7 +36,8 @@ __all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "REFERENCE_DRIVE",
            "encoder",
            "speed_estimator", "actuator", "implement", "resolve_drive",
            "torque_limit",
-           "gaussian_noise", "quantise", "saturate", "torque_rate",
+           "gaussian_noise", "quantise", "saturate", "TORQUE_LIMIT_SPEC",
+           "torque_rate",
            "speed_estimate"]
 
 _TWO_PI = 2.0 * math.pi
@@ -100,6 +101,12 @@ def speed_estimate(theta, theta_prev, w_prev, primed, tau, Ts):
     return lowpass_step(w_prev, (raw - w_prev) / tau, tau, Ts)
 
 
+#: The range of a torque limit ``T_max`` (N m, ``inf``: none), the one spec
+#: of every controller's ``T_max`` parameter.
+TORQUE_LIMIT_SPEC = ParamSpec(0.0, math.inf, True, False, "N m",
+                              "motor torque limit T_max (inf: none)")
+
+
 @jit
 def saturate(T, T_max):
     """``T`` limited to ``[-T_max, T_max]``: the torque limit, the one
@@ -116,7 +123,7 @@ def torque_rate(T_cmd, T_a, T_max, slew_rate, tau):
     limit on di/dt)."""
     target = saturate(T_cmd, T_max)
     rate = (target - T_a) / tau
-    return min(slew_rate, max(-slew_rate, rate))
+    return saturate(rate, slew_rate)
 
 
 # --------------------------------------------------------------- kernels
@@ -621,11 +628,13 @@ def torque_limit(T_max=math.inf, drive: DriveSpec | None = None):
     limit.
 
     The one home of this rule: :func:`~twomass_ctrl.control.smc_loop.smc_loop`,
-    :func:`~twomass_ctrl.control.pid.pid_loop` and
-    :func:`~twomass_ctrl.control.statefb.statefb_loop` apply it to the drive they
-    are given, so a controller never asks for more than the drive delivers
-    and the PID's anti-windup sees the limit that saturates it
-    (``pid_loop(drive=DriveSpec(T_max=50))`` winds up against 50 N m).
+    :func:`~twomass_ctrl.control.pid.pid_loop`,
+    :func:`~twomass_ctrl.control.rrc.rrc_loop` and
+    :func:`~twomass_ctrl.control.statefb.statefb_loop` apply it to the drive
+    they are given, so a controller never asks for more than the drive
+    delivers and the PID's and the RRC's anti-windup see the limit that
+    saturates them (``pid_loop(drive=DriveSpec(T_max=50))`` winds up
+    against 50 N m).
     A ``T_max`` that is not a number is returned as it is, for the block's
     own check to name it.
     """
