@@ -35,10 +35,8 @@ from ..core.sampled import sampled as sample_block
 __all__ = ["DriveSpec", "DEFAULT_T_MAX", "REPORT_DRIVE", "REFERENCE_DRIVE",
            "encoder",
            "speed_estimator", "actuator", "implement", "resolve_drive",
-           "torque_limit",
-           "gaussian_noise", "quantise", "saturate", "TORQUE_LIMIT_SPEC",
-           "torque_rate",
-           "speed_estimate"]
+           "torque_limit", "gaussian_noise", "quantise", "saturate",
+           "TORQUE_LIMIT_SPEC", "torque_rate", "speed_estimate"]
 
 _TWO_PI = 2.0 * math.pi
 
