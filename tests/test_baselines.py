@@ -308,6 +308,10 @@ def test_rrc_limit_is_wired_on_a_sampled_delayed_drive():
     assert "T_m_excess" in blocks["speed"].input_labels
     assert blocks["rrc_torque"].delay == 0
     assert blocks["rrc_torque"].output_labels == ["T_m_raw"]
+    # the design the report reads carries the tracking time; a loop
+    # without a limit has none
+    assert loop.design.T_t == bl.rrc_tracking_time(loop.design)
+    assert bl.rrc_loop().design.T_t is None
 
 
 @pytest.mark.filterwarnings("ignore:rrc_loop on piecewise-limited. the "

@@ -73,7 +73,12 @@ ROBUST_RRC = (1.1035236941204578, 2.622586371337209)
 
 @dataclass(frozen=True)
 class RRCDesign:
-    """Result of :func:`tune_rrc`."""
+    """Result of :func:`tune_rrc`.
+
+    ``T_t`` is the anti-windup tracking time of a loop on a torque-limited
+    drive (set by :func:`rrc_loop` in its ``loop.design``); None where no
+    limit applies.
+    """
 
     H: float
     K: float
@@ -84,6 +89,7 @@ class RRCDesign:
     worst_degree: float
     speed_poles: np.ndarray = field(repr=False)
     nominal_poles: np.ndarray = field(repr=False)
+    T_t: float | None = None
 
 
 def rrc_speed_poles(H, K_P, K_I, nominal=None, K_s=None):
@@ -457,7 +463,8 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         Inputs ``theta_ref`` and its four derivatives, ``T_L``; outputs
         :data:`~.BASELINE_OUTPUTS` and ``T_sp_hat``; ``loop.design`` holds
         the :class:`RRCDesign` (its gains are the LTI blocks' matrices,
-        not params, so this is where a report reads them).
+        not params, so this is where a report reads them), with the
+        tracking time ``T_t`` the loop's limit uses.
 
     Notes
     -----
@@ -471,9 +478,12 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
     """
     d = design if design is not None else tune_rrc(nominal=options.nominal,
                                                    **design_kwargs)
+    T_max = options.torque_limit()
     loop = _baseline_loop(options, rrc_blocks(
-        d, nominal=options.nominal, feedforward=feedforward,
-        T_max=options.torque_limit(), T_t=T_t),
-        BASELINE_OUTPUTS + ["T_sp_hat"])
-    loop.design = d
+        d, nominal=options.nominal, feedforward=feedforward, T_max=T_max,
+        T_t=T_t), BASELINE_OUTPUTS + ["T_sp_hat"])
+    # the tracking time the limit winds back with, for the reports
+    loop.design = dataclasses.replace(d, T_t=(
+        rrc_tracking_time(d) if T_t is None else float(T_t))
+        if math.isfinite(T_max) else None)
     return loop
