@@ -204,7 +204,7 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
                          "number in (0, inf] N m (inf: no limit)")
     aw = None
     if math.isfinite(T_max):
-        T_t = rrc_tracking_time(d) if T_t is None else T_t
+        T_t = _tracking_time(d, T_t)
         aw = 1.0 / (d.K_I * T_t)
         if not (math.isfinite(aw) and aw > 0):
             raise ValueError(f"RRC tracking time T_t = {T_t!r} s gives the "
@@ -256,6 +256,11 @@ def rrc_tracking_time(design) -> float:
     as it is (the excess is exactly zero).
     """
     return RRC_TRACKING_FACTOR * design.K_P / design.K_I
+
+
+def _tracking_time(design, T_t):
+    """The tracking time given, or :func:`rrc_tracking_time`'s for None."""
+    return rrc_tracking_time(design) if T_t is None else float(T_t)
 
 
 def _rrc_closed_A(design, K_s, nominal, K_pos=None):
@@ -483,7 +488,6 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         d, nominal=options.nominal, feedforward=feedforward, T_max=T_max,
         T_t=T_t), BASELINE_OUTPUTS + ["T_sp_hat"])
     # the tracking time the limit winds back with, for the reports
-    loop.design = dataclasses.replace(d, T_t=(
-        rrc_tracking_time(d) if T_t is None else float(T_t))
-        if math.isfinite(T_max) else None)
+    loop.design = dataclasses.replace(d, T_t=_tracking_time(d, T_t)
+                                      if math.isfinite(T_max) else None)
     return loop
