@@ -391,9 +391,9 @@ class _Module:
                              f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
         for a in sampled:
             if leaves[a].nstates:
-                rhs += _zero(("dx", s.x_off[a], s.x_off[a + 1] - s.x_off[a]),
-                            f"{_comment(leaves[a].name)} changes at samples "
-                            "only")
+                rhs += _copy(("dx", s.x_off[a], s.x_off[a + 1] - s.x_off[a]),
+                             "0.0", f"{_comment(leaves[a].name)} changes at "
+                             "samples only")
         skipped = [leaves[a].name for a in range(self.n)
                    if a not in need_rhs and a not in updated
                    and a not in sampled]
@@ -459,31 +459,26 @@ def _slot(span):
 
 
 def _copy(dst, src, comment=""):
-    """Lines that copy ``src`` into ``dst``, each an ``(array, first,
-    size)`` span, element by element: a slice assignment would compile
-    numba's general broadcasting and overlap checks (about half a sampled
-    loop's compile time) for what is a copy of a few numbers."""
-    (d, lo, n), (a, src_lo, m) = dst, src
-    if n != m:
-        raise EngineError(f"copy of {m} values into {n}")
-    note = f"  # {comment}" if comment else ""
-    if n == 0:
-        return [f"    pass{note}"]
-    if n == 1:
-        return [f"    {d}[{lo}] = {a}[{src_lo}]{note}"]
-    return [f"    for i in range({n}):{note}",
-            f"        {d}[{lo} + i] = {a}[{src_lo} + i]"]
-
-
-def _zero(dst, comment=""):
-    """Lines that set the span ``dst`` (as :func:`copy`'s) to zero."""
+    """Lines that set the ``(array, first, size)`` span ``dst`` element by
+    element from the span ``src``, or to the constant ``src`` given as a
+    string (``"0.0"``): a slice assignment would compile numba's general
+    broadcasting and overlap checks (about half a sampled loop's compile
+    time) for what is a copy of a few numbers."""
     d, lo, n = dst
+    if isinstance(src, str):
+        item = lambda k: src                              # noqa: E731
+    else:
+        a, src_lo, m = src
+        if n != m:
+            raise EngineError(f"copy of {m} values into {n}")
+        item = lambda k: f"{a}[{src_lo}{k}]"              # noqa: E731
     note = f"  # {comment}" if comment else ""
     if n == 0:
         return [f"    pass{note}"]
     if n == 1:
-        return [f"    {d}[{lo}] = 0.0{note}"]
-    return [f"    for i in range({n}):{note}", f"        {d}[{lo} + i] = 0.0"]
+        return [f"    {d}[{lo}] = {item('')}{note}"]
+    return [f"    for i in range({n}):{note}",
+            f"        {d}[{lo} + i] = {item(' + i')}"]
 
 
 def _sample_body(program, x_off, assign_inputs, call, y_span, held,
