@@ -346,13 +346,16 @@ def test_rrc_anti_windup_halves_the_error():
      r"T_max = 0.0 must lie in \(0, inf\]"),
     (lambda: analysis.loop_transfer("lqr"), r"controller='lqr'"),
     (lambda: bl.rrc_loop(drive=tm.DriveSpec(T_max=10.0), T_t=0.0),
-     r"RRC tracking time T_t = 0.0 must be a finite number > 0 s"),
-    (lambda: bl.rrc_loop(T_t=-1.0), r"T_t = -1.0 must be a finite number"),
+     r"'T_t' = 0 is out of range: RRC anti-windup tracking time T_t must "
+     r"lie in \(0, inf\) s"),
+    (lambda: bl.rrc_loop(T_t=-1.0), r"'T_t' = -1 is out of range"),
     (lambda: bl.rrc_loop(drive=tm.DriveSpec(T_max=10.0), T_t=1e308),
      r"T_t = 1e\+308 s gives the anti-windup gain 1/\(K_I T_t\) = 0.0"),
     (lambda: bl.rrc_blocks(bl.tune_rrc(), T_max=0.0),
-     r"RRC torque limit T_max = 0.0 must be a number in \(0, inf\] N m"),
-    (lambda: bl.rrc_blocks(bl.tune_rrc(), T_max="3"), r"T_max = '3'"),
+     r"'T_max' = 0 is out of range: motor torque limit T_max \(inf: none\) "
+     r"must lie in \(0, inf\] N m"),
+    (lambda: bl.rrc_blocks(bl.tune_rrc(), T_max="3"),
+     r"'T_max' = '3' is not a number"),
 ])
 def test_bad_design_inputs(call, match):
     with pytest.raises(ValueError, match=match):

@@ -39,7 +39,14 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
-from ..core.blocks import BlockSystem, Kernel, is_number, jit
+from ..core.blocks import (
+    BlockSystem,
+    Kernel,
+    check_params,
+    check_value,
+    jit,
+    positive,
+)
 from ..model.drive import TORQUE_LIMIT_SPEC, saturate
 from ..model.plant import (
     STATES,
@@ -162,6 +169,7 @@ def _rrc_feedback(K, K_P, K_I, K_pos, g, J_m, aw=None):
 
 
 RRC_LIMIT_SPECS = {"T_max": TORQUE_LIMIT_SPEC}
+_TRACKING_SPEC = positive("s", "RRC anti-windup tracking time T_t")
 
 
 @jit
@@ -195,13 +203,10 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
     d = design
     K_pos = d.K_pos if K_pos is None else K_pos
     g = d.g
-    if T_t is not None and not (is_number(T_t) and math.isfinite(T_t)
-                                and T_t > 0):
-        raise ValueError(f"RRC tracking time T_t = {T_t!r} must be a "
-                         "finite number > 0 s")
-    if not (is_number(T_max) and T_max > 0):
-        raise ValueError(f"RRC torque limit T_max = {T_max!r} must be a "
-                         "number in (0, inf] N m (inf: no limit)")
+    T_max = check_params({"T_max": T_max}, RRC_LIMIT_SPECS,
+                         where="rrc_blocks")["T_max"]
+    if T_t is not None:
+        T_t = check_value("T_t", T_t, _TRACKING_SPEC)
     aw = None
     if math.isfinite(T_max):
         T_t = _tracking_time(d, T_t)
