@@ -165,9 +165,11 @@ def test_helper_edit_in_another_module_is_seen_by_a_new_process(tmp_path):
             "for e in ('python', 'compiled'):\n"
             "    r = tm.simulate(kernel_mod.block(), sc, engine=e)\n"
             "    print(e, r.outputs['y'][-1])\n")
+    # numba's cache of the two modules is new whatever NUMBA_CACHE_DIR is
+    # (it is kept by the source file's folder, tmp_path); the toolbox's
+    # own kernels and solver load from the suite's cache
     env = {**os.environ, "PYTHONPATH": str(tmp_path),
-           "TWOMASS_CTRL_CACHE": str(tmp_path / "cache"),
-           "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+           "TWOMASS_CTRL_CACHE": str(tmp_path / "cache")}
 
     def run():
         res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path,
@@ -221,11 +223,13 @@ def test_a_run_too_long_for_memory_is_refused_before_allocating(capsys,
 
 def test_a_damaged_kernel_cache_index_is_reset(tmp_path):
     # an emptied .nbi of a kernel: the next process warns and recompiles
-    # (the kernel is built at import: the warning goes to stderr)
+    # (the kernel is built at import: the warning goes to stderr); the
+    # plant's derivative alone calls the damaged kernel (a whole loop
+    # would compile every other kernel into the new cache too)
     code = ("import twomass_ctrl as tm\n"
-            "r = tm.simulate(tm.smc_loop(), tm.scenario('ks22', "
-            "t_final=0.01), engine='python')\n"
-            "print(r.outputs['theta_l'][-1])\n")
+            "dx = tm.plant().dynamics(0.0, [0.1, 0.2, 0.3, 0.4], "
+            "[1.0, 0.5])\n"
+            "print(repr(float(dx[3])))\n")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
            "TWOMASS_CTRL_CACHE": str(tmp_path / "cache")}
     first = subprocess.run([sys.executable, "-c", code], env=env,

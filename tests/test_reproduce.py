@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from twomass_ctrl import cli
 from twomass_ctrl.run.metrics import (
     first_entry_time,
     max_abs_after,
@@ -16,8 +17,22 @@ from twomass_ctrl.studies import reproduce as rp
 
 @pytest.fixture(scope="module")
 def reproduction(tmp_path_factory):
+    """The folder ``twomass-ctrl reproduce`` wrote and the result its
+    :func:`~twomass_ctrl.studies.reproduce.reproduce` call returned: one
+    reproduction (some 15 s) serves the command line's check and every
+    check of its figures and claims."""
     out = tmp_path_factory.mktemp("repro")
-    return out, rp.reproduce(out, presets=("paper",), sign_horizon=0.3)
+    made = []
+
+    def recorded(*args, **kwargs):
+        made.append(rp.reproduce(*args, **kwargs))
+        return made[-1]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(cli, "reproduce", recorded)
+        code = cli.main(["reproduce", "--out", str(out), "--presets",
+                         "paper", "--sign-horizon", "0.3"])
+    assert code == 0 and len(made) == 1, "twomass-ctrl reproduce failed"
+    return out, made[0]
 
 
 def test_every_figure_is_written_with_its_data(reproduction, paper_runs):
@@ -177,9 +192,8 @@ def test_unknown_figure_and_preset():
         rp.reproduce(None, presets=("fast",))
 
 
-def test_cli_reproduce_exits_0(tmp_path):
-    from twomass_ctrl.cli import main
-    assert main(["reproduce", "--out", str(tmp_path), "--presets", "paper",
-                 "--sign-horizon", "0.2"]) == 0
-    assert len(list(tmp_path.glob("fig*.png"))) == 13
-    assert (tmp_path / "claims.md").exists()
+def test_cli_reproduce_exits_0(reproduction):
+    # the fixture ran the command line (exit 0): its files are all there
+    out, _ = reproduction
+    assert len(list(out.glob("fig*.png"))) == 13
+    assert (out / "claims.md").exists()
