@@ -92,11 +92,12 @@ def main(argv=None):
 
     X = np.ascontiguousarray(tm.simulate(loop, sc).states.T)
     solver_only()
-    m.outputs_grid(T, X, p)
+    Y = np.empty((T.size, m.NY_OUT))
+    m.outputs_grid(T, X, p, Y)
     t_sim = _median_ms(lambda: tm.simulate(loop, sc, method=args.method),
                        args.repeat)
     t_solve = _median_ms(solver_only, args.repeat)
-    t_out = _median_ms(lambda: m.outputs_grid(T, X, p), args.repeat)
+    t_out = _median_ms(lambda: m.outputs_grid(T, X, p, Y), args.repeat)
 
     print(f"{args.scenario}, {sc.t_final:g} s, {args.method} rtol "
           f"{DEFAULT_RTOL:g} atol {DEFAULT_ATOL:g}, {T.size} output points")

@@ -82,14 +82,16 @@ def outputs(t, x, u, p):
 
 
 @jit
-def outputs_grid(T, X, p):
+def outputs_grid(T, X, p, out):
     """Outputs at every row of X (one row per time, as the solver stores
-    it): a row-major (len(T), NY_OUT) array."""
-    u = np.zeros(NU_EXT)
-    out = np.empty((T.size, NY_OUT))
+    it) into out, a row-major (len(T), NY_OUT) array of the caller's (the
+    loop's inputs held at zero, on the stack: no numpy allocation to
+    compile into every module)."""
+    u = carray(stack_empty($nu_alloc), (NU_EXT,))
+    for i in range(NU_EXT):
+        u[i] = 0.0
     for i in range(T.size):
         outputs_into(T[i], X[i], u, p, out[i])
-    return out
 
 
 ${sample_code}_SIG = types.void(types.CPointer(types.float64), types.float64,
@@ -149,7 +151,7 @@ def sample_c(t, x, p, due):
 #: be another key than the call's tuple.)
 ENGINE_SIGNATURES = {
     "outputs_grid": (nbtypes.float64[::1], nbtypes.float64[:, ::1],
-                     nbtypes.float64[::1]),
+                     nbtypes.float64[::1], nbtypes.float64[:, ::1]),
 }
 
 

@@ -438,12 +438,20 @@ def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,  # noqa: PLR09
             raise _solver_failure(sol.status, sol.message, when)
         X = sol.y[:grid.size]
         x = sol.y[-1]
-    Y = flat.module.outputs_grid(np.ascontiguousarray(grid), X, p)
+    Y = _outputs_on(flat.module, np.ascontiguousarray(grid), X, p)
     bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
     if bad >= 0:
         raise SimulationError(f"simulation diverged at t = {grid[bad]:.6g} s "
                               "(an output left finite values)", grid[bad])
     return X.T, Y.T, x
+
+
+def _outputs_on(module, T, X, p):
+    """The loop's outputs at the times ``T``, one row of ``X`` each: the
+    generated module's ``outputs_grid`` into a new row-major array."""
+    Y = np.empty((T.size, module.NY_OUT))
+    module.outputs_grid(T, X, p, Y)
+    return Y
 
 
 # ------------------------------------------------------------ the runner
@@ -580,7 +588,7 @@ class _Runner:
                    4: "singular Newton matrix"}[status]
             raise SimulationError(f"simulation stopped after t = "
                                   f"{when:.6g} s: {why}", when)
-        Y = flat.module.outputs_grid(T, X, p)
+        Y = _outputs_on(flat.module, T, X, p)
         bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
         if bad >= 0:
             raise SimulationError(
