@@ -21,7 +21,7 @@ def test_ruff_finds_nothing():
     ruff = shutil.which("ruff") or shutil.which(
         "ruff", path=str(Path(sys.executable).parent))
     if ruff is None:
-        pytest.skip("ruff is in the test extra: pip install '.[test]'")
+        pytest.skip("ruff is in the test extra: pip install -e '.[test]'")
     res = subprocess.run([ruff, "check", "--no-cache", "twomass_ctrl",
                           "tests", "benchmarks", "examples"], cwd=ROOT,
                          capture_output=True, text=True)
@@ -32,7 +32,7 @@ def test_the_size_limits_catch_a_new_function(tmp_path):
     ruff = shutil.which("ruff") or shutil.which(
         "ruff", path=str(Path(sys.executable).parent))
     if ruff is None:
-        pytest.skip("ruff is in the test extra: pip install '.[test]'")
+        pytest.skip("ruff is in the test extra: pip install -e '.[test]'")
     branches = "\n".join(f"    if x == {i}:\n        return {i}"
                          for i in range(16))
     (tmp_path / "new.py").write_text(

@@ -31,7 +31,8 @@ def reproduction(tmp_path_factory):
         mp.setattr(cli, "reproduce", recorded)
         code = cli.main(["reproduce", "--out", str(out), "--presets",
                          "paper", "--sign-horizon", "0.3"])
-    assert code == 0 and len(made) == 1, "twomass-ctrl reproduce failed"
+    assert code == 0 and len(made) == 1, \
+        f"twomass-ctrl reproduce exited {code} (its message: stderr above)"
     return out, made[0]
 
 

@@ -145,7 +145,8 @@ def sample_c(t, x, p, due):
 
 #: The argument types the compiled engine passes to the module's lazily
 #: compiled functions (its ``cfunc`` entries compile when it is imported):
-#: the solver's time grid, its states one row per time, the packed params.
+#: the solver's time grid, its states one row per time, the packed params
+#: and the row-major array the outputs are written into.
 #: (A tuple of types, as a call passes them: numba's disk cache keys an
 #: entry by the signature object it was compiled for, and a string would
 #: be another key than the call's tuple.)
