@@ -208,8 +208,8 @@ def rrc_blocks(design, *, nominal=None, feedforward=True, K_pos=None,
     if T_t is not None:
         T_t = check_value("T_t", T_t, _TRACKING_SPEC)
     aw = None
-    if math.isfinite(T_max):
-        T_t = _tracking_time(d, T_t)
+    T_t = _tracking_time(d, T_max, T_t)
+    if T_t is not None:
         aw = 1.0 / (d.K_I * T_t)
         if not (math.isfinite(aw) and aw > 0):
             raise ValueError(f"RRC tracking time T_t = {T_t!r} s gives the "
@@ -263,8 +263,12 @@ def rrc_tracking_time(design) -> float:
     return RRC_TRACKING_FACTOR * design.K_P / design.K_I
 
 
-def _tracking_time(design, T_t):
-    """The tracking time given, or :func:`rrc_tracking_time`'s for None."""
+def _tracking_time(design, T_max, T_t):
+    """The tracking time the limit ``T_max`` winds back with: ``T_t`` as
+    given, or :func:`rrc_tracking_time`'s for None; None where there is no
+    limit (``T_max = inf``)."""
+    if not math.isfinite(T_max):
+        return None
     return rrc_tracking_time(design) if T_t is None else float(T_t)
 
 
@@ -493,6 +497,5 @@ def rrc_loop(design: RRCDesign | None = None, *, feedforward: bool = True,
         d, nominal=options.nominal, feedforward=feedforward, T_max=T_max,
         T_t=T_t), BASELINE_OUTPUTS + ["T_sp_hat"])
     # the tracking time the limit winds back with, for the reports
-    loop.design = dataclasses.replace(d, T_t=_tracking_time(d, T_t)
-                                      if math.isfinite(T_max) else None)
+    loop.design = dataclasses.replace(d, T_t=_tracking_time(d, T_max, T_t))
     return loop
