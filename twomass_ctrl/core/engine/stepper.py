@@ -39,8 +39,6 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from ..blocks import jit
-
 #: The step loops and their helpers allocate nothing (every array comes
 #: from :func:`run_sampled`), so they are compiled without numba's
 #: reference counting (``_nrt=False``): at one step per sample the atomic
@@ -700,9 +698,12 @@ def _rk45_step(ev, t, t_bound, st, tol, kw):  # noqa: C901
     return OK, t_new
 
 
-# PLR0913: a numba kernel takes the block's arguments positionally (the
-# engine's call convention)
-@jit
+# PLR0913: the engine's call convention, the run's arrays positionally.
+# Python, not compiled: the work arrays are numpy's and the compiled entry
+# is _run. As a compiled function it cost a third of the stepper's first
+# compile (numba re-optimises every function it calls once more in the
+# caller's module: 3 of 17 s, with numpy's allocators typed in), for a run
+# that is milliseconds to seconds long and is entered once
 def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                 stop_reset, periods, method, rtol, atol, max_steps, X,
                 info):
@@ -748,13 +749,11 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
         Written: status, time reached, accepted steps, evaluations.
     """
     n = cidx.size
-    u = np.zeros(max(nu, 1))[:nu]
+    u = np.zeros(nu)
     dx = np.zeros(x.size)
     due = np.zeros(periods.size, np.int64)
-    z = np.empty(n)
+    z = x[cidx]
     f = np.empty(n)
-    for i in range(n):
-        z[i] = x[cidx[i]]
     # every work array made once: slicing per interval costs as much as
     # the mathematics at one step per sample
     ws = np.zeros((20, n))
@@ -782,10 +781,5 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     status = _run(method, ev, stops, st, tol, max_steps,
                   (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r,
                    piv_c), (K, ynew, err))
-    t = tinfo[0]
-    for i in range(n):
-        x[cidx[i]] = z[i]
-    info[0] = status
-    info[1] = t
-    info[2] = counts[0]
-    info[3] = counts[1]
+    x[cidx] = z
+    info[:] = status, tinfo[0], counts[0], counts[1]
