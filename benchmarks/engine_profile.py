@@ -8,7 +8,7 @@ process:
 
 * the whole ``simulate`` call (median of repeats);
 * the solver alone (CyRK, the same call the engine makes, outputs left out);
-* the 18 outputs on the grid (``outputs_grid``);
+* the 18 outputs on the grid (the generated ``outputs_c`` at every point);
 * the number of steps and of right-hand-side evaluations the solver makes
   (counted by a copy of the compiled right-hand side that increments a
   slot appended to its parameter vector, which the solver owns), and the
@@ -24,11 +24,12 @@ import argparse
 
 import numpy as np
 from engine import _median_time  # benchmarks/engine.py, beside this file
-from numba import carray, cfunc, njit
+from numba import carray, cfunc, njit, types
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import stack_empty
 from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
+from twomass_ctrl.core.engine.calls import outputs_grid
 from twomass_ctrl.core.engine.solvers import solve
 
 
@@ -57,10 +58,12 @@ def main(argv=None):
     opts = {"method": args.method, "rtol": DEFAULT_RTOL,
             "atol": DEFAULT_ATOL}
 
-    # a counting copy of the generated right-hand side
+    # a counting copy of the generated right-hand side (rhs_into: rhs_c's
+    # body as the python path compiles it)
     rhs_into, NX, NP, NU = m.rhs_into, m.NX, m.NP, m.NU_EXT
+    ptr = types.CPointer(types.float64)
 
-    @cfunc(m._SIG, error_model="numpy")
+    @cfunc(types.void(ptr, types.float64, ptr, ptr), error_model="numpy")
     def counting_rhs(dy, t, y, args):
         a = carray(args, (NP + 1,))
         a[NP] += 1.0
@@ -93,11 +96,12 @@ def main(argv=None):
     X = np.ascontiguousarray(tm.simulate(loop, sc).states.T)
     solver_only()
     Y = np.empty((T.size, m.NY_OUT))
-    m.outputs_grid(T, X, p, Y)
+    outputs_grid(m.outputs_c.address, T, X, p, Y)
     t_sim = _median_ms(lambda: tm.simulate(loop, sc, method=args.method),
                        args.repeat)
     t_solve = _median_ms(solver_only, args.repeat)
-    t_out = _median_ms(lambda: m.outputs_grid(T, X, p, Y), args.repeat)
+    t_out = _median_ms(lambda: outputs_grid(m.outputs_c.address, T, X, p,
+                                            Y), args.repeat)
 
     print(f"{args.scenario}, {sc.t_final:g} s, {args.method} rtol "
           f"{DEFAULT_RTOL:g} atol {DEFAULT_ATOL:g}, {T.size} output points")

@@ -97,8 +97,8 @@ def test_precompile_compiles_each_structure_once_over_processes(
     monkeypatch.setattr(cache, "_MODULES", {})
     for loop in loops[1:]:
         tm.simulate(loop, SHORT)
-        stats = flatten(SHORT.close(loop)).module.outputs_grid.stats
-        assert len(stats.cache_hits) >= 1 and not stats.cache_misses
+        module = flatten(SHORT.close(loop)).module
+        assert module.rhs_c.cache_hits == module.outputs_c.cache_hits == 1
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])

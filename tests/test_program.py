@@ -106,7 +106,7 @@ def test_the_c_printer_sees_only_the_sampled_blocks(c_source):
 def test_the_numba_printer_follows_the_program(loop):
     s, program = _program(loop)
     source = inspect.getsource(flatten(loop).module)
-    body = source[source.index("def sample_into"):]
+    body = source[source.index("def sample_c"):]
     phase1, phase2 = body.split("# phase 2")
     # phase 1: a due flag per sampled output, in the program's order
     marks = re.findall(r"if due\[(\d)\]:  # (\w+) samples", phase1)

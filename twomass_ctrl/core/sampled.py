@@ -82,7 +82,7 @@ def check_period(Ts, name: str = "Ts") -> float:
 #:
 #: The bound also keeps the cost in hand: the delay line is ``delay`` held
 #: copies of the outputs (states ``<output>_buf<i>``), and the compiled
-#: engine's generated ``sample_into`` shifts it with one statement per
+#: engine's generated ``sample_c`` shifts it with one statement per
 #: slot, so the numba compilation of a loop grows faster than linearly in
 #: the delay (measured on ``pid_loop``, Ts = 1 ms, 2 cores: 13 s at
 #: ``delay=2``, 45 s at 50, 223 s at 200; ``delay=1000`` did not finish in

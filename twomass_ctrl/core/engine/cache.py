@@ -56,7 +56,6 @@ from ..cachedir import (
     trusted,
     write_private,
 )
-from .codegen import compile_module
 
 __all__ = ["cache_dir", "load_module", "module_key", "code_text",
            "dependency_texts", "precompile_modules", "trusted",
@@ -321,9 +320,9 @@ def precompile_modules(items, workers=None, progress=None) -> int:
     Notes
     -----
     This process compiles a share itself; each other share goes to a
-    child process that imports the module files and compiles what the
-    compiled engine calls (:func:`~twomass_ctrl.core.engine.codegen.compile_module`),
-    so numba writes the machine code to its cache, and leaves a mark. A
+    child process that imports the module files (importing compiles the
+    C functions the compiled engine calls, :mod:`.codegen`), so numba
+    writes the machine code to its cache, and leaves a mark. A
     later :func:`load_module` here loads it from the cache. A module whose
     kernels a fresh process cannot import (defined in ``__main__`` or a
     notebook) is compiled here; a child that fails leaves its modules to
@@ -366,7 +365,7 @@ def precompile_modules(items, workers=None, progress=None) -> int:
     done = 0
     try:
         for source, functions, path in shares[0]:
-            compile_module(load_module(source, functions))
+            load_module(source, functions)
             _mark(path)
             done += 1
             if progress is not None:
@@ -407,7 +406,7 @@ def _compile_file(path: Path) -> None:
     """In a compiling child: import one module file and compile it."""
     modname = "twomass_ctrl_loop_" + path.stem[len("loop_"):]
     with _compiling(path):
-        compile_module(_import(modname, path))
+        _import(modname, path)
     _mark(path)
 
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from ..blocks import BlockSystem, check_params, is_number, jit
 from . import ctlapi
+from .calls import outputs_grid
 from .flat import FlatSystem, flatten, not_compilable
 from .schedule import direct_inputs, python_sample, sample_plan, stops
 from .solvers import METHODS, solve
@@ -448,9 +449,9 @@ def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,  # noqa: PLR09
 
 def _outputs_on(module, T, X, p):
     """The loop's outputs at the times ``T``, one row of ``X`` each: the
-    generated module's ``outputs_grid`` into a new row-major array."""
+    generated module's ``outputs_c`` into a new row-major array."""
     Y = np.empty((T.size, module.NY_OUT))
-    module.outputs_grid(T, X, p, Y)
+    outputs_grid(module.outputs_c.address, T, X, p, Y)
     return Y
 
 

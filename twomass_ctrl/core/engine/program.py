@@ -4,7 +4,7 @@ A sample instant is one interrupt service routine. Its operations, in
 order, are a :class:`SampleProgram`, built once from the loop's structure
 (:func:`sample_program`), and three printers read it: the python engine's
 executor (:func:`twomass_ctrl.core.engine.schedule.python_sample`), the
-numba emitter (the generated ``sample_into``,
+numba emitter (the generated ``sample_c``,
 :mod:`twomass_ctrl.core.engine.codegen`) and the C emitter
 (:func:`twomass_ctrl.core.export.export_c`'s ``prefix_step``). A new
 discretisation is a new ``rule`` of a :class:`Step` here and one case in

@@ -7,7 +7,7 @@ integrates one interval per call from Python; at 50,000 samples a run that
 would cost as much as the mathematics many times over. :func:`run_sampled`
 therefore walks the whole run in compiled code: at each *stop* (a sample
 instant, an output time or a source breakpoint) it applies the due blocks'
-discrete updates (the generated ``sample_into``), records the state, and
+discrete updates (the generated ``sample_c``), records the state, and
 integrates the continuous states to the next stop with one of two methods,
 ported line by line from scipy's ``solve_ivp`` so that the python engine
 (which calls scipy between samples) runs the same algorithms:
@@ -34,10 +34,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import njit
+
+from .calls import call_at, call_rhs
 
 #: The step loops and their helpers allocate nothing (every array comes
 #: from :func:`run_sampled`), so they are compiled without numba's
@@ -150,51 +149,6 @@ def _lu_solve(A, piv, b):
         b[i] *= A[i, i]                 # the inverted pivot
 
 
-def _data(context, builder, arrty, value):
-    return cgutils.create_struct_proxy(arrty)(context, builder,
-                                              value=value).data
-
-
-@intrinsic
-def _call_rhs(typingctx, address, dy, t, y, args):
-    """Call the generated ``rhs_c(dy, t, y, args)`` at ``address`` (a C
-    function pointer) on arrays: the integrator is compiled once for every
-    loop, and each loop compiles only its own right-hand side."""
-    sig = types.void(types.intp, dy, types.float64, y, args)
-
-    def codegen(context, builder, signature, llargs):
-        ptr = ir.DoubleType().as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [ptr, ir.DoubleType(), ptr,
-                                               ptr])
-        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
-        a = signature.args
-        builder.call(fn, [_data(context, builder, a[1], llargs[1]),
-                          llargs[2],
-                          _data(context, builder, a[3], llargs[3]),
-                          _data(context, builder, a[4], llargs[4])])
-        return context.get_dummy_value()
-    return sig, codegen
-
-
-@intrinsic
-def _call_sample(typingctx, address, t, x, p, due):
-    """Call the generated ``sample_c(t, x, p, due)`` at ``address``."""
-    sig = types.void(types.intp, types.float64, x, p, due)
-
-    def codegen(context, builder, signature, llargs):
-        ptr = ir.DoubleType().as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [
-            ir.DoubleType(), ptr, ptr, ir.IntType(64).as_pointer()])
-        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
-        a = signature.args
-        builder.call(fn, [llargs[1],
-                          _data(context, builder, a[2], llargs[2]),
-                          _data(context, builder, a[3], llargs[3]),
-                          _data(context, builder, a[4], llargs[4])])
-        return context.get_dummy_value()
-    return sig, codegen
-
-
 # The run's arrays travel in five tuples, each unpacked where it is used
 # (numba passes a tuple's arrays as it passes them one by one):
 #
@@ -226,7 +180,7 @@ def _f_row(ev, t, z, out, row):
     rhs, x, cidx, u, p, dx = ev
     for i in range(cidx.size):
         x[cidx[i]] = z[i]
-    _call_rhs(rhs, dx, t, x, p)
+    call_rhs(rhs, dx, t, x, p)
     for i in range(cidx.size):
         out[row, i] = dx[cidx[i]]
 
@@ -238,7 +192,7 @@ def _f(ev, t, z, out):
     rhs, x, cidx, u, p, dx = ev
     for i in range(cidx.size):
         x[cidx[i]] = z[i]
-    _call_rhs(rhs, dx, t, x, p)
+    call_rhs(rhs, dx, t, x, p)
     for i in range(cidx.size):
         out[i] = dx[cidx[i]]
 
@@ -307,7 +261,7 @@ def _begin(k, ev, stops, st, tol, order):
     if stop_tick[k] >= 0:
         for j in range(periods.size):
             due[j] = 1 if stop_tick[k] % periods[j] == 0 else 0
-        _call_sample(sample, t, x, p, due)
+        call_at(sample, t, x, p, due)
         for i in range(x.size):
             if not abs(x[i]) <= DIVERGENCE_LIMIT:
                 return DIVERGED
