@@ -2,12 +2,14 @@
 
 import math
 
+import numba
 import numpy as np
 import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.control.estimators import smd_rates, smpe_rates
 from twomass_ctrl.control.smc import SMOOTHING, lower_law, switching, upper_law
+from twomass_ctrl.core.blocks import span
 from twomass_ctrl.model.signals import smoothstep
 
 # Nominal coefficients (Table 2, K_s = 30), NOTES.md signs
@@ -283,3 +285,24 @@ def test_pid_block_with_distinct_values():
         blk.dynamics(0, [integ, x_f], [e_l, e_m, T_ff]),
         [-g["Ki_pid"] * e_l + (T - raw) / g["Tt_pid"],
          (e_m - x_f) / g["Tf_pid"]], rtol=1e-13)
+
+
+def test_span_is_the_slice_it_stands_for():
+    # the generated code's kernel arguments: a[start:start + size], a
+    # view that writes through, for compile-time constants only
+    @numba.njit
+    def view(a):
+        v = span(a, 2, 3)
+        v[0] = -1.0
+        return v.copy(), span(a, 6, 0).size
+
+    a = np.arange(6.0)
+    got, empty = view(a)
+    assert got.tolist() == [-1.0, 3.0, 4.0] and empty == 0
+    assert a.tolist() == [0.0, 1.0, -1.0, 3.0, 4.0, 5.0]
+
+    @numba.njit
+    def runtime_start(a, k):
+        return span(a, k, 1)[0]
+    with pytest.raises(numba.core.errors.TypingError):
+        runtime_start(a, 1)

@@ -60,7 +60,7 @@ $block_table
 import numpy as np
 from numba import carray, cfunc, types
 
-from twomass_ctrl.core.blocks import jit, stack_empty
+from twomass_ctrl.core.blocks import jit, span, stack_empty
 from twomass_ctrl.core.engine.calls import outputs_at, rhs_at, sample_at
 $imports
 
@@ -304,7 +304,7 @@ class _Module:
         out, off = [], self.p_off[a]
         for name, size in self.kernels[a].layout():
             slot = f"p[{off}]" if size is None else \
-                f"p[{off}:{off + size}]"
+                _slot(("p", off, size))
             out.append((name, slot))
             off += 1 if size is None else size
         return out
@@ -312,8 +312,8 @@ class _Module:
     def call(self, a, role, target, x=None):
         """The call of leaf ``a``'s ``role`` function into ``target``."""
         s = self.s
-        x = x or f"x[{s.x_off[a]}:{s.x_off[a + 1]}]"
-        U = f"U[{s.u_off[a]}:{s.u_off[a + 1]}]"
+        x = x or _slot(("x", s.x_off[a], s.x_off[a + 1] - s.x_off[a]))
+        U = _slot(("U", s.u_off[a], s.u_off[a + 1] - s.u_off[a]))
         head = f"    {self.alias[(a, role)]}(t, {x}, {U}, {target}"
         lines = [f"    # {_comment(self.leaves[a].name)}.{role}"]
         params = self.args(a)
@@ -375,8 +375,8 @@ class _Module:
             rest = [i for i in range(leaves[a].ninputs) if i not in direct[a]]
             rhs += self.assign_inputs(a, rest if a in need_rhs else
                                       range(leaves[a].ninputs))
-            rhs += self.call(a, "update",
-                             f"dx[{s.x_off[a]}:{s.x_off[a + 1]}]")
+            rhs += self.call(a, "update", _slot(
+                ("dx", s.x_off[a], s.x_off[a + 1] - s.x_off[a])))
         for a in sampled:
             if leaves[a].nstates:
                 rhs += _copy(("dx", s.x_off[a], s.x_off[a + 1] - s.x_off[a]),
@@ -440,10 +440,12 @@ def _indent(lines):
     return ["    " + line for line in lines]
 
 
-def _slot(span):
-    """An ``(array, first, size)`` span as the slice a kernel call takes."""
-    arr, lo, n = span
-    return f"{arr}[{lo}:{lo + n}]"
+def _slot(where):
+    """An ``(array, first, size)`` span as the view a kernel call takes:
+    :func:`~twomass_ctrl.core.blocks.span`, ``array[first:first + size]``
+    without numba's general slicing code."""
+    arr, lo, n = where
+    return f"span({arr}, {lo}, {n})"
 
 
 def _copy(dst, src, comment=""):
@@ -485,7 +487,7 @@ def _sample_body(program, x_off, assign_inputs, call, y_span, held,
             due = _copy(y_span(a), held(a, o.delay),
                        f"{name} applies y[k-{o.delay}]")
         else:
-            xd = f"x[{x_off[a]}:{x_off[a] + program.step(a).n_discrete}]"
+            xd = _slot(("x", x_off[a], program.step(a).n_discrete))
             due = assign_inputs(a, o.reads) + \
                 call(a, "output", _slot(y_span(a)), xd)
         lines += [f"    if due[{o.due}]:  # {name} samples"] + _indent(due)
@@ -496,16 +498,16 @@ def _sample_body(program, x_off, assign_inputs, call, y_span, held,
     for st in program.steps:
         a, nd, ny, d = st.leaf, st.n_discrete, st.n_held, st.delay
         x0 = x_off[a]
-        xd = f"x[{x0}:{x0 + nd}]"
+        xd = _slot(("x", x0, nd))
         body = assign_inputs(a, range(st.n_inputs))
         if d:
-            body += call(a, "output", f"YK[0:{ny}]", xd)
+            body += call(a, "output", _slot(("YK", 0, ny)), xd)
         if st.rule == "euler":
-            body += call(a, "update", f"XK[0:{nd}]", xd)
+            body += call(a, "update", _slot(("XK", 0, nd)), xd)
             body += [f"    for i in range({nd}):  # explicit Euler",
                      f"        x[{x0} + i] += p[{ts_base + st.due}] * XK[i]"]
         elif st.rule == "discrete":
-            body += call(a, "update", f"XK[0:{nd}]", xd)
+            body += call(a, "update", _slot(("XK", 0, nd)), xd)
             body += _copy(("x", x0, nd), ("XK", 0, nd), "the step map")
         if d == 0:
             body += _copy(held(a), y_span(a), "held output")
