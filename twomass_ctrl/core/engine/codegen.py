@@ -1,6 +1,7 @@
 """Source of one loop's compiled module: a template and its generated lines.
 
-The fixed part is :data:`TEMPLATE`, one literal. The generated parts are
+The fixed part is :data:`TEMPLATE` (and :data:`SAMPLE_TEMPLATE` for a
+sampled loop), each one literal. The generated parts are
 lines that each carry a comment naming the block and the signal they move,
 so that a reader can check the generated module against the loop:
 

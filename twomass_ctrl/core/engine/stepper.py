@@ -654,10 +654,10 @@ def _rk45_step(ev, t, t_bound, st, tol, kw):  # noqa: C901
 
 # PLR0913: the engine's call convention, the run's arrays positionally.
 # Python, not compiled: the work arrays are numpy's and the compiled entry
-# is _run. As a compiled function it cost a third of the stepper's first
-# compile (numba re-optimises every function it calls once more in the
-# caller's module: 3 of 17 s, with numpy's allocators typed in), for a run
-# that is milliseconds to seconds long and is entered once
+# is _run. As a compiled function it cost a quarter of the stepper's first
+# compile (a first sampled run 23.4 s against 17.3 s): numba optimised and
+# emitted the whole linked stepper once more in its module, with numpy's
+# allocators typed in, for a call made once per run
 def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                 stop_reset, periods, method, rtol, atol, max_steps, X,
                 info):
