@@ -29,8 +29,8 @@ from numba import carray, cfunc, njit, types
 import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import stack_empty
 from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
-from twomass_ctrl.core.engine.calls import outputs_grid
 from twomass_ctrl.core.engine.solvers import solve
+from twomass_ctrl.core.engine.stepper import outputs_grid
 
 
 def _median_ms(fn, repeat):

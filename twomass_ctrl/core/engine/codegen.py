@@ -45,7 +45,7 @@ _HELD_U = """\
 #:
 #: Each body is compiled once, in a C function the compiled engine calls
 #: by its address (``rhs_c`` for the solvers, ``outputs_c`` for the grid
-#: of outputs, ``sample_c``: :mod:`.calls`), with the loop's inputs held
+#: of outputs, ``sample_c``: :mod:`.stepper`), with the loop's inputs held
 #: at zero. The python path reaches the same machine code through
 #: ``rhs`` and ``outputs``; only a loop with inputs of its own
 #: (``NU_EXT > 0``) compiles ``rhs_into`` and ``outputs_into`` for it, on
@@ -62,7 +62,7 @@ import numpy as np
 from numba import carray, cfunc, types
 
 from twomass_ctrl.core.blocks import jit, span, stack_empty
-from twomass_ctrl.core.engine.calls import outputs_at, rhs_at, sample_at
+from twomass_ctrl.core.engine.stepper import outputs_at, rhs_at, sample_at
 $imports
 
 NX, NU_LEAF, NY_LEAF, NU_EXT, NP, NY_OUT = $sizes

@@ -32,12 +32,11 @@ import numpy as np
 
 from ..blocks import BlockSystem, check_params, is_number, jit
 from . import ctlapi
-from .calls import outputs_grid
 from .flat import FlatSystem, flatten, not_compilable
 from .schedule import direct_inputs, python_sample, sample_plan, stops
 from .solvers import METHODS, solve
 from .stepper import METHODS as SAMPLED_METHODS
-from .stepper import run_sampled
+from .stepper import outputs_grid, run_sampled
 from .structure import (
     EngineError,
     LoopStructure,

@@ -27,6 +27,11 @@ the jump of the held inputs); a source breakpoint selects a fresh first step
 as scipy would at the start of a new call. Only the continuous states
 (``cidx``) are integrated; the held and discrete states are constants
 between samples.
+
+The module also holds the calls into a generated module's compiled
+entries by their addresses (the intrinsics ``call_rhs`` and ``call_at``,
+:func:`outputs_grid`, :func:`rhs_at`, :func:`outputs_at`,
+:func:`sample_at`), beside every compiled function that uses them.
 """
 
 from __future__ import annotations
@@ -34,9 +39,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
-
-from .calls import call_at, call_rhs
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 #: The step loops and their helpers allocate nothing (every array comes
 #: from :func:`run_sampled`), so they are compiled without numba's
@@ -46,7 +52,8 @@ from .calls import call_at, call_rhs
 #: them the paper loop at Ts = 1e-4 runs about twice as fast).
 nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
-__all__ = ["METHODS", "run_sampled"]
+__all__ = ["METHODS", "run_sampled", "call_rhs", "call_at", "outputs_grid",
+           "rhs_at", "outputs_at", "sample_at"]
 
 #: Methods of :func:`run_sampled`, by number.
 METHODS = {"Radau": 0, "RK45": 1}
@@ -147,6 +154,113 @@ def _lu_solve(A, piv, b):
         for j in range(i + 1, n):
             b[i] -= A[i, j] * b[j]
         b[i] *= A[i, i]                 # the inverted pivot
+
+
+# --- calls into a generated module's compiled entries, by address -------
+#
+# A generated module compiles each of its bodies once, as a C function
+# (rhs_c, outputs_c, sample_c: codegen). The integrators here, CyRK (which
+# takes rhs_c's address itself), the grid of outputs after a run
+# (outputs_grid) and the python path's single calls (rhs_at, outputs_at,
+# sample_at) reach them through their addresses with the two intrinsics
+# below, compiled once for every loop. numba compiles a function that
+# another one calls in the callee's own module, links it into the
+# caller's and optimises and emits its machine code there once more: a
+# generated function that called its body's @jit twin paid for the body
+# twice. A call through an address is not inlined; it costs a few
+# nanoseconds against the tens to hundreds of the body.
+#
+# They live in this file with every compiled function that uses them:
+# numba keys a cached function by its own source file only, and an
+# intrinsic is compiled into its callers' machine code, so an edit here
+# must invalidate them all.
+
+
+def _contiguous(*arrays) -> bool:
+    """Whether every argument is a C-contiguous array: a call passes each
+    one's data pointer, which is the array only for those."""
+    return all(isinstance(a, types.Array) and a.layout == "C"
+               for a in arrays)
+
+
+def _data(context, builder, arrty, value):
+    return cgutils.create_struct_proxy(arrty)(context, builder,
+                                              value=value).data
+
+
+@intrinsic
+def call_rhs(typingctx, address, dy, t, y, args):
+    """Call a generated ``rhs_c(dy, t, y, args)`` at ``address`` (a C
+    function pointer) on C-contiguous arrays (CyRK's signature: the
+    derivative first)."""
+    if not _contiguous(dy, y, args):
+        return None
+    sig = types.void(types.intp, dy, types.float64, y, args)
+
+    def codegen(context, builder, signature, llargs):
+        ptr = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ir.DoubleType(), ptr,
+                                               ptr])
+        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
+        a = signature.args
+        builder.call(fn, [_data(context, builder, a[1], llargs[1]),
+                          llargs[2],
+                          _data(context, builder, a[3], llargs[3]),
+                          _data(context, builder, a[4], llargs[4])])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+@intrinsic
+def call_at(typingctx, address, t, x, p, z):
+    """Call a generated ``f(t, x, p, z)`` at ``address`` on arrays, each
+    passed as a pointer to its data: ``outputs_c`` (``z`` the outputs) and
+    ``sample_c`` (``z`` the int64 due flags); C-contiguous arrays only."""
+    if not _contiguous(x, p, z):
+        return None
+    sig = types.void(types.intp, types.float64, x, p, z)
+
+    def codegen(context, builder, signature, llargs):
+        a = signature.args
+        fnty = ir.FunctionType(ir.VoidType(), [ir.DoubleType()] + [
+            context.get_value_type(arr.dtype).as_pointer()
+            for arr in a[2:]])
+        fn = builder.inttoptr(llargs[0], fnty.as_pointer())
+        builder.call(fn, [llargs[1]] + [
+            _data(context, builder, arr, v)
+            for arr, v in zip(a[2:], llargs[2:])])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+# compiled once for every loop
+_jit = njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def outputs_grid(address, T, X, p, out):
+    """The outputs at every row of ``X`` (one per time of ``T``) into the
+    rows of ``out``, by the generated ``outputs_c`` at ``address``."""
+    for i in range(T.size):
+        call_at(address, T[i], X[i], p, out[i])
+
+
+@_jit
+def rhs_at(address, t, x, p, dx):
+    """``dx`` at ``(t, x)`` by the generated ``rhs_c`` at ``address``."""
+    call_rhs(address, dx, t, x, p)
+
+
+@_jit
+def outputs_at(address, t, x, p, y):
+    """The outputs ``y`` at ``(t, x)`` by ``outputs_c`` at ``address``."""
+    call_at(address, t, x, p, y)
+
+
+@_jit
+def sample_at(address, t, x, p, due):
+    """The due samples at ``t``, in place on ``x``, by ``sample_c``."""
+    call_at(address, t, x, p, due)
 
 
 # The run's arrays travel in five tuples, each unpacked where it is used
