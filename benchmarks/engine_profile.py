@@ -10,9 +10,10 @@ process:
 * the solver alone (CyRK, the same call the engine makes, outputs left out);
 * the 18 outputs on the grid (the generated ``outputs_c`` at every point);
 * the number of steps and of right-hand-side evaluations the solver makes
-  (counted by a copy of the compiled right-hand side that increments a
+  (counted by a wrapper of the compiled right-hand side that increments a
   slot appended to its parameter vector, which the solver owns), and the
-  cost of one evaluation (timed in a compiled loop).
+  cost of one evaluation (timed in a compiled loop that calls ``rhs_c``
+  by its address, as the solver does).
 
 So it shows whether a run is bound by the model's arithmetic or by the
 integrator's own work.
@@ -27,10 +28,9 @@ from engine import _median_time  # benchmarks/engine.py, beside this file
 from numba import carray, cfunc, njit, types
 
 import twomass_ctrl as tm
-from twomass_ctrl.core.blocks import stack_empty
 from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
 from twomass_ctrl.core.engine.solvers import solve
-from twomass_ctrl.core.engine.stepper import outputs_grid
+from twomass_ctrl.core.engine.stepper import call_rhs, outputs_grid
 
 
 def _median_ms(fn, repeat):
@@ -58,17 +58,17 @@ def main(argv=None):
     opts = {"method": args.method, "rtol": DEFAULT_RTOL,
             "atol": DEFAULT_ATOL}
 
-    # a counting copy of the generated right-hand side (rhs_into: rhs_c's
-    # body as the python path compiles it)
-    rhs_into, NX, NP, NU = m.rhs_into, m.NX, m.NP, m.NU_EXT
+    # a counting wrapper of the generated right-hand side: it counts in a
+    # slot appended to the parameters, then calls rhs_c by its address
+    # (this process's: the wrapper is not cached)
+    rhs_addr, NX, NP = m.rhs_c.address, m.NX, m.NP
     ptr = types.CPointer(types.float64)
 
     @cfunc(types.void(ptr, types.float64, ptr, ptr), error_model="numpy")
     def counting_rhs(dy, t, y, args):
         a = carray(args, (NP + 1,))
         a[NP] += 1.0
-        u = carray(stack_empty(1), (NU,))
-        rhs_into(t, carray(y, (NX,)), u, a[:NP], carray(dy, (NX,)))
+        call_rhs(rhs_addr, carray(dy, (NX,)), t, carray(y, (NX,)), a[:NP])
 
     pc = np.append(p, 0.0)
     sol = solve(counting_rhs.address, 0.0, T[-1], x0, pc, t_eval=T,
@@ -76,18 +76,18 @@ def main(argv=None):
     steps, n_rhs = sol.steps, sol.args[NP]
 
     @njit
-    def rhs_loop(n, x, u, p, dx):
+    def rhs_loop(n, x, p, dx):
         acc = 0.0
         for i in range(n):
-            rhs_into(i * 1e-6, x, u, p, dx)
+            call_rhs(rhs_addr, dx, i * 1e-6, x, p)
             acc += dx[0]
         return acc
 
     x_mid = tm.simulate(loop, sc).states[:, T.size // 2].copy()
-    u, dx = np.zeros(NU), np.zeros(NX)
-    rhs_loop(10, x_mid, u, p, dx)
+    dx = np.zeros(NX)
+    rhs_loop(10, x_mid, p, dx)
     n_loop = 1_000_000
-    us_rhs = _median_ms(lambda: rhs_loop(n_loop, x_mid, u, p, dx), 5) \
+    us_rhs = _median_ms(lambda: rhs_loop(n_loop, x_mid, p, dx), 5) \
         * 1e3 / n_loop
 
     def solver_only():

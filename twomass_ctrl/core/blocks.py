@@ -93,7 +93,6 @@ def stack_empty(typingctx, size):
     return types.CPointer(types.float64)(size), codegen
 
 
-
 @intrinsic(prefer_literal=True)
 def span(typingctx, arr, start, size):
     """``arr[start:start + size]`` of a 1-d C-contiguous array, for the
@@ -104,10 +103,9 @@ def span(typingctx, arr, start, size):
     and steps handled, at run time) for spans the generator already knows
     to be in range: with it a generated module's bodies compile 20 to 40 %
     faster (``sample_c`` of the paper's loop at 0.1 ms: 1.1 s against
-    1.8 s). ``start`` and
-    ``size`` must be compile-time integer constants. The view holds no
-    reference to ``arr``'s memory (as a ``numba.carray`` of a pointer):
-    it lives while ``arr`` does, as a call's argument does.
+    1.8 s). ``start`` and ``size`` must be compile-time integer constants.
+    The view holds no reference to ``arr``'s memory (as a ``numba.carray``
+    of a pointer): it lives while ``arr`` does, as a call's argument does.
     """
     if not (isinstance(arr, types.Array) and arr.ndim == 1
             and arr.layout == "C" and isinstance(start, types.IntegerLiteral)
@@ -128,6 +126,7 @@ def span(typingctx, arr, start, size):
             strides=[src.itemsize], itemsize=src.itemsize, meminfo=None)
         return out._getvalue()
     return view(arr, start, size), codegen
+
 
 class ParamSpec(NamedTuple):
     """Allowed range and meaning of one parameter.
