@@ -8,7 +8,8 @@ process:
 
 * the whole ``simulate`` call (median of repeats);
 * the solver alone (CyRK, the same call the engine makes, outputs left out);
-* the 18 outputs on the grid (the generated ``outputs_c`` at every point);
+* the 18 outputs on the grid (the generated ``rhs_c``, its outputs flag
+  set, at every point);
 * the number of steps and of right-hand-side evaluations the solver makes
   (counted by a wrapper of the compiled right-hand side that increments a
   slot appended to its parameter vector, which the solver owns), and the
@@ -96,11 +97,11 @@ def main(argv=None):
     X = np.ascontiguousarray(tm.simulate(loop, sc).states.T)
     solver_only()
     Y = np.empty((T.size, m.NY_OUT))
-    outputs_grid(m.outputs_c.address, T, X, p, Y)
+    outputs_grid(m.rhs_c.address, T, X, p, Y)
     t_sim = _median_ms(lambda: tm.simulate(loop, sc, method=args.method),
                        args.repeat)
     t_solve = _median_ms(solver_only, args.repeat)
-    t_out = _median_ms(lambda: outputs_grid(m.outputs_c.address, T, X, p,
+    t_out = _median_ms(lambda: outputs_grid(m.rhs_c.address, T, X, p,
                                             Y), args.repeat)
 
     print(f"{args.scenario}, {sc.t_final:g} s, {args.method} rtol "

@@ -98,7 +98,7 @@ def test_precompile_compiles_each_structure_once_over_processes(
     for loop in loops[1:]:
         tm.simulate(loop, SHORT)
         module = flatten(SHORT.close(loop)).module
-        assert module.rhs_c.cache_hits == module.outputs_c.cache_hits == 1
+        assert module.rhs_c.cache_hits == 1
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])

@@ -44,10 +44,14 @@ def test_generated_lines_name_blocks_and_signals():
     assert "U[11] = Y[5]  # lower_smc.u_l <- upper_smc.u_l" in source
     assert "p[18],  # k_m1" in source and "p[19],  # k_m3" in source
     assert "p[10])  # twist_max" in source
-    # the perturbation probe feeds no derivative: rhs_into skips it
-    rhs = source[source.index("def rhs_into"):source.index("def outputs_into")]
-    assert "perturbation_output(" not in rhs
-    assert "perturbation_output(" in source[source.index("def outputs_into"):]
+    # the perturbation probe feeds no derivative: the body evaluates it
+    # for the outputs only, and returns before the updates when it does
+    body = source[source.index("def rhs_c"):source.index("def rhs(")]
+    probe = body.index("perturbation_output(")
+    assert body.rfind("\n    if outputs:", 0, probe) > \
+        body.rfind("\n    # upper_smc.output", 0, probe)
+    assert "\n    perturbation_output(" not in body        # under the if
+    assert body.index("        return") < body.index("plant_update(")
 
 
 @pytest.mark.parametrize("text, dotted", [

@@ -266,16 +266,15 @@ def test_second_process_loads_compiled_code_from_disk(tmp_path):
         "loop = tm.smc_loop(); sc = tm.scenario('ks22', t_final=0.01)\n"
         "tm.simulate(loop, sc, engine='compiled')\n"
         "m = tm.core.engine.flatten(sc.close(loop)).module\n"
-        "print(json.dumps({'hits': [m.rhs_c.cache_hits,"
-        " m.outputs_c.cache_hits]}))\n")
+        "print(json.dumps({'hits': m.rhs_c.cache_hits}))\n")
     env = {**os.environ, "TWOMASS_CTRL_CACHE": str(tmp_path)}
     runs = [json.loads(subprocess.run(
         [sys.executable, "-c", code], env=env, check=True,
         capture_output=True, text=True).stdout.strip().splitlines()[-1])
         for _ in range(2)]
-    # the module's two compiled entries: compiled, then loaded
-    assert runs[0]["hits"] == [0, 0]
-    assert runs[1]["hits"] == [1, 1]
+    # the module's compiled entry (its body): compiled, then loaded
+    assert runs[0]["hits"] == 0
+    assert runs[1]["hits"] == 1
     assert list((tmp_path / "loops").glob("loop_*.py"))
 
 

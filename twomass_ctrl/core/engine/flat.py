@@ -151,8 +151,10 @@ class FlatSystem(ct.NonlinearIOSystem):
         last = self._last
         if last[0] is params:
             return last[1]
+        # then the sample periods, and the generated rhs_c's outputs flag
+        # (0: the right-hand side; outputs_at sets it in a copy)
         p = np.array([v for k in self.kernels for v in k.pack(params)]
-                     + self._periods, dtype=float)
+                     + self._periods + [0.0], dtype=float)
         self._last = (params, p)
         return p
 

@@ -448,9 +448,9 @@ def _compiled_segment(flat, a, b, grid, x, p, method, rtol, atol,  # noqa: PLR09
 
 def _outputs_on(module, T, X, p):
     """The loop's outputs at the times ``T``, one row of ``X`` each: the
-    generated module's ``outputs_c`` into a new row-major array."""
+    generated module's ``rhs_c`` (its outputs) into a new row-major array."""
     Y = np.empty((T.size, module.NY_OUT))
-    outputs_grid(module.outputs_c.address, T, X, p, Y)
+    outputs_grid(module.rhs_c.address, T, X, p, Y)
     return Y
 
 

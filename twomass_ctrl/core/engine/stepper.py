@@ -158,17 +158,18 @@ def _lu_solve(A, piv, b):
 
 # --- calls into a generated module's compiled entries, by address -------
 #
-# A generated module compiles each of its bodies once, as a C function
-# (rhs_c, outputs_c, sample_c: codegen). The integrators here, CyRK (which
-# takes rhs_c's address itself), the grid of outputs after a run
-# (outputs_grid) and the python path's single calls (rhs_at, outputs_at,
-# sample_at) reach them through their addresses with the two intrinsics
-# below, compiled once for every loop. numba compiles a function that
-# another one calls in the callee's own module, links it into the
-# caller's and optimises and emits its machine code there once more: a
-# generated function that called its body's @jit twin paid for the body
-# twice. A call through an address is not inlined; it costs a few
-# nanoseconds against the tens to hundreds of the body.
+# A generated module compiles its body once, as the C function rhs_c
+# (with sample_c, a sampled loop's samples: codegen): the right-hand side,
+# and with the parameter vector's last slot set the loop's outputs. The
+# integrators here, CyRK (which takes rhs_c's address itself), the grid
+# of outputs after a run (outputs_grid) and the python path's single calls
+# (rhs_at, outputs_at, sample_at) reach them through their addresses with
+# the two intrinsics below, compiled once for every loop. numba compiles a
+# function that another one calls in the callee's own module, links it
+# into the caller's and optimises and emits its machine code there once
+# more: a generated function that called its body's @jit twin paid for
+# the body twice. A call through an address is not inlined; it costs a
+# few nanoseconds against the tens to hundreds of the body.
 #
 # They live in this file with every compiled function that uses them:
 # numba keys a cached function by its own source file only, and an
@@ -214,8 +215,8 @@ def call_rhs(typingctx, address, dy, t, y, args):
 @intrinsic
 def call_at(typingctx, address, t, x, p, z):
     """Call a generated ``f(t, x, p, z)`` at ``address`` on arrays, each
-    passed as a pointer to its data: ``outputs_c`` (``z`` the outputs) and
-    ``sample_c`` (``z`` the int64 due flags); C-contiguous arrays only."""
+    passed as a pointer to its data: ``sample_c`` (``z`` the int64 due
+    flags); C-contiguous arrays only."""
     if not _contiguous(x, p, z):
         return None
     sig = types.void(types.intp, types.float64, x, p, z)
@@ -238,11 +239,21 @@ _jit = njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
+def _flagged(p):
+    """A copy of the parameter vector ``p`` with its last slot, the
+    generated ``rhs_c``'s outputs flag, set."""
+    q = p.copy()
+    q[q.size - 1] = 1.0
+    return q
+
+
+@_jit
 def outputs_grid(address, T, X, p, out):
     """The outputs at every row of ``X`` (one per time of ``T``) into the
-    rows of ``out``, by the generated ``outputs_c`` at ``address``."""
+    rows of ``out``, by the generated ``rhs_c`` at ``address``."""
+    q = _flagged(p)
     for i in range(T.size):
-        call_at(address, T[i], X[i], p, out[i])
+        call_rhs(address, out[i], T[i], X[i], q)
 
 
 @_jit
@@ -253,8 +264,9 @@ def rhs_at(address, t, x, p, dx):
 
 @_jit
 def outputs_at(address, t, x, p, y):
-    """The outputs ``y`` at ``(t, x)`` by ``outputs_c`` at ``address``."""
-    call_at(address, t, x, p, y)
+    """The outputs ``y`` at ``(t, x)`` by the generated ``rhs_c`` at
+    ``address``."""
+    call_rhs(address, y, t, x, _flagged(p))
 
 
 @_jit
