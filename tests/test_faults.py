@@ -313,9 +313,10 @@ def test_two_processes_compile_one_new_loop_into_one_empty_cache(tmp_path,
 @needs_sigkill
 def test_a_run_killed_while_numba_writes_its_cache_then_a_rerun(tmp_path,
                                                                 clean_run):
-    # killed the moment numba's first cache file of the loop appears: one
-    # function compiled and saved, the others still to compile (the run
-    # goes on compiling the output and step functions)
+    # killed the moment numba's first cache file of the loop appears:
+    # numba writes a function's data file, then the index that names it,
+    # so the kill can leave a data file that no index reads (the loop's
+    # one body, rhs_c, compiled and half saved)
     cache = tmp_path / "cache"
     env = _env(cache)
     proc = _start(env)

@@ -55,6 +55,17 @@ nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 __all__ = ["METHODS", "run_sampled", "call_rhs", "call_at", "outputs_grid",
            "rhs_at", "outputs_at", "sample_at"]
 
+#: What a step calls on every step or stop (the step functions, the
+#: right-hand side's scatter and gather, what happens at a stop) is
+#: inlined by numba into the one stop loop (:func:`_run`): as calls, with
+#: the run's arrays as their arguments (below), the step functions made
+#: the paper loop at Ts = 1e-4 1.4x slower, and the stop and the
+#: right-hand side's calls another 1.2x. The small helpers (LU solve,
+#: norm, step-size predictor) stay calls: inlined at their many call
+#: sites they made the stepper compile 5 s longer for 2 to 4 % of a run.
+inline_nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False,
+                    inline="always")
+
 #: Methods of :func:`run_sampled`, by number.
 METHODS = {"Radau": 0, "RK45": 1}
 
@@ -291,15 +302,9 @@ def sample_at(address, t, x, p, due):
 # * ``tol = (rtol, atol, newton_tol)``;
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
 #   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's.
-#
-# The step functions are inlined by numba into the one stop loop
-# (:func:`_run`): as calls, with these arrays as their arguments, they
-# made the paper loop at Ts = 1e-4 1.4x slower.
-inline_nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False,
-                    inline="always")
 
 
-@nonrt
+@inline_nonrt
 def _f_row(ev, t, z, out, row):
     """:func:`_f` into row ``row`` of ``out`` (a row view would cost a
     reference count per call, as much as the mathematics)."""
@@ -311,7 +316,7 @@ def _f_row(ev, t, z, out, row):
         out[row, i] = dx[cidx[i]]
 
 
-@nonrt
+@inline_nonrt
 def _f(ev, t, z, out):
     """dz/dt of the continuous states ``z`` (the others held in ``x``)
     into ``out``; ``ev[0]`` is the address of the loop's ``rhs_c``."""
@@ -370,7 +375,7 @@ def _jacobian(ev, t, st, tol):
         work[j] = z[j]
 
 
-@nonrt
+@inline_nonrt
 def _begin(k, ev, stops, st, tol, order):
     """What happens at stop ``k``: the due samples, the recorded state, and
     for the interval that follows a fresh derivative (the held inputs may
@@ -386,7 +391,10 @@ def _begin(k, ev, stops, st, tol, order):
         x[cidx[i]] = z[i]
     if stop_tick[k] >= 0:
         for j in range(periods.size):
-            due[j] = 1 if stop_tick[k] % periods[j] == 0 else 0
+            # (a block at the base period is due at every tick: no
+            # integer division for it)
+            due[j] = 1 if periods[j] == 1 or \
+                stop_tick[k] % periods[j] == 0 else 0
         call_at(sample, t, x, p, due)
         for i in range(x.size):
             if not abs(x[i]) <= DIVERGENCE_LIMIT:
