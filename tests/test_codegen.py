@@ -6,6 +6,7 @@ import inspect
 from pathlib import Path
 
 import control as ct
+import numpy as np
 import pytest
 from conftest import assert_golden
 
@@ -73,3 +74,28 @@ def test_cyrk_c_signature_is_the_one_bound():
         for name, t in solvers.C_SIGNATURE])
     with pytest.raises(EngineError, match="another C signature"):
         solvers.check_signature(wrong)
+
+
+@pytest.mark.parametrize("build", [
+    lambda: tm.scenario("ks22").close(tm.smc_loop()),      # closed, rhs_c
+    _tiny_loop])                                           # inputs: loop_into
+def test_one_body_gives_python_controls_derivatives_and_outputs(build):
+    # the generated body is the right-hand side or, with the parameter
+    # vector's last slot set (in a copy: the packed vector stays the
+    # right-hand side's), the outputs; both against python-control's own
+    # interconnect of the same blocks, at a state off the equilibrium
+    loop = build()
+    flat = flatten(loop)
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.3, size=loop.nstates)
+    u = rng.normal(size=loop.ninputs)
+    p = flat.pack(flat.params)
+    kept = p.copy()
+    t = 0.37
+    y = flat.module.outputs(t, x, u, p)
+    dx = flat.module.rhs(t, x, u, p)
+    assert p[-1] == 0.0 and np.array_equal(p, kept)
+    np.testing.assert_allclose(y, loop.output(t, x, u), rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(dx, loop.dynamics(t, x, u), rtol=1e-12,
+                               atol=1e-12)

@@ -146,13 +146,13 @@ class FlatSystem(ct.NonlinearIOSystem):
         Each block's arguments by name
         (:meth:`twomass_ctrl.core.blocks.Kernel.pack`), including the
         parameter-only arithmetic of its ``derive`` step, once per params
-        dict.
+        dict; then the sample periods, and the generated ``rhs_c``'s
+        outputs flag, 0 (its right-hand side).
         """
         last = self._last
         if last[0] is params:
             return last[1]
-        # then the sample periods, and the generated rhs_c's outputs flag
-        # (0: the right-hand side; outputs_at sets it in a copy)
+        # (stepper.outputs_at and outputs_grid set the flag in a copy)
         p = np.array([v for k in self.kernels for v in k.pack(params)]
                      + self._periods + [0.0], dtype=float)
         self._last = (params, p)
