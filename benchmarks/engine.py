@@ -15,8 +15,9 @@ compile time measured in a fresh process with an empty cache. All in one
 process, one after the other, so the ratios share the machine's state.
 
 ``--baseline REV`` also times the compiled default run of an older commit
-(checked out in a temporary git worktree, run in a child process with its
-own cache), alternating with this one's in rounds, and prints the ratio:
+(checked out in a temporary git worktree), alternating with this tree's in
+rounds, each side in a child process with its own cache running the same
+code, and prints the ratio:
 the side-by-side measure of an engine change. ``--skip-plain`` leaves out
 the slow python-control paths.
 """
@@ -33,7 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _worktree import tree_env, worktree
+from _worktree import ROOT, tree_env, worktree
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.engine import flatten
@@ -77,22 +78,22 @@ def _compile_time():
 
 
 def _baseline_rounds(rev, t_final, rounds=3, repeat=21):
-    """Alternate rounds of this code's and ``rev``'s compiled default run;
-    returns (this, baseline) medians in ms over all rounds."""
-    loop, sc = tm.smc_loop(), tm.scenario("ks22", t_final=t_final)
-    tm.simulate(loop, sc)
+    """Alternate rounds of this tree's and ``rev``'s compiled default run,
+    each in a child process of its own running the same code (timed in
+    this process, this tree's run came out 0.81x of the same commit's in a
+    child); returns (this, baseline) medians in ms over all rounds."""
     with tempfile.TemporaryDirectory() as tmp, worktree(rev, tmp) as wt:
-        env = tree_env(wt, Path(tmp) / "cache")
         code = _CHILD.format(t_final=t_final, repeat=repeat)
-        mine, base = [], []
+        envs = {"mine": tree_env(ROOT, Path(tmp) / "mine"),
+                "base": tree_env(wt, Path(tmp) / "base")}
+        times = {"mine": [], "base": []}
         for _ in range(rounds):
-            mine.append(1e3 * _median_time(
-                lambda: tm.simulate(loop, sc), repeat))
-            out = subprocess.run([sys.executable, "-c", code], env=env,
-                                 cwd=tmp, check=True,
-                                 capture_output=True, text=True)
-            base.append(float(out.stdout.split()[-1]))
-    return statistics.median(mine), statistics.median(base)
+            for side, env in envs.items():
+                out = subprocess.run([sys.executable, "-c", code], env=env,
+                                     cwd=tmp, check=True,
+                                     capture_output=True, text=True)
+                times[side].append(float(out.stdout.split()[-1]))
+    return statistics.median(times["mine"]), statistics.median(times["base"])
 
 
 def main(argv=None):
