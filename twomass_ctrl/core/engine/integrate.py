@@ -615,9 +615,8 @@ class _Runner:
             cidx = closed.cidx
 
             def sample(t, x, tick):
-                due = (tick % plan.periods == 0).astype(np.int64)
                 x = np.array(x, dtype=float)
-                closed.module.sample_into(float(t), x, p, due)
+                closed.module.sample_into(float(t), x, p, plan.due(tick))
                 return x
         else:
             s = self.structure

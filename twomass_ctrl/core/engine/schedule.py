@@ -89,6 +89,13 @@ class SamplePlan:
     periods: np.ndarray
     program: SampleProgram
 
+    def due(self, tick) -> np.ndarray:
+        """The due flags (int64, one per sampled leaf) at base sample
+        ``tick``: a block samples when ``tick`` is a multiple of its
+        period (the compiled stepper's ``_begin`` is this rule's compiled
+        twin)."""
+        return (tick % self.periods == 0).astype(np.int64)
+
 
 def sample_plan(structure):
     """The :class:`SamplePlan` of a loop, or None without sampled blocks.
@@ -197,7 +204,7 @@ def python_sample(structure, plan, t, x, tick, u=None):
     """
     s, leaves = structure, structure.leaves
     x = np.array(x, dtype=float)
-    due = {a for a, m in zip(plan.leaves, plan.periods) if tick % m == 0}
+    due = {a for a, d in zip(plan.leaves, plan.due(tick)) if d}
     Y = np.zeros(s.y_off[-1])
     ext = None if u is None else s.MU @ np.asarray(u, dtype=float)
 

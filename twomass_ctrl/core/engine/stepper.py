@@ -391,8 +391,8 @@ def _begin(k, ev, stops, st, tol, order):
         x[cidx[i]] = z[i]
     if stop_tick[k] >= 0:
         for j in range(periods.size):
-            # (a block at the base period is due at every tick: no
-            # integer division for it)
+            # SamplePlan.due's rule, compiled (a block at the base period
+            # is due at every tick: no integer division for it)
             due[j] = 1 if periods[j] == 1 or \
                 stop_tick[k] % periods[j] == 0 else 0
         call_at(sample, t, x, p, due)
