@@ -139,10 +139,50 @@ sphinx_gallery_conf = {
 }
 
 
+def _numpydoc_template_compiled_once():
+    """numpydoc's docstring template, compiled once per builder.
+
+    numpydoc (1.11) builds a new jinja environment in every call of
+    ``get_doc_object``, so it compiled ``numpydoc_docstring.rst`` anew for
+    each of the site's ~1,750 docstrings: about 7 s of a 60 s build, in
+    the suite's docs test (measured with cProfile). numpydoc's ``setup``
+    takes a replacement ``get_doc_object`` for this; this one is numpydoc's
+    own, given its template instead of compiling it, so each page is the
+    same text.
+    """
+    import numpydoc.numpydoc as nd
+    from numpydoc import docscrape_sphinx as ds
+
+    compiled = {}
+    original = ds.get_doc_object
+
+    def get_doc_object(obj, what=None, doc=None, config=None, builder=None):
+        config = {} if config is None else config
+        if id(builder) not in compiled:
+            dirs = [os.path.join(os.path.dirname(ds.__file__), "templates")]
+            if builder is not None:
+                loader = ds.BuiltinTemplateLoader()
+                loader.init(builder, dirs=dirs)
+            else:
+                loader = ds.FileSystemLoader(dirs)
+            compiled[id(builder)] = ds.SandboxedEnvironment(
+                loader=loader).get_template("numpydoc_docstring.rst")
+        config["template"] = compiled[id(builder)]
+        return ds.get_doc_object_orig(
+            obj, what=what, doc=doc, config=config,
+            class_doc=ds.SphinxClassDoc, func_doc=ds.SphinxFunctionDoc,
+            obj_doc=ds.SphinxObjDoc)
+
+    get_doc_object.__doc__ = original.__doc__
+    nd.get_doc_object = get_doc_object
+
+
 def setup(app):
     """numba-compiled functions (the kernels and the equations) are
     documented as functions: they keep their Python signature and
-    docstring."""
+    docstring; numpydoc's template is compiled once
+    (:func:`_numpydoc_template_compiled_once`)."""
+    _numpydoc_template_compiled_once()
     from sphinx.ext.autodoc import FunctionDocumenter
 
     plain = FunctionDocumenter.can_document_member.__func__
