@@ -1,11 +1,14 @@
 """The compiled-module cache's key, and compiling several loops at once."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.blocks import jit
-from twomass_ctrl.core.engine import cache, flatten
+from twomass_ctrl.core.engine import cache, flat, flatten
 from twomass_ctrl.core.engine.flat import _generated
 
 SHORT = tm.scenario("ks22", t_final=0.05)
@@ -99,6 +102,67 @@ def test_precompile_compiles_each_structure_once_over_processes(
         tm.simulate(loop, SHORT)
         module = flatten(SHORT.close(loop)).module
         assert module.rhs_c.cache_hits == 1
+
+
+def test_precompile_hands_the_sampled_stepper_to_a_process_of_its_own(
+        monkeypatch):
+    # a sampled loop among the loops: the stop loop (one compile for every
+    # sampled loop) is a job of the compiling processes; continuous loops
+    # only, or a process that has it already: no such job
+    seen = []
+    monkeypatch.setattr(flat, "precompile_modules",
+                        lambda items, workers, show, extra: seen.append(
+                            (len(list(items)), extra)) or 0)
+    monkeypatch.setattr(flat, "stop_loop_compiled", lambda: False)
+    sampled = tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3))
+    tm.precompile([tm.build_loop("pid"), sampled], [SHORT])
+    tm.precompile([tm.build_loop("pid")], [SHORT])
+    monkeypatch.setattr(flat, "stop_loop_compiled", lambda: True)
+    tm.precompile([sampled], [SHORT])
+    stop = [(flat.STOP_LOOP, flat.STOP_LOOP_WEIGHT)]
+    assert seen == [(2, stop), (1, []), (1, [])]
+
+
+def test_the_shares_balance_the_jobs_by_their_weight():
+    modules = [("src", [], f"m{i}") for i in range(6)]
+    main, child = cache._shares([], modules, [("pkg.mod:fn", 4.0)], 2)
+    # the heavy job goes to the child, the modules fill this process first
+    assert child[0] == "pkg.mod:fn" and len(child) == 2 and len(main) == 5
+    assert sorted(main + child[1:]) == sorted(modules)
+    # one process: the modules that only it can import, the other modules,
+    # then the extra compile
+    only, = cache._shares(modules[:1], modules[1:3], [("pkg.mod:fn", 4.0)],
+                          1)
+    assert only == modules[:3] + ["pkg.mod:fn"]
+    assert cache._job_arg("pkg.mod:fn") == "call:pkg.mod:fn"
+    assert cache._job_arg(modules[0]) == "m0"
+
+
+def test_an_extra_job_is_called_by_its_name(monkeypatch):
+    called = []
+    monkeypatch.setattr(tm, "_precompile_probe", lambda: called.append(1),
+                        raising=False)
+    cache._call("twomass_ctrl:_precompile_probe")
+    assert called == [1]
+
+
+def test_the_stop_loop_compiles_for_the_types_of_every_run():
+    # in a new process: compiled (or loaded from the disk cache) without a
+    # run, then a sampled run uses that very specialisation (a second one
+    # would be a second compile of the stepper, about 13 s)
+    code = (
+        "import twomass_ctrl as tm\n"
+        "from twomass_ctrl.core.engine import stepper\n"
+        "assert not stepper.stop_loop_compiled()\n"
+        "assert stepper.compile_stop_loop() is True\n"
+        "assert stepper.compile_stop_loop() is False\n"
+        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)),\n"
+        "            tm.scenario('ks22', t_final=0.01))\n"
+        "print(len(stepper._run.signatures))\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.split()[-1] == "1"
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])

@@ -296,7 +296,8 @@ def _importable(source: str) -> bool:
     return True
 
 
-def precompile_modules(items, workers=None, progress=None) -> int:
+def precompile_modules(items, workers=None, progress=None,
+                       extra=()) -> int:
     """Compile generated modules in parallel processes, into the cache.
 
     Parameters
@@ -310,6 +311,12 @@ def precompile_modules(items, workers=None, progress=None) -> int:
     progress : callable, optional
         Called as ``progress(done, total)`` before the first module and
         after each (``total``: the modules to compile).
+    extra : sequence of (str, float)
+        Other compiles to spread with the modules, when there are modules
+        to compile: ``("package.module:function", weight)``, a function
+        without arguments that compiles into numba's cache, and its cost
+        in modules (the shares are balanced by it). Each runs in a child
+        where there is one, else here after the modules.
 
     Returns
     -------
@@ -347,11 +354,8 @@ def precompile_modules(items, workers=None, progress=None) -> int:
             os, "sched_getaffinity") else (os.cpu_count() or 1)
     mine = [t for t in todo if not _importable(t[0])]
     shared = [t for t in todo if _importable(t[0])]
-    n = max(1, min(int(workers), len(shared) + bool(mine)))
-    shares = [[] for _ in range(n)]
-    for i, t in enumerate(shared):
-        shares[(i + 1) % n].append(t)          # share 0 is this process's
-    shares[0] = mine + shares[0]
+    n = max(1, min(int(workers), len(shared) + bool(mine) + len(extra)))
+    shares = _shares(mine, shared, extra, n)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     import numba
@@ -359,12 +363,16 @@ def precompile_modules(items, workers=None, progress=None) -> int:
     if not env["NUMBA_CACHE_DIR"]:
         env.pop("NUMBA_CACHE_DIR")
     children = [subprocess.Popen(
-        [sys.executable, "-c", _CHILD] + [str(t[2]) for t in share],
+        [sys.executable, "-c", _CHILD] + [_job_arg(t) for t in share],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for share in shares[1:] if share]
     done = 0
     try:
-        for source, functions, path in shares[0]:
+        for job in shares[0]:
+            if isinstance(job, str):
+                _call(job)
+                continue
+            source, functions, path = job
             load_module(source, functions)
             _mark(path)
             done += 1
@@ -372,7 +380,7 @@ def precompile_modules(items, workers=None, progress=None) -> int:
                 progress(done, len(todo))
         for child, share in zip(children, [s for s in shares[1:] if s]):
             child.wait()
-            done += len(share)
+            done += sum(not isinstance(job, str) for job in share)
             if progress is not None:
                 progress(done, len(todo))
     finally:
@@ -382,6 +390,37 @@ def precompile_modules(items, workers=None, progress=None) -> int:
                 child.wait()
     # what a child left unmarked (it failed) compiles here when used
     return sum(_ready(t[2]).exists() for t in todo)
+
+
+def _shares(mine, shared, extra, n) -> list:
+    """The jobs of ``n`` processes, share 0 this one's: the modules that
+    only this process can import, then every job by weight, heaviest first,
+    each to the least loaded share (a child before this process at equal
+    load: an extra compile runs beside the modules, not after them). This
+    process's extras run after its modules."""
+    shares = [list(mine)] + [[] for _ in range(n - 1)]
+    loads = [float(len(mine))] + [0.0] * (n - 1)
+    order = list(range(1, n)) + [0]
+    jobs = sorted([(float(w), target) for target, w in extra],
+                  key=lambda j: -j[0]) + [(1.0, t) for t in shared]
+    for weight, job in jobs:
+        k = min(order, key=lambda i: loads[i])
+        shares[k].append(job)
+        loads[k] += weight
+    shares[0].sort(key=lambda job: isinstance(job, str))
+    return shares
+
+
+def _job_arg(job) -> str:
+    """A child's command-line argument for a job: a module file's path, or
+    ``call:package.module:function``."""
+    return f"call:{job}" if isinstance(job, str) else str(job[2])
+
+
+def _call(target: str) -> None:
+    """Run the compile ``package.module:function`` (an ``extra`` job)."""
+    module, _, function = target.partition(":")
+    getattr(importlib.import_module(module), function)()
 
 
 def _mark(path: Path) -> None:
@@ -396,9 +435,12 @@ def _mark(path: Path) -> None:
 _CHILD = """
 import sys
 from pathlib import Path
-from twomass_ctrl.core.engine.cache import _compile_file
+from twomass_ctrl.core.engine.cache import _call, _compile_file
 for arg in sys.argv[1:]:
-    _compile_file(Path(arg))
+    if arg.startswith("call:"):
+        _call(arg[len("call:"):])
+    else:
+        _compile_file(Path(arg))
 """
 
 

@@ -22,6 +22,7 @@ from ..sampled import SampledSystem
 from .cache import load_module, precompile_modules
 from .codegen import KernelRef, generate
 from .schedule import sample_plan
+from .stepper import compile_stop_loop, stop_loop_compiled
 from .structure import EngineError, LoopStructure, leaf_systems, param_specs
 
 __all__ = ["FlatSystem", "flatten", "precompile", "kernel_of",
@@ -172,6 +173,15 @@ def _generated(loop):
     return structure, kernels, p_off, source, fns
 
 
+#: The compile of the sampled stepper, as :func:`precompile` hands it to a
+#: compiling process, and its cost in modules: its stop loop took 12.7 s
+#: to compile against about 3 s for a new sampled loop's module with its
+#: kernels cached (numba's compile events, the paper loop at 0.1 ms, this
+#: project's 2-core machine).
+STOP_LOOP = f"{compile_stop_loop.__module__}:{compile_stop_loop.__name__}"
+STOP_LOOP_WEIGHT = 4.0
+
+
 def precompile(loops, workers=None, progress=False) -> int:
     """Compile the loops' modules into the disk cache, in parallel.
 
@@ -180,7 +190,10 @@ def precompile(loops, workers=None, progress=False) -> int:
     over ``workers`` processes (default: the CPUs available), this one
     among them. A later :func:`flatten` of any of them loads the machine
     code from the cache. Loops without compiled kernels are skipped (they
-    run on the python engine).
+    run on the python engine). When one of them is sampled, the sampled
+    stepper (:func:`~.stepper.compile_stop_loop`, the same for every
+    loop) compiles beside the modules in one of the processes, unless this
+    process has it already.
 
     Parameters
     ----------
@@ -201,14 +214,20 @@ def precompile(loops, workers=None, progress=False) -> int:
                                 or isinstance(workers, bool) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got "
                          f"{workers!r}")
-    items = []
+    items, sampled = [], False
     for loop in loops:
         if isinstance(loop, FlatSystem) or not_compilable(loop) is not None:
             continue
-        _, _, _, source, fns = _generated(loop)
+        structure, _, _, source, fns = _generated(loop)
         items.append((source, fns))
+        sampled = sampled or any(isinstance(leaf, SampledSystem)
+                                 for leaf in structure.leaves)
     if not items:
         return 0
+    # the sampled stepper is one compile for every sampled loop, and the
+    # longest (STOP_LOOP_WEIGHT modules' worth): beside the modules
+    extra = [(STOP_LOOP, STOP_LOOP_WEIGHT)] if sampled and \
+        not stop_loop_compiled() else []
     from tqdm.auto import tqdm
     bar = tqdm(desc="compiling", unit="loop", disable=not progress,
                leave=False)
@@ -218,7 +237,7 @@ def precompile(loops, workers=None, progress=False) -> int:
         bar.update(done - bar.n)
 
     try:
-        done = precompile_modules(items, workers, show)
+        done = precompile_modules(items, workers, show, extra)
     finally:
         bar.close()
     return done

@@ -52,7 +52,8 @@ from numba.extending import intrinsic
 #: them the paper loop at Ts = 1e-4 runs about twice as fast).
 nonrt = njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 
-__all__ = ["METHODS", "run_sampled", "call_rhs", "call_at", "outputs_grid",
+__all__ = ["METHODS", "run_sampled", "compile_stop_loop",
+           "stop_loop_compiled", "call_rhs", "call_at", "outputs_grid",
            "rhs_at", "outputs_at", "sample_at"]
 
 #: What a step calls on every step or stop (the step functions, the
@@ -871,3 +872,42 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
                    piv_c), (K, ynew, err))
     x[cidx] = z
     info[:] = status, tinfo[0], counts[0], counts[1]
+
+
+def compile_stop_loop() -> bool:
+    """Compile the stop loop that every sampled run calls, without a run.
+
+    The stepper is the same machine code for every loop (the loop's own
+    code is reached through addresses), and its first compile is the
+    longest of any (about 13 s on this project's 2-core machine, once per
+    machine: numba caches it on disk). :func:`precompile
+    <twomass_ctrl.core.engine.flat.precompile>` calls this in one of its
+    compiling processes, beside the loops' modules, so that a report's or a
+    design's first sampled run finds it in the cache instead of compiling
+    it alone.
+
+    Returns
+    -------
+    bool
+        False if it was already compiled or loaded in this process.
+
+    Notes
+    -----
+    The call is :func:`run_sampled` on a run of one stop with nothing to
+    integrate, with arguments of the types every run passes (the addresses
+    are never called), so numba compiles, or loads from its cache, the one
+    specialisation that the runs use.
+    """
+    if stop_loop_compiled():
+        return False
+    none = np.full(1, -1, np.int64)
+    run_sampled(0, 0, np.zeros(1), np.zeros(1), 0, np.zeros(0, np.int64),
+                np.zeros(1), none, none.copy(), np.zeros(1, np.int64),
+                np.zeros(0, np.int64), METHODS["Radau"], 1e-6, np.zeros(0),
+                0, np.zeros((0, 1)), np.zeros(4))
+    return True
+
+
+def stop_loop_compiled() -> bool:
+    """Whether this process has the stop loop compiled or loaded."""
+    return bool(_run.signatures)
