@@ -121,6 +121,29 @@ def test_failed_runs_are_rows_with_their_status():
     assert res.worst("IAE", 1)[0]["status"] != "ok"   # failures first
 
 
+def test_a_sweep_compiles_its_controllers_at_once_before_its_runs(
+        monkeypatch):
+    # every controller closed on the sweep's scenario, handed to
+    # tm.precompile in one call (their structures compile over the CPUs,
+    # a sampled loop's stepper beside them) before the runs
+    calls = []
+    real = sw.precompile
+
+    def spy(loops, scenarios, **kw):
+        calls.append(([getattr(lp, "name", None) for lp in loops],
+                      [s.name for s in scenarios], kw))
+        return real(loops, scenarios, **kw)
+    monkeypatch.setattr(sw, "precompile", spy)
+    loops = {"pid": tm.build_loop("pid"),
+             "rrc": tm.build_loop("rrc", drive=tm.DriveSpec(Ts=1e-3))}
+    sc = tm.scenario("ks22", t_final=0.05)
+    res = sw.sweep(loops, sc, {"K_s": sw.Grid((22.0, 30.0))},
+                   sampler="grid", metrics=["IAE"], progress=False)
+    assert calls == [([lp.name for lp in loops.values()], [sc.name],
+                      {"progress": False})]
+    assert res.counts() == {"pid": {"ok": 2}, "rrc": {"ok": 2}}
+
+
 # --------------------------------------------------------------------- store
 def test_resume_after_a_killed_process_gives_the_uninterrupted_table(
         tmp_path, paper_loop):

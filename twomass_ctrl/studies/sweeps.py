@@ -48,6 +48,7 @@ from ..core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, Simulation
 from ..core.engine.integrate import check_solver, loop_runner
 from ..run.metrics import METRICS, load_error
 from ..run.scenarios import as_scenario
+from ..run.simulate import precompile
 from .sweep_result import SweepResult
 from .sweep_space import (
     MAX_RUNS,
@@ -243,6 +244,10 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: PLR0
         raise ValueError("give at least one metric")
     fns = _metric_functions(metrics)
     sets = samples(space, n, sampler, seed)
+    # every controller's code at once, over the CPUs, before the loops are
+    # built one by one below (one module per structure; a sampled loop's
+    # stepper beside them)
+    precompile(loops.values(), [scenario], progress=progress)
     fingerprints = _fingerprints(loops, scenario, space)
     _check_keep_worst(keep_worst, fns)
     definition = _definition(loops, fingerprints, scenario, space,
