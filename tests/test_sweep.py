@@ -142,6 +142,10 @@ def test_a_sweep_compiles_its_controllers_at_once_before_its_runs(
     assert calls == [([lp.name for lp in loops.values()], [sc.name],
                       {"progress": False})]
     assert res.counts() == {"pid": {"ok": 2}, "rrc": {"ok": 2}}
+    # one loop: nothing to share out, built once by the sweep itself
+    sw.sweep(loops["pid"], sc, {"K_s": sw.Grid((22.0,))}, sampler="grid",
+             metrics=["IAE"], progress=False)
+    assert len(calls) == 1
 
 
 # --------------------------------------------------------------------- store

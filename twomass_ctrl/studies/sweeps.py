@@ -244,10 +244,12 @@ def sweep(loop, scenario, space, n=None, *, sampler="lhs", seed=0,  # noqa: PLR0
         raise ValueError("give at least one metric")
     fns = _metric_functions(metrics)
     sets = samples(space, n, sampler, seed)
-    # every controller's code at once, over the CPUs, before the loops are
-    # built one by one below (one module per structure; a sampled loop's
-    # stepper beside them)
-    precompile(loops.values(), [scenario], progress=progress)
+    # several controllers: their code at once, over the CPUs, before the
+    # loops are built one by one below (one module per structure; a
+    # sampled loop's stepper beside them). One loop has nothing to share
+    # out, and closing it twice would cost every small sweep.
+    if len(loops) > 1:
+        precompile(loops.values(), [scenario], progress=progress)
     fingerprints = _fingerprints(loops, scenario, space)
     _check_keep_worst(keep_worst, fns)
     definition = _definition(loops, fingerprints, scenario, space,

@@ -229,6 +229,8 @@ def load_module(source: str, functions=()):
         modname = f"twomass_ctrl_loop_{key}"
         with _compiling(path):
             module = _import(modname, path)
+        if not _ready(path).exists():
+            _mark(path)          # compiled: precompile leaves it alone
         _MODULES[key] = module
         return module
 
@@ -314,9 +316,10 @@ def precompile_modules(items, workers=None, progress=None,
     extra : sequence of (str, float)
         Other compiles to spread with the modules, when there are modules
         to compile: ``("package.module:function", weight)``, a function
-        without arguments that compiles into numba's cache, and its cost
-        in modules (the shares are balanced by it). Each runs in a child
-        where there is one, else here after the modules.
+        without arguments that compiles into numba's cache (or loads from
+        it), and its cost in modules (the shares are balanced by it). Each
+        runs in a child that the modules need, else here after the
+        modules: it never starts a process of its own.
 
     Returns
     -------
@@ -354,7 +357,9 @@ def precompile_modules(items, workers=None, progress=None,
             os, "sched_getaffinity") else (os.cpu_count() or 1)
     mine = [t for t in todo if not _importable(t[0])]
     shared = [t for t in todo if _importable(t[0])]
-    n = max(1, min(int(workers), len(shared) + bool(mine) + len(extra)))
+    # the extra compiles go to processes the modules need anyway: one
+    # that is in numba's cache already would cost a child its start
+    n = max(1, min(int(workers), len(shared) + bool(mine)))
     shares = _shares(mine, shared, extra, n)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
