@@ -104,8 +104,7 @@ def test_precompile_compiles_each_structure_once_over_processes(
         assert module.rhs_c.cache_hits == 1
 
 
-def test_precompile_hands_the_sampled_stepper_to_a_process_of_its_own(
-        monkeypatch):
+def test_precompile_adds_the_sampled_stepper_to_its_jobs(monkeypatch):
     # a sampled loop among the loops: the stop loop (one compile for every
     # sampled loop) is a job of the compiling processes; continuous loops
     # only, or a process that has it already: no such job
@@ -144,6 +143,37 @@ def test_an_extra_job_is_called_by_its_name(monkeypatch):
                         raising=False)
     cache._call("twomass_ctrl:_precompile_probe")
     assert called == [1]
+
+
+def test_an_extra_job_starts_no_process_and_a_run_marks_its_module(
+        tmp_path, monkeypatch):
+    # one module to compile and an extra job: one process is enough, and
+    # the extra runs here after the module (a child just for it would pay
+    # an import to load what numba's cache may hold already)
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path))
+    monkeypatch.setattr(cache, "_MODULES", {})
+
+    def no_child(*args, **kwargs):
+        raise AssertionError("a compiling child process was started")
+    monkeypatch.setattr(cache.subprocess, "Popen", no_child)
+    called = []
+    monkeypatch.setattr(tm, "_precompile_probe", lambda: called.append(1),
+                        raising=False)
+    loop = tm.build_loop("pid")
+    _, _, _, source, fns = _generated(SHORT.close(loop))
+    assert cache.precompile_modules(
+        [(source, fns)], workers=2,
+        extra=[("twomass_ctrl:_precompile_probe", 4.0)]) == 1
+    assert called == [1]
+    # a module compiled by an ordinary run is marked as compiled too, so
+    # a later precompile (here or in another process) leaves it alone
+    ready, = (tmp_path / "loops").glob("loop_*.ready")
+    ready.unlink()
+    monkeypatch.setattr(cache, "_MODULES", {})
+    flatten(SHORT.close(loop))
+    assert ready.exists()
+    monkeypatch.setattr(cache, "_MODULES", {})
+    assert tm.precompile([loop], [SHORT], workers=2) == 0
 
 
 def test_the_stop_loop_compiles_for_the_types_of_every_run():
