@@ -190,10 +190,11 @@ def precompile(loops, workers=None, progress=False) -> int:
     over ``workers`` processes (default: the CPUs available), this one
     among them. A later :func:`flatten` of any of them loads the machine
     code from the cache. Loops without compiled kernels are skipped (they
-    run on the python engine). When one of them is sampled, the sampled
-    stepper (:func:`~.stepper.compile_stop_loop`, the same for every
-    loop) compiles beside the modules in one of the processes, unless this
-    process has it already.
+    run on the python engine). When one of them is sampled and there are
+    modules to compile, the sampled stepper
+    (:func:`~.stepper.compile_stop_loop`, the same for every loop)
+    compiles beside them in one of the processes that compile them, unless
+    this process has it already.
 
     Parameters
     ----------
