@@ -377,9 +377,8 @@ def precompile_modules(items, workers=None, progress=None,
             if isinstance(job, str):
                 _call(job)
                 continue
-            source, functions, path = job
-            load_module(source, functions)
-            _mark(path)
+            source, functions, _ = job
+            load_module(source, functions)        # which marks it compiled
             done += 1
             if progress is not None:
                 progress(done, len(todo))
