@@ -2,6 +2,7 @@
 
 import math
 
+import control as ct
 import numba
 import numpy as np
 import pytest
@@ -306,3 +307,49 @@ def test_span_is_the_slice_it_stands_for():
         return span(a, k, 1)[0]
     with pytest.raises(numba.core.errors.TypingError):
         runtime_start(a, 1)
+
+
+# A kernel declared linear must be affine in its state and input: the
+# compiled stepper's one-iteration Newton solve (Kernel.linear) relies on
+# it. Checked on every block whose kernel declares it, at random points.
+def _linear_blocks():
+    lti = ct.ss([[0.0, 1.0], [-4.0, -0.4]], [[0.0], [2.0]], [[1.0, 0.5]],
+                [[0.3]], inputs="e", outputs="y", name="lti")
+    return [tm.plant(), tm.linear_plant(), lti]
+
+
+@pytest.mark.parametrize("block", _linear_blocks(),
+                         ids=lambda b: b.name)
+def test_a_kernel_declared_linear_is_affine(block):
+    from twomass_ctrl.core.engine.flat import kernel_of
+    kernel = kernel_of(block)
+    assert kernel.linear
+    args = tuple(kernel.arguments(block.params).values())
+    rng = np.random.default_rng(3)
+
+    def both(x, u):
+        y, dx = np.zeros(block.noutputs), np.zeros(block.nstates)
+        kernel.output(0.1, x, u, y, *args)
+        kernel.update(0.1, x, u, dx, *args)
+        return np.concatenate([y, dx])
+    for _ in range(5):
+        x1, x2 = rng.normal(size=(2, block.nstates)) * 10
+        u1, u2 = rng.normal(size=(2, block.ninputs)) * 10
+        a = rng.uniform(-2, 3)
+        mixed = both(a * x1 + (1 - a) * x2, a * u1 + (1 - a) * u2)
+        np.testing.assert_allclose(
+            mixed, a * both(x1, u1) + (1 - a) * both(x2, u2),
+            rtol=1e-10, atol=1e-9 * np.max(np.abs(mixed)))
+
+
+def test_the_linear_declaration_is_checked_and_travels():
+    import pickle
+
+    from twomass_ctrl.core.blocks import Kernel
+    from twomass_ctrl.model.plant import _plant_output, _plant_update
+    kernel = tm.plant().kernel
+    assert pickle.loads(pickle.dumps(kernel)).linear is True
+    assert tm.plant(friction={"F_c_m": 0.5}).kernel.linear is False
+    with pytest.raises(ValueError, match=r"linear='yes'.*True or False"):
+        Kernel(output=_plant_output, update=_plant_update,
+               param_names=kernel.param_names, linear="yes")

@@ -43,10 +43,11 @@ def _lead(dt):
                  name="lead")
 
 
-def _discrete_lti_loop():
+def _discrete_lti_loop(plant=None):
     err = ct.summing_junction(["theta_ref", "-theta_l"], "e", name="err")
     return ct.interconnect(
-        [tm.linear_plant(), tm.sampled(err, TS), tm.sampled(_lead(TS), TS)],
+        [plant or tm.linear_plant(), tm.sampled(err, TS),
+         tm.sampled(_lead(TS), TS)],
         inplist=["theta_ref", "T_L"], inputs=["theta_ref", "T_L"],
         outlist=["theta_l", "T_m"], outputs=["theta_l", "T_m"],
         check_unused=False, name="dlti")
@@ -66,6 +67,72 @@ def test_discrete_lti_controller_equals_the_all_discrete_computation(engine):
     ref = ct.forced_response(cl, T=k * TS, U=r)
     np.testing.assert_allclose(out(resp, "theta_l"), ref.outputs,
                                rtol=0, atol=1e-9)
+
+
+def _recorded(monkeypatch, loop, sc, **kw):
+    """A compiled run, with what the stepper was told and counted:
+    ``(response, affine, accepted steps, evaluations)``."""
+    from twomass_ctrl.core.engine import integrate
+    seen = {}
+    real = integrate.run_sampled
+
+    def spy(*args, **kwargs):
+        real(*args, **kwargs)
+        seen.update(affine=kwargs.get("affine", False), info=args[-1].copy())
+    monkeypatch.setattr(integrate, "run_sampled", spy)
+    resp = tm.simulate(loop, sc, engine="compiled", **kw)
+    return resp, seen["affine"], seen["info"][2], seen["info"][3]
+
+
+def test_an_affine_loop_is_solved_in_one_newton_iteration(monkeypatch):
+    """The linear plant under a sampled controller is affine between
+    samples: each Radau step is one Newton iteration (3 evaluations, and
+    the one after each sample), and the answer is the exact discrete one
+    as closely as with the full Newton iteration on the same loop."""
+    from twomass_ctrl.core.engine import flat
+    sc = short(t_final=0.2)
+    P = tm.linear_plant()
+    Pd = ct.c2d(ct.ss(P.A, P.B[:, :1], P.C[:1], 0), TS, method="zoh")
+    k = np.arange(round(sc.t_final / TS) + 1)
+    truth = ct.forced_response(ct.feedback(ct.series(_lead(TS), Pd), 1),
+                               T=k * TS, U=np.sin(2 * np.pi * k * TS)).outputs
+    kw = {"params": NO_LOAD, "rtol": 1e-8, "atol": 1e-10}
+    resp, affine, steps, evals = _recorded(monkeypatch, _discrete_lti_loop(),
+                                           sc, **kw)
+    assert affine
+    # three per step, one after each stop (every step here ends on one)
+    # and a Jacobian of the plant's four states at the start: 1244
+    # evaluations for 310 steps, against 1487 with the full iteration
+    assert evals <= 4 * steps + 2 * 4
+    monkeypatch.setattr(flat, "affine_between_samples", lambda s, k: False)
+    full, affine_full, _, evals_full = _recorded(
+        monkeypatch, _discrete_lti_loop(), sc, **kw)
+    assert not affine_full and evals_full > evals
+    err = np.max(np.abs(out(resp, "theta_l") - truth))
+    err_full = np.max(np.abs(out(full, "theta_l") - truth))
+    assert err < 1e-9 and err <= 2 * err_full + 1e-12
+
+
+def _drive_loop(**drive):
+    return tm.smc_loop("paper", drive=tm.DriveSpec(**drive))
+
+
+@pytest.mark.parametrize(("make", "affine"), [
+    (lambda: _discrete_lti_loop(), True),
+    (lambda: _discrete_lti_loop(tm.plant()), True),
+    # the paper's plant under the sampled SMC, and on the reference
+    # drive: encoders, a delay and a clip of the held command
+    (lambda: _drive_loop(Ts=1e-4), True),
+    (lambda: _drive_loop(Ts=2.5e-4, delay=1, encoder_counts=2 ** 17,
+                         T_max=100.0), True),
+    # friction, a torque lag that clips its state, the continuous laws
+    (lambda: _discrete_lti_loop(tm.plant(friction={"F_c_m": 0.5})), False),
+    (lambda: _drive_loop(Ts=1e-4, T_max=100.0, tau_torque=1e-3), False),
+    (lambda: tm.smc_loop("paper"), False),
+], ids=["lti", "plant", "smc", "reference-drive", "friction", "lag",
+        "continuous"])
+def test_which_loops_are_affine_between_samples(make, affine):
+    assert flatten(short().close(make())).affine is affine
 
 
 def test_a_sample_reads_the_signals_of_the_same_instant():

@@ -29,8 +29,14 @@ def test_a_mapping_of_the_default_is_the_scalar_default(engine, drive):
                     atol={s: DEFAULT_ATOL for s in states})
     np.testing.assert_array_equal(a.outputs, b.outputs)
     # and a value that differs is used (the plant's states are integrated
-    # on every path; the sampled drive's estimators step at samples)
-    c = tm.simulate(loop, sc, engine=engine, atol={"plant_omega_m": 1e-2})
+    # on every path; the sampled drive's estimators step at samples). On
+    # the compiled sampled path the plant is affine between samples: its
+    # Newton solve has no convergence test and every step ends on a sample,
+    # so a looser atol changes nothing there; a much tighter one on the
+    # load angle makes the error control reject steps
+    changed = {"plant_omega_m": 1e-2} if drive is None or \
+        engine == "python" else {"plant_theta_l": 1e-14}
+    c = tm.simulate(loop, sc, engine=engine, atol=changed)
     assert not np.array_equal(a.outputs, c.outputs)
 
 

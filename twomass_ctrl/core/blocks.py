@@ -301,6 +301,15 @@ class Kernel:
     breakpoints : tuple of float
         Times where the block's outputs jump or lose smoothness; both engines
         restart integration there.
+    linear : bool
+        Whether ``output`` and ``update`` are affine in the state and the
+        input for fixed time and parameters (``dx = A x + B u + c(t)``),
+        for every parameter value. Declare it only where it holds: when
+        every block a sampled loop integrates between samples is affine,
+        the compiled engine's Radau solves each step's collocation system
+        in one Newton iteration
+        (:func:`~twomass_ctrl.core.engine.codegen.affine_between_samples`).
+        Default False, which is always safe.
     """
 
     output: Callable
@@ -311,11 +320,15 @@ class Kernel:
     derive_jit: Callable | None = None
     feedthrough: bool | tuple = True
     breakpoints: tuple = ()
+    linear: bool = False
 
     def __post_init__(self):
         if not callable(self.output):
             raise ValueError(f"Kernel(output={self.output!r}): give the "
                              "compiled output function")
+        if not isinstance(self.linear, bool):
+            raise ValueError(f"Kernel(linear={self.linear!r}): give True or "
+                             "False")
         for fn in (self.output, self.update, self.derive_jit):
             if fn is not None and not hasattr(fn, "py_func"):
                 raise ValueError(
@@ -370,7 +383,7 @@ class Kernel:
                                   _reference(self.update), self.param_names,
                                   derive, dict(self.constants),
                                   self.feedthrough, self.breakpoints,
-                                  _reference(self.derive_jit)))
+                                  _reference(self.derive_jit), self.linear))
 
     @property
     def arg_names(self) -> tuple:
@@ -475,13 +488,13 @@ class _JitDerive:
         return dict(zip(self.arg_names, out))
 
 
-def _rebuild_kernel(output, update, param_names, derive, constants,
-                    feedthrough, breakpoints, derive_jit=None):
+def _rebuild_kernel(output, update, param_names, derive, constants,  # noqa: PLR0913
+                    feedthrough, breakpoints, derive_jit=None, linear=False):
     return Kernel(output=_resolve(output), update=_resolve(update),
                   param_names=param_names, derive=derive,
                   derive_jit=_resolve(derive_jit),
                   constants=constants, feedthrough=feedthrough,
-                  breakpoints=breakpoints)
+                  breakpoints=breakpoints, linear=linear)
 
 
 def kernel_arguments(kernel):

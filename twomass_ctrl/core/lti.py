@@ -70,4 +70,4 @@ def lti_kernel(ss, discrete: bool = False) -> Kernel:
                   update=_lti_update if ss.nstates else None,
                   constants={"A": A.ravel(), "B": B.ravel(), "C": C.ravel(),
                              "D": D.ravel()},
-                  feedthrough=feedthrough_inputs(ss))
+                  feedthrough=feedthrough_inputs(ss), linear=True)

@@ -251,7 +251,8 @@ def _perturbation_arguments(p):
 
 
 _PLANT_KERNEL = Kernel(output=_plant_output, update=_plant_update,
-                       param_names=tuple(PLANT_PARAMS), feedthrough=False)
+                       param_names=tuple(PLANT_PARAMS), feedthrough=False,
+                       linear=True)
 
 
 # PLR0913: a numba kernel takes the block's arguments positionally (the

@@ -26,7 +26,7 @@ from .program import sample_program
 from .structure import EngineError, LoopStructure
 
 __all__ = ["TEMPLATE", "SAMPLE_TEMPLATE", "KernelRef", "check_identifier",
-           "identifier", "generate"]
+           "identifier", "generate", "affine_between_samples"]
 
 # The scratch arrays at the top of a body: the leaves' outputs Y and
 # inputs U on the stack, U zeroed (an input no signal drives reads 0), and
@@ -260,6 +260,61 @@ def generate(structure: LoopStructure, kernels, p_off) -> str:
     return _Module(structure, kernels, p_off).text()
 
 
+def affine_between_samples(structure: LoopStructure, kernels) -> bool:
+    """Whether the right-hand side is affine in the integrated states.
+
+    Each block's outputs are classed, in evaluation order, as *free* of
+    the integrated states ``z`` between samples (a sampled block's held
+    output; a block without states whose output reads only free signals,
+    or none: a source, a clip of a held command), *affine* in ``z`` (a
+    block with a :class:`linear <twomass_ctrl.core.blocks.Kernel>` kernel
+    whose direct inputs are free or affine) or neither. The right-hand
+    side is affine, ``A z + c(t)`` between two samples, when every
+    continuous block has a linear kernel and inputs that are free or
+    affine: the paper's plant under sampled controllers, for
+    one. The compiled stepper then solves Radau's collocation system in
+    one Newton iteration (:func:`~.stepper.run_sampled`'s ``affine``).
+
+    Parameters
+    ----------
+    structure : LoopStructure
+        The decoded loop.
+    kernels : list of Kernel
+        One per leaf, in leaf order.
+
+    Returns
+    -------
+    bool
+        False where a block that a derivative reads is not known to be
+        affine (friction, a continuous sliding-mode law, a clip of a
+        state), or where nothing is integrated.
+    """
+    module = _Module(structure, kernels, None)
+    updated, _ = module.rhs_leaves()
+    if not updated:
+        return False
+    s, leaves = structure, structure.leaves
+    FREE, AFFINE, OTHER = 0, 1, 2
+    kind = {}
+
+    def reads(a, inputs):
+        rows = [s.u_off[a] + i for i in inputs]
+        return max((kind[b] for b in s.producers(rows)), default=FREE)
+
+    for a in module.order:
+        direct = reads(a, module.direct[a])
+        if a in module.sampled or (leaves[a].nstates == 0
+                                   and direct == FREE):
+            kind[a] = FREE
+        elif kernels[a].linear and direct <= AFFINE:
+            kind[a] = AFFINE
+        else:
+            kind[a] = OTHER
+    return all(kernels[a].linear
+               and reads(a, range(leaves[a].ninputs)) <= AFFINE
+               for a in updated)
+
+
 class _Module:
     """The generated module of one loop, section by section: the imports
     (one alias per kernel function, named after its block), the
@@ -367,6 +422,14 @@ class _Module:
         return self.assign_inputs(a, self.direct[a]) + \
             self.call(a, "output", _slot(self.y_span(a)))
 
+    def rhs_leaves(self):
+        """``(updated, needed)``: the leaves whose update the right-hand
+        side calls (the continuous ones) and those whose outputs it
+        evaluates for them."""
+        updated = [a for a, k in enumerate(self.kernels)
+                   if k.update is not None and a not in self.sampled]
+        return updated, self.s.needed_for(updated, self.direct)
+
     def body_lines(self):
         """``rhs_c``'s body: in evaluation order the outputs of the blocks
         a derivative needs and, under ``if outputs:``, of those only the
@@ -374,9 +437,7 @@ class _Module:
         each block's update."""
         s, leaves, direct, sampled = self.s, self.leaves, self.direct, \
             self.sampled
-        updated = [a for a, k in enumerate(self.kernels)
-                   if k.update is not None and a not in sampled]
-        need_rhs = s.needed_for(updated, direct)
+        updated, need_rhs = self.rhs_leaves()
         need_out = s.needed_for_outputs(direct) - need_rhs
         lines, only_out = [], []
         for a in self.order:

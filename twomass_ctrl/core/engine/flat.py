@@ -20,7 +20,7 @@ from ..cachedir import jit_closure, source_text
 from ..lti import lti_kernel
 from ..sampled import SampledSystem
 from .cache import load_module, precompile_modules
-from .codegen import KernelRef, generate
+from .codegen import KernelRef, affine_between_samples, generate
 from .schedule import sample_plan
 from .stepper import compile_stop_loop, stop_loop_compiled
 from .structure import EngineError, LoopStructure, leaf_systems, param_specs
@@ -84,7 +84,10 @@ class FlatSystem(ct.NonlinearIOSystem):
     the sources jump, ``plan`` the loop's
     :class:`~twomass_ctrl.core.engine.schedule.SamplePlan` (None without sampled
     blocks) and ``cidx`` the indices of the states that are integrated
-    (the sampled blocks' states change at samples only).
+    (the sampled blocks' states change at samples only). ``affine`` says
+    whether the right-hand side is affine in those states
+    (:func:`~.codegen.affine_between_samples`): a sampled run then solves
+    each Radau step in one Newton iteration.
     """
 
     def __init__(self, structure: LoopStructure, kernels, module, p_off,
@@ -99,6 +102,7 @@ class FlatSystem(ct.NonlinearIOSystem):
                 for i in range(structure.x_off[a], structure.x_off[a + 1])}
         self.cidx = np.array([i for i in range(structure.x_off[-1])
                               if i not in held], dtype=np.int64)
+        self.affine = affine_between_samples(structure, kernels)
         self.param_specs = param_specs(loop)
         self.breakpoints = tuple(sorted({b for k in kernels
                                          for b in k.breakpoints}))
@@ -138,6 +142,8 @@ class FlatSystem(ct.NonlinearIOSystem):
         """
         h = hashlib.sha256(self._code_digest.encode())
         h.update(repr(self.breakpoints).encode())
+        if self.affine:             # a sampled run's Newton depends on it
+            h.update(b"affine")
         h.update(self.pack({**self.params, **(params or {})}).tobytes())
         return h.hexdigest()[:24]
 

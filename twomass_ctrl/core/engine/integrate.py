@@ -577,7 +577,7 @@ class _Runner:
                     np.ascontiguousarray(np.broadcast_to(
                         np.asarray(atol, dtype=float),
                         (flat.nstates,))[flat.cidx]),
-                    int(max_steps or 0), X, info)
+                    int(max_steps or 0), X, info, affine=flat.affine)
         status, when = int(info[0]), float(info[1])
         if status:
             why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "

@@ -18,7 +18,10 @@ ported line by line from scipy's ``solve_ivp`` so that the python engine
   and Gustafsson's step-size predictor. The Jacobian is a forward-difference
   estimate, refreshed when Newton stalls (as scipy's ``num_jac``, but with a
   fixed increment ``sqrt(eps) max(|z_j|, atol_j/rtol)``). Stiff parts (friction,
-  a fast torque loop) stay on it: this is the default.
+  a fast torque loop) stay on it: this is the default. Where the loop's
+  right-hand side is affine in the integrated states between samples (a
+  linear plant under sampled controllers), each step's Newton solve is the
+  one iteration that is exact for it.
 * ``'RK45'``: Dormand-Prince 5(4), scipy's ``RK45``, for non-stiff plants.
 
 The step size carries over from one interval to the next (a sample instant
@@ -300,7 +303,8 @@ def sample_at(address, t, x, p, due):
 #   integrator's state (continuous states, their derivative, scratch,
 #   tolerance scale, Jacobian, the solver's scalars ``sc``, step and
 #   evaluation counts, the time of the last stop begun);
-# * ``tol = (rtol, atol, newton_tol)``;
+# * ``tol = (rtol, atol, newton_tol, affine)``: the tolerances, and 1
+#   where the right-hand side is affine in ``z`` (:func:`_radau_affine`);
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
 #   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's.
 
@@ -360,14 +364,22 @@ def _initial_step(ev, t0, t_bound, order, st, tol):
 @nonrt
 def _jacobian(ev, t, st, tol):
     """Forward-difference Jacobian ``J`` of the continuous part at ``z``
-    (whose derivative is ``f``)."""
+    (whose derivative is ``f``).
+
+    The increment is ``sqrt(eps)`` of the state's scale, which balances
+    the difference's truncation and rounding errors. An affine right-hand
+    side (``tol[3]``) has no truncation error: there the increment is the
+    state's scale itself, and ``J`` is ``A`` to the rounding of ``f``
+    (about ``eps |f| / |z|``, against ``sqrt(eps)`` relatively): the one
+    Newton iteration of :func:`_radau_affine` is then exact to that."""
     z, f, work, f1, J = st[0], st[1], st[2], st[3], st[5]
     rtol, atol = tol[0], tol[1]
     n = z.size
+    rel = 1.0 if tol[3] == 1 else math.sqrt(EPS)
     for i in range(n):
         work[i] = z[i]
     for j in range(n):
-        d = math.sqrt(EPS) * max(abs(z[j]), atol[j] / rtol)
+        d = rel * max(abs(z[j]), atol[j] / rtol)
         work[j] = z[j] + d
         d = work[j] - z[j]                 # the increment actually taken
         _f(ev, t, work, f1)
@@ -491,7 +503,9 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     Length: scipy's ``solve_collocation_system`` line for line (the stopping
     rules and the transformed update belong together).
     """
-    z, work, scale, sc, counts = st[0], st[2], st[4], st[6], st[7]
+    # st[4]: the reciprocal of scipy's scale (set by _radau_step), so the
+    # norm multiplies instead of dividing
+    z, work, iscale, sc, counts = st[0], st[2], st[4], st[6], st[7]
     F, Z, W, fr, Q, yold = rw[0], rw[1], rw[2], rw[5], rw[6], rw[7]
     LUr, LUc, fc, piv_r, piv_c = rw[8], rw[9], rw[10], rw[11], rw[12]
     newton_tol = tol[2]
@@ -528,16 +542,22 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
             fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
                      RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
                      - mr * W[0, i])
-            fc[i] = (F[0, i] * TI_COMPLEX[0] + F[1, i] *
-                     TI_COMPLEX[1] + F[2, i] * TI_COMPLEX[2]
-                     - mc * (W[1, i] + 1j * W[2, i]))
+            # TI_COMPLEX F - mc W in real arithmetic: numba multiplies a
+            # real by a complex as two complex numbers, twice the work
+            fc[i] = complex(
+                F[0, i] * RADAU_TI[1, 0] + F[1, i] * RADAU_TI[1, 1]
+                + F[2, i] * RADAU_TI[1, 2]
+                - (mc.real * W[1, i] - mc.imag * W[2, i]),
+                F[0, i] * RADAU_TI[2, 0] + F[1, i] * RADAU_TI[2, 1]
+                + F[2, i] * RADAU_TI[2, 2]
+                - (mc.real * W[2, i] + mc.imag * W[1, i]))
         _lu_solve(LUr, piv_r, fr)
         _lu_solve(LUc, piv_c, fc)
         acc = 0.0
         for i in range(n):
-            acc += (fr[i] / scale[i]) ** 2 + \
-                (fc[i].real / scale[i]) ** 2 + \
-                (fc[i].imag / scale[i]) ** 2
+            a, b, c = fr[i] * iscale[i], fc[i].real * iscale[i], \
+                fc[i].imag * iscale[i]
+            acc += a * a + b * b + c * c
         dw = math.sqrt(acc / (3 * n))
         if not math.isnan(dw_old):
             rate = dw / dw_old
@@ -562,6 +582,52 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
         dw_old = dw
     sc[9] = faccon
     return converged, k_it + 1, rate
+
+
+@inline_nonrt
+def _radau_affine(ev, t, h, st, rw):
+    """The collocation system of a right-hand side affine in ``z``
+    (``A z + c(t)``), solved in one Newton iteration from ``Z = 0``.
+
+    For an affine right-hand side the simplified Newton matrices (``mu/h
+    I - J``, in the transformed variables ``W``) are the exact Jacobian of
+    the collocation residual, so one iteration from any start is the
+    solution: from ``Z = 0`` every stage is evaluated at ``z`` itself. The
+    forward-difference ``J`` differs from ``A`` by about ``sqrt(eps)``
+    relatively; the iteration's error is that times ``h |A| / |mu|``, far
+    below any tolerance, and its next iteration would change nothing the
+    error control sees. So there is no seed polynomial, no convergence
+    test and no Jacobian refresh (``A`` is constant). False if a stage's
+    derivative is not finite (the step is then retried as after a failed
+    Newton solve)."""
+    z, counts = st[0], st[7]
+    F, Z, fr, LUr, LUc, fc, piv_r, piv_c = rw[0], rw[1], rw[5], rw[8], \
+        rw[9], rw[10], rw[11], rw[12]
+    n = z.size
+    finite = True
+    for s in range(3):
+        _f_row(ev, t + RADAU_C[s] * h, z, F, s)
+        for i in range(n):
+            if not math.isfinite(F[s, i]):
+                finite = False
+    counts[1] += 3
+    if not finite:
+        return False
+    for i in range(n):
+        fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] * RADAU_TI[0, 1]
+                 + F[2, i] * RADAU_TI[0, 2])
+        fc[i] = complex(
+            F[0, i] * RADAU_TI[1, 0] + F[1, i] * RADAU_TI[1, 1]
+            + F[2, i] * RADAU_TI[1, 2],
+            F[0, i] * RADAU_TI[2, 0] + F[1, i] * RADAU_TI[2, 1]
+            + F[2, i] * RADAU_TI[2, 2])
+    _lu_solve(LUr, piv_r, fr)
+    _lu_solve(LUc, piv_c, fc)
+    for s in range(3):
+        for i in range(n):
+            Z[s, i] = (RADAU_T[s, 0] * fr[i] + RADAU_T[s, 1] * fc[i].real
+                       + RADAU_T[s, 2] * fc[i].imag)
+    return True
 
 
 @inline_nonrt
@@ -611,16 +677,18 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
     collocation polynomial (``Q``, from ``yold`` at ``sc[7]`` over
     ``sc[8]``) may seed Newton, and Newton's last rate term (``sc[9]``).
 
-    Three departures from scipy, all for the sampled regime where every
+    Four departures from scipy, all for the sampled regime where every
     step ends on a sample instant: the LUs are refactored when the step
     actually taken changes (scipy also refactors whenever the predicted
     step grows by 20 %, and keeps a stale one when a step is clipped to
     the interval's end); the polynomial of the step before seeds Newton
-    across a sample as within an interval; and, as in Hairer's RADAU5
+    across a sample as within an interval; as in Hairer's RADAU5
     (``FACCON``, ``sc[9]``), the first Newton iteration may already count
     as converged by the previous solve's contraction rate, where scipy
-    always takes a second (on the plant, which is linear between samples
-    without friction, one iteration is exact)."""
+    always takes a second; and where the right-hand side is affine in
+    ``z`` (``tol[3]``: the paper's plant under sampled controllers) the
+    collocation system is solved in the one iteration that is exact for
+    it (:func:`_radau_affine`), without a seed or a convergence test."""
     z, f, scale, sc, counts = st[0], st[1], st[4], st[6], st[7]
     Z, ynew, Q, yold = rw[1], rw[3], rw[6], rw[7]
     rtol, atol = tol[0], tol[1]
@@ -647,13 +715,18 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
             t_new = t_bound
         h = t_new - t
         h_abs = abs(h)
-        for i in range(n):
-            scale[i] = atol[i] + abs(z[i]) * rtol
+        for i in range(n):              # Newton's norm: 1 / scale
+            scale[i] = 1.0 / (atol[i] + abs(z[i]) * rtol)
         converged = False
         while not converged:
             if not _radau_factor(h, st, rw):
                 return SINGULAR, t
-            converged, n_iter, rate = _radau_newton(ev, t, h, st, tol, rw)
+            if tol[3] == 1:
+                converged, n_iter, rate = _radau_affine(ev, t, h, st, rw), \
+                    1, 0.0
+            else:
+                converged, n_iter, rate = _radau_newton(ev, t, h, st, tol,
+                                                        rw)
             if not converged:
                 if sc[3] == 1.0:
                     break
@@ -683,12 +756,13 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
         factor = 1.0
     elif recompute_jac:
         sc[4] = 0.0
-    for i in range(n):
-        yold[i] = z[i]
-        for q in range(3):
-            Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] * RADAU_P[1, q]
-                       + Z[2, i] * RADAU_P[2, q])
-    sc[6], sc[7], sc[8] = 1.0, t, h
+    if tol[3] == 0:                    # the next Newton's seed
+        for i in range(n):
+            yold[i] = z[i]
+            for q in range(3):
+                Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] *
+                           RADAU_P[1, q] + Z[2, i] * RADAU_P[2, q])
+        sc[6], sc[7], sc[8] = 1.0, t, h
     for i in range(n):
         z[i] = ynew[i]
     # at the interval's end the next stop computes it afresh
@@ -714,10 +788,11 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
             error_norm == 0:
         multiplier = 1.0
     else:
-        multiplier = h_abs / h_abs_old * (error_norm_old / error_norm) ** 0.25
+        multiplier = h_abs / h_abs_old * math.sqrt(math.sqrt(
+            error_norm_old / error_norm))
     if error_norm == 0:
         return math.inf
-    return min(1.0, multiplier) * error_norm ** -0.25
+    return min(1.0, multiplier) / math.sqrt(math.sqrt(error_norm))
 
 
 # C901: one step with its rejections as scipy writes it (numba: split, its
@@ -795,7 +870,7 @@ def _rk45_step(ev, t, t_bound, st, tol, kw):  # noqa: C901
 # allocators typed in, for a call made once per run
 def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                 stop_reset, periods, method, rtol, atol, max_steps, X,
-                info):
+                info, *, affine=False):
     """Walk a sampled-data run through its stops, all in compiled code.
 
     Parameters
@@ -836,6 +911,13 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
         Recorded states.
     info : ndarray of float, (4,)
         Written: status, time reached, accepted steps, evaluations.
+    affine : bool, optional
+        Whether the right-hand side is affine in the integrated states
+        between samples (:attr:`FlatSystem.affine
+        <twomass_ctrl.core.engine.flat.FlatSystem>`): Radau then solves
+        each step in the one Newton iteration that is exact for it. True for
+        a loop that is not affine gives wrong answers; False is always
+        correct.
     """
     n = cidx.size
     u = np.zeros(nu)
@@ -866,7 +948,8 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     stops = (stop_t, stop_tick, stop_row, stop_reset, periods, due, X,
              sample)
     st = (z, f, work, f1, scale, J, sc, counts, tinfo)
-    tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)))
+    tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)),
+           1 if affine else 0)
     status = _run(method, ev, stops, st, tol, max_steps,
                   (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r,
                    piv_c), (K, ynew, err))
