@@ -27,7 +27,8 @@ Ts = 1e-4 within 3x the continuous run of the same loop.
 ``--baseline REV`` also times the headline runs (both presets,
 continuous and sampled at 1e-4, compiled Radau) for that git revision, in
 a temporary worktree run by a child process with its own cache,
-alternating with this tree in rounds, and prints each ratio this/REV.
+alternating with this tree in rounds (``--rounds``, default 3), and
+prints each ratio this/REV.
 """
 
 from __future__ import annotations
@@ -117,9 +118,13 @@ def main(argv=None):
                     " side by side")
     ap.add_argument("--baseline-only", action="store_true",
                     help="only the side-by-side headline runs")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="side-by-side rounds (each a new process per "
+                    "tree: this machine's speed varies from process to "
+                    "process by up to 1.7x)")
     args = ap.parse_args(argv)
     if args.baseline:
-        baseline_rounds(args.baseline, args.repeat)
+        baseline_rounds(args.baseline, args.repeat, args.rounds)
         if args.baseline_only:
             return
     # timing, not judging: the sampled tuned loops lose the load (the

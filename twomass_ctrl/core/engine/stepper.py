@@ -304,7 +304,7 @@ def sample_at(address, t, x, p, due):
 #   tolerance scale, Jacobian, the solver's scalars ``sc``, step and
 #   evaluation counts, the time of the last stop begun);
 # * ``tol = (rtol, atol, newton_tol, affine)``: the tolerances, and 1
-#   where the right-hand side is affine in ``z`` (:func:`_radau_affine`);
+#   where the right-hand side is affine in ``z`` (:func:`_radau_newton`);
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
 #   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's.
 
@@ -371,7 +371,7 @@ def _jacobian(ev, t, st, tol):
     side (``tol[3]``) has no truncation error: there the increment is the
     state's scale itself, and ``J`` is ``A`` to the rounding of ``f``
     (about ``eps |f| / |z|``, against ``sqrt(eps)`` relatively): the one
-    Newton iteration of :func:`_radau_affine` is then exact to that."""
+    Newton iteration of :func:`_radau_newton` is then exact to that."""
     z, f, work, f1, J = st[0], st[1], st[2], st[3], st[5]
     rtol, atol = tol[0], tol[1]
     n = z.size
@@ -500,6 +500,17 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     previous solve's rate (``sc[9]``) seeds the convergence test of the
     first iteration.
 
+    Where the right-hand side is affine in ``z`` (``A z + c(t)``,
+    ``tol[3]``), the collocation system is linear and the simplified
+    Newton matrices (``mu/h I - J`` in ``W``) are its exact Jacobian, so
+    one iteration from any start is the solution: it starts from ``Z = 0``
+    (every stage evaluated at ``z`` itself) and stops there, with no
+    convergence test and no Jacobian refresh (``A`` is constant). The
+    forward-difference ``J`` (:func:`_jacobian`) is ``A`` to the rounding
+    of ``f``; the iteration's error is that times ``h |A| / |mu|``, far
+    below any tolerance. The same loop's code serves both, so the
+    stepper's compile does not grow.
+
     Length: scipy's ``solve_collocation_system`` line for line (the stopping
     rules and the transformed update belong together).
     """
@@ -508,22 +519,23 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     z, work, iscale, sc, counts = st[0], st[2], st[4], st[6], st[7]
     F, Z, W, fr, Q, yold = rw[0], rw[1], rw[2], rw[5], rw[6], rw[7]
     LUr, LUc, fc, piv_r, piv_c = rw[8], rw[9], rw[10], rw[11], rw[12]
-    newton_tol = tol[2]
+    newton_tol, affine = tol[2], tol[3] == 1
     n = z.size
     mr, mc = MU_REAL / h, MU_COMPLEX / h
+    seeded = sc[6] == 1.0 and not affine
     for k in range(3):
-        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8]
+        xk = (t + RADAU_C[k] * h - sc[7]) / sc[8] if seeded else 0.0
         for i in range(n):
             Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
-                Q[1, i] + xk * Q[2, i])) - z[i]) \
-                if sc[6] == 1.0 else 0.0
+                Q[1, i] + xk * Q[2, i])) - z[i]) if seeded else 0.0
     for k in range(3):
         for i in range(n):
             W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
-                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i])
+                       * Z[1, i] + RADAU_TI[k, 2] * Z[2, i]) \
+                if seeded else 0.0
     dw_old = np.nan
     rate = np.nan
-    faccon = max(sc[9], EPS) ** 0.8
+    faccon = 0.0 if affine else max(sc[9], EPS) ** 0.8
     converged = False
     k_it = 0
     for k_it in range(NEWTON_MAXITER):
@@ -553,18 +565,20 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
                 - (mc.real * W[2, i] + mc.imag * W[1, i]))
         _lu_solve(LUr, piv_r, fr)
         _lu_solve(LUc, piv_c, fc)
-        acc = 0.0
-        for i in range(n):
-            a, b, c = fr[i] * iscale[i], fc[i].real * iscale[i], \
-                fc[i].imag * iscale[i]
-            acc += a * a + b * b + c * c
-        dw = math.sqrt(acc / (3 * n))
-        if not math.isnan(dw_old):
-            rate = dw / dw_old
-        if not math.isnan(rate) and (
-                rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
-                (1 - rate) * dw > newton_tol):
-            break
+        dw = 0.0
+        if not affine:
+            acc = 0.0
+            for i in range(n):
+                a, b, c = fr[i] * iscale[i], fc[i].real * iscale[i], \
+                    fc[i].imag * iscale[i]
+                acc += a * a + b * b + c * c
+            dw = math.sqrt(acc / (3 * n))
+            if not math.isnan(dw_old):
+                rate = dw / dw_old
+            if not math.isnan(rate) and (
+                    rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
+                    (1 - rate) * dw > newton_tol):
+                break
         for i in range(n):
             W[0, i] += fr[i]
             W[1, i] += fc[i].real
@@ -574,6 +588,8 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
                 Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
                            RADAU_T[s, 1] * W[1, i] +
                            RADAU_T[s, 2] * W[2, i])
+        if affine:
+            return True, 1, 0.0
         if not math.isnan(rate):
             faccon = rate / (1 - rate)
         if dw == 0 or faccon * dw < newton_tol:
@@ -582,52 +598,6 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
         dw_old = dw
     sc[9] = faccon
     return converged, k_it + 1, rate
-
-
-@inline_nonrt
-def _radau_affine(ev, t, h, st, rw):
-    """The collocation system of a right-hand side affine in ``z``
-    (``A z + c(t)``), solved in one Newton iteration from ``Z = 0``.
-
-    For an affine right-hand side the simplified Newton matrices (``mu/h
-    I - J``, in the transformed variables ``W``) are the exact Jacobian of
-    the collocation residual, so one iteration from any start is the
-    solution: from ``Z = 0`` every stage is evaluated at ``z`` itself. The
-    forward-difference ``J`` differs from ``A`` by about ``sqrt(eps)``
-    relatively; the iteration's error is that times ``h |A| / |mu|``, far
-    below any tolerance, and its next iteration would change nothing the
-    error control sees. So there is no seed polynomial, no convergence
-    test and no Jacobian refresh (``A`` is constant). False if a stage's
-    derivative is not finite (the step is then retried as after a failed
-    Newton solve)."""
-    z, counts = st[0], st[7]
-    F, Z, fr, LUr, LUc, fc, piv_r, piv_c = rw[0], rw[1], rw[5], rw[8], \
-        rw[9], rw[10], rw[11], rw[12]
-    n = z.size
-    finite = True
-    for s in range(3):
-        _f_row(ev, t + RADAU_C[s] * h, z, F, s)
-        for i in range(n):
-            if not math.isfinite(F[s, i]):
-                finite = False
-    counts[1] += 3
-    if not finite:
-        return False
-    for i in range(n):
-        fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] * RADAU_TI[0, 1]
-                 + F[2, i] * RADAU_TI[0, 2])
-        fc[i] = complex(
-            F[0, i] * RADAU_TI[1, 0] + F[1, i] * RADAU_TI[1, 1]
-            + F[2, i] * RADAU_TI[1, 2],
-            F[0, i] * RADAU_TI[2, 0] + F[1, i] * RADAU_TI[2, 1]
-            + F[2, i] * RADAU_TI[2, 2])
-    _lu_solve(LUr, piv_r, fr)
-    _lu_solve(LUc, piv_c, fc)
-    for s in range(3):
-        for i in range(n):
-            Z[s, i] = (RADAU_T[s, 0] * fr[i] + RADAU_T[s, 1] * fc[i].real
-                       + RADAU_T[s, 2] * fc[i].imag)
-    return True
 
 
 @inline_nonrt
@@ -688,7 +658,7 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
     always takes a second; and where the right-hand side is affine in
     ``z`` (``tol[3]``: the paper's plant under sampled controllers) the
     collocation system is solved in the one iteration that is exact for
-    it (:func:`_radau_affine`), without a seed or a convergence test."""
+    it (:func:`_radau_newton`), without a seed or a convergence test."""
     z, f, scale, sc, counts = st[0], st[1], st[4], st[6], st[7]
     Z, ynew, Q, yold = rw[1], rw[3], rw[6], rw[7]
     rtol, atol = tol[0], tol[1]
@@ -721,12 +691,7 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
         while not converged:
             if not _radau_factor(h, st, rw):
                 return SINGULAR, t
-            if tol[3] == 1:
-                converged, n_iter, rate = _radau_affine(ev, t, h, st, rw), \
-                    1, 0.0
-            else:
-                converged, n_iter, rate = _radau_newton(ev, t, h, st, tol,
-                                                        rw)
+            converged, n_iter, rate = _radau_newton(ev, t, h, st, tol, rw)
             if not converged:
                 if sc[3] == 1.0:
                     break
