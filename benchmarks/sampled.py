@@ -97,11 +97,17 @@ def baseline_rounds(rev, repeat, rounds=3):
             base.append(_headline(wt, Path(tmp) / "base", repeat))
     print(f"\nside by side with {rev} (median of {rounds} rounds, each the "
           f"best of {repeat}), ks22 5 s, compiled Radau:")
-    print(f"{'run':22} {'this tree':>10} {rev:>12} {'ratio':>7}")
+    print(f"{'run':22} {'this tree':>10} {rev:>12} {'ratio':>7} "
+          f"{'paired':>7}")
     for key in mine[0]:
         a = statistics.median(r[key] for r in mine)
         b = statistics.median(r[key] for r in base)
-        print(f"{key:22} {a:8.1f} ms {b:9.1f} ms {a / b:7.3f}")
+        # each round's two processes ran back to back: the median of their
+        # ratios is less moved by the machine's slow spells
+        paired = statistics.median(m[key] / o[key]
+                                   for m, o in zip(mine, base))
+        print(f"{key:22} {a:8.1f} ms {b:9.1f} ms {a / b:7.3f} "
+              f"{paired:7.3f}")
     for g in ("paper", "tuned"):
         for name, rows in (("this tree", mine), (rev, base)):
             ratio = statistics.median(r[f"{g} Ts=1e-4"] /
