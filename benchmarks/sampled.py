@@ -21,7 +21,9 @@ paper and the tuned SMC:
    side.
 
 Each figure is the best of ``--repeat`` runs after a warm-up run (so no
-compilation is timed). The issue's budget: the compiled sampled run at
+compilation is timed); the compiled runs of one preset are timed in turn,
+one of each per round, so that the ratios compare runs of the same
+minutes. The issue's budget: the compiled sampled run at
 Ts = 1e-4 within 3x the continuous run of the same loop.
 
 ``--baseline REV`` also times the headline runs (both presets,
@@ -58,6 +60,22 @@ def best(loop, scenario, repeat, **kw):
         tm.simulate(loop, scenario, **kw)
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def interleaved(runs, scenario, repeat):
+    """The best time of each run of ``runs`` (``{label: (loop, kw)}``),
+    timed in turn, one of each per round: this machine's speed moves by up
+    to 1.7x from one minute to the next, and a ratio of two runs timed
+    minutes apart measures that too."""
+    for loop, kw in runs.values():
+        tm.simulate(loop, scenario, **kw)
+    out = dict.fromkeys(runs, float("inf"))
+    for _ in range(repeat):
+        for label, (loop, kw) in runs.items():
+            t0 = time.perf_counter()
+            tm.simulate(loop, scenario, **kw)
+            out[label] = min(out[label], time.perf_counter() - t0)
+    return out
 
 
 #: The headline runs, timed by a child process of either tree (API that
@@ -142,17 +160,20 @@ def main(argv=None):
           "compiled run of the same gains")
     print(f"{'gains':7} {'run':34} {'time':>10} {'ratio':>7}")
     for gains in ("paper", "tuned"):
-        cont = best(tm.smc_loop(gains), sc, args.repeat, engine="compiled")
-        print(f"{gains:7} {'continuous, compiled (CyRK Radau)':34} "
-              f"{cont * 1e3:8.1f} ms {1.0:7.2f}")
-        for Ts in (1e-4, 1e-3):
-            loop = tm.smc_loop(gains, drive=tm.DriveSpec(Ts=Ts))
-            for method in ("Radau", "RK45"):
-                t = best(loop, sc, args.repeat, engine="compiled",
-                         method=method)
-                label = f"Ts={Ts:g}, compiled, {method}"
-                print(f"{gains:7} {label:34} {t * 1e3:8.1f} ms "
-                      f"{t / cont:7.2f}")
+        loops = {Ts: tm.smc_loop(gains, drive=tm.DriveSpec(Ts=Ts))
+                 for Ts in (1e-4, 1e-3)}
+        runs = {"continuous, compiled (CyRK Radau)":
+                (tm.smc_loop(gains), {"engine": "compiled"})}
+        runs.update({f"Ts={Ts:g}, compiled, {method}":
+                     (loop, {"engine": "compiled", "method": method})
+                     for Ts, loop in loops.items()
+                     for method in ("Radau", "RK45")})
+        times = interleaved(runs, sc, args.repeat)
+        cont = times["continuous, compiled (CyRK Radau)"]
+        for label, t in times.items():
+            print(f"{gains:7} {label:34} {t * 1e3:8.1f} ms "
+                  f"{t / cont:7.2f}")
+        for Ts, loop in loops.items():
             t = best(loop, short, 1, engine="python")
             n = round(args.python_horizon / Ts)
             per = t / n
@@ -169,9 +190,11 @@ def main(argv=None):
                   Ts=2.5e-4, delay=1, encoder_counts=2 ** 17, T_max=100.0)}
     for gains in ("paper", "tuned"):
         for label, drive in drives.items():
-            t = {d: best(tm.smc_loop(gains, drive=drive, discretization=d),
-                         sc, args.repeat, engine="compiled")
-                 for d in ("explicit", "implicit")}
+            t = interleaved({d: (tm.smc_loop(gains, drive=drive,
+                                             discretization=d),
+                                 {"engine": "compiled"})
+                             for d in ("explicit", "implicit")},
+                            sc, args.repeat)
             print(f"{gains:7} {label:16} explicit {t['explicit'] * 1e3:7.1f} "
                   f"ms  implicit {t['implicit'] * 1e3:7.1f} ms  ratio "
                   f"{t['implicit'] / t['explicit']:5.2f}")
