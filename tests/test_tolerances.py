@@ -32,8 +32,9 @@ def test_a_mapping_of_the_default_is_the_scalar_default(engine, drive):
     # on every path; the sampled drive's estimators step at samples). On
     # the compiled sampled path the plant is affine between samples: its
     # Newton solve has no convergence test and every step ends on a sample,
-    # so a looser atol changes nothing there; a much tighter one on the
-    # load angle makes the error control reject steps
+    # so the motor speed's atol changes nothing there (1e-2 and 1e-14
+    # alike, measured); a tight one on the load angle does (it scales the
+    # error control and the Jacobian's increment)
     changed = {"plant_omega_m": 1e-2} if drive is None or \
         engine == "python" else {"plant_theta_l": 1e-14}
     c = tm.simulate(loop, sc, engine=engine, atol=changed)
