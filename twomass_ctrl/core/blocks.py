@@ -303,8 +303,12 @@ class Kernel:
         restart integration there.
     linear : bool
         Whether ``output`` and ``update`` are affine in the state and the
-        input for fixed time and parameters (``dx = A x + B u + c(t)``),
-        for every parameter value. Declare it only where it holds: when
+        input with coefficients that do not change with time: ``dx = A x +
+        B u + c(t)`` and ``y = C x + D u + d(t)`` with ``A``, ``B``, ``C``,
+        ``D`` constant for given parameters (only the free terms may
+        depend on ``t``), for every parameter value. A time-varying
+        ``A(t)`` does not qualify: the stepper keeps one Jacobian for the
+        whole run. Declare it only where it holds: when
         every block a sampled loop integrates between samples is affine,
         the compiled engine's Radau solves each step's collocation system
         in one Newton iteration

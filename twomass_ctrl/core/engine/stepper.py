@@ -500,16 +500,19 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     previous solve's rate (``sc[9]``) seeds the convergence test of the
     first iteration.
 
-    Where the right-hand side is affine in ``z`` (``A z + c(t)``,
-    ``tol[3]``), the collocation system is linear and the simplified
-    Newton matrices (``mu/h I - J`` in ``W``) are its exact Jacobian, so
-    one iteration from any start is the solution: it starts from ``Z = 0``
-    (every stage evaluated at ``z`` itself) and stops there, with no
-    convergence test and no Jacobian refresh (``A`` is constant). The
+    Where the right-hand side is affine in ``z`` (``A z + c(t)``, ``A``
+    constant, ``tol[3]``), the collocation system is linear and the
+    simplified Newton matrices (``mu/h I - J`` in ``W``) are its exact
+    Jacobian, so one iteration from any start is the solution: it starts
+    from ``Z = 0`` (every stage evaluated at ``z`` itself) and stops
+    there, with no convergence test and no Jacobian refresh. The
     forward-difference ``J`` (:func:`_jacobian`) is ``A`` to the rounding
-    of ``f``; the iteration's error is that times ``h |A| / |mu|``, far
-    below any tolerance. The same loop's code serves both, so the
-    stepper's compile does not grow.
+    of ``f`` (about ``eps |f| / d`` for the increment ``d``); the
+    iteration's error is that times ``h |A| / |mu|``, far below the
+    tolerances for the loops that declare it (a state that starts at 0
+    with an atol many decades below ``rtol |f|`` would strain it). A
+    solve that is not finite counts as a stalled one. The same loop's code
+    serves both, so the stepper's compile does not grow.
 
     Length: scipy's ``solve_collocation_system`` line for line (the stopping
     rules and the transformed update belong together).
@@ -588,7 +591,11 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
                 Z[s, i] = (RADAU_T[s, 0] * W[0, i] +
                            RADAU_T[s, 1] * W[1, i] +
                            RADAU_T[s, 2] * W[2, i])
-        if affine:
+        if affine:                  # a non-finite solve: as a stall
+            for i in range(n):
+                if not (math.isfinite(fr[i]) and math.isfinite(fc[i].real)
+                        and math.isfinite(fc[i].imag)):
+                    return False, 1, 0.0
             return True, 1, 0.0
         if not math.isnan(rate):
             faccon = rate / (1 - rate)
