@@ -512,7 +512,8 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     tolerances for the loops that declare it (a state that starts at 0
     with an atol many decades below ``rtol |f|`` would strain it). A
     solve that is not finite counts as a stalled one. The same loop's code
-    serves both, so the stepper's compile does not grow.
+    serves both: the stepper's compile grew by about 1 s of 14 (a solve
+    of its own, inlined, cost 4 s).
 
     Length: scipy's ``solve_collocation_system`` line for line (the stopping
     rules and the transformed update belong together).
