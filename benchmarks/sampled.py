@@ -53,13 +53,8 @@ from twomass_ctrl.run.simulate import RunWarning
 
 
 def best(loop, scenario, repeat, **kw):
-    tm.simulate(loop, scenario, **kw)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        tm.simulate(loop, scenario, **kw)
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    """:func:`interleaved` of one run."""
+    return interleaved({"": (loop, kw)}, scenario, repeat)[""]
 
 
 def interleaved(runs, scenario, repeat):

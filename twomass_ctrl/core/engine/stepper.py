@@ -91,7 +91,6 @@ RADAU_TI = np.array([
     [4.17871859155190428, 0.32768282076106237, 0.52337644549944951],
     [-4.17871859155190428, -0.32768282076106237, 0.47662355450055044],
     [0.50287263494578682, -2.57192694985560522, 0.59603920482822492]])
-TI_COMPLEX = RADAU_TI[1] + 1j * RADAU_TI[2]
 # the collocation polynomial (dense output) of the last step: Q = Z^T P
 RADAU_P = np.array([
     [13 / 3 + 7 * S6 / 3, -23 / 3 - 22 * S6 / 3, 10 / 3 + 5 * S6],
@@ -558,8 +557,8 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
             fr[i] = (F[0, i] * RADAU_TI[0, 0] + F[1, i] *
                      RADAU_TI[0, 1] + F[2, i] * RADAU_TI[0, 2]
                      - mr * W[0, i])
-            # TI_COMPLEX F - mc W in real arithmetic: numba multiplies a
-            # real by a complex as two complex numbers, twice the work
+            # (TI[1] + i TI[2]) F - mc (W1 + i W2) in real arithmetic:
+            # numba multiplies a real by a complex as two complex numbers
             fc[i] = complex(
                 F[0, i] * RADAU_TI[1, 0] + F[1, i] * RADAU_TI[1, 1]
                 + F[2, i] * RADAU_TI[1, 2]
