@@ -680,13 +680,17 @@ def test_an_undriven_controller_input_is_refused(engine):
 @pytest.mark.parametrize("engine", ["compiled", "python"])
 def test_a_collapsing_step_size_fails_cleanly_on_both_engines(paper_loop,
                                                               engine):
-    """q_m = 1e15 makes the arctan a sign: at t = 0.072 s the step size
-    collapses. CyRK says so; scipy's Radau would creep on at 1e-10 s steps
-    for hours, so the python engine watches for the same thing."""
-    with pytest.raises(tm.SimulationError, match=r"t = 0\.072 s: step size "
-                       "collapsed"):
+    """q_m = 1e15 makes the arctan a sign: from t = 0.072 s on the step
+    size collapses. Radau would creep on at tiny steps (scipy's at 1e-10
+    s, for hours), so both engines watch for it
+    (:data:`~twomass_ctrl.core.engine.stepper.COLLAPSE_STEPS`); the
+    compiled stepper's Newton, which accepts the rounding floor, creeps a
+    little further before its steps are that small."""
+    with pytest.raises(tm.SimulationError, match=r"t = 0\.\d+ s: step size "
+                       "collapsed") as err:
         tm.simulate(paper_loop, tm.scenario("ks22", t_final=0.2),
                     params={"q_m": 1e15}, engine=engine)
+    assert 0.072 <= err.value.time < 0.2
 
 
 # ------------------------------------------------------------ a full disk

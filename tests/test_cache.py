@@ -104,10 +104,10 @@ def test_precompile_compiles_each_structure_once_over_processes(
         assert module.rhs_c.cache_hits == 1
 
 
-def test_precompile_adds_the_sampled_stepper_to_its_jobs(monkeypatch):
-    # a sampled loop among the loops: the stop loop (one compile for every
-    # sampled loop) is a job of the compiling processes; continuous loops
-    # only, or a process that has it already: no such job
+def test_precompile_adds_the_stepper_to_its_jobs(monkeypatch):
+    # the stop loop (one compile for every loop that Radau runs, sampled or
+    # continuous) is a job of the compiling processes, unless this process
+    # has it already
     seen = []
     monkeypatch.setattr(flat, "precompile_modules",
                         lambda items, workers, show, extra: seen.append(
@@ -119,7 +119,7 @@ def test_precompile_adds_the_sampled_stepper_to_its_jobs(monkeypatch):
     monkeypatch.setattr(flat, "stop_loop_compiled", lambda: True)
     tm.precompile([sampled], [SHORT])
     stop = [(flat.STOP_LOOP, flat.STOP_LOOP_WEIGHT)]
-    assert seen == [(2, stop), (1, []), (1, [])]
+    assert seen == [(2, stop), (1, stop), (1, [])]
 
 
 def test_the_shares_balance_the_jobs_by_their_weight():
@@ -145,26 +145,51 @@ def test_an_extra_job_is_called_by_its_name(monkeypatch):
     assert called == [1]
 
 
-def test_an_extra_job_starts_no_process_and_a_run_marks_its_module(
-        tmp_path, monkeypatch):
-    # one module to compile and an extra job: one process is enough, and
-    # the extra runs here after the module (a child just for it would pay
-    # an import to load what numba's cache may hold already)
+def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
+                                                         monkeypatch):
+    # one module to compile and an extra job (the stepper's compile): the
+    # first time, the extra takes a process of its own beside the module;
+    # once it has run with this source (its mark), it only loads from
+    # numba's cache, here after the module, and no child is started
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path))
     monkeypatch.setattr(cache, "_MODULES", {})
+    started = []
 
-    def no_child(*args, **kwargs):
-        raise AssertionError("a compiling child process was started")
-    monkeypatch.setattr(cache.subprocess, "Popen", no_child)
+    class Child:
+        def __init__(self, args, **kwargs):
+            started.append(args[3:])
+
+        def wait(self):
+            return 0
+
+        def poll(self):
+            return 0
+    monkeypatch.setattr(cache.subprocess, "Popen", Child)
     called = []
     monkeypatch.setattr(tm, "_precompile_probe", lambda: called.append(1),
                         raising=False)
+    target = "twomass_ctrl:_precompile_probe"
     loop = tm.build_loop("pid")
     _, _, _, source, fns = _generated(SHORT.close(loop))
-    assert cache.precompile_modules(
-        [(source, fns)], workers=2,
-        extra=[("twomass_ctrl:_precompile_probe", 4.0)]) == 1
-    assert called == [1]
+
+    def uncompiled():
+        for ready in (tmp_path / "loops").glob("loop_*.ready"):
+            ready.unlink()
+        monkeypatch.setattr(cache, "_MODULES", {})
+    assert not cache._extra_mark(target).exists()
+    assert cache.precompile_modules([(source, fns)], workers=2,
+                                    extra=[(target, 4.0)]) == 1
+    assert started == [[f"call:{target}"]] and called == []
+    # one process allowed: the extra runs here, after the module, and
+    # leaves its mark
+    uncompiled()
+    assert cache.precompile_modules([(source, fns)], workers=1,
+                                    extra=[(target, 4.0)]) == 1
+    assert called == [1] and cache._extra_mark(target).exists()
+    uncompiled()
+    assert cache.precompile_modules([(source, fns)], workers=2,
+                                    extra=[(target, 4.0)]) == 1
+    assert called == [1, 1] and len(started) == 1
     # a module compiled by an ordinary run is marked as compiled too, so
     # a later precompile (here or in another process) leaves it alone
     ready, = (tmp_path / "loops").glob("loop_*.ready")

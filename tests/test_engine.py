@@ -1,5 +1,6 @@
 """The compiled engine and the flattened loop give python-control's answer."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -301,3 +302,66 @@ def test_the_private_python_control_entries_give_what_the_public_give():
     np.testing.assert_array_equal(
         ctlapi.out(block, 0.1, xb, ub),
         block.output(0.1, xb, ub, ctlapi.current_params(block)))
+
+
+# ------------------------------------------- continuous runs on the stepper
+def _stepper_info(monkeypatch):
+    """What the compiled engine's stepper counted in the runs that follow:
+    a dict with ``info`` (status, time, accepted steps, evaluations) and
+    the dense output times it was given."""
+    from twomass_ctrl.core.engine import integrate
+    seen = {}
+    real = integrate.run_sampled
+
+    def spy(*args, **kwargs):
+        real(*args, **kwargs)
+        seen.update(info=args[-1].copy(), dense=kwargs.get("dense_t"))
+    monkeypatch.setattr(integrate, "run_sampled", spy)
+    return seen
+
+
+def test_a_continuous_run_is_radau_with_dense_output(monkeypatch):
+    """x' = -a x + sin(2 pi t) from 0 has a closed form; on ks22's 1 ms
+    grid the stepper takes its own steps (far fewer than the 5,001 output
+    times) and the collocation polynomials give the outputs between them
+    within the tolerance."""
+    seen = _stepper_info(monkeypatch)
+    a, w = 5.0, 2 * np.pi
+    lag = ct.ss([[-a]], [[1.0, 0, 0, 0]], [[1.0]], [[0, 0, 0, 0]],
+                inputs=LOOP_INPUTS, outputs=["theta_l"], name="lag")
+    loop = ct.interconnect([lag], inplist=LOOP_INPUTS, inputs=LOOP_INPUTS,
+                           outlist=["theta_l"], outputs=["theta_l"],
+                           name="lag_loop")
+    r = tm.simulate(loop, "ks22", engine="compiled")
+    t = r.time
+    exact = (a * np.sin(w * t) - w * np.cos(w * t) + w * np.exp(-a * t)) \
+        / (a * a + w * w)
+    steps = seen["info"][2]
+    assert 10 < steps < 1000 and seen["dense"].size == t.size - 2
+    # twice the error scale of rtol 1e-6, atol 1e-8 at the largest |x|
+    assert np.abs(r.outputs["theta_l"] - exact).max() < 2 * (
+        1e-6 * np.abs(exact).max() + 1e-8)
+
+
+def test_a_stiff_loops_rounding_does_not_stall_newton(monkeypatch):
+    """The tuned SMC on the ideal drive's staircase: its differentiators
+    make the right-hand side noisy at a few hundredths of the tolerance
+    (d(v')/d(theta_l) ~ 1e10). A Newton that calls that noise divergence
+    halves the step over and over (CyRK's Radau, as scipy's: 143,920
+    steps at K_s = 27); the stepper's accepts it as converged
+    (:data:`~twomass_ctrl.core.engine.stepper.NEWTON_NOISE`), and the
+    run stays as accurate as at rtol 1e-8."""
+    from twomass_ctrl.design.for_drive import ideal_loops, report_scenarios
+    from twomass_ctrl.run.drivefile import load_drive_file
+    df = load_drive_file("paper_reference")
+    loop = ideal_loops(df, ("smc",))[0]["smc-designed"]
+    sc, = [s for s in report_scenarios(df)[0]
+           if s.name.startswith("steps ") and s.params["K_s"] == 27]
+    sc = dataclasses.replace(sc, t_final=2.5)
+    seen = _stepper_info(monkeypatch)
+    r = tm.simulate(loop, sc, engine="compiled")
+    steps, evals = seen["info"][2], seen["info"][3]
+    assert steps < 20_000 and evals < 20 * steps
+    ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-8, atol=1e-10)
+    assert np.abs(r.outputs["theta_l"] - ref.outputs["theta_l"]).max() \
+        < 1e-6

@@ -317,9 +317,11 @@ def precompile_modules(items, workers=None, progress=None,
         Other compiles to spread with the modules, when there are modules
         to compile: ``("package.module:function", weight)``, a function
         without arguments that compiles into numba's cache (or loads from
-        it), and its cost in modules (the shares are balanced by it). Each
-        runs in a child that the modules need, else here after the
-        modules: it never starts a process of its own.
+        it), and its cost in modules (the shares are balanced by it). One
+        that has not run yet with this source of its module (a mark in
+        the loops folder says it has) may take a process of its own,
+        beside the modules; one that has only loads, here, after the
+        modules.
 
     Returns
     -------
@@ -357,10 +359,13 @@ def precompile_modules(items, workers=None, progress=None,
             os, "sched_getaffinity") else (os.cpu_count() or 1)
     mine = [t for t in todo if not _importable(t[0])]
     shared = [t for t in todo if _importable(t[0])]
-    # the extra compiles go to processes the modules need anyway: one
-    # that is in numba's cache already would cost a child its start
-    n = max(1, min(int(workers), len(shared) + bool(mine)))
-    shares = _shares(mine, shared, extra, n)
+    # an extra compile that is in numba's cache already would cost a child
+    # its start for a load: it runs here
+    fresh = [e for e in extra if not _extra_mark(e[0]).exists()]
+    n = max(1, min(int(workers), len(shared) + bool(mine) + len(fresh)))
+    shares = _shares(mine, shared, fresh, n)
+    shares[0] += [target for target, _ in extra
+                  if (target, _) not in fresh]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     import numba
@@ -422,9 +427,24 @@ def _job_arg(job) -> str:
 
 
 def _call(target: str) -> None:
-    """Run the compile ``package.module:function`` (an ``extra`` job)."""
+    """Run the compile ``package.module:function`` (an ``extra`` job),
+    and leave its mark (:func:`_extra_mark`)."""
     module, _, function = target.partition(":")
     getattr(importlib.import_module(module), function)()
+    with contextlib.suppress(OSError):
+        write_private(_extra_mark(target), "")
+
+
+def _extra_mark(target: str) -> Path:
+    """The mark that the extra compile ``target`` has run into numba's
+    cache with this source of its module, this numba and this Python (one
+    that has not costs a process of its own; one that has, only a load)."""
+    import numba
+    module = target.partition(":")[0]
+    h = hashlib.sha256(Path(importlib.util.find_spec(module).origin)
+                       .read_bytes())
+    h.update(f"\0{target}\0{numba.__version__}\0{sys.version}".encode())
+    return _folder() / f"extra_{h.hexdigest()[:20]}.ready"
 
 
 def _mark(path: Path) -> None:

@@ -142,7 +142,7 @@ class FlatSystem(ct.NonlinearIOSystem):
         """
         h = hashlib.sha256(self._code_digest.encode())
         h.update(repr(self.breakpoints).encode())
-        if self.affine:             # a sampled run's Newton depends on it
+        if self.affine:             # a Radau run's Newton depends on it
             h.update(b"affine")
         h.update(self.pack({**self.params, **(params or {})}).tobytes())
         return h.hexdigest()[:24]
@@ -196,11 +196,11 @@ def precompile(loops, workers=None, progress=False) -> int:
     over ``workers`` processes (default: the CPUs available), this one
     among them. A later :func:`flatten` of any of them loads the machine
     code from the cache. Loops without compiled kernels are skipped (they
-    run on the python engine). When one of them is sampled and there are
-    modules to compile, the sampled stepper
-    (:func:`~.stepper.compile_stop_loop`, the same for every loop)
-    compiles beside them in one of the processes that compile them, unless
-    this process has it already.
+    run on the python engine). When there are modules to compile, the
+    stepper that runs them with Radau (:func:`~.stepper.compile_stop_loop`,
+    the same for every loop, sampled or continuous) compiles beside them in
+    one of the processes that compile them, unless this process has it
+    already.
 
     Parameters
     ----------
@@ -221,20 +221,17 @@ def precompile(loops, workers=None, progress=False) -> int:
                                 or isinstance(workers, bool) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got "
                          f"{workers!r}")
-    items, sampled = [], False
+    items = []
     for loop in loops:
         if isinstance(loop, FlatSystem) or not_compilable(loop) is not None:
             continue
         structure, _, _, source, fns = _generated(loop)
         items.append((source, fns))
-        sampled = sampled or any(isinstance(leaf, SampledSystem)
-                                 for leaf in structure.leaves)
     if not items:
         return 0
-    # the sampled stepper is one compile for every sampled loop, and the
+    # the stepper is one compile for every loop that Radau runs, and the
     # longest (STOP_LOOP_WEIGHT modules' worth): beside the modules
-    extra = [(STOP_LOOP, STOP_LOOP_WEIGHT)] if sampled and \
-        not stop_loop_compiled() else []
+    extra = [] if stop_loop_compiled() else [(STOP_LOOP, STOP_LOOP_WEIGHT)]
     from tqdm.auto import tqdm
     bar = tqdm(desc="compiling", unit="loop", disable=not progress,
                leave=False)

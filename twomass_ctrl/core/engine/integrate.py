@@ -9,12 +9,16 @@ is one; the engine knows nothing else of the domain.
 
 * ``engine='python'`` closes the loop with the sources and calls
   ``control.input_output_response`` (scipy's ``solve_ivp``);
-* ``engine='compiled'`` integrates the flattened loop with CyRK's C++
-  solver (:mod:`.solvers`), calling its disk-cached right-hand side.
+* ``engine='compiled'`` integrates the flattened loop, calling its
+  disk-cached right-hand side: with Radau (the default) on the engine's own
+  stepper (:mod:`.stepper`, the one integrator of sampled and continuous
+  runs: the output grid from its dense output), with another method on
+  CyRK's C++ solvers (:mod:`.solvers`).
 
 Both restart the integrator at the sources' breakpoints (steps of a
 staircase), evaluate the sources exactly at every solver time, stop at a
-step limit, and report a failure as :class:`SimulationError`, never as NaN.
+step limit and where the step size collapses, and report a failure as
+:class:`SimulationError`, never as NaN.
 """
 
 from __future__ import annotations
@@ -32,11 +36,17 @@ import numpy as np
 
 from ..blocks import BlockSystem, check_params, is_number, jit
 from . import ctlapi
-from .flat import FlatSystem, flatten, not_compilable
+from .flat import FlatSystem, flatten, not_compilable, precompile
 from .schedule import direct_inputs, python_sample, sample_plan, stops
 from .solvers import METHODS, solve
+from .stepper import (
+    COLLAPSE_PROJECTED,
+    COLLAPSE_STEPS,
+    outputs_grid,
+    run_sampled,
+    stop_loop_compiled,
+)
 from .stepper import METHODS as SAMPLED_METHODS
-from .stepper import outputs_grid, run_sampled
 from .structure import (
     EngineError,
     LoopStructure,
@@ -59,7 +69,8 @@ __all__ = ["SimulationError", "DEFAULT_METHOD", "DEFAULT_RTOL",
 #: ks22 against DOP853 at rtol 1e-12: RK45 at rtol 1e-6 is off by 1e-5 rad
 #: in theta_l and 1e-2 N m in T_m; Radau at rtol 1e-6 by 1e-7 rad and 8e-5
 #: N m, in 2,800 steps). The implicit Radau IIA (order 5) of both scipy and
-#: CyRK estimates its 10x10 Jacobian by finite differences, which is cheap.
+#: the compiled stepper estimates its 10x10 Jacobian by finite differences,
+#: which is cheap.
 DEFAULT_METHOD = "Radau"
 #: Default relative tolerance of both engines (with :data:`DEFAULT_METHOD`).
 DEFAULT_RTOL = 1e-6
@@ -228,6 +239,28 @@ def _segments(T, breakpoints):
     return out
 
 
+def _continuous_stops(T, breakpoints):
+    """The stepper's stops and dense output times of a continuous run:
+    :func:`_segments`' cuts as stops (a fresh first step after each),
+    an output time on a stop recorded there, every other one given by
+    the collocation polynomial of the step that passes it.
+
+    Returns ``(stop_t, stop_row, stop_reset, dense_t, dense_row)``.
+    """
+    segs = _segments(T, breakpoints)
+    stop_t = [a for a, _, _ in segs] + ([T[-1]] if T[-1] > T[0] else [])
+    stop_t = np.array(stop_t, dtype=float)
+    idx = np.minimum(np.searchsorted(T, stop_t), T.size - 1)
+    hit = T[idx] == stop_t
+    stop_row = np.where(hit, idx, -1).astype(np.int64)
+    dense = np.ones(T.size, bool)
+    dense[idx[hit]] = False
+    stop_reset = np.zeros(stop_t.size, np.int64)
+    stop_reset[1:len(segs)] = 1
+    return (stop_t, stop_row, stop_reset, np.ascontiguousarray(T[dense]),
+            np.flatnonzero(dense).astype(np.int64))
+
+
 @jit
 def _first_bad_row(A, limit):
     # index of the first row of A with a non-finite entry or one beyond
@@ -246,17 +279,8 @@ def _solver_failure(status, message, when):
                            f" ({message})", when)
 
 
-#: The python engine's step-size collapse: it gives up when, at the mean
-#: step of its last COLLAPSE_STEPS accepted steps, the rest of the segment
-#: would take more than COLLAPSE_PROJECTED steps. Where a loop's switching
-#: becomes a true discontinuity (q_m = 1e15 on ks22), scipy's Radau creeps
-#: on at such steps, each costing a python-control Jacobian, for hours
-#: (measured: at t = 0.0724 s, mean accepted steps of 1e-10 s, 20 ms
-#: each, so 5e10 steps to go); CyRK's Radau stops there with "step size
-#: collapsed" (status -54) in seconds. A hard run takes far fewer (the
-#: tuned loop at rtol 1e-8: 7e5 steps in all).
-COLLAPSE_STEPS = 500
-COLLAPSE_PROJECTED = 1e8
+# the step-size collapse (:data:`.stepper.COLLAPSE_STEPS`): the python
+# engine watches for it as the compiled stepper does
 
 
 class _StepWatch:
@@ -528,6 +552,11 @@ class _Runner:
             X, Y = self._sampled(T, x, run_params, method, rtol, atol,
                                  max_steps)
             Xs, Ys = [X], [Y]
+        elif self.engine == "compiled" and method == "Radau" and \
+                self.flat.nstates:
+            X, Y = self._compiled_continuous(T, x, run_params, rtol, atol,
+                                             max_steps)
+            Xs, Ys = [X], [Y]
         elif self.engine == "compiled":
             p = self.flat.pack({**self.flat.params, **run_params})
             for a, b, grid in _segments(T, self.breaks):
@@ -553,31 +582,35 @@ class _Runner:
             params={**closed.params, **run_params}, plot_inputs=False)
 
 
-    # ------------------------------------------------------ sampled data
-    def _compiled_sampled(self, T, x, params, solver, stop_arrays):
-        """:meth:`_sampled` on the compiled engine: the whole run in
-        :func:`~.stepper.run_sampled`, then the outputs on ``T``.
-        ``solver`` is ``(method, rtol, atol, max_steps)``."""
+    def _stepper_run(self, T, x, params, solver, stop_arrays, dense=None):
+        """States and outputs on ``T`` by :func:`~.stepper.run_sampled`:
+        the whole run in compiled code, then the outputs on ``T``.
+        ``solver`` is ``(method, rtol, atol, max_steps)``, ``dense`` the
+        dense output's ``(times, rows)``."""
         method, rtol, atol, max_steps = solver
         stop_t, stop_tick, stop_row, stop_reset = stop_arrays
-        plan = self.plan
-        if method not in SAMPLED_METHODS:
-            raise ValueError(
-                f"method={method!r} is not available for a sampled-data "
-                f"loop on the compiled engine; choose "
-                f"{' or '.join(SAMPLED_METHODS)}, or engine='python'")
         flat = self.flat
         p = flat.pack({**flat.params, **params})
         X = np.zeros((T.size, flat.nstates))
         info = np.zeros(4)
+        dense_t, dense_row = dense if dense is not None else (None, None)
         run_sampled(flat.module.rhs_c.address,
-                    flat.module.sample_c.address, x.copy(), p, 0,
+                    flat.module.sample_c.address if self.plan is not None
+                    else 0, x.copy(), p, 0,
                     flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
-                    plan.periods, SAMPLED_METHODS[method], float(rtol),
+                    self.plan.periods if self.plan is not None else
+                    np.zeros(0, np.int64), SAMPLED_METHODS[method],
+                    float(rtol),
                     np.ascontiguousarray(np.broadcast_to(
                         np.asarray(atol, dtype=float),
                         (flat.nstates,))[flat.cidx]),
-                    int(max_steps or 0), X, info, affine=flat.affine)
+                    int(max_steps or 0), X, info,
+                    # a sampled run's one-iteration Newton (where the
+                    # right-hand side is affine between samples); a
+                    # continuous run keeps the general one, so that a
+                    # limit that never binds changes no bit of its run
+                    affine=flat.affine and self.plan is not None,
+                    dense_t=dense_t, dense_row=dense_row)
         status, when = int(info[0]), float(info[1])
         if status:
             why = {1: f"a state exceeded {DIVERGENCE_LIMIT:g} or left "
@@ -586,7 +619,7 @@ class _Runner:
                       "steps)",
                    3: "step size collapsed",
                    4: "singular Newton matrix"}[status]
-            raise SimulationError(f"simulation stopped after t = "
+            raise SimulationError(f"simulation stopped at t = "
                                   f"{when:.6g} s: {why}", when)
         Y = _outputs_on(flat.module, T, X, p)
         bad = _first_bad_row(Y, DIVERGENCE_LIMIT)
@@ -595,6 +628,37 @@ class _Runner:
                 f"simulation diverged at t = {T[bad]:.6g} s (an output "
                 "left finite values)", T[bad])
         return X.T, Y.T
+
+    def _compiled_continuous(self, T, x, params, rtol, atol, max_steps):
+        """A continuous loop's run with Radau on the compiled engine: the
+        sampled runs' stepper (:func:`~.stepper.run_sampled`) with no
+        sample, stopping at the sources' breakpoints only, the output grid
+        from its dense output. One integrator for both kinds of run; its
+        Newton (:func:`~.stepper._radau_newton`) copes with the rounding
+        of a stiff loop's right-hand side where CyRK's, as scipy's, halves
+        the step over and over (the tuned SMC on steps: 144,000 steps
+        against 16,000)."""
+        key, cached = hash(T.tobytes()), self._stops
+        if cached[0] != key:
+            cached = (key, _continuous_stops(T, self.breaks))
+            self._stops = cached
+        stop_t, stop_row, stop_reset, dense_t, dense_row = cached[1]
+        return self._stepper_run(
+            T, x, params, ("Radau", rtol, atol, max_steps),
+            (stop_t, np.full(stop_t.size, -1, np.int64), stop_row,
+             stop_reset), (dense_t, dense_row))
+
+    # ------------------------------------------------------ sampled data
+    def _compiled_sampled(self, T, x, params, solver, stop_arrays):
+        """:meth:`_sampled` on the compiled engine (:meth:`_stepper_run`).
+        ``solver`` is ``(method, rtol, atol, max_steps)``."""
+        method = solver[0]
+        if method not in SAMPLED_METHODS:
+            raise ValueError(
+                f"method={method!r} is not available for a sampled-data "
+                f"loop on the compiled engine; choose "
+                f"{' or '.join(SAMPLED_METHODS)}, or engine='python'")
+        return self._stepper_run(T, x, params, solver, stop_arrays)
 
     def _sampled(self, T, x, params, method, rtol, atol, max_steps):
         """States and outputs on ``T`` of a loop with sampled blocks."""
@@ -727,7 +791,13 @@ def loop_runner(loop, scenario, engine):
         if key in per_loop:
             return per_loop[key]
     closed = closed_loop(loop, scenario)
-    runner = _Runner(closed, choose_engine(closed, engine))
+    engine = choose_engine(closed, engine)
+    if engine == "compiled" and not stop_loop_compiled():
+        # this process's first compiled run: a new module compiles here
+        # while the stepper, if numba's cache lacks it, compiles in a
+        # process of its own (the longest compile of all)
+        precompile([closed])
+    runner = _Runner(closed, engine)
     with _RUNNERS_LOCK:
         return per_loop.setdefault(key, runner)
 

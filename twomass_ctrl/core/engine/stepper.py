@@ -97,6 +97,18 @@ RADAU_P = np.array([
     [13 / 3 - 7 * S6 / 3, -23 / 3 + 22 * S6 / 3, 10 / 3 - 5 * S6],
     [1 / 3, -8 / 3, 10 / 3]])
 NEWTON_MAXITER = 6
+#: A Newton increment below this (in the error norm's units: 1 is the
+#: tolerance) that no longer contracts counts as converged: the iteration
+#: has reached the rounding of the right-hand side. A stiff loop's
+#: right-hand side (the SMC's differentiators: d(v')/d(theta_l) ~ 1e10)
+#: is noisy at a few hundredths of the tolerance at rtol 1e-6, above
+#: scipy's Newton tolerance (``min(0.03, rtol ** 0.5)`` = 1e-3 there);
+#: scipy's test then calls it divergence, and halves the step, refreshes
+#: the Jacobian and fails again (the tuned SMC on the staircase: 25,000
+#: failed solves in 16,000 steps, 24 evaluations per step). 0.03 is
+#: scipy's loosest Newton tolerance, and about what Hairer's RADAU5 asks
+#: in these units (its tolerance is ``0.1 rtol^(2/3)``).
+NEWTON_NOISE = 0.03
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 SAFETY = 0.9
@@ -113,6 +125,21 @@ DP_A = np.array([
 DP_B = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
 DP_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200,
                  -22 / 525, 1 / 40])
+
+#: The step-size collapse, on both engines: a run gives up when, at the
+#: mean step of its last COLLAPSE_STEPS accepted steps, the rest of the
+#: run (of the segment, on the python engine) would take more than
+#: COLLAPSE_PROJECTED steps. Where a loop's switching becomes a true
+#: discontinuity (q_m = 1e15 on ks22), Radau creeps on at tiny steps:
+#: scipy's at 1e-10 s from t = 0.0724 s, each step costing a
+#: python-control Jacobian, for hours; this stepper, whose Newton accepts
+#: the rounding floor (:data:`NEWTON_NOISE`), at about 1e-8 s, which ran
+#: the 5 s through in 390 s before this rule. A hard run takes far fewer
+#: (the tuned loop at rtol 1e-8: 7e5 steps in all). The stepper counts in
+#: blocks of COLLAPSE_STEPS, the python engine over its last
+#: COLLAPSE_STEPS.
+COLLAPSE_STEPS = 500
+COLLAPSE_PROJECTED = 1e7
 
 # status codes of run_sampled (info[0])
 OK, DIVERGED, STEP_LIMIT, STEP_TOO_SMALL, SINGULAR = 0, 1, 2, 3, 4
@@ -296,12 +323,15 @@ def sample_at(address, t, x, p, due):
 #   (the address of the loop's ``rhs_c``, the full state, the continuous
 #   states' indices, the held-at-zero inputs, the parameters, the full dx);
 # * ``stops = (stop_t, stop_tick, stop_row, stop_reset, periods, due, X,
-#   sample)``: the run's stops (:func:`run_sampled`), the due flags, the
-#   recorded states and the address of the loop's ``sample_c``;
+#   sample, dense_t, dense_row)``: the run's stops (:func:`run_sampled`),
+#   the due flags, the recorded states, the address of the loop's
+#   ``sample_c``, and the times between stops whose states Radau's
+#   collocation polynomial gives (:func:`_dense`), with their rows of ``X``;
 # * ``st = (z, f, work, f1, scale, J, sc, counts, tinfo)``: the
 #   integrator's state (continuous states, their derivative, scratch,
 #   tolerance scale, Jacobian, the solver's scalars ``sc``, step and
-#   evaluation counts, the time of the last stop begun);
+#   evaluation counts, the time of the last stop begun, or where the run
+#   failed);
 # * ``tol = (rtol, atol, newton_tol, affine)``: the tolerances, and 1
 #   where the right-hand side is affine in ``z`` (:func:`_radau_newton`);
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
@@ -394,7 +424,8 @@ def _begin(k, ev, stops, st, tol, order):
     have jumped: the Jacobian is marked stale, refreshed if Newton stalls)
     and, after a source breakpoint, a fresh first step. Returns
     ``DIVERGED``, -1 (nothing to integrate) or ``OK``."""
-    stop_t, stop_tick, stop_row, stop_reset, periods, due, X, sample = stops
+    stop_t, stop_tick, stop_row, stop_reset, periods, due, X, sample = \
+        stops[:8]
     x, cidx, p = ev[1], ev[2], ev[4]
     z, sc, counts = st[0], st[6], st[7]
     n = cidx.size
@@ -436,10 +467,13 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
     """A whole run: at each stop :func:`_begin`, then steps of ``method``
     (:data:`METHODS`: :func:`_radau_step` or :func:`_rk45_step`) to the
     next stop. Returns a status code; ``tinfo[0]`` (``st[8]``) is the
-    last stop begun."""
-    stop_t = stops[0]
+    last stop begun, or the time where the run failed."""
+    stop_t, dense_t = stops[0], stops[8]
     z, counts, tinfo = st[0], st[7], st[8]
     n = z.size
+    gi = 0                                  # the next dense output time
+    t_end = stop_t[-1]
+    mark_t, mark_n = stop_t[0], 0           # the collapse's block
     for k in range(stop_t.size):
         t = stop_t[k]
         tinfo[0] = t
@@ -451,18 +485,52 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
         t_bound = stop_t[k + 1]
         while t < t_bound:
             if max_steps > 0 and counts[0] >= max_steps:
+                tinfo[0] = t
                 return STEP_LIMIT
             if method == 0:
                 status, t = _radau_step(ev, t, t_bound, st, tol, rw)
+                if gi < dense_t.size and dense_t[gi] <= t:
+                    gi = _dense(gi, t, ev, stops, st, rw)
             else:
                 status, t = _rk45_step(ev, t, t_bound, st, tol, kw)
             if status != OK:
+                tinfo[0] = t
                 return status
             counts[0] += 1
             for i in range(n):
                 if not abs(z[i]) <= DIVERGENCE_LIMIT:
+                    tinfo[0] = t
                     return DIVERGED
+            if counts[0] - mark_n >= COLLAPSE_STEPS:
+                if (t_end - t) * COLLAPSE_STEPS > COLLAPSE_PROJECTED * (
+                        t - mark_t):
+                    tinfo[0] = t
+                    return STEP_TOO_SMALL
+                mark_t, mark_n = t, counts[0]
     return OK
+
+
+@inline_nonrt
+def _dense(gi, t_new, ev, stops, st, rw):
+    """The states at the dense output times up to ``t_new`` from ``gi``
+    on, by the collocation polynomial of the step just taken (scipy's
+    ``RadauDenseOutput``: ``yold + Q (x, x^2, x^3)`` with ``x = (t -
+    t_old) / h``), into their rows of ``X``; the held states as they are.
+    Returns the index of the next time."""
+    x, cidx = ev[1], ev[2]
+    X, dense_t, dense_row = stops[6], stops[8], stops[9]
+    sc = st[6]
+    Q, yold = rw[6], rw[7]
+    while gi < dense_t.size and dense_t[gi] <= t_new:
+        xk = (dense_t[gi] - sc[7]) / sc[8]
+        r = dense_row[gi]
+        for j in range(x.size):
+            X[r, j] = x[j]
+        for i in range(cidx.size):
+            X[r, cidx[i]] = yold[i] + xk * (Q[0, i] + xk * (
+                Q[1, i] + xk * Q[2, i]))
+        gi += 1
+    return gi
 
 
 @inline_nonrt
@@ -540,6 +608,7 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     rate = np.nan
     faccon = 0.0 if affine else max(sc[9], EPS) ** 0.8
     converged = False
+    noise = False
     k_it = 0
     for k_it in range(NEWTON_MAXITER):
         finite = True
@@ -581,7 +650,9 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
             if not math.isnan(rate) and (
                     rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
                     (1 - rate) * dw > newton_tol):
-                break
+                if dw >= NEWTON_NOISE:
+                    break
+                noise = True        # at the rounding floor: converged
         for i in range(n):
             W[0, i] += fr[i]
             W[1, i] += fc[i].real
@@ -597,6 +668,9 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
                         and math.isfinite(fc[i].imag)):
                     return False, 1, 0.0
             return True, 1, 0.0
+        if noise:                   # its rate says nothing of J
+            sc[9] = faccon
+            return True, k_it + 1, 0.0
         if not math.isnan(rate):
             faccon = rate / (1 - rate)
         if dw == 0 or faccon * dw < newton_tol:
@@ -728,13 +802,14 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
         factor = 1.0
     elif recompute_jac:
         sc[4] = 0.0
-    if tol[3] == 0:                    # the next Newton's seed
-        for i in range(n):
-            yold[i] = z[i]
-            for q in range(3):
-                Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] *
-                           RADAU_P[1, q] + Z[2, i] * RADAU_P[2, q])
-        sc[6], sc[7], sc[8] = 1.0, t, h
+    # the step's collocation polynomial: the next Newton's seed (unused
+    # where the right-hand side is affine) and the dense output
+    for i in range(n):
+        yold[i] = z[i]
+        for q in range(3):
+            Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] *
+                       RADAU_P[1, q] + Z[2, i] * RADAU_P[2, q])
+    sc[6], sc[7], sc[8] = 1.0, t, h
     for i in range(n):
         z[i] = ynew[i]
     # at the interval's end the next stop computes it afresh
@@ -842,7 +917,7 @@ def _rk45_step(ev, t, t_bound, st, tol, kw):  # noqa: C901
 # allocators typed in, for a call made once per run
 def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noqa: PLR0913
                 stop_reset, periods, method, rtol, atol, max_steps, X,
-                info, *, affine=False):
+                info, *, affine=False, dense_t=None, dense_row=None):
     """Walk a sampled-data run through its stops, all in compiled code.
 
     Parameters
@@ -890,7 +965,20 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
         each step in the one Newton iteration that is exact for it. True for
         a loop that is not affine gives wrong answers; False is always
         correct.
+    dense_t : ndarray, optional
+        Increasing times strictly between stops (none by default) whose
+        states are wanted without stopping there: the states of Radau's
+        collocation polynomial at them (its dense output, as scipy's and
+        CyRK's solvers give at ``t_eval``), so that the steps are as long
+        as the error allows (a continuous run's output grid). Radau only.
+    dense_row : ndarray of int64, optional
+        Row of ``X`` for each of ``dense_t``.
     """
+    if dense_t is None:
+        dense_t, dense_row = np.zeros(0), np.zeros(0, np.int64)
+    elif method != METHODS["Radau"] or len(dense_t) != len(dense_row):
+        raise ValueError("dense output (dense_t, one dense_row each) is "
+                         "Radau's only")
     n = cidx.size
     u = np.zeros(nu)
     dx = np.zeros(x.size)
@@ -918,7 +1006,7 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     tinfo[0] = stop_t[0]
     ev = (rhs, x, cidx, u, p, dx)
     stops = (stop_t, stop_tick, stop_row, stop_reset, periods, due, X,
-             sample)
+             sample, dense_t, dense_row)
     st = (z, f, work, f1, scale, J, sc, counts, tinfo)
     tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)),
            1 if affine else 0)
