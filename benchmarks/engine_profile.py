@@ -7,7 +7,9 @@ For the paper's loop on one scenario (default settings of
 process:
 
 * the whole ``simulate`` call (median of repeats);
-* the solver alone (CyRK, the same call the engine makes, outputs left out);
+* the solver alone (the same call the engine makes, outputs left out:
+  Radau on the engine's stepper, with the grid as its dense output; another
+  method on CyRK);
 * the 18 outputs on the grid (the generated ``rhs_c``, its outputs flag
   set, at every point);
 * the number of steps and of right-hand-side evaluations the solver makes
@@ -31,7 +33,8 @@ from numba import carray, cfunc, njit, types
 import twomass_ctrl as tm
 from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
 from twomass_ctrl.core.engine.solvers import solve
-from twomass_ctrl.core.engine.stepper import call_rhs, outputs_grid
+from twomass_ctrl.core.engine.stepper import METHODS as STEPPER
+from twomass_ctrl.core.engine.stepper import call_rhs, outputs_grid, run_sampled
 
 
 def _median_ms(fn, repeat):
@@ -71,10 +74,27 @@ def main(argv=None):
         a[NP] += 1.0
         call_rhs(rhs_addr, carray(dy, (NX,)), t, carray(y, (NX,)), a[:NP])
 
-    pc = np.append(p, 0.0)
-    sol = solve(counting_rhs.address, 0.0, T[-1], x0, pc, t_eval=T,
-                return_args=True, **opts)
-    steps, n_rhs = sol.steps, sol.args[NP]
+    def stepper(rhs, params):
+        # the engine's continuous Radau run: stops at the ends, the grid
+        # in between as dense output; (steps, evaluations)
+        X, info = np.zeros((T.size, NX)), np.zeros(4)
+        none = np.full(2, -1, np.int64)
+        run_sampled(rhs, 0, x0.copy(), params, 0, np.arange(NX),
+                    np.array([0.0, T[-1]]), none,
+                    np.array([0, T.size - 1]), np.array([1, 0]),
+                    np.zeros(0, np.int64), STEPPER["Radau"], DEFAULT_RTOL,
+                    np.full(NX, DEFAULT_ATOL), 0, X, info,
+                    dense_t=T[1:-1].copy(),
+                    dense_row=np.arange(1, T.size - 1))
+        return info[2], info[3]
+
+    if args.method == "Radau":
+        steps, n_rhs = stepper(m.rhs_c.address, p)
+    else:
+        pc = np.append(p, 0.0)
+        sol = solve(counting_rhs.address, 0.0, T[-1], x0, pc, t_eval=T,
+                    return_args=True, **opts)
+        steps, n_rhs = sol.steps, sol.args[NP]
 
     @njit
     def rhs_loop(n, x, p, dx):
@@ -92,7 +112,10 @@ def main(argv=None):
         * 1e3 / n_loop
 
     def solver_only():
-        solve(m.rhs_c.address, 0.0, T[-1], x0, p, t_eval=T, **opts)
+        if args.method == "Radau":
+            stepper(m.rhs_c.address, p)
+        else:
+            solve(m.rhs_c.address, 0.0, T[-1], x0, p, t_eval=T, **opts)
 
     X = np.ascontiguousarray(tm.simulate(loop, sc).states.T)
     solver_only()

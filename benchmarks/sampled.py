@@ -5,7 +5,7 @@ Run:  python benchmarks/sampled.py [--repeat 5] [--python-horizon 0.5]
 Side by side in one process, on ks22 (5 s, rtol 1e-6, atol 1e-8), for the
 paper and the tuned SMC:
 
-1. the continuous loop on the compiled engine (CyRK's Radau), the
+1. the continuous loop on the compiled engine (Radau), the
    reference of every ratio;
 2. the loop sampled at Ts = 1e-4 s (50,000 samples) and 1e-3 s, on the
    compiled engine (the whole run in compiled code), with Radau and RK45;
@@ -157,14 +157,14 @@ def main(argv=None):
     for gains in ("paper", "tuned"):
         loops = {Ts: tm.smc_loop(gains, drive=tm.DriveSpec(Ts=Ts))
                  for Ts in (1e-4, 1e-3)}
-        runs = {"continuous, compiled (CyRK Radau)":
+        runs = {"continuous, compiled (Radau)":
                 (tm.smc_loop(gains), {"engine": "compiled"})}
         runs.update({f"Ts={Ts:g}, compiled, {method}":
                      (loop, {"engine": "compiled", "method": method})
                      for Ts, loop in loops.items()
                      for method in ("Radau", "RK45")})
         times = interleaved(runs, sc, args.repeat)
-        cont = times["continuous, compiled (CyRK Radau)"]
+        cont = times["continuous, compiled (Radau)"]
         for label, t in times.items():
             print(f"{gains:7} {label:34} {t * 1e3:8.1f} ms "
                   f"{t / cont:7.2f}")
