@@ -685,11 +685,12 @@ def test_a_collapsing_step_size_fails_cleanly_on_both_engines(paper_loop,
     s, for hours), so both engines watch for it
     (:data:`~twomass_ctrl.core.engine.stepper.COLLAPSE_STEPS`); the
     compiled stepper's Newton, which accepts the rounding floor, creeps a
-    little further before its steps are that small."""
+    little further before its steps are that small. The whole 5 s run:
+    the longer the rest of the run, the sooner the projection gives up."""
     with pytest.raises(tm.SimulationError, match=r"t = 0\.\d+ s: step size "
                        "collapsed") as err:
-        tm.simulate(paper_loop, tm.scenario("ks22", t_final=0.2),
-                    params={"q_m": 1e15}, engine=engine)
+        tm.simulate(paper_loop, tm.scenario("ks22"), params={"q_m": 1e15},
+                    engine=engine)
     assert 0.072 <= err.value.time < 0.2
 
 

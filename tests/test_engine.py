@@ -350,7 +350,9 @@ def test_a_stiff_loops_rounding_does_not_stall_newton(monkeypatch):
     halves the step over and over (CyRK's Radau, as scipy's: 143,920
     steps at K_s = 27); the stepper's accepts it as converged
     (:data:`~twomass_ctrl.core.engine.stepper.NEWTON_NOISE`), and the
-    run stays as accurate as at rtol 1e-8."""
+    run stays within its tolerance of an rtol 1e-7 run (1.7e-8 rad
+    measured; at rtol 1e-8 the rounding is above the tolerance and the
+    stepper creeps: 2.2 million steps for the 5 s)."""
     from twomass_ctrl.design.for_drive import ideal_loops, report_scenarios
     from twomass_ctrl.run.drivefile import load_drive_file
     df = load_drive_file("paper_reference")
@@ -362,6 +364,6 @@ def test_a_stiff_loops_rounding_does_not_stall_newton(monkeypatch):
     r = tm.simulate(loop, sc, engine="compiled")
     steps, evals = seen["info"][2], seen["info"][3]
     assert steps < 20_000 and evals < 20 * steps
-    ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-8, atol=1e-10)
+    ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-7, atol=1e-9)
     assert np.abs(r.outputs["theta_l"] - ref.outputs["theta_l"]).max() \
         < 1e-6

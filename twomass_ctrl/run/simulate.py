@@ -92,8 +92,9 @@ def simulate(loop: ct.InputOutputSystem, scenario: Scenario | str, *,  # noqa: P
         tuned SMC run at rtol 1e-8 in its rtol 1e-6 step count
         (:func:`~twomass_ctrl.core.engine.integrate.atol_vector`).
     method : {'Radau', 'BDF', 'LSODA', 'RK45', 'RK23', 'DOP853'}, optional
-        Integration method, the same algorithm on both engines (scipy's and
-        CyRK's implementations).
+        Integration method, the same algorithm on both engines (scipy's
+        implementation, and on the compiled engine the engine's own Radau,
+        or CyRK's implementation of another method).
     max_steps : int, optional
         Give up (``SimulationError``, "step limit reached") after this many
         solver steps in one segment, on either engine, e.g. to bound the

@@ -364,8 +364,7 @@ def precompile_modules(items, workers=None, progress=None,
     fresh = [e for e in extra if not _extra_mark(e[0]).exists()]
     n = max(1, min(int(workers), len(shared) + bool(mine) + len(fresh)))
     shares = _shares(mine, shared, fresh, n)
-    shares[0] += [target for target, _ in extra
-                  if (target, _) not in fresh]
+    shares[0] += [e[0] for e in extra if e not in fresh]
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
     import numba
@@ -441,9 +440,13 @@ def _extra_mark(target: str) -> Path:
     that has not costs a process of its own; one that has, only a load)."""
     import numba
     module = target.partition(":")[0]
-    h = hashlib.sha256(Path(importlib.util.find_spec(module).origin)
-                       .read_bytes())
-    h.update(f"\0{target}\0{numba.__version__}\0{sys.version}".encode())
+    origin = Path(importlib.util.find_spec(module).origin)
+    # numba's cache of it is keyed by the file's time and lives in its
+    # cache folder: a new time or folder is a new compile
+    h = hashlib.sha256(origin.read_bytes())
+    h.update(f"\0{target}\0{numba.__version__}\0{sys.version}\0"
+             f"{origin.stat().st_mtime_ns}\0{numba.config.CACHE_DIR}"
+             .encode())
     return _folder() / f"extra_{h.hexdigest()[:20]}.ready"
 
 

@@ -605,10 +605,11 @@ class _Runner:
                         np.asarray(atol, dtype=float),
                         (flat.nstates,))[flat.cidx]),
                     int(max_steps or 0), X, info,
-                    # a sampled run's one-iteration Newton (where the
-                    # right-hand side is affine between samples); a
-                    # continuous run keeps the general one, so that a
-                    # limit that never binds changes no bit of its run
+                    # the one-iteration Newton of an affine right-hand
+                    # side, for sampled runs only (where it was measured):
+                    # a continuous loop keeps the full Newton, so that it
+                    # runs the same whether or not a clip that never binds
+                    # makes it non-affine
                     affine=flat.affine and self.plan is not None,
                     dense_t=dense_t, dense_row=dense_row)
         status, when = int(info[0]), float(info[1])
@@ -636,8 +637,8 @@ class _Runner:
         from its dense output. One integrator for both kinds of run; its
         Newton (:func:`~.stepper._radau_newton`) copes with the rounding
         of a stiff loop's right-hand side where CyRK's, as scipy's, halves
-        the step over and over (the tuned SMC on steps: 144,000 steps
-        against 16,000)."""
+        the step over and over (the tuned SMC on the ideal drive's
+        staircase at K_s = 27: 143,920 steps against 8,510)."""
         key, cached = hash(T.tobytes()), self._stops
         if cached[0] != key:
             cached = (key, _continuous_stops(T, self.breaks))

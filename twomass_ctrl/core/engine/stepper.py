@@ -107,7 +107,9 @@ NEWTON_MAXITER = 6
 #: the Jacobian and fails again (the tuned SMC on the staircase: 25,000
 #: failed solves in 16,000 steps, 24 evaluations per step). 0.03 is
 #: scipy's loosest Newton tolerance, and about what Hairer's RADAU5 asks
-#: in these units (its tolerance is ``0.1 rtol^(2/3)``).
+#: in these units (its tolerance is ``0.1 rtol^(2/3)``). A slow
+#: contraction (rate < 1) counts only where the error it predicts,
+#: ``rate / (1 - rate)`` times the increment, is below it too.
 NEWTON_NOISE = 0.03
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
@@ -134,12 +136,15 @@ DP_E = np.array([-71 / 57600, 0, 71 / 16695, -71 / 1920, 17253 / 339200,
 #: scipy's at 1e-10 s from t = 0.0724 s, each step costing a
 #: python-control Jacobian, for hours; this stepper, whose Newton accepts
 #: the rounding floor (:data:`NEWTON_NOISE`), at about 1e-8 s, which ran
-#: the 5 s through in 390 s before this rule. A hard run takes far fewer
-#: (the tuned loop at rtol 1e-8: 7e5 steps in all). The stepper counts in
-#: blocks of COLLAPSE_STEPS, the python engine over its last
+#: the 5 s through in 390 s before this rule (now it stops at t = 0.088 s,
+#: in 0.6 s). A hard run takes fewer: the tuned SMC on the ideal drive's
+#: staircase at rtol 1e-8, where its right-hand side's rounding is above
+#: the tolerance, 2.2 to 2.7 million steps (35 to 49 s); 1e7 would stop
+#: it. The stepper counts in blocks of COLLAPSE_STEPS, beyond the steps
+#: its remaining stops force, the python engine over its last
 #: COLLAPSE_STEPS.
 COLLAPSE_STEPS = 500
-COLLAPSE_PROJECTED = 1e7
+COLLAPSE_PROJECTED = 1e8
 
 # status codes of run_sampled (info[0])
 OK, DIVERGED, STEP_LIMIT, STEP_TOO_SMALL, SINGULAR = 0, 1, 2, 3, 4
@@ -474,9 +479,13 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
     gi = 0                                  # the next dense output time
     t_end = stop_t[-1]
     mark_t, mark_n = stop_t[0], 0           # the collapse's block
+    seg0 = 0                                # steps before this segment
+    stop_reset = stops[3]
     for k in range(stop_t.size):
         t = stop_t[k]
         tinfo[0] = t
+        if stop_reset[k] == 1:
+            seg0 = counts[0]
         status = _begin(k, ev, stops, st, tol, 3 if method == 0 else 4)
         if status == DIVERGED:
             return DIVERGED
@@ -484,7 +493,7 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
             continue
         t_bound = stop_t[k + 1]
         while t < t_bound:
-            if max_steps > 0 and counts[0] >= max_steps:
+            if max_steps > 0 and counts[0] - seg0 >= max_steps:
                 tinfo[0] = t
                 return STEP_LIMIT
             if method == 0:
@@ -502,7 +511,10 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
                     tinfo[0] = t
                     return DIVERGED
             if counts[0] - mark_n >= COLLAPSE_STEPS:
-                if (t_end - t) * COLLAPSE_STEPS > COLLAPSE_PROJECTED * (
+                # beyond the steps the remaining stops force (a sampled
+                # run takes one or a few per sample)
+                if (t_end - t) * COLLAPSE_STEPS > (
+                        COLLAPSE_PROJECTED + 4 * (stop_t.size - k)) * (
                         t - mark_t):
                     tinfo[0] = t
                     return STEP_TOO_SMALL
@@ -650,9 +662,13 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
             if not math.isnan(rate) and (
                     rate >= 1 or rate ** (NEWTON_MAXITER - k_it) /
                     (1 - rate) * dw > newton_tol):
-                if dw >= NEWTON_NOISE:
+                # at the rounding floor: converged, where the iterate is
+                # within NEWTON_NOISE (no contraction: the increment
+                # itself; a slow one: the error it predicts)
+                if dw >= NEWTON_NOISE or (rate < 1 and rate / (1 - rate)
+                                          * dw >= NEWTON_NOISE):
                     break
-                noise = True        # at the rounding floor: converged
+                noise = True
         for i in range(n):
             W[0, i] += fr[i]
             W[1, i] += fc[i].real
@@ -953,7 +969,8 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     atol : ndarray of float
         Absolute tolerance of each integrated state (``x[cidx]``).
     max_steps : int
-        Step limit over the whole run, 0 for none.
+        Step limit of each segment between the sources' breakpoints
+        (``stop_reset``), as on the python engine; 0 for none.
     X : ndarray, (rows, len(x))
         Recorded states.
     info : ndarray of float, (4,)
@@ -1018,16 +1035,16 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
 
 
 def compile_stop_loop() -> bool:
-    """Compile the stop loop that every sampled run calls, without a run.
+    """Compile the stop loop that every Radau run calls (sampled or
+    continuous), without a run.
 
     The stepper is the same machine code for every loop (the loop's own
     code is reached through addresses), and its first compile is the
     longest of any (about 13 s on this project's 2-core machine, once per
     machine: numba caches it on disk). :func:`precompile
     <twomass_ctrl.core.engine.flat.precompile>` calls this in one of its
-    compiling processes, beside the loops' modules, so that a report's or a
-    design's first sampled run finds it in the cache instead of compiling
-    it alone.
+    compiling processes, beside the loops' modules, so that a first run
+    finds it in the cache instead of compiling it alone.
 
     Returns
     -------
