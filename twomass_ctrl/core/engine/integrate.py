@@ -582,6 +582,17 @@ class _Runner:
             params={**closed.params, **run_params}, plot_inputs=False)
 
 
+    def _stops_of(self, T, make):
+        """``make(T, breakpoints)``, the stops of the grid ``T``, made once
+        for every run of a scenario (the same grid) and read only; a
+        runner is either sampled or continuous, so one slot serves."""
+        # one tuple read once: another thread may replace it meanwhile
+        key, cached = hash(T.tobytes()), self._stops
+        if cached[0] != key:
+            cached = (key, make(T, self.breaks))
+            self._stops = cached
+        return cached[1]
+
     def _stepper_run(self, T, x, params, solver, stop_arrays, dense=None):
         """States and outputs on ``T`` by :func:`~.stepper.run_sampled`:
         the whole run in compiled code, then the outputs on ``T``.
@@ -639,11 +650,8 @@ class _Runner:
         of a stiff loop's right-hand side where CyRK's, as scipy's, halves
         the step over and over (the tuned SMC on the ideal drive's
         staircase at K_s = 27: 143,920 steps against 8,510)."""
-        key, cached = hash(T.tobytes()), self._stops
-        if cached[0] != key:
-            cached = (key, _continuous_stops(T, self.breaks))
-            self._stops = cached
-        stop_t, stop_row, stop_reset, dense_t, dense_row = cached[1]
+        stop_t, stop_row, stop_reset, dense_t, dense_row = self._stops_of(
+            T, _continuous_stops)
         return self._stepper_run(
             T, x, params, ("Radau", rtol, atol, max_steps),
             (stop_t, np.full(stop_t.size, -1, np.int64), stop_row,
@@ -664,16 +672,11 @@ class _Runner:
     def _sampled(self, T, x, params, method, rtol, atol, max_steps):
         """States and outputs on ``T`` of a loop with sampled blocks."""
         plan = self.plan
-        # the same grid every run of a scenario: its stops once (read only)
-        # (one tuple read once: another thread may replace it meanwhile)
-        key, cached = hash(T.tobytes()), self._stops
-        if cached[0] != key:
-            cached = (key, stops(plan, T, self.breaks))
-            self._stops = cached
-        stop_t, stop_tick, stop_row, stop_reset = cached[1]
+        arrays = self._stops_of(T, lambda T, breaks: stops(plan, T, breaks))
+        stop_t, stop_tick, stop_row, stop_reset = arrays
         if self.engine == "compiled":
             return self._compiled_sampled(
-                T, x, params, (method, rtol, atol, max_steps), cached[1])
+                T, x, params, (method, rtol, atol, max_steps), arrays)
         closed = self.closed
         if isinstance(closed, FlatSystem):
             p = closed.pack({**closed.params, **params})

@@ -473,7 +473,7 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
     (:data:`METHODS`: :func:`_radau_step` or :func:`_rk45_step`) to the
     next stop. Returns a status code; ``tinfo[0]`` (``st[8]``) is the
     last stop begun, or the time where the run failed."""
-    stop_t, dense_t = stops[0], stops[8]
+    stop_t = stops[0]
     z, counts, tinfo = st[0], st[7], st[8]
     n = z.size
     gi = 0                                  # the next dense output time
@@ -498,8 +498,7 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
                 return STEP_LIMIT
             if method == 0:
                 status, t = _radau_step(ev, t, t_bound, st, tol, rw)
-                if gi < dense_t.size and dense_t[gi] <= t:
-                    gi = _dense(gi, t, ev, stops, st, rw)
+                gi = _dense(gi, t, ev, stops, st, rw)
             else:
                 status, t = _rk45_step(ev, t, t_bound, st, tol, kw)
             if status != OK:
