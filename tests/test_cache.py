@@ -203,21 +203,27 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
 
 def test_the_stop_loop_compiles_for_the_types_of_every_run():
     # in a new process: compiled (or loaded from the disk cache) without a
-    # run, then a sampled run uses that very specialisation (a second one
-    # would be a second compile of the stepper, about 13 s)
+    # run, then a sampled and a continuous Radau run use that very
+    # specialisation (a second one would be a second compile of the
+    # stepper, about 15 s); an RK45 run has its own, without Radau's step
     code = (
         "import twomass_ctrl as tm\n"
         "from twomass_ctrl.core.engine import stepper\n"
         "assert not stepper.stop_loop_compiled()\n"
         "assert stepper.compile_stop_loop() is True\n"
         "assert stepper.compile_stop_loop() is False\n"
-        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)),\n"
-        "            tm.scenario('ks22', t_final=0.01))\n"
+        "sc = tm.scenario('ks22', t_final=0.01)\n"
+        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)), sc)\n"
+        "tm.simulate(tm.smc_loop(), sc)\n"
+        "print(len(stepper._run.signatures))\n"
+        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)), sc,\n"
+        "            method='RK45')\n"
+        "print(sorted(str(s[5]) for s in stepper._run.signatures)[-1])\n"
         "print(len(stepper._run.signatures))\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert res.stdout.split()[-1] == "1"
+    assert res.stdout.split()[-3:] == ["1", "none", "2"]
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])

@@ -53,11 +53,16 @@ def _discrete_lti_loop(plant=None):
         check_unused=False, name="dlti")
 
 
-@pytest.mark.parametrize("engine", ["compiled", "python"])
-def test_discrete_lti_controller_equals_the_all_discrete_computation(engine):
+# the compiled stepper's two methods are two specialisations of its stop
+# loop (stepper._run): each one's own run
+@pytest.mark.parametrize("engine, method", [
+    ("compiled", "Radau"), ("compiled", "RK45"), ("python", "Radau")])
+def test_discrete_lti_controller_equals_the_all_discrete_computation(
+        engine, method):
     sc = short(t_final=0.2)
     resp = tm.simulate(_discrete_lti_loop(), sc, engine=engine,
-                       params=NO_LOAD, rtol=1e-11, atol=1e-13)
+                       params=NO_LOAD, rtol=1e-11, atol=1e-13,
+                       method=method)
     # python-control, all discrete: plant c2d (ZOH) in unity feedback
     P = tm.linear_plant()
     Pd = ct.c2d(ct.ss(P.A, P.B[:, :1], P.C[:1], 0), TS, method="zoh")

@@ -340,7 +340,8 @@ def sample_at(address, t, x, p, due):
 # * ``tol = (rtol, atol, newton_tol, affine)``: the tolerances, and 1
 #   where the right-hand side is affine in ``z`` (:func:`_radau_newton`);
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
-#   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's.
+#   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's (the
+#   other method's is None: :func:`_run`).
 
 
 @inline_nonrt
@@ -468,11 +469,21 @@ def _begin(k, ev, stops, st, tol, order):
 
 
 @nonrt
-def _run(method, ev, stops, st, tol, max_steps, rw, kw):
-    """A whole run: at each stop :func:`_begin`, then steps of ``method``
-    (:data:`METHODS`: :func:`_radau_step` or :func:`_rk45_step`) to the
-    next stop. Returns a status code; ``tinfo[0]`` (``st[8]``) is the
-    last stop begun, or the time where the run failed."""
+def _run(ev, stops, st, tol, max_steps, rw, kw):
+    """A whole run: at each stop :func:`_begin`, then steps to the next
+    stop, of :func:`_radau_step` when ``kw`` is None, of
+    :func:`_rk45_step` when ``rw`` is (exactly one is). Returns a status
+    code; ``tinfo[0]`` (``st[8]``) is the last stop begun, or the time
+    where the run failed.
+
+    The method is chosen by which work tuple is None, not by a number:
+    numba prunes, before it inlines, a branch whose test is an argument
+    that the specialisation types as None, so each method's run is its
+    own specialisation with only its own step in it. The Radau run, the
+    one every continuous run and most sampled runs take, compiles without
+    Dormand-Prince's step (about a quarter shorter: 13 to 18 s against 16
+    to 23 s on this project's 2-core machine, alternating compiles on
+    empty caches), and an RK45 run compiles its own on first use."""
     stop_t = stops[0]
     z, counts, tinfo = st[0], st[7], st[8]
     n = z.size
@@ -486,7 +497,7 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
         tinfo[0] = t
         if stop_reset[k] == 1:
             seg0 = counts[0]
-        status = _begin(k, ev, stops, st, tol, 3 if method == 0 else 4)
+        status = _begin(k, ev, stops, st, tol, 3 if kw is None else 4)
         if status == DIVERGED:
             return DIVERGED
         if status < 0:
@@ -496,10 +507,12 @@ def _run(method, ev, stops, st, tol, max_steps, rw, kw):
             if max_steps > 0 and counts[0] - seg0 >= max_steps:
                 tinfo[0] = t
                 return STEP_LIMIT
-            if method == 0:
+            # two tests, each on the argument that is None in the run
+            # that must not have the branch (numba prunes only on that)
+            if rw is not None:
                 status, t = _radau_step(ev, t, t_bound, st, tol, rw)
                 gi = _dense(gi, t, ev, stops, st, rw)
-            else:
+            if kw is not None:
                 status, t = _rk45_step(ev, t, t_bound, st, tol, kw)
             if status != OK:
                 tinfo[0] = t
@@ -1026,9 +1039,11 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     st = (z, f, work, f1, scale, J, sc, counts, tinfo)
     tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)),
            1 if affine else 0)
-    status = _run(method, ev, stops, st, tol, max_steps,
+    radau = method == METHODS["Radau"]
+    status = _run(ev, stops, st, tol, max_steps,
                   (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r,
-                   piv_c), (K, ynew, err))
+                   piv_c) if radau else None,
+                  None if radau else (K, ynew, err))
     x[cidx] = z
     info[:] = status, tinfo[0], counts[0], counts[1]
 
@@ -1068,5 +1083,8 @@ def compile_stop_loop() -> bool:
 
 
 def stop_loop_compiled() -> bool:
-    """Whether this process has the stop loop compiled or loaded."""
-    return bool(_run.signatures)
+    """Whether this process has the Radau stop loop compiled or loaded
+    (the specialisation of :func:`_run` whose Radau work tuple is not
+    None)."""
+    return any(not isinstance(sig[5], types.NoneType)
+               for sig in _run.signatures)
