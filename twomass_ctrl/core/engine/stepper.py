@@ -1084,7 +1084,7 @@ def compile_stop_loop() -> bool:
 
 def stop_loop_compiled() -> bool:
     """Whether this process has the Radau stop loop compiled or loaded
-    (the specialisation of :func:`_run` whose Radau work tuple is not
+    (the specialisation of ``_run`` whose Radau work tuple is not
     None)."""
     return any(not isinstance(sig[5], types.NoneType)
                for sig in _run.signatures)
