@@ -1054,8 +1054,9 @@ def compile_stop_loop() -> bool:
 
     The stepper is the same machine code for every loop (the loop's own
     code is reached through addresses), and its first compile is the
-    longest of any (about 13 s on this project's 2-core machine, once per
-    machine: numba caches it on disk). :func:`precompile
+    longest of any (12 to 18 s on this project's 2-core machine, once per
+    machine: numba caches it on disk; an RK45 run has a stop loop of its
+    own, compiled on its first use). :func:`precompile
     <twomass_ctrl.core.engine.flat.precompile>` calls this in one of its
     compiling processes, beside the loops' modules, so that a first run
     finds it in the cache instead of compiling it alone.
