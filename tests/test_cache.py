@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numba
 import numpy as np
 import pytest
 
@@ -152,6 +153,9 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     # once it has run with this source (its mark), it only loads from
     # numba's cache, here after the module, and no child is started
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path))
+    # its mark is numba's cache's: a folder of this test's
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
+    (tmp_path / "numba").mkdir()
     monkeypatch.setattr(cache, "_MODULES", {})
     started = []
 
@@ -199,6 +203,16 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     assert ready.exists()
     monkeypatch.setattr(cache, "_MODULES", {})
     assert tm.precompile([loop], [SHORT], workers=2) == 0
+    # a new loops folder over the same numba cache: the mark is still there
+    monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path / "other"))
+    monkeypatch.setattr(cache, "_MODULES", {})
+    assert cache.precompile_modules([(source, fns)], workers=2,
+                                    extra=[(target, 4.0)]) == 1
+    assert called == [1, 1, 1] and len(started) == 1
+    # without NUMBA_CACHE_DIR (numba caches beside the sources) the mark
+    # is the loops folder's
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")
+    assert cache._extra_mark(target).parent == tmp_path / "other" / "loops"
 
 
 def test_the_stop_loop_compiles_for_the_types_of_every_run():

@@ -437,7 +437,14 @@ def _call(target: str) -> None:
 def _extra_mark(target: str) -> Path:
     """The mark that the extra compile ``target`` has run into numba's
     cache with this source of its module, this numba and this Python (one
-    that has not costs a process of its own; one that has, only a load)."""
+    that has not costs a process of its own; one that has, only a load).
+
+    It lives beside what it marks: in ``NUMBA_CACHE_DIR`` where that is
+    set, so that a new loops folder over a warm numba cache (a new
+    ``TWOMASS_CTRL_CACHE``: every fresh-cache test of the suite) starts
+    no process only to load the stepper, and an emptied numba cache takes
+    its marks with it; else in the loops folder (numba then caches beside
+    the package's sources)."""
     import numba
     module = target.partition(":")[0]
     origin = Path(importlib.util.find_spec(module).origin)
@@ -447,7 +454,9 @@ def _extra_mark(target: str) -> Path:
     h.update(f"\0{target}\0{numba.__version__}\0{sys.version}\0"
              f"{origin.stat().st_mtime_ns}\0{numba.config.CACHE_DIR}"
              .encode())
-    return _folder() / f"extra_{h.hexdigest()[:20]}.ready"
+    folder = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR \
+        else _folder()
+    return folder / f"extra_{h.hexdigest()[:20]}.ready"
 
 
 def _mark(path: Path) -> None:
