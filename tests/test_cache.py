@@ -213,6 +213,13 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     # is the loops folder's
     monkeypatch.setattr(numba.config, "CACHE_DIR", "")
     assert cache._extra_mark(target).parent == tmp_path / "other" / "loops"
+    # nor in a numba folder that is missing, or writable by others
+    shared = tmp_path / "shared"
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(shared))
+    assert cache._extra_mark(target).parent == tmp_path / "other" / "loops"
+    shared.mkdir()
+    shared.chmod(0o777)
+    assert cache._extra_mark(target).parent == tmp_path / "other" / "loops"
 
 
 def test_the_stop_loop_compiles_for_the_types_of_every_run():
@@ -224,20 +231,21 @@ def test_the_stop_loop_compiles_for_the_types_of_every_run():
         "import twomass_ctrl as tm\n"
         "from twomass_ctrl.core.engine import stepper\n"
         "assert not stepper.stop_loop_compiled()\n"
+        "sc = tm.scenario('ks22', t_final=0.01)\n"
+        "sampled = tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3))\n"
+        "tm.simulate(sampled, sc, method='RK45')\n"
+        "print(len(stepper._run.signatures), stepper.stop_loop_compiled())\n"
         "assert stepper.compile_stop_loop() is True\n"
         "assert stepper.compile_stop_loop() is False\n"
-        "sc = tm.scenario('ks22', t_final=0.01)\n"
-        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)), sc)\n"
+        "tm.simulate(sampled, sc)\n"
         "tm.simulate(tm.smc_loop(), sc)\n"
-        "print(len(stepper._run.signatures))\n"
-        "tm.simulate(tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3)), sc,\n"
-        "            method='RK45')\n"
         "print(sorted(str(s[5]) for s in stepper._run.signatures)[-1])\n"
         "print(len(stepper._run.signatures))\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert res.stdout.split()[-3:] == ["1", "none", "2"]
+    # an RK45 run alone is not the Radau stop loop
+    assert res.stdout.split()[-4:] == ["1", "False", "none", "2"]
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2", True])

@@ -336,6 +336,16 @@ def test_bad_sampling_names_the_argument():
                     engine="compiled", method="BDF")
 
 
+def test_the_stepper_refuses_a_method_it_does_not_have():
+    from twomass_ctrl.core.engine.stepper import run_sampled
+    none = np.full(1, -1, np.int64)
+    with pytest.raises(ValueError, match="method must be one of"):
+        run_sampled(0, 0, np.zeros(1), np.zeros(1), 0,
+                    np.zeros(0, np.int64), np.zeros(1), none, none.copy(),
+                    np.zeros(1, np.int64), np.zeros(0, np.int64), 7, 1e-6,
+                    np.zeros(0), 0, np.zeros((0, 1)), np.zeros(4))
+
+
 def test_seeded_noise_is_the_same_on_both_engines():
     enc = tm.encoder("theta_ref", 4096, noise_std=1e-3, seed=5, Ts=TS)
     hold = tm.sampled(ct.ss([], [], [], [[1.0]], inputs="theta_ref_meas",

@@ -318,8 +318,8 @@ def precompile_modules(items, workers=None, progress=None,
         to compile: ``("package.module:function", weight)``, a function
         without arguments that compiles into numba's cache (or loads from
         it), and its cost in modules (the shares are balanced by it). One
-        that has not run yet with this source of its module (a mark in
-        the loops folder says it has) may take a process of its own,
+        that has not run yet with this source of its module (a mark
+        says it has: :func:`_extra_mark`) may take a process of its own,
         beside the modules; one that has only loads, here, after the
         modules.
 
@@ -440,11 +440,13 @@ def _extra_mark(target: str) -> Path:
     that has not costs a process of its own; one that has, only a load).
 
     It lives beside what it marks: in ``NUMBA_CACHE_DIR`` where that is
-    set, so that a new loops folder over a warm numba cache (a new
-    ``TWOMASS_CTRL_CACHE``: every fresh-cache test of the suite) starts
-    no process only to load the stepper, and an emptied numba cache takes
-    its marks with it; else in the loops folder (numba then caches beside
-    the package's sources)."""
+    set, is a folder this user may write and is trusted (as the loops
+    folder must be: :func:`~twomass_ctrl.core.cachedir.trusted`), so that
+    a new loops folder over a warm numba cache (a new
+    ``TWOMASS_CTRL_CACHE``) starts no process only to load the stepper,
+    and an emptied numba cache takes its marks with it; else in the loops
+    folder (numba then caches beside the package's sources, or in a
+    folder of its own choosing)."""
     import numba
     module = target.partition(":")[0]
     origin = Path(importlib.util.find_spec(module).origin)
@@ -454,8 +456,10 @@ def _extra_mark(target: str) -> Path:
     h.update(f"\0{target}\0{numba.__version__}\0{sys.version}\0"
              f"{origin.stat().st_mtime_ns}\0{numba.config.CACHE_DIR}"
              .encode())
-    folder = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR \
-        else _folder()
+    folder = Path(numba.config.CACHE_DIR or ".")
+    if not (numba.config.CACHE_DIR and folder.is_dir()
+            and os.access(folder, os.W_OK) and trusted(folder) is None):
+        folder = _folder()
     return folder / f"extra_{h.hexdigest()[:20]}.ready"
 
 

@@ -181,9 +181,10 @@ def _generated(loop):
 
 #: The compile of the Radau stepper (sampled and continuous runs), as
 #: :func:`precompile` hands it to a compiling process, and its cost in
-#: modules: its stop loop took 12.7 s to compile against about 3 s for a
-#: new sampled loop's module with its kernels cached (numba's compile
-#: events, the paper loop at 0.1 ms, this project's 2-core machine).
+#: modules: its stop loop, with RK45's step in it then, took 12.7 s to
+#: compile against about 3 s for a new sampled loop's module with its
+#: kernels cached (numba's compile events, the paper loop at 0.1 ms, this
+#: project's 2-core machine); without it about a quarter less.
 STOP_LOOP = f"{compile_stop_loop.__module__}:{compile_stop_loop.__name__}"
 STOP_LOOP_WEIGHT = 4.0
 

@@ -1003,6 +1003,9 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
     dense_row : ndarray of int64, optional
         Row of ``X`` for each of ``dense_t``.
     """
+    if method not in METHODS.values():
+        raise ValueError(f"method must be one of {METHODS} by number, got "
+                         f"{method!r}")
     if dense_t is None:
         dense_t, dense_row = np.zeros(0), np.zeros(0, np.int64)
     elif method != METHODS["Radau"] or len(dense_t) != len(dense_row):
@@ -1069,9 +1072,11 @@ def compile_stop_loop() -> bool:
     Notes
     -----
     The call is :func:`run_sampled` on a run of one stop with nothing to
-    integrate, with arguments of the types every run passes (the addresses
-    are never called), so numba compiles, or loads from its cache, the one
-    specialisation that the runs use.
+    integrate, with arguments of the types every Radau run passes (the
+    addresses are never called), so numba compiles, or loads from its
+    cache, the one specialisation that the Radau runs use. An RK45 run's
+    stop loop is not among them: it compiles on that run's first use
+    (about 5 s), in the process that runs it.
     """
     if stop_loop_compiled():
         return False
