@@ -319,7 +319,7 @@ def precompile_modules(items, workers=None, progress=None,
         without arguments that compiles into numba's cache (or loads from
         it), and its cost in modules (the shares are balanced by it). One
         that has not run yet with this source of its module (a mark
-        says it has: :func:`_extra_mark`) may take a process of its own,
+        beside numba's cache says it has) may take a process of its own,
         beside the modules; one that has only loads, here, after the
         modules.
 
