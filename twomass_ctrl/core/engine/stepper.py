@@ -481,9 +481,9 @@ def _run(ev, stops, st, tol, max_steps, rw, kw):
     that the specialisation types as None, so each method's run is its
     own specialisation with only its own step in it. The Radau run, the
     one every continuous run and most sampled runs take, compiles without
-    Dormand-Prince's step (about a quarter shorter: 13 to 18 s against 16
-    to 23 s on this project's 2-core machine, alternating compiles on
-    empty caches), and an RK45 run compiles its own on first use."""
+    Dormand-Prince's step (about a quarter shorter: medians of about 14 s
+    against 19.6 s on this project's 2-core machine, alternating compiles
+    on empty caches), and an RK45 run compiles its own on first use."""
     stop_t = stops[0]
     z, counts, tinfo = st[0], st[7], st[8]
     n = z.size
