@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -126,9 +127,14 @@ def test_precompile_adds_the_stepper_to_its_jobs(monkeypatch):
 def test_the_shares_balance_the_jobs_by_their_weight():
     modules = [("src", [], f"m{i}") for i in range(6)]
     main, child = cache._shares([], modules, [("pkg.mod:fn", 4.0)], 2)
-    # the heavy job goes to the child, the modules fill this process first
-    assert child[0] == "pkg.mod:fn" and len(child) == 2 and len(main) == 5
-    assert sorted(main + child[1:]) == sorted(modules)
+    # the heavy job stays here (no import to pay), after this process's
+    # module; the child takes the other modules
+    assert main[-1] == "pkg.mod:fn" and len(main) == 2 and len(child) == 5
+    assert sorted(main[:-1] + child) == sorted(modules)
+    # a module only this process can import: the heavy job goes to the child
+    main, child = cache._shares(modules[:1], modules[1:2],
+                                [("pkg.mod:fn", 4.0)], 2)
+    assert main == modules[:2] and child == ["pkg.mod:fn"]
     # one process: the modules that only it can import, the other modules,
     # then the extra compile
     only, = cache._shares(modules[:1], modules[1:3], [("pkg.mod:fn", 4.0)],
@@ -149,9 +155,10 @@ def test_an_extra_job_is_called_by_its_name(monkeypatch):
 def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
                                                          monkeypatch):
     # one module to compile and an extra job (the stepper's compile): the
-    # first time, the extra takes a process of its own beside the module;
-    # once it has run with this source (its mark), it only loads from
-    # numba's cache, here after the module, and no child is started
+    # first time, the module takes a process of its own and the extra runs
+    # here beside it; once it has run with this source (its mark), it only
+    # loads from numba's cache, here after the module, and no child is
+    # started
     monkeypatch.setenv("TWOMASS_CTRL_CACHE", str(tmp_path))
     # its mark is numba's cache's: a folder of this test's
     monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "numba"))
@@ -162,6 +169,9 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     class Child:
         def __init__(self, args, **kwargs):
             started.append(args[3:])
+            for arg in args[3:]:          # what a compiling child leaves
+                if not arg.startswith("call:"):
+                    cache._mark(Path(arg))
 
         def wait(self):
             return 0
@@ -183,17 +193,20 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     assert not cache._extra_mark(target).exists()
     assert cache.precompile_modules([(source, fns)], workers=2,
                                     extra=[(target, 4.0)]) == 1
-    assert started == [[f"call:{target}"]] and called == []
+    module, = started[0]
+    assert len(started) == 1 and module.endswith(".py") and called == [1]
+    assert cache._extra_mark(target).exists()
     # one process allowed: the extra runs here, after the module, and
     # leaves its mark
+    cache._extra_mark(target).unlink()
     uncompiled()
     assert cache.precompile_modules([(source, fns)], workers=1,
                                     extra=[(target, 4.0)]) == 1
-    assert called == [1] and cache._extra_mark(target).exists()
+    assert called == [1, 1] and cache._extra_mark(target).exists()
     uncompiled()
     assert cache.precompile_modules([(source, fns)], workers=2,
                                     extra=[(target, 4.0)]) == 1
-    assert called == [1, 1] and len(started) == 1
+    assert called == [1, 1, 1] and len(started) == 1
     # a module compiled by an ordinary run is marked as compiled too, so
     # a later precompile (here or in another process) leaves it alone
     ready, = (tmp_path / "loops").glob("loop_*.ready")
@@ -208,7 +221,7 @@ def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
     monkeypatch.setattr(cache, "_MODULES", {})
     assert cache.precompile_modules([(source, fns)], workers=2,
                                     extra=[(target, 4.0)]) == 1
-    assert called == [1, 1, 1] and len(started) == 1
+    assert called == [1, 1, 1, 1] and len(started) == 1
     # without NUMBA_CACHE_DIR (numba caches beside the sources) the mark
     # is the loops folder's
     monkeypatch.setattr(numba.config, "CACHE_DIR", "")

@@ -319,9 +319,10 @@ def precompile_modules(items, workers=None, progress=None,
         without arguments that compiles into numba's cache (or loads from
         it), and its cost in modules (the shares are balanced by it). One
         that has not run yet with this source of its module (a mark
-        beside numba's cache says it has) may take a process of its own,
-        beside the modules; one that has only loads, here, after the
-        modules.
+        beside numba's cache says it has) is a job of its weight, spread
+        with the modules (the heaviest job goes to this process, which has
+        the package imported, unless it has modules only it can import);
+        one that has only loads, here, after the modules.
 
     Returns
     -------
@@ -403,12 +404,15 @@ def precompile_modules(items, workers=None, progress=None,
 def _shares(mine, shared, extra, n) -> list:
     """The jobs of ``n`` processes, share 0 this one's: the modules that
     only this process can import, then every job by weight, heaviest first,
-    each to the least loaded share (a child before this process at equal
-    load: an extra compile runs beside the modules, not after them). This
-    process's extras run after its modules."""
+    each to the least loaded share (this process first at equal load: the
+    heaviest, the stepper's compile, then runs here, where the package is
+    imported already, while a child pays its import of about 2 s for the
+    modules: a first ``tm.simulate`` waits for the stepper's compile, not
+    for an import and the compile). This process's extras run after its
+    modules."""
     shares = [list(mine)] + [[] for _ in range(n - 1)]
     loads = [float(len(mine))] + [0.0] * (n - 1)
-    order = list(range(1, n)) + [0]
+    order = list(range(n))
     jobs = sorted([(float(w), target) for target, w in extra],
                   key=lambda j: -j[0]) + [(1.0, t) for t in shared]
     for weight, job in jobs:
@@ -437,7 +441,8 @@ def _call(target: str) -> None:
 def _extra_mark(target: str) -> Path:
     """The mark that the extra compile ``target`` has run into numba's
     cache with this source of its module, this numba and this Python (one
-    that has not costs a process of its own; one that has, only a load).
+    that has not is a compile to spread over the processes; one that has,
+    only a load here).
 
     It lives beside what it marks: in ``NUMBA_CACHE_DIR`` where that is
     set, is a folder this user may write and is trusted (as the loops

@@ -797,9 +797,9 @@ def loop_runner(loop, scenario, engine):
     closed = closed_loop(loop, scenario)
     engine = choose_engine(closed, engine)
     if engine == "compiled" and not stop_loop_compiled():
-        # this process's first compiled run: a new module compiles here
-        # while the stepper, if numba's cache lacks it, compiles in a
-        # process of its own (the longest compile of all)
+        # this process's first compiled run: the stepper, if numba's
+        # cache lacks it (the longest compile of all), compiles here while
+        # a new module compiles in a process of its own
         precompile([closed])
     runner = _Runner(closed, engine)
     with _RUNNERS_LOCK:
