@@ -152,7 +152,7 @@ def test_an_extra_job_is_called_by_its_name(monkeypatch):
     assert called == [1]
 
 
-def test_an_extra_job_has_a_process_until_it_has_run_once(tmp_path,
+def test_an_extra_job_is_spread_until_it_has_run_once(tmp_path,
                                                          monkeypatch):
     # one module to compile and an extra job (the stepper's compile): the
     # first time, the module takes a process of its own and the extra runs
