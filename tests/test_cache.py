@@ -153,7 +153,7 @@ def test_an_extra_job_is_called_by_its_name(monkeypatch):
 
 
 def test_an_extra_job_is_spread_until_it_has_run_once(tmp_path,
-                                                         monkeypatch):
+                                                      monkeypatch):
     # one module to compile and an extra job (the stepper's compile): the
     # first time, the module takes a process of its own and the extra runs
     # here beside it; once it has run with this source (its mark), it only
