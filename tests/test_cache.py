@@ -244,6 +244,11 @@ def test_the_stop_loop_compiles_for_the_types_of_every_run():
         "import twomass_ctrl as tm\n"
         "from twomass_ctrl.core.engine import stepper\n"
         "assert not stepper.stop_loop_compiled()\n"
+        # a first compiled run's precompile adds the Radau loop whenever it
+        # is missing (here, where its module is new): without it, the RK45
+        # run is alone, whatever the cache holds
+        "from twomass_ctrl.core.engine import integrate\n"
+        "integrate.precompile = lambda loops: 0\n"
         "sc = tm.scenario('ks22', t_final=0.01)\n"
         "sampled = tm.smc_loop(drive=tm.DriveSpec(Ts=1e-3))\n"
         "tm.simulate(sampled, sc, method='RK45')\n"
