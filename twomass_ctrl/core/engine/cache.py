@@ -461,11 +461,13 @@ def _extra_mark(target: str) -> Path:
     h.update(f"\0{target}\0{numba.__version__}\0{sys.version}\0"
              f"{origin.stat().st_mtime_ns}\0{numba.config.CACHE_DIR}"
              .encode())
-    folder = Path(numba.config.CACHE_DIR or ".")
-    if not (numba.config.CACHE_DIR and folder.is_dir()
-            and os.access(folder, os.W_OK) and trusted(folder) is None):
-        folder = _folder()
-    return folder / f"extra_{h.hexdigest()[:20]}.ready"
+    name = f"extra_{h.hexdigest()[:20]}.ready"
+    if numba.config.CACHE_DIR:
+        folder = Path(numba.config.CACHE_DIR)
+        if folder.is_dir() and os.access(folder, os.W_OK) and \
+                trusted(folder) is None:
+            return folder / name
+    return _folder() / name
 
 
 def _mark(path: Path) -> None:

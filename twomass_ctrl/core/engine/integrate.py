@@ -245,7 +245,9 @@ def _continuous_stops(T, breakpoints):
     an output time on a stop recorded there, every other one given by
     the collocation polynomial of the step that passes it.
 
-    Returns ``(stop_t, stop_row, stop_reset, dense_t, dense_row)``.
+    Returns ``((stop_t, stop_tick, stop_row, stop_reset), (dense_t,
+    dense_row))``: the stop arrays of :func:`.schedule.stops` (no sample
+    at any: ticks -1) and the dense output's.
     """
     segs = _segments(T, breakpoints)
     stop_t = [a for a, _, _ in segs] + ([T[-1]] if T[-1] > T[0] else [])
@@ -257,8 +259,10 @@ def _continuous_stops(T, breakpoints):
     dense[idx[hit]] = False
     stop_reset = np.zeros(stop_t.size, np.int64)
     stop_reset[1:len(segs)] = 1
-    return (stop_t, stop_row, stop_reset, np.ascontiguousarray(T[dense]),
-            np.flatnonzero(dense).astype(np.int64))
+    stop_tick = np.full(stop_t.size, -1, np.int64)
+    return ((stop_t, stop_tick, stop_row, stop_reset),
+            (np.ascontiguousarray(T[dense]),
+             np.flatnonzero(dense).astype(np.int64)))
 
 
 @jit
@@ -600,18 +604,17 @@ class _Runner:
         dense output's ``(times, rows)``."""
         method, rtol, atol, max_steps = solver
         stop_t, stop_tick, stop_row, stop_reset = stop_arrays
-        flat = self.flat
+        flat, sampled = self.flat, self.plan is not None
         p = flat.pack({**flat.params, **params})
         X = np.zeros((T.size, flat.nstates))
         info = np.zeros(4)
         dense_t, dense_row = dense if dense is not None else (None, None)
         run_sampled(flat.module.rhs_c.address,
-                    flat.module.sample_c.address if self.plan is not None
-                    else 0, x.copy(), p, 0,
+                    flat.module.sample_c.address if sampled else 0,
+                    x.copy(), p, 0,
                     flat.cidx, stop_t, stop_tick, stop_row, stop_reset,
-                    self.plan.periods if self.plan is not None else
-                    np.zeros(0, np.int64), SAMPLED_METHODS[method],
-                    float(rtol),
+                    self.plan.periods if sampled else np.zeros(0, np.int64),
+                    SAMPLED_METHODS[method], float(rtol),
                     np.ascontiguousarray(np.broadcast_to(
                         np.asarray(atol, dtype=float),
                         (flat.nstates,))[flat.cidx]),
@@ -621,7 +624,7 @@ class _Runner:
                     # a continuous loop keeps the full Newton, so that it
                     # runs the same whether or not a clip that never binds
                     # makes it non-affine
-                    affine=flat.affine and self.plan is not None,
+                    affine=flat.affine and sampled,
                     dense_t=dense_t, dense_row=dense_row)
         status, when = int(info[0]), float(info[1])
         if status:
@@ -650,12 +653,10 @@ class _Runner:
         of a stiff loop's right-hand side where CyRK's, as scipy's, halves
         the step over and over (the tuned SMC on the ideal drive's
         staircase at K_s = 27: 143,920 steps against 8,510)."""
-        stop_t, stop_row, stop_reset, dense_t, dense_row = self._stops_of(
-            T, _continuous_stops)
-        return self._stepper_run(
-            T, x, params, ("Radau", rtol, atol, max_steps),
-            (stop_t, np.full(stop_t.size, -1, np.int64), stop_row,
-             stop_reset), (dense_t, dense_row))
+        stop_arrays, dense = self._stops_of(T, _continuous_stops)
+        return self._stepper_run(T, x, params,
+                                 ("Radau", rtol, atol, max_steps),
+                                 stop_arrays, dense)
 
     # ------------------------------------------------------ sampled data
     def _compiled_sampled(self, T, x, params, solver, stop_arrays):

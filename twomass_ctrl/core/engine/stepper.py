@@ -535,11 +535,19 @@ def _run(ev, stops, st, tol, max_steps, rw, kw):
 
 
 @inline_nonrt
+def _collocation(Q, yold, i, x):
+    """Component ``i`` of the last step's collocation polynomial at ``x =
+    (t - t_old) / h`` (scipy's ``RadauDenseOutput``: ``yold + Q (x, x^2,
+    x^3)``): the dense output, and the next Newton's seed."""
+    return yold[i] + x * (Q[0, i] + x * (Q[1, i] + x * Q[2, i]))
+
+
+@inline_nonrt
 def _dense(gi, t_new, ev, stops, st, rw):
     """The states at the dense output times up to ``t_new`` from ``gi``
-    on, by the collocation polynomial of the step just taken (scipy's
-    ``RadauDenseOutput``: ``yold + Q (x, x^2, x^3)`` with ``x = (t -
-    t_old) / h``), into their rows of ``X``; the held states as they are.
+    on, by the collocation polynomial of the step just taken
+    (:func:`_collocation`), into their rows of ``X``; the held states as
+    they are.
     Returns the index of the next time."""
     x, cidx = ev[1], ev[2]
     X, dense_t, dense_row = stops[6], stops[8], stops[9]
@@ -551,8 +559,7 @@ def _dense(gi, t_new, ev, stops, st, rw):
         for j in range(x.size):
             X[r, j] = x[j]
         for i in range(cidx.size):
-            X[r, cidx[i]] = yold[i] + xk * (Q[0, i] + xk * (
-                Q[1, i] + xk * Q[2, i]))
+            X[r, cidx[i]] = _collocation(Q, yold, i, xk)
         gi += 1
     return gi
 
@@ -621,8 +628,8 @@ def _radau_newton(ev, t, h, st, tol, rw):  # noqa: C901
     for k in range(3):
         xk = (t + RADAU_C[k] * h - sc[7]) / sc[8] if seeded else 0.0
         for i in range(n):
-            Z[k, i] = (yold[i] + xk * (Q[0, i] + xk * (
-                Q[1, i] + xk * Q[2, i])) - z[i]) if seeded else 0.0
+            Z[k, i] = (_collocation(Q, yold, i, xk) - z[i]) if seeded \
+                else 0.0
     for k in range(3):
         for i in range(n):
             W[k, i] = (RADAU_TI[k, 0] * Z[0, i] + RADAU_TI[k, 1]
