@@ -367,3 +367,32 @@ def test_a_stiff_loops_rounding_does_not_stall_newton(monkeypatch):
     ref = tm.simulate(loop, sc, engine="compiled", rtol=1e-7, atol=1e-9)
     assert np.abs(r.outputs["theta_l"] - ref.outputs["theta_l"]).max() \
         < 1e-6
+
+
+@pytest.mark.parametrize("dtype", [float, complex])
+def test_the_steppers_lu_solves_a_sparse_system_that_needs_pivots(dtype):
+    """The stepper's LU (real, and complex for Radau's complex pair) on a
+    sparse matrix whose first pivot is a swap and whose columns have zero
+    multipliers (skipped in the elimination): the solution of
+    ``numpy.linalg.solve`` to rounding."""
+    from twomass_ctrl.core.engine.stepper import _lu_factor, _lu_solve
+    rng = np.random.default_rng(3)
+    n = 10
+    A = np.where(rng.random((n, n)) < 0.25, rng.normal(size=(n, n)), 0.0)
+    A = (A + 4 * np.eye(n)).astype(dtype)
+    if dtype is complex:
+        A += 1j * np.diag(rng.normal(size=n))
+    A[0, 0] = 0.0                       # row 0 must be swapped away
+    A[1:, 0] = 0.0
+    A[5, 0] = 2.0
+    b = rng.normal(size=n).astype(dtype)
+    LU, piv = A.copy(), np.zeros(n, np.int64)
+    assert _lu_factor(LU, piv)
+    assert piv[0] == 5
+    x = b.copy()
+    _lu_solve(LU, piv, x)
+    np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-12,
+                               atol=1e-14)
+    singular = A.copy()
+    singular[:, 3] = 0.0
+    assert not _lu_factor(singular, piv)

@@ -179,8 +179,9 @@ def _lu_factor(A, piv):
         for i in range(k + 1, n):
             A[i, k] *= inv
             f = A[i, k]
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
+            if f != 0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
         A[k, k] = inv
     return True
 
@@ -193,13 +194,18 @@ def _lu_solve(A, piv, b):
         p = piv[k]
         if p != k:
             b[k], b[p] = b[p], b[k]
+    # each sum in a local: b[i] updated in memory would be stored and
+    # reloaded at every term (b may alias A as far as the compiler knows)
     for i in range(n):
+        acc = b[i]
         for j in range(i):
-            b[i] -= A[i, j] * b[j]
+            acc -= A[i, j] * b[j]
+        b[i] = acc
     for i in range(n - 1, -1, -1):
+        acc = b[i]
         for j in range(i + 1, n):
-            b[i] -= A[i, j] * b[j]
-        b[i] *= A[i, i]                 # the inverted pivot
+            acc -= A[i, j] * b[j]
+        b[i] = acc * A[i, i]            # the inverted pivot
 
 
 # --- calls into a generated module's compiled entries, by address -------
@@ -337,8 +343,11 @@ def sample_at(address, t, x, p, due):
 #   tolerance scale, Jacobian, the solver's scalars ``sc``, step and
 #   evaluation counts, the time of the last stop begun, or where the run
 #   failed);
-# * ``tol = (rtol, atol, newton_tol, affine)``: the tolerances, and 1
-#   where the right-hand side is affine in ``z`` (:func:`_radau_newton`);
+# * ``tol = (rtol, atol, newton_tol, affine, polynomial)``: the
+#   tolerances, 1 where the right-hand side is affine in ``z``
+#   (:func:`_radau_newton`), and 1 where a Radau step's collocation
+#   polynomial is read: as the next Newton's seed (not affine) or for the
+#   dense output (:func:`_radau_step`);
 # * ``rw = (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r, piv_c)``:
 #   Radau's work arrays; ``kw = (K, ynew, err)``: Dormand-Prince's (the
 #   other method's is None: :func:`_run`).
@@ -837,14 +846,16 @@ def _radau_step(ev, t, t_bound, st, tol, rw):  # noqa: C901
         factor = 1.0
     elif recompute_jac:
         sc[4] = 0.0
-    # the step's collocation polynomial: the next Newton's seed (unused
-    # where the right-hand side is affine) and the dense output
-    for i in range(n):
-        yold[i] = z[i]
-        for q in range(3):
-            Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] *
-                       RADAU_P[1, q] + Z[2, i] * RADAU_P[2, q])
-    sc[6], sc[7], sc[8] = 1.0, t, h
+    # the step's collocation polynomial: the next Newton's seed and the
+    # dense output; an affine run without dense output reads neither
+    # (forming it was 5 % of the paper's sampled run at Ts = 1e-4)
+    if tol[4] == 1:
+        for i in range(n):
+            yold[i] = z[i]
+            for q in range(3):
+                Q[q, i] = (Z[0, i] * RADAU_P[0, q] + Z[1, i] *
+                           RADAU_P[1, q] + Z[2, i] * RADAU_P[2, q])
+        sc[6], sc[7], sc[8] = 1.0, t, h
     for i in range(n):
         z[i] = ynew[i]
     # at the interval's end the next stop computes it afresh
@@ -1048,7 +1059,7 @@ def run_sampled(rhs, sample, x, p, nu, cidx, stop_t, stop_tick, stop_row,  # noq
              sample, dense_t, dense_row)
     st = (z, f, work, f1, scale, J, sc, counts, tinfo)
     tol = (rtol, atol, max(10 * EPS / rtol, min(0.03, rtol ** 0.5)),
-           1 if affine else 0)
+           1 if affine else 0, 0 if affine and dense_t.size == 0 else 1)
     radau = method == METHODS["Radau"]
     status = _run(ev, stops, st, tol, max_steps,
                   (F, Z, W, ynew, err, fr, Q, yold, LUr, LUc, fc, piv_r,
