@@ -4,14 +4,17 @@ and 1e-8, side by side in one run.
 Run:  python benchmarks/tight.py [--t-final 1]
 
 For the paper's and the tuned SMC loop on ks22 it integrates the compiled
-loop with CyRK (the engine's solver binding) and prints, per method and
-tolerance, the accepted steps, the median wall time of ``--repeat`` runs,
-and the largest error of theta_l against DOP853 at rtol 1e-11 (atol 1e-13):
+loop and prints, per method and tolerance, the accepted steps, the median
+wall time of ``--repeat`` runs, and the largest error of theta_l against
+DOP853 at rtol 1e-11 (atol 1e-13):
 
-* Radau with one atol for every state (the default 1e-8);
-* Radau with the second SMD's output (``smd3_v``, the estimate of
-  u_l'') held to 1e-3 instead (``atol={"smd3_v": 1e-3}`` of
-  ``tm.simulate``);
+* the engine's Radau (``engine/stepper.py``, what ``tm.simulate`` runs:
+  stops at the ends, the output grid as its dense output) with one atol
+  for every state (the default 1e-8), and with the second SMD's output
+  (``smd3_v``, the estimate of u_l'') held to 1e-3 instead
+  (``atol={"smd3_v": 1e-3}`` of ``tm.simulate``);
+* CyRK's Radau (C++, the engine's continuous integrator until the
+  stepper took its place), the same two ways;
 * LSODA with one atol (the algorithm of numbalsoda, which does not build on
   this machine; CyRK's implementation stands in).
 
@@ -23,6 +26,7 @@ order-5 method on a smooth problem needs about 100^(1/5) to 100^(1/4),
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
@@ -32,12 +36,35 @@ import twomass_ctrl as tm
 from twomass_ctrl.core.engine import flatten
 from twomass_ctrl.core.engine.integrate import atol_vector
 from twomass_ctrl.core.engine.solvers import solve
+from twomass_ctrl.core.engine.stepper import METHODS, run_sampled
 
 LOOSE = {"smd3_v": 1e-3}
 
 
+@dataclasses.dataclass
+class _Run:
+    steps: int
+    y: np.ndarray        # the states on the grid, one row per time
+
+
 def _run(flat, p, t_final, method, rtol, atol):
     grid = np.linspace(0.0, t_final, 1001)
+    if method == "stepper":
+        # the engine's continuous run (integrate._compiled_continuous)
+        n = flat.nstates
+        X, info = np.zeros((grid.size, n)), np.zeros(4)
+        run_sampled(flat.module.rhs_c.address, 0, np.zeros(n), p, 0,
+                    np.arange(n), grid[[0, -1]].copy(),
+                    np.full(2, -1, np.int64), np.array([0, grid.size - 1]),
+                    np.array([1, 0]), np.zeros(0, np.int64),
+                    METHODS["Radau"], rtol,
+                    np.ascontiguousarray(np.broadcast_to(atol, (n,)),
+                                         dtype=float),
+                    0, X, info, dense_t=grid[1:-1].copy(),
+                    dense_row=np.arange(1, grid.size - 1))
+        if info[0]:
+            raise RuntimeError(f"stepper status {info[0]:g}")
+        return _Run(int(info[2]), X)
     sol = solve(flat.module.rhs_c.address, 0.0, t_final,
                 np.zeros(flat.nstates), p, method=method, rtol=rtol,
                 atol=atol, t_eval=grid)
@@ -58,9 +85,11 @@ def main(argv=None):
         flat = flatten(sc.close(tm.smc_loop(preset)))
         p = flat.pack(flat.params)
         ref = _run(flat, p, args.t_final, "DOP853", 1e-11, 1e-13).y[:, 0]
-        cases = [("Radau, atol 1e-8", "Radau", 1e-8),
-                 ("Radau, smd3_v at 1e-3", "Radau",
-                  atol_vector(flat, LOOSE)),
+        loose = atol_vector(flat, LOOSE)
+        cases = [("engine Radau, atol 1e-8", "stepper", 1e-8),
+                 ("engine Radau, smd3_v 1e-3", "stepper", loose),
+                 ("CyRK Radau, atol 1e-8", "Radau", 1e-8),
+                 ("CyRK Radau, smd3_v 1e-3", "Radau", loose),
                  ("LSODA, atol 1e-8", "LSODA", 1e-8)]
         print(f"\n{preset} preset")
         print(f"  {'':26s}{'rtol':>6s}{'steps':>9s}{'ms':>9s}"
