@@ -83,7 +83,9 @@ def main(argv=None):
           "(DOP853, rtol 1e-11)")
     for preset in ("paper", "tuned"):
         flat = flatten(sc.close(tm.smc_loop(preset)))
-        p = flat.pack(flat.params)
+        # the scenario's parameters (ks22: K_s = 22) over the loop's
+        # defaults, as tm.simulate merges them
+        p = flat.pack({**flat.params, **sc.params})
         ref = _run(flat, p, args.t_final, "DOP853", 1e-11, 1e-13).y[:, 0]
         loose = atol_vector(flat, LOOSE)
         cases = [("engine Radau, atol 1e-8", "stepper", 1e-8),

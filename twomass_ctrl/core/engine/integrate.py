@@ -129,9 +129,10 @@ def atol_vector(system, atol):
     plant's: the tuned SMC's second differentiator output ``smd3_v`` (the
     estimate of ``u_l''``, hundreds of rad/s^2, with 60 us filter
     transients) held to the plant's 1e-8 makes every method resolve those
-    transients, 45 times the steps at rtol 1e-8; ``{"smd3_v": 1e-3}``
-    gives the plant's states the same accuracy with the rtol 1e-6 step
-    count (``docs/engines-measured.md``).
+    transients: at rtol 1e-8, 15 times the steps at 1e-6 on the engine's
+    Radau (43 on CyRK's); ``{"smd3_v": 1e-3}`` gives the plant's states
+    the same accuracy with the rtol 1e-6 step count
+    (``docs/engines-measured.md``).
 
     Raises
     ------

@@ -162,7 +162,10 @@ def _rms(v, scale):
 def _lu_factor(A, piv):
     """In-place LU with partial pivoting (LAPACK's row swaps in ``piv``);
     the diagonal of U is stored inverted, so a solve only multiplies.
-    False if a pivot is exactly zero."""
+    False if a pivot is exactly zero. A row whose multiplier is zero is
+    left as it is (Hairer's ``DEC`` does): the same factors, except that
+    an infinite entry of the pivot row no longer spreads NaN into it, so
+    a non-finite matrix may fail here as singular."""
     n = A.shape[0]
     for k in range(n):
         p, m = k, abs(A[k, k])
