@@ -27,14 +27,14 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from _stepper import continuous_run  # benchmarks/, beside this file
 from engine import _median_time  # benchmarks/engine.py, beside this file
 from numba import carray, cfunc, njit, types
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.engine import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL, flatten
 from twomass_ctrl.core.engine.solvers import solve
-from twomass_ctrl.core.engine.stepper import METHODS as STEPPER
-from twomass_ctrl.core.engine.stepper import call_rhs, outputs_grid, run_sampled
+from twomass_ctrl.core.engine.stepper import call_rhs, outputs_grid
 
 
 def _median_ms(fn, repeat):
@@ -75,17 +75,9 @@ def main(argv=None):
         call_rhs(rhs_addr, carray(dy, (NX,)), t, carray(y, (NX,)), a[:NP])
 
     def stepper(rhs, params):
-        # the engine's continuous Radau run: stops at the ends, the grid
-        # in between as dense output; (steps, evaluations)
-        X, info = np.zeros((T.size, NX)), np.zeros(4)
-        none = np.full(2, -1, np.int64)
-        run_sampled(rhs, 0, x0.copy(), params, 0, np.arange(NX),
-                    np.array([0.0, T[-1]]), none,
-                    np.array([0, T.size - 1]), np.array([1, 0]),
-                    np.zeros(0, np.int64), STEPPER["Radau"], DEFAULT_RTOL,
-                    np.full(NX, DEFAULT_ATOL), 0, X, info,
-                    dense_t=T[1:-1].copy(),
-                    dense_row=np.arange(1, T.size - 1))
+        # the engine's continuous Radau run; (steps, evaluations)
+        info = continuous_run(flat, params, T, DEFAULT_RTOL, DEFAULT_ATOL,
+                              rhs=rhs)[1]
         return info[2], info[3]
 
     if args.method == "Radau":

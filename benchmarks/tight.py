@@ -31,12 +31,12 @@ import statistics
 import time
 
 import numpy as np
+from _stepper import continuous_run  # benchmarks/, beside this file
 
 import twomass_ctrl as tm
 from twomass_ctrl.core.engine import flatten
 from twomass_ctrl.core.engine.integrate import atol_vector
 from twomass_ctrl.core.engine.solvers import solve
-from twomass_ctrl.core.engine.stepper import METHODS, run_sampled
 
 LOOSE = {"smd3_v": 1e-3}
 
@@ -50,18 +50,7 @@ class _Run:
 def _run(flat, p, t_final, method, rtol, atol):
     grid = np.linspace(0.0, t_final, 1001)
     if method == "stepper":
-        # the engine's continuous run (integrate._compiled_continuous)
-        n = flat.nstates
-        X, info = np.zeros((grid.size, n)), np.zeros(4)
-        run_sampled(flat.module.rhs_c.address, 0, np.zeros(n), p, 0,
-                    np.arange(n), grid[[0, -1]].copy(),
-                    np.full(2, -1, np.int64), np.array([0, grid.size - 1]),
-                    np.array([1, 0]), np.zeros(0, np.int64),
-                    METHODS["Radau"], rtol,
-                    np.ascontiguousarray(np.broadcast_to(atol, (n,)),
-                                         dtype=float),
-                    0, X, info, dense_t=grid[1:-1].copy(),
-                    dense_row=np.arange(1, grid.size - 1))
+        X, info = continuous_run(flat, p, grid, rtol, atol)
         if info[0]:
             raise RuntimeError(f"stepper status {info[0]:g}")
         return _Run(int(info[2]), X)
